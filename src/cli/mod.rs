@@ -1,0 +1,92 @@
+//! Command-line interface. Exit codes: 0 success, 1 internal failure, 2 usage error
+//! (bad flags, unknown point), 3 data error (a spec or record that cannot be used).
+
+mod modes;
+
+use anyhow::Result;
+use beco::model::{LoadOptions, Model, ModelError};
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Exit code of a usage error (clap's own, too).
+pub const EXIT_USAGE: u8 = 2;
+/// Exit code of a data error: a spec or record that cannot be used.
+pub const EXIT_DATA: u8 = 3;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "beco",
+    version,
+    about = "Launch-vehicle torsional dynamics and flight-data interpretation (NASA/JPL TM 33-277)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Free-free torsional modes of a model spec.
+    Modes(modes::Args),
+}
+
+/// Output formats of the reporting commands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Format {
+    Table,
+    Json,
+    Csv,
+}
+
+/// A usage error found after flag parsing (for example an unknown point name).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Modes(args) => modes::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("beco: error: {error:#}");
+            ExitCode::from(exit_code(&error))
+        }
+    }
+}
+
+/// Classifies an error by the library error it carries.
+fn exit_code(error: &anyhow::Error) -> u8 {
+    for cause in error.chain() {
+        if cause.is::<UsageError>() {
+            return EXIT_USAGE;
+        }
+        if let Some(model_error) = cause.downcast_ref::<ModelError>() {
+            return match model_error {
+                ModelError::UnknownPoint { .. } => EXIT_USAGE,
+                _ => EXIT_DATA,
+            };
+        }
+        if cause.is::<beco::ModalError>() {
+            return EXIT_DATA;
+        }
+    }
+    1
+}
+
+/// Loads a spec given on the command line.
+pub fn load_model(path: &PathBuf, allow_disconnected: bool) -> Result<Model> {
+    Ok(Model::load(path, LoadOptions { allow_disconnected })?)
+}
+
+/// Splits a comma-separated list of points and resolves each to a joint index.
+pub fn resolve_points(model: &Model, list: &str) -> Result<Vec<usize>> {
+    list.split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|name| Ok(model.resolve_point(name)?))
+        .collect()
+}

@@ -1,0 +1,31 @@
+//! # beco — launch-vehicle torsional dynamics and flight-data interpretation
+//!
+//! From lumped torsional spring-mass models of a space vehicle (NASA/JPL TM 33-277,
+//! Garba, Gayman and Wada, 1968), `beco` computes free-free modes and the responses
+//! built on them.
+//!
+//! ## Conventions
+//!
+//! - **Units** follow the memorandum unless a spec says otherwise: stations in inches,
+//!   inertias in lb·in² (*weight* units), stiffness in in·lb/rad, g = 386 in/s². The mass
+//!   moment of inertia of a joint is `inertia / g` (lb·in·s²). SI specs (`kg*m^2`,
+//!   `N*m/rad`, `m`) work in kg·m², N·m/rad and m. See [`units`].
+//! - **Mode shapes** are normalized to unit generalized mass, `φᵀ (I/g) φ = 1`, as the
+//!   memorandum's Tables 3, 4, 6 and 7 are. A shape's sign is arbitrary; `beco` makes the
+//!   largest-magnitude component of each mode positive.
+//! - **Modes** are sorted by frequency. A free-free model has exactly one rigid-body mode
+//!   per connected part, at 0 Hz, counted from connectivity and checked against the
+//!   uniform rotation.
+//! - **Joints of zero inertia** are condensed out statically (exactly), not given a
+//!   fictitious mass.
+//! - **Joint ids** are the spec's (the memorandum's joint numbers); points may also be
+//!   named in the spec's `[points]` table.
+
+pub mod io;
+pub mod modal;
+pub mod model;
+pub mod plot;
+pub mod units;
+
+pub use modal::{ModalError, Modes};
+pub use model::{LoadOptions, Model, ModelError};

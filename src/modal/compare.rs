@@ -1,0 +1,107 @@
+//! Computed modes side by side with a published table ([`ReferenceTable`]).
+
+use super::Modes;
+use crate::model::{JointId, Model, ReferenceTable};
+
+/// One published row against the computed mode it describes.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ComparedMode {
+    /// 1-based elastic mode index.
+    pub elastic_index: usize,
+    pub reference_hz: f64,
+    pub printed_hz: Option<f64>,
+    /// `None` when the model has fewer elastic modes than the row asks for.
+    pub computed_hz: Option<f64>,
+    pub frequency_deviation_pct: Option<f64>,
+    /// Published components at the table's joints.
+    pub reference_shape: Vec<f64>,
+    /// Computed components, signed to agree with the published ones (the sign of a
+    /// mode is arbitrary; the one that best matches the row is taken).
+    pub computed_shape: Vec<f64>,
+    /// `(computed − published) / |published|`, per cent, per joint.
+    pub shape_deviation_pct: Vec<f64>,
+    pub frequency_within: bool,
+    pub shape_within: bool,
+    pub known_discrepancy: bool,
+    pub note: Option<String>,
+}
+
+impl ComparedMode {
+    /// Whether the row is reproduced within both tolerances.
+    pub fn within(&self) -> bool {
+        self.frequency_within && self.shape_within
+    }
+}
+
+/// A whole table compared.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Comparison {
+    pub source: String,
+    pub joints: Vec<JointId>,
+    pub frequency_tolerance_pct: f64,
+    pub shape_tolerance_pct: f64,
+    pub rows: Vec<ComparedMode>,
+}
+
+/// Compares `modes` of `model` with its reference table.
+pub fn compare(model: &Model, modes: &Modes, table: &ReferenceTable) -> Comparison {
+    let rows_of_joints: Vec<usize> = table
+        .joints
+        .iter()
+        .map(|&id| {
+            model
+                .joint_index(id)
+                .expect("reference joints are validated")
+        })
+        .collect();
+    let rows = table
+        .modes
+        .iter()
+        .map(|row| {
+            let r = modes.rigid_count + row.elastic_index - 1;
+            let computed = (r < modes.len()).then_some(r);
+            let computed_hz = computed.map(|r| modes.frequency_hz[r]);
+            let raw: Vec<f64> = computed.map_or_else(Vec::new, |r| {
+                rows_of_joints
+                    .iter()
+                    .map(|&j| modes.component(r, j))
+                    .collect()
+            });
+            let dot: f64 = raw.iter().zip(&row.shape).map(|(a, b)| a * b).sum();
+            let sign = if dot < 0.0 { -1.0 } else { 1.0 };
+            let computed_shape: Vec<f64> = raw.iter().map(|x| sign * x).collect();
+            let shape_deviation_pct: Vec<f64> = computed_shape
+                .iter()
+                .zip(&row.shape)
+                .map(|(c, p)| 100.0 * (c - p) / p.abs())
+                .collect();
+            let frequency_deviation_pct =
+                computed_hz.map(|f| 100.0 * (f - row.frequency_hz) / row.frequency_hz);
+            ComparedMode {
+                elastic_index: row.elastic_index,
+                reference_hz: row.frequency_hz,
+                printed_hz: row.printed_hz,
+                computed_hz,
+                frequency_deviation_pct,
+                reference_shape: row.shape.clone(),
+                shape_within: computed.is_some()
+                    && shape_deviation_pct
+                        .iter()
+                        .all(|d| d.abs() <= table.shape_tolerance_pct),
+                computed_shape,
+                shape_deviation_pct,
+                frequency_within: frequency_deviation_pct
+                    .is_some_and(|d| d.abs() <= table.frequency_tolerance_pct),
+                known_discrepancy: row.known_discrepancy,
+                note: row.note.clone(),
+            }
+        })
+        .collect();
+    Comparison {
+        source: table.source.clone(),
+        joints: table.joints.clone(),
+        frequency_tolerance_pct: table.frequency_tolerance_pct,
+        shape_tolerance_pct: table.shape_tolerance_pct,
+        rows,
+    }
+}

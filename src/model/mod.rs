@@ -1,0 +1,865 @@
+//! Model specs: parsing, validation and assembly.
+//!
+//! A spec (TOML, see `DESIGN.md` and `specs/`) becomes a [`Model`] only through
+//! [`Model::from_spec_str`] / [`Model::load`], which check everything the numerical core
+//! relies on: known joints, unique ids, finite non-negative inertias, finite positive
+//! stiffnesses, no joint without a spring, connectivity (unless allowed), known units.
+//! Every error names the file, the line and column, and the problem.
+
+mod spec;
+
+use crate::units::{InertiaUnit, LengthUnit, StiffnessUnit, System};
+use std::collections::{BTreeMap, HashMap};
+use std::fmt;
+use std::ops::Range;
+use std::path::Path;
+use toml::Spanned;
+
+pub use reference::{ReferenceMode, ReferenceTable};
+
+mod reference;
+
+/// Joint identifier as written in the spec (the memorandum's joint numbers).
+pub type JointId = u32;
+
+/// A lumped inertia on the roll axis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Joint {
+    pub id: JointId,
+    /// Station in the spec's station unit.
+    pub station: f64,
+    /// Inertia as written, in the spec's inertia unit.
+    pub inertia: f64,
+    /// Mass moment of inertia in the consistent system (lb·in·s² or kg·m²); zero for a
+    /// massless joint, which the modal solver condenses out statically.
+    pub mass_inertia: f64,
+    pub label: Option<String>,
+}
+
+/// A massless torsional spring between two joints (indices into [`Model::joints`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Spring {
+    pub a: usize,
+    pub b: usize,
+    /// Stiffness in the consistent system (in·lb/rad or N·m/rad).
+    pub k: f64,
+    pub label: Option<String>,
+}
+
+/// Units of the spec and the consistent system derived from them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Units {
+    pub system: System,
+    pub station: LengthUnit,
+    pub inertia: InertiaUnit,
+    pub stiffness: StiffnessUnit,
+    /// Gravitational acceleration in the system's length unit per s² (386 in/s² by default).
+    pub g: f64,
+}
+
+impl Units {
+    /// The memorandum's units: in, lb·in² (weight), in·lb/rad, g = 386 in/s².
+    pub fn memorandum() -> Self {
+        Units {
+            system: System::InchPound,
+            station: LengthUnit::Inch,
+            inertia: InertiaUnit::LbIn2Weight,
+            stiffness: StiffnessUnit::InLbPerRad,
+            g: crate::units::G_IN_S2,
+        }
+    }
+}
+
+/// Modal damping: a default ratio and per-mode overrides (1-based elastic mode index).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Damping {
+    pub default_zeta: f64,
+    pub per_mode: BTreeMap<usize, f64>,
+}
+
+impl Damping {
+    /// The damping ratio of the elastic mode with 1-based index `elastic_index`.
+    pub fn zeta(&self, elastic_index: usize) -> f64 {
+        self.per_mode
+            .get(&elastic_index)
+            .copied()
+            .unwrap_or(self.default_zeta)
+    }
+}
+
+/// An accelerometer that stands for the rotation of a joint (DESIGN.md, "Conventions").
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sensor {
+    pub name: String,
+    pub topic: String,
+    pub joint: JointId,
+    /// Distance from the roll axis, in the system's length unit.
+    pub radius: f64,
+    /// Joint rotation per rotation at the sensor's station.
+    pub ratio: f64,
+    pub polarity: f64,
+}
+
+/// A validated torsional spring-mass model.
+#[derive(Debug, Clone)]
+pub struct Model {
+    pub name: String,
+    pub source: Option<String>,
+    pub description: Option<String>,
+    /// Joints sorted by id.
+    pub joints: Vec<Joint>,
+    pub springs: Vec<Spring>,
+    pub units: Units,
+    pub damping: Damping,
+    /// Named points: name → joint id.
+    pub points: BTreeMap<String, JointId>,
+    pub sensors: Vec<Sensor>,
+    pub reference: Option<ReferenceTable>,
+    /// The spec's text, so that results can carry what produced them.
+    pub spec_text: String,
+    /// Where the spec came from (a path, or a name for in-memory specs).
+    pub origin: String,
+}
+
+/// What is wrong with a spec.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Problem {
+    Syntax(String),
+    UnknownKey {
+        key: String,
+        suggestion: Option<String>,
+        expected: Vec<String>,
+    },
+    UnknownUnit {
+        quantity: &'static str,
+        given: String,
+        known: &'static [&'static str],
+    },
+    NoJoints,
+    DuplicateJoint(JointId),
+    DuplicateSpring(JointId, JointId),
+    UnknownJoint {
+        what: String,
+        id: JointId,
+        suggestion: Option<JointId>,
+    },
+    SelfSpring(JointId),
+    BadInertia {
+        id: JointId,
+        value: f64,
+    },
+    BadStiffness {
+        a: JointId,
+        b: JointId,
+        value: f64,
+    },
+    BadValue {
+        what: String,
+        value: f64,
+        requirement: &'static str,
+    },
+    JointWithoutSpring(JointId),
+    Disconnected {
+        components: Vec<Vec<JointId>>,
+    },
+    MasslessComponent(Vec<JointId>),
+    BadReference(String),
+}
+
+impl fmt::Display for Problem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Problem::Syntax(message) => write!(f, "{message}"),
+            Problem::UnknownKey {
+                key,
+                suggestion,
+                expected,
+            } => {
+                write!(f, "unknown key `{key}`")?;
+                if let Some(s) = suggestion {
+                    write!(f, "; did you mean `{s}`?")?;
+                } else if !expected.is_empty() {
+                    write!(f, "; expected one of {}", expected.join(", "))?;
+                }
+                Ok(())
+            }
+            Problem::UnknownUnit {
+                quantity,
+                given,
+                known,
+            } => write!(
+                f,
+                "unknown {quantity} unit \"{given}\"; known units: {}",
+                known.join(", ")
+            ),
+            Problem::NoJoints => write!(f, "the spec has no joints"),
+            Problem::DuplicateJoint(id) => write!(f, "duplicate joint id {id}"),
+            Problem::DuplicateSpring(a, b) => {
+                write!(f, "duplicate spring between joints {a} and {b}")
+            }
+            Problem::UnknownJoint {
+                what,
+                id,
+                suggestion,
+            } => {
+                write!(f, "{what} names joint {id}, which the spec does not define")?;
+                if let Some(s) = suggestion {
+                    write!(f, "; did you mean {s}?")?;
+                }
+                Ok(())
+            }
+            Problem::SelfSpring(id) => write!(f, "spring connects joint {id} to itself"),
+            Problem::BadInertia { id, value } => write!(
+                f,
+                "joint {id} has inertia {value}; an inertia must be finite and not negative"
+            ),
+            Problem::BadStiffness { a, b, value } => write!(
+                f,
+                "spring {a}-{b} has stiffness {value}; a stiffness must be finite and positive"
+            ),
+            Problem::BadValue {
+                what,
+                value,
+                requirement,
+            } => write!(f, "{what} is {value}; it must be {requirement}"),
+            Problem::JointWithoutSpring(id) => write!(
+                f,
+                "joint {id} has no spring; connect it, remove it, or set allow_disconnected = true"
+            ),
+            Problem::Disconnected { components } => {
+                let listed: Vec<String> = components
+                    .iter()
+                    .map(|c| format_id_list(c))
+                    .collect();
+                write!(
+                    f,
+                    "the model falls apart into {} unconnected parts ({}); connect them, or set \
+                     allow_disconnected = true (CLI: --allow-disconnected) if that is meant",
+                    components.len(),
+                    listed.join(" | ")
+                )
+            }
+            Problem::MasslessComponent(ids) => write!(
+                f,
+                "joints {} have no inertia and no path to a joint with inertia; their motion is undetermined",
+                format_id_list(ids)
+            ),
+            Problem::BadReference(message) => write!(f, "reference table: {message}"),
+        }
+    }
+}
+
+fn format_id_list(ids: &[JointId]) -> String {
+    const SHOWN: usize = 8;
+    let mut text: Vec<String> = ids.iter().take(SHOWN).map(|id| id.to_string()).collect();
+    if ids.len() > SHOWN {
+        text.push(format!("… {} in all", ids.len()));
+    }
+    text.join(", ")
+}
+
+/// An error reading or validating a spec.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error("{path}: cannot read the spec: {source}")]
+    Read {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}:{line}:{column}: {problem}")]
+    Invalid {
+        path: String,
+        line: usize,
+        column: usize,
+        problem: Problem,
+    },
+    #[error("{model}: no point or joint named `{name}`{hint}")]
+    UnknownPoint {
+        model: String,
+        name: String,
+        hint: String,
+    },
+}
+
+/// Options for turning a spec into a model.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LoadOptions {
+    /// Accept a model that falls apart into several parts (one rigid-body mode each).
+    pub allow_disconnected: bool,
+}
+
+impl Model {
+    /// Reads and validates a spec file.
+    pub fn load(path: impl AsRef<Path>, options: LoadOptions) -> Result<Model, ModelError> {
+        let path = path.as_ref();
+        let shown = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Read {
+            path: shown.clone(),
+            source,
+        })?;
+        Model::from_spec_str(&text, &shown, options)
+    }
+
+    /// Parses and validates spec text; `origin` names it in errors.
+    pub fn from_spec_str(
+        text: &str,
+        origin: &str,
+        options: LoadOptions,
+    ) -> Result<Model, ModelError> {
+        let located = |span: Range<usize>, problem: Problem| {
+            let (line, column) = line_column(text, span.start);
+            ModelError::Invalid {
+                path: origin.to_string(),
+                line,
+                column,
+                problem,
+            }
+        };
+        let raw: spec::SpecFile = toml::from_str(text)
+            .map_err(|e| located(e.span().unwrap_or(0..0), problem_from_toml(e.message())))?;
+        build(raw, text, origin, options).map_err(|(span, problem)| located(span, problem))
+    }
+
+    /// Number of joints.
+    pub fn len(&self) -> usize {
+        self.joints.len()
+    }
+
+    /// Whether the model has no joints (never true of a validated model).
+    pub fn is_empty(&self) -> bool {
+        self.joints.is_empty()
+    }
+
+    /// Index of a joint id in [`Model::joints`].
+    pub fn joint_index(&self, id: JointId) -> Option<usize> {
+        self.joints.binary_search_by_key(&id, |j| j.id).ok()
+    }
+
+    /// Resolves a point given by name (`gimbal_block`) or joint id (`41`) to a joint index.
+    pub fn resolve_point(&self, name: &str) -> Result<usize, ModelError> {
+        let name = name.trim();
+        let id = match self.points.get(name) {
+            Some(&id) => Some(id),
+            None => name.parse::<JointId>().ok(),
+        };
+        if let Some(index) = id.and_then(|id| self.joint_index(id)) {
+            return Ok(index);
+        }
+        let names: Vec<&str> = self.points.keys().map(String::as_str).collect();
+        let hint = match closest(name, names.iter().copied()) {
+            Some(s) => format!("; did you mean `{s}`?"),
+            None if names.is_empty() => " (the spec names no points; give a joint id)".into(),
+            None => format!("; named points: {}", names.join(", ")),
+        };
+        Err(ModelError::UnknownPoint {
+            model: self.origin.clone(),
+            name: name.to_string(),
+            hint,
+        })
+    }
+
+    /// The name of the point at joint `id`, if the spec names one.
+    pub fn point_name(&self, id: JointId) -> Option<&str> {
+        self.points
+            .iter()
+            .find(|(_, &j)| j == id)
+            .map(|(n, _)| n.as_str())
+    }
+
+    /// Connected parts of the model, each as sorted joint indices, ordered by their
+    /// smallest index.
+    pub fn components(&self) -> Vec<Vec<usize>> {
+        components(self.joints.len(), self.springs.iter().map(|s| (s.a, s.b)))
+    }
+
+    /// Returns a copy with the inertia of joint `id` replaced (in the spec's unit).
+    pub fn with_inertia(&self, id: JointId, inertia: f64) -> Option<Model> {
+        let index = self.joint_index(id)?;
+        let mut model = self.clone();
+        let factor = self
+            .units
+            .inertia
+            .to_mass_inertia(self.units.system, self.g_in_s2());
+        model.joints[index].inertia = inertia;
+        model.joints[index].mass_inertia = inertia * factor;
+        Some(model)
+    }
+
+    /// Gravitational acceleration in in/s² (what weight inertias are divided by).
+    pub fn g_in_s2(&self) -> f64 {
+        self.units.g / LengthUnit::Inch.to_system(self.units.system)
+    }
+}
+
+/// 1-based line and column (in characters) of a byte offset.
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let offset = offset.min(text.len());
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let column = text[line_start..offset].chars().count() + 1;
+    (line, column)
+}
+
+/// Turns serde's "unknown field `x`, expected one of `a`, `b`" into a did-you-mean.
+fn problem_from_toml(message: &str) -> Problem {
+    let message = message.trim();
+    if let Some(rest) = message.strip_prefix("unknown field `") {
+        if let Some((key, tail)) = rest.split_once('`') {
+            let expected: Vec<String> = tail
+                .split('`')
+                .skip(1)
+                .step_by(2)
+                .map(str::to_string)
+                .collect();
+            let suggestion = closest(key, expected.iter().map(String::as_str)).map(str::to_string);
+            return Problem::UnknownKey {
+                key: key.to_string(),
+                suggestion,
+                expected,
+            };
+        }
+    }
+    Problem::Syntax(message.to_string())
+}
+
+/// The candidate closest to `word` by edit distance, if close enough to be a typo.
+pub(crate) fn closest<'a>(
+    word: &str,
+    candidates: impl Iterator<Item = &'a str>,
+) -> Option<&'a str> {
+    let limit = (word.chars().count() / 3).max(1);
+    candidates
+        .map(|c| (edit_distance(word, c), c))
+        .filter(|&(d, _)| d <= limit)
+        .min_by_key(|&(d, _)| d)
+        .map(|(_, c)| c)
+}
+
+fn edit_distance(a: &str, b: &str) -> usize {
+    let a: Vec<char> = a.chars().collect();
+    let b: Vec<char> = b.chars().collect();
+    let mut previous: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.iter().enumerate() {
+        let mut current = vec![i + 1];
+        for (j, cb) in b.iter().enumerate() {
+            let substitution = previous[j] + usize::from(ca != cb);
+            current.push(substitution.min(previous[j + 1] + 1).min(current[j] + 1));
+        }
+        previous = current;
+    }
+    previous[b.len()]
+}
+
+/// Connected components of a graph given by edges, by union-find.
+pub(crate) fn components(n: usize, edges: impl Iterator<Item = (usize, usize)>) -> Vec<Vec<usize>> {
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    for (a, b) in edges {
+        let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+        if ra != rb {
+            parent[ra.max(rb)] = ra.min(rb);
+        }
+    }
+    let mut groups: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+    for i in 0..n {
+        let r = root(&mut parent, i);
+        groups.entry(r).or_default().push(i);
+    }
+    groups.into_values().collect()
+}
+
+type Located = (Range<usize>, Problem);
+
+fn build(
+    raw: spec::SpecFile,
+    text: &str,
+    origin: &str,
+    options: LoadOptions,
+) -> Result<Model, Located> {
+    let units = build_units(raw.units.as_ref())?;
+    let g_in_s2 = units.g / LengthUnit::Inch.to_system(units.system);
+    let station_factor = units.station.to_system(units.system);
+    let inertia_factor = units.inertia.to_mass_inertia(units.system, g_in_s2);
+    let stiffness_factor = units.stiffness.to_consistent();
+
+    if raw.joints.is_empty() {
+        return Err((raw.name.span(), Problem::NoJoints));
+    }
+    let mut joints = Vec::with_capacity(raw.joints.len());
+    let mut first_seen: HashMap<JointId, ()> = HashMap::new();
+    for joint in &raw.joints {
+        let j = joint.get_ref();
+        let id = *j.id.get_ref();
+        if first_seen.insert(id, ()).is_some() {
+            return Err((j.id.span(), Problem::DuplicateJoint(id)));
+        }
+        let inertia = *j.inertia.get_ref();
+        if !inertia.is_finite() || inertia < 0.0 {
+            return Err((j.inertia.span(), Problem::BadInertia { id, value: inertia }));
+        }
+        let station = *j.station.get_ref();
+        if !station.is_finite() {
+            return Err((
+                j.station.span(),
+                Problem::BadValue {
+                    what: format!("the station of joint {id}"),
+                    value: station,
+                    requirement: "finite",
+                },
+            ));
+        }
+        joints.push(Joint {
+            id,
+            station: station * station_factor,
+            inertia,
+            mass_inertia: inertia * inertia_factor,
+            label: j.label.clone(),
+        });
+    }
+    joints.sort_by_key(|j| j.id);
+    let index_of = |id: JointId| joints.binary_search_by_key(&id, |j| j.id).ok();
+    let suggest = |id: JointId| nearest_id(&joints, id);
+
+    let mut springs = Vec::with_capacity(raw.springs.len());
+    let mut pairs: HashMap<(JointId, JointId), ()> = HashMap::new();
+    for spring in &raw.springs {
+        let s = spring.get_ref();
+        let [a, b] = *s.between.get_ref();
+        for id in [a, b] {
+            if index_of(id).is_none() {
+                return Err((
+                    s.between.span(),
+                    Problem::UnknownJoint {
+                        what: format!("spring {a}-{b}"),
+                        id,
+                        suggestion: suggest(id),
+                    },
+                ));
+            }
+        }
+        if a == b {
+            return Err((s.between.span(), Problem::SelfSpring(a)));
+        }
+        if pairs.insert((a.min(b), a.max(b)), ()).is_some() {
+            return Err((s.between.span(), Problem::DuplicateSpring(a, b)));
+        }
+        let k = *s.k.get_ref();
+        if !k.is_finite() || k <= 0.0 {
+            return Err((s.k.span(), Problem::BadStiffness { a, b, value: k }));
+        }
+        springs.push(Spring {
+            a: index_of(a).unwrap_or_default(),
+            b: index_of(b).unwrap_or_default(),
+            k: k * stiffness_factor,
+            label: s.label.clone(),
+        });
+    }
+
+    let allow_disconnected = options.allow_disconnected || raw.allow_disconnected;
+    let joint_span = |id: JointId| {
+        raw.joints
+            .iter()
+            .find(|j| *j.get_ref().id.get_ref() == id)
+            .map_or(0..0, |j| j.span())
+    };
+    check_connectivity(&joints, &springs, allow_disconnected, joint_span)?;
+
+    let damping = build_damping(raw.damping.as_ref())?;
+    let mut points = BTreeMap::new();
+    for (name, id) in &raw.points {
+        if index_of(*id.get_ref()).is_none() {
+            return Err((
+                id.span(),
+                Problem::UnknownJoint {
+                    what: format!("point `{name}`"),
+                    id: *id.get_ref(),
+                    suggestion: suggest(*id.get_ref()),
+                },
+            ));
+        }
+        points.insert(name.clone(), *id.get_ref());
+    }
+    let sensors = build_sensors(&raw.sensors, &joints, station_factor)?;
+    let reference = match raw.reference {
+        Some(r) => Some(reference::build(r, &|id| index_of(id).is_some())?),
+        None => None,
+    };
+
+    Ok(Model {
+        name: raw.name.into_inner(),
+        source: raw.source,
+        description: raw.description,
+        joints,
+        springs,
+        units,
+        damping,
+        points,
+        sensors,
+        reference,
+        spec_text: text.to_string(),
+        origin: origin.to_string(),
+    })
+}
+
+/// A defined joint whose id is one typo away from `id`, for a did-you-mean.
+fn nearest_id(joints: &[Joint], id: JointId) -> Option<JointId> {
+    let names: Vec<String> = joints.iter().map(|j| j.id.to_string()).collect();
+    closest(&id.to_string(), names.iter().map(String::as_str)).and_then(|s| s.parse().ok())
+}
+
+fn check_connectivity(
+    joints: &[Joint],
+    springs: &[Spring],
+    allow_disconnected: bool,
+    joint_span: impl Fn(JointId) -> Range<usize>,
+) -> Result<(), Located> {
+    let mut degree = vec![0usize; joints.len()];
+    for s in springs {
+        degree[s.a] += 1;
+        degree[s.b] += 1;
+    }
+    let parts = components(joints.len(), springs.iter().map(|s| (s.a, s.b)));
+    if !allow_disconnected {
+        if let Some(i) = degree.iter().position(|&d| d == 0) {
+            if joints.len() > 1 {
+                let id = joints[i].id;
+                return Err((joint_span(id), Problem::JointWithoutSpring(id)));
+            }
+        }
+        if parts.len() > 1 {
+            let components: Vec<Vec<JointId>> = parts
+                .iter()
+                .map(|c| c.iter().map(|&i| joints[i].id).collect())
+                .collect();
+            let second = components[1][0];
+            return Err((joint_span(second), Problem::Disconnected { components }));
+        }
+    }
+    for part in &parts {
+        if part.iter().all(|&i| joints[i].mass_inertia == 0.0) {
+            let ids: Vec<JointId> = part.iter().map(|&i| joints[i].id).collect();
+            return Err((joint_span(ids[0]), Problem::MasslessComponent(ids)));
+        }
+    }
+    Ok(())
+}
+
+fn build_units(raw: Option<&spec::UnitsSpec>) -> Result<Units, Located> {
+    let mut units = Units::memorandum();
+    let Some(raw) = raw else { return Ok(units) };
+    fn parse<U>(
+        field: &Option<Spanned<String>>,
+        quantity: &'static str,
+        known: &'static [&'static str],
+        parse: fn(&str) -> Option<U>,
+    ) -> Result<Option<U>, Located> {
+        match field {
+            None => Ok(None),
+            Some(s) => parse(s.get_ref()).map(Some).ok_or_else(|| {
+                (
+                    s.span(),
+                    Problem::UnknownUnit {
+                        quantity,
+                        given: s.get_ref().clone(),
+                        known,
+                    },
+                )
+            }),
+        }
+    }
+    if let Some(u) = parse(
+        &raw.stiffness,
+        "stiffness",
+        StiffnessUnit::NAMES,
+        StiffnessUnit::parse,
+    )? {
+        units.stiffness = u;
+        units.system = u.system();
+    }
+    let system = units.system;
+    units.station = parse(
+        &raw.station,
+        "station",
+        LengthUnit::NAMES,
+        LengthUnit::parse,
+    )?
+    .unwrap_or(match system {
+        System::InchPound => LengthUnit::Inch,
+        System::Si => LengthUnit::Metre,
+    });
+    units.inertia = parse(
+        &raw.inertia,
+        "inertia",
+        InertiaUnit::NAMES,
+        InertiaUnit::parse,
+    )?
+    .unwrap_or(match system {
+        System::InchPound => InertiaUnit::LbIn2Weight,
+        System::Si => InertiaUnit::KgM2,
+    });
+    units.g = match &raw.g {
+        Some(g) => {
+            let value = *g.get_ref();
+            if !(value.is_finite() && value > 0.0) {
+                return Err((
+                    g.span(),
+                    Problem::BadValue {
+                        what: "units.g".into(),
+                        value,
+                        requirement: "finite and positive",
+                    },
+                ));
+            }
+            // `g` is written in the station unit per s²; keep it in the system's.
+            value * units.station.to_system(system)
+        }
+        None => system.default_g(),
+    };
+    Ok(units)
+}
+
+fn build_damping(raw: Option<&spec::DampingSpec>) -> Result<Damping, Located> {
+    let mut damping = Damping {
+        default_zeta: 0.0,
+        per_mode: BTreeMap::new(),
+    };
+    let Some(raw) = raw else { return Ok(damping) };
+    let check = |span: Range<usize>, what: String, value: f64| {
+        if value.is_finite() && value >= 0.0 {
+            Ok(value)
+        } else {
+            Err((
+                span,
+                Problem::BadValue {
+                    what,
+                    value,
+                    requirement: "finite and not negative",
+                },
+            ))
+        }
+    };
+    if let Some(z) = &raw.default_zeta {
+        damping.default_zeta = check(z.span(), "damping.default_zeta".into(), *z.get_ref())?;
+    }
+    for m in &raw.modes {
+        let spec = m.get_ref();
+        if spec.mode == 0 {
+            return Err((
+                m.span(),
+                Problem::BadValue {
+                    what: "damping.modes.mode".into(),
+                    value: 0.0,
+                    requirement: "a 1-based elastic mode index",
+                },
+            ));
+        }
+        let zeta = check(
+            m.span(),
+            format!("damping of mode {}", spec.mode),
+            spec.zeta,
+        )?;
+        damping.per_mode.insert(spec.mode, zeta);
+    }
+    Ok(damping)
+}
+
+fn build_sensors(
+    raw: &[Spanned<spec::SensorSpec>],
+    joints: &[Joint],
+    station_factor: f64,
+) -> Result<Vec<Sensor>, Located> {
+    let mut sensors = Vec::with_capacity(raw.len());
+    for s in raw {
+        let spec = s.get_ref();
+        let joint = *spec.joint.get_ref();
+        if joints.binary_search_by_key(&joint, |j| j.id).is_err() {
+            return Err((
+                spec.joint.span(),
+                Problem::UnknownJoint {
+                    what: format!("sensor `{}`", spec.name),
+                    id: joint,
+                    suggestion: nearest_id(joints, joint),
+                },
+            ));
+        }
+        let positive = |v: &Spanned<f64>, what: &str| {
+            let value = *v.get_ref();
+            if value.is_finite() && value > 0.0 {
+                Ok(value)
+            } else {
+                Err((
+                    v.span(),
+                    Problem::BadValue {
+                        what: format!("the {what} of sensor `{}`", spec.name),
+                        value,
+                        requirement: "finite and positive",
+                    },
+                ))
+            }
+        };
+        let radius = positive(&spec.radius, "radius")?;
+        let ratio = *spec.ratio.get_ref();
+        let polarity = *spec.polarity.get_ref();
+        for (value, what, span) in [
+            (ratio, "ratio", spec.ratio.span()),
+            (polarity, "polarity", spec.polarity.span()),
+        ] {
+            if !value.is_finite() || value == 0.0 {
+                return Err((
+                    span,
+                    Problem::BadValue {
+                        what: format!("the {what} of sensor `{}`", spec.name),
+                        value,
+                        requirement: "finite and not zero",
+                    },
+                ));
+            }
+        }
+        sensors.push(Sensor {
+            name: spec.name.clone(),
+            topic: spec
+                .topic
+                .clone()
+                .unwrap_or_else(|| format!("/accel/{}", spec.name)),
+            joint,
+            radius: radius * station_factor,
+            ratio,
+            polarity,
+        });
+    }
+    Ok(sensors)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn line_column_counts_from_one() {
+        assert_eq!(line_column("ab\ncd", 0), (1, 1));
+        assert_eq!(line_column("ab\ncd", 4), (2, 2));
+    }
+
+    #[test]
+    fn did_you_mean() {
+        assert_eq!(
+            closest("statoin", ["id", "station", "inertia"].into_iter()),
+            Some("station")
+        );
+        assert_eq!(closest("zzz", ["id", "station"].into_iter()), None);
+    }
+
+    #[test]
+    fn components_by_union_find() {
+        let parts = components(5, [(0, 1), (3, 4)].into_iter());
+        assert_eq!(parts, vec![vec![0, 1], vec![2], vec![3, 4]]);
+    }
+}

@@ -1,0 +1,128 @@
+//! The raw TOML form of a model spec, as people write it. Nothing here is validated;
+//! [`super::Model::from_spec_str`] turns it into a [`super::Model`] or an error with a
+//! place in the file.
+
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use toml::Spanned;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct SpecFile {
+    pub name: Spanned<String>,
+    #[serde(default)]
+    pub source: Option<String>,
+    #[serde(default)]
+    pub description: Option<String>,
+    #[serde(default)]
+    pub allow_disconnected: bool,
+    #[serde(default)]
+    pub joints: Vec<Spanned<JointSpec>>,
+    #[serde(default)]
+    pub springs: Vec<Spanned<SpringSpec>>,
+    #[serde(default)]
+    pub units: Option<UnitsSpec>,
+    #[serde(default)]
+    pub damping: Option<DampingSpec>,
+    #[serde(default)]
+    pub points: BTreeMap<String, Spanned<u32>>,
+    #[serde(default)]
+    pub sensors: Vec<Spanned<SensorSpec>>,
+    #[serde(default)]
+    pub reference: Option<ReferenceSpec>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct JointSpec {
+    pub id: Spanned<u32>,
+    pub station: Spanned<f64>,
+    pub inertia: Spanned<f64>,
+    #[serde(default)]
+    pub label: Option<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct SpringSpec {
+    pub between: Spanned<[u32; 2]>,
+    pub k: Spanned<f64>,
+    #[serde(default)]
+    pub label: Option<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct UnitsSpec {
+    #[serde(default)]
+    pub station: Option<Spanned<String>>,
+    #[serde(default)]
+    pub inertia: Option<Spanned<String>>,
+    #[serde(default)]
+    pub stiffness: Option<Spanned<String>>,
+    #[serde(default)]
+    pub g: Option<Spanned<f64>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct DampingSpec {
+    #[serde(default)]
+    pub default_zeta: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub modes: Vec<Spanned<ModeDampingSpec>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ModeDampingSpec {
+    /// 1-based index among the elastic modes.
+    pub mode: usize,
+    pub zeta: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct SensorSpec {
+    pub name: String,
+    #[serde(default)]
+    pub topic: Option<String>,
+    pub joint: Spanned<u32>,
+    pub radius: Spanned<f64>,
+    #[serde(default = "one")]
+    pub ratio: Spanned<f64>,
+    #[serde(default = "one")]
+    pub polarity: Spanned<f64>,
+}
+
+fn one() -> Spanned<f64> {
+    Spanned::new(0..0, 1.0)
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ReferenceSpec {
+    pub source: String,
+    #[serde(default)]
+    pub description: Option<String>,
+    pub joints: Spanned<Vec<u32>>,
+    pub frequency_tolerance_pct: f64,
+    pub shape_tolerance_pct: f64,
+    #[serde(default)]
+    pub modes: Vec<Spanned<ReferenceModeSpec>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ReferenceModeSpec {
+    pub frequency_hz: f64,
+    pub shape: Vec<f64>,
+    #[serde(default)]
+    pub printed_hz: Option<f64>,
+    #[serde(default)]
+    pub mode: Option<usize>,
+    #[serde(default)]
+    pub note: Option<String>,
+    #[serde(default)]
+    pub known_discrepancy: bool,
+}

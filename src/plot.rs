@@ -1,0 +1,327 @@
+//! Plots (SVG or PNG, by the file's extension), drawn with `plotters` and written
+//! atomically.
+
+use crate::modal::Modes;
+use crate::model::Model;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters_backend::DrawingErrorKind;
+use std::collections::VecDeque;
+use std::path::Path;
+
+/// Errors of plotting.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    #[error("{path}: plots are written as .svg or .png, not `{extension}`")]
+    Format { path: String, extension: String },
+    #[error("{path}: cannot draw the plot: {message}")]
+    Draw { path: String, message: String },
+    #[error("{path}: cannot write the plot: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+impl From<std::io::Error> for PlotError {
+    fn from(source: std::io::Error) -> Self {
+        PlotError::Io {
+            path: String::new(),
+            source,
+        }
+    }
+}
+
+const PANEL_WIDTH: u32 = 560;
+const PANEL_HEIGHT: u32 = 320;
+const MAIN_LINE: RGBColor = RGBColor(31, 90, 170);
+const BRANCH: RGBColor = RGBColor(220, 110, 20);
+
+/// Draws a figure of `panels` panels, two per row, as SVG or PNG.
+pub(crate) fn draw_panels(
+    path: &Path,
+    panels: usize,
+    mut draw: impl FnMut(usize, &DrawingArea<DynBackend<'_>, Shift>) -> Result<(), String>,
+) -> Result<(), PlotError> {
+    let shown = path.display().to_string();
+    let extension = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    let columns = if panels > 1 { 2 } else { 1 };
+    let rows = panels.div_ceil(columns).max(1);
+    let size = (PANEL_WIDTH * columns as u32, PANEL_HEIGHT * rows as u32);
+    let render = |temporary: &Path| -> Result<(), PlotError> {
+        let draw_error = |e: String| PlotError::Draw {
+            path: shown.clone(),
+            message: e,
+        };
+        let mut draw_on = |root: DrawingArea<DynBackend<'_>, Shift>| -> Result<(), PlotError> {
+            root.fill(&WHITE).map_err(|e| draw_error(e.to_string()))?;
+            let areas = root.split_evenly((rows, columns));
+            for (i, area) in areas.iter().enumerate().take(panels) {
+                draw(i, area).map_err(draw_error)?;
+            }
+            root.present().map_err(|e| draw_error(e.to_string()))
+        };
+        match extension.as_str() {
+            "svg" => draw_on(DynBackend::Svg(SVGBackend::new(temporary, size)).into_drawing_area()),
+            "png" => {
+                draw_on(DynBackend::Bitmap(BitMapBackend::new(temporary, size)).into_drawing_area())
+            }
+            _ => Err(PlotError::Format {
+                path: shown.clone(),
+                extension: extension.clone(),
+            }),
+        }
+    };
+    crate::io::write_atomically(path, render).map_err(|e| match e {
+        PlotError::Io { source, .. } => PlotError::Io {
+            path: shown.clone(),
+            source,
+        },
+        other => other,
+    })
+}
+
+/// A backend chosen at run time: SVG or PNG.
+pub(crate) enum DynBackend<'a> {
+    Svg(SVGBackend<'a>),
+    Bitmap(BitMapBackend<'a>),
+}
+
+macro_rules! forward {
+    ($self:ident, $b:ident => $call:expr) => {
+        match $self {
+            DynBackend::Svg($b) => $call.map_err(convert_error),
+            DynBackend::Bitmap($b) => $call.map_err(convert_error),
+        }
+    };
+}
+
+fn convert_error<E: std::error::Error + Send + Sync>(
+    e: DrawingErrorKind<E>,
+) -> DrawingErrorKind<std::io::Error> {
+    match e {
+        DrawingErrorKind::DrawingError(inner) => {
+            DrawingErrorKind::DrawingError(std::io::Error::other(inner.to_string()))
+        }
+        DrawingErrorKind::FontError(f) => DrawingErrorKind::FontError(f),
+    }
+}
+
+impl plotters::prelude::DrawingBackend for DynBackend<'_> {
+    type ErrorType = std::io::Error;
+
+    fn get_size(&self) -> (u32, u32) {
+        match self {
+            DynBackend::Svg(b) => b.get_size(),
+            DynBackend::Bitmap(b) => b.get_size(),
+        }
+    }
+
+    fn ensure_prepared(&mut self) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+        forward!(self, b => b.ensure_prepared())
+    }
+
+    fn present(&mut self) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+        forward!(self, b => b.present())
+    }
+
+    fn draw_pixel(
+        &mut self,
+        point: (i32, i32),
+        color: plotters_backend::BackendColor,
+    ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+        forward!(self, b => b.draw_pixel(point, color))
+    }
+
+    fn draw_line<S: plotters_backend::BackendStyle>(
+        &mut self,
+        from: (i32, i32),
+        to: (i32, i32),
+        style: &S,
+    ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+        forward!(self, b => b.draw_line(from, to, style))
+    }
+
+    fn draw_rect<S: plotters_backend::BackendStyle>(
+        &mut self,
+        upper_left: (i32, i32),
+        bottom_right: (i32, i32),
+        style: &S,
+        fill: bool,
+    ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+        forward!(self, b => b.draw_rect(upper_left, bottom_right, style, fill))
+    }
+
+    fn draw_path<S: plotters_backend::BackendStyle, I: IntoIterator<Item = (i32, i32)>>(
+        &mut self,
+        path: I,
+        style: &S,
+    ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+        forward!(self, b => b.draw_path(path, style))
+    }
+
+    fn draw_circle<S: plotters_backend::BackendStyle>(
+        &mut self,
+        center: (i32, i32),
+        radius: u32,
+        style: &S,
+        fill: bool,
+    ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+        forward!(self, b => b.draw_circle(center, radius, style, fill))
+    }
+
+    fn fill_polygon<S: plotters_backend::BackendStyle, I: IntoIterator<Item = (i32, i32)>>(
+        &mut self,
+        vert: I,
+        style: &S,
+    ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+        forward!(self, b => b.fill_polygon(vert, style))
+    }
+
+    fn draw_text<TStyle: plotters_backend::BackendTextStyle>(
+        &mut self,
+        text: &str,
+        style: &TStyle,
+        pos: (i32, i32),
+    ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+        forward!(self, b => b.draw_text(text, style, pos))
+    }
+
+    fn estimate_text_size<TStyle: plotters_backend::BackendTextStyle>(
+        &self,
+        text: &str,
+        style: &TStyle,
+    ) -> Result<(u32, u32), DrawingErrorKind<Self::ErrorType>> {
+        match self {
+            DynBackend::Svg(b) => b.estimate_text_size(text, style).map_err(convert_error),
+            DynBackend::Bitmap(b) => b.estimate_text_size(text, style).map_err(convert_error),
+        }
+    }
+}
+
+/// The springs of the model's main line: the longest chain of joints (a diameter of
+/// the spring graph); every other spring belongs to a branch drawn off it.
+pub fn main_line(model: &Model) -> Vec<bool> {
+    let n = model.len();
+    let mut neighbours = vec![Vec::new(); n];
+    for (s, spring) in model.springs.iter().enumerate() {
+        neighbours[spring.a].push((spring.b, s));
+        neighbours[spring.b].push((spring.a, s));
+    }
+    let farthest = |start: usize| {
+        let mut previous = vec![None; n];
+        let mut seen = vec![false; n];
+        let mut queue = VecDeque::from([start]);
+        seen[start] = true;
+        let mut last = start;
+        while let Some(i) = queue.pop_front() {
+            last = i;
+            for &(j, s) in &neighbours[i] {
+                if !seen[j] {
+                    seen[j] = true;
+                    previous[j] = Some((i, s));
+                    queue.push_back(j);
+                }
+            }
+        }
+        (last, previous)
+    };
+    let (end, _) = farthest(0);
+    let (other_end, previous) = farthest(end);
+    let mut on_line = vec![false; model.springs.len()];
+    let mut at = other_end;
+    while let Some((from, s)) = previous[at] {
+        on_line[s] = true;
+        at = from;
+    }
+    on_line
+}
+
+/// Mode shapes against station, one panel per mode, as the memorandum's Appendices B
+/// and D draw them: the main line solid, branch springs in another colour.
+pub fn mode_shapes(
+    model: &Model,
+    modes: &Modes,
+    selected: &[usize],
+    path: &Path,
+) -> Result<(), PlotError> {
+    let on_line = main_line(model);
+    let stations: Vec<f64> = model.joints.iter().map(|j| j.station).collect();
+    let (x_min, x_max) = padded_range(stations.iter().copied());
+    let station_label = format!("station, {}", model.units.station.label());
+    draw_panels(path, selected.len(), |panel, area| {
+        let r = selected[panel];
+        let shape: Vec<f64> = (0..model.len()).map(|j| modes.component(r, j)).collect();
+        let (y_min, y_max) = padded_range(shape.iter().copied());
+        let title = match modes.elastic_index(r) {
+            Some(e) => format!("mode {e}: {:.2} Hz", modes.frequency_hz[r]),
+            None => "rigid-body mode: 0 Hz".to_string(),
+        };
+        let mut chart = ChartBuilder::on(area)
+            .caption(title, ("sans-serif", 18))
+            .margin(8)
+            .x_label_area_size(36)
+            .y_label_area_size(64)
+            .build_cartesian_2d(x_min..x_max, y_min..y_max)
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc(station_label.as_str())
+            .y_desc("φ (unit generalized mass)")
+            .y_label_formatter(&|v| format!("{v:.1e}"))
+            .light_line_style(WHITE.mix(0.0))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(x_min, 0.0), (x_max, 0.0)],
+                BLACK.mix(0.3),
+            )))
+            .map_err(|e| e.to_string())?;
+        for (s, spring) in model.springs.iter().enumerate() {
+            let ends = vec![
+                (stations[spring.a], shape[spring.a]),
+                (stations[spring.b], shape[spring.b]),
+            ];
+            let style = if on_line[s] {
+                MAIN_LINE.stroke_width(2)
+            } else {
+                BRANCH.stroke_width(1)
+            };
+            chart
+                .draw_series(std::iter::once(PathElement::new(ends, style)))
+                .map_err(|e| e.to_string())?;
+        }
+        chart
+            .draw_series(
+                stations
+                    .iter()
+                    .zip(&shape)
+                    .map(|(&x, &y)| Circle::new((x, y), 2, MAIN_LINE.filled())),
+            )
+            .map_err(|e| e.to_string())?;
+        Ok(())
+    })
+}
+
+/// A range covering the values with 5 % margins (and a non-empty span).
+pub(crate) fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+    if !lo.is_finite() {
+        return (-1.0, 1.0);
+    }
+    let span = if hi > lo {
+        hi - lo
+    } else {
+        lo.abs().max(1e-12)
+    };
+    (lo - 0.05 * span, hi + 0.05 * span)
+}

@@ -1,0 +1,267 @@
+//! Units a spec may be written in, and their conversion to one consistent system.
+//!
+//! The numerical core works in a *consistent* system chosen by the spec's stiffness
+//! unit: torque·angle⁻¹ and mass moment of inertia such that `K / J` is in s⁻².
+//!
+//! | stiffness      | consistent mass inertia | length | torque |
+//! |----------------|-------------------------|--------|--------|
+//! | `in*lb/rad`    | lb·in·s²                | in     | in·lb  |
+//! | `ft*lb/rad`    | lb·in·s² (k × 12)       | in     | in·lb  |
+//! | `N*m/rad`      | kg·m²                   | m      | N·m    |
+//!
+//! Inertias in *weight* units (`lb*in^2`, as in the memorandum) are divided by `g`
+//! (in/s², 386 by default); mass units (`lb*in*s^2`, `slug*ft^2`, `kg*m^2`) are
+//! converted by exact factors.
+
+use std::fmt;
+
+/// Inch-pounds per newton-metre (exact from 1 lbf = 4.4482216152605 N, 1 in = 0.0254 m).
+pub const IN_LB_PER_N_M: f64 = 1.0 / (4.448_221_615_260_5 * 0.0254);
+
+/// The memorandum's gravitational acceleration, in/s².
+pub const G_IN_S2: f64 = 386.0;
+
+/// Standard gravity, m/s².
+pub const G_M_S2: f64 = 9.80665;
+
+/// The unit system the numerical core works in, fixed by the stiffness unit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum System {
+    /// in, in·lb, lb·in·s² (the memorandum's).
+    InchPound,
+    /// m, N·m, kg·m².
+    Si,
+}
+
+impl System {
+    /// Label of a torque in this system.
+    pub fn torque_label(self) -> &'static str {
+        match self {
+            System::InchPound => "in*lb",
+            System::Si => "N*m",
+        }
+    }
+
+    /// Label of a length in this system.
+    pub fn length_label(self) -> &'static str {
+        match self {
+            System::InchPound => "in",
+            System::Si => "m",
+        }
+    }
+
+    /// Label of a mass moment of inertia in this system (the generalized-mass unit).
+    pub fn mass_inertia_label(self) -> &'static str {
+        match self {
+            System::InchPound => "lb*in*s^2",
+            System::Si => "kg*m^2",
+        }
+    }
+
+    /// Label of a torsional stiffness in this system.
+    pub fn stiffness_label(self) -> &'static str {
+        match self {
+            System::InchPound => "in*lb/rad",
+            System::Si => "N*m/rad",
+        }
+    }
+
+    /// Default gravitational acceleration in this system's length unit per s².
+    pub fn default_g(self) -> f64 {
+        match self {
+            System::InchPound => G_IN_S2,
+            System::Si => G_M_S2,
+        }
+    }
+}
+
+impl fmt::Display for System {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            System::InchPound => f.write_str("inch-pound"),
+            System::Si => f.write_str("SI"),
+        }
+    }
+}
+
+/// A stiffness unit a spec may name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StiffnessUnit {
+    InLbPerRad,
+    FtLbPerRad,
+    NmPerRad,
+}
+
+impl StiffnessUnit {
+    pub const NAMES: &'static [&'static str] = &["in*lb/rad", "ft*lb/rad", "N*m/rad"];
+
+    pub fn parse(text: &str) -> Option<Self> {
+        match normalize(text).as_str() {
+            "in*lb/rad" | "lb*in/rad" => Some(Self::InLbPerRad),
+            "ft*lb/rad" | "lb*ft/rad" => Some(Self::FtLbPerRad),
+            "n*m/rad" => Some(Self::NmPerRad),
+            _ => None,
+        }
+    }
+
+    pub fn system(self) -> System {
+        match self {
+            Self::InLbPerRad | Self::FtLbPerRad => System::InchPound,
+            Self::NmPerRad => System::Si,
+        }
+    }
+
+    /// Factor from this unit to the consistent stiffness unit of its system.
+    pub fn to_consistent(self) -> f64 {
+        match self {
+            Self::InLbPerRad | Self::NmPerRad => 1.0,
+            Self::FtLbPerRad => 12.0,
+        }
+    }
+}
+
+/// An inertia unit a spec may name: weight units (divided by g) or mass units.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InertiaUnit {
+    /// lb·in², weight units: mass inertia = value / g.
+    LbIn2Weight,
+    /// lb·in·s², mass units.
+    LbInS2,
+    /// slug·ft² = 12 lb·in·s².
+    SlugFt2,
+    /// kg·m².
+    KgM2,
+}
+
+impl InertiaUnit {
+    pub const NAMES: &'static [&'static str] = &["lb*in^2", "lb*in*s^2", "slug*ft^2", "kg*m^2"];
+
+    pub fn parse(text: &str) -> Option<Self> {
+        match normalize(text).as_str() {
+            "lb*in^2" | "lb*in2" | "in^2*lb" => Some(Self::LbIn2Weight),
+            "lb*in*s^2" | "lb*s^2*in" => Some(Self::LbInS2),
+            "slug*ft^2" => Some(Self::SlugFt2),
+            "kg*m^2" => Some(Self::KgM2),
+            _ => None,
+        }
+    }
+
+    /// Whether the unit is a weight unit, which needs `g`.
+    pub fn is_weight(self) -> bool {
+        matches!(self, Self::LbIn2Weight)
+    }
+
+    /// Factor from this unit to the mass inertia of `system`; `g` is in in/s² and is
+    /// used only by weight units.
+    pub fn to_mass_inertia(self, system: System, g_in_s2: f64) -> f64 {
+        let in_inch_pound = match self {
+            Self::LbIn2Weight => 1.0 / g_in_s2,
+            Self::LbInS2 => 1.0,
+            Self::SlugFt2 => 12.0,
+            Self::KgM2 => IN_LB_PER_N_M,
+        };
+        match system {
+            System::InchPound => in_inch_pound,
+            System::Si => in_inch_pound / IN_LB_PER_N_M,
+        }
+    }
+}
+
+/// A length unit for stations and sensor radii.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LengthUnit {
+    Inch,
+    Metre,
+}
+
+impl LengthUnit {
+    pub const NAMES: &'static [&'static str] = &["in", "m"];
+
+    pub fn parse(text: &str) -> Option<Self> {
+        match normalize(text).as_str() {
+            "in" | "inch" | "inches" => Some(Self::Inch),
+            "m" | "metre" | "meter" => Some(Self::Metre),
+            _ => None,
+        }
+    }
+
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Inch => "in",
+            Self::Metre => "m",
+        }
+    }
+
+    /// Factor from this unit to the length unit of `system`.
+    pub fn to_system(self, system: System) -> f64 {
+        match (self, system) {
+            (Self::Inch, System::InchPound) | (Self::Metre, System::Si) => 1.0,
+            (Self::Metre, System::InchPound) => 1.0 / 0.0254,
+            (Self::Inch, System::Si) => 0.0254,
+        }
+    }
+}
+
+/// Lower-cases and strips white space and the `·` and `-` spellings of a product.
+fn normalize(text: &str) -> String {
+    text.chars()
+        .filter(|c| !c.is_whitespace())
+        .map(|c| match c {
+            '·' | '-' | '.' => '*',
+            '²' => '2',
+            c => c.to_ascii_lowercase(),
+        })
+        .collect::<String>()
+        .replace("*2", "^2")
+        .replace("in2", "in^2")
+        .replace("s2", "s^2")
+        .replace("ft2", "ft^2")
+        .replace("m2", "m^2")
+        .replace("^^", "^")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unit_spellings() {
+        assert_eq!(
+            StiffnessUnit::parse("in*lb/rad"),
+            Some(StiffnessUnit::InLbPerRad)
+        );
+        assert_eq!(
+            StiffnessUnit::parse("in-lb/rad"),
+            Some(StiffnessUnit::InLbPerRad)
+        );
+        assert_eq!(
+            StiffnessUnit::parse("N*m/rad"),
+            Some(StiffnessUnit::NmPerRad)
+        );
+        assert_eq!(
+            InertiaUnit::parse("lb*in^2"),
+            Some(InertiaUnit::LbIn2Weight)
+        );
+        assert_eq!(InertiaUnit::parse("lb·in²"), Some(InertiaUnit::LbIn2Weight));
+        assert_eq!(InertiaUnit::parse("kg*m^2"), Some(InertiaUnit::KgM2));
+        assert_eq!(InertiaUnit::parse("furlong"), None);
+        assert_eq!(LengthUnit::parse("m"), Some(LengthUnit::Metre));
+    }
+
+    #[test]
+    fn slug_ft2_in_weight_units_is_4637() {
+        // DESIGN.md: 1 slug·ft² = 144 × 32.2 ≈ 4,637 lb·in² in weight units; with g = 386
+        // that is 12.01 lb·in·s², against the exact 12.
+        let mass = InertiaUnit::SlugFt2.to_mass_inertia(System::InchPound, G_IN_S2);
+        assert_eq!(mass, 12.0);
+        assert!((144.0 * 32.2 / G_IN_S2 - mass).abs() / mass < 2e-3);
+    }
+
+    #[test]
+    fn kg_m2_round_trip() {
+        let to_ip = InertiaUnit::KgM2.to_mass_inertia(System::InchPound, G_IN_S2);
+        // 1 kg·m² = 8.8507 lb·in·s².
+        assert!((to_ip - 8.850_745_8).abs() < 1e-6);
+        assert_eq!(InertiaUnit::KgM2.to_mass_inertia(System::Si, G_IN_S2), 1.0);
+    }
+}
