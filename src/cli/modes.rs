@@ -223,8 +223,9 @@ fn comparison_table(c: &Comparison) -> String {
     let _ = writeln!(out, "  status");
     let mut notes = Vec::new();
     for row in &c.rows {
+        // A corrected misprint is marked `*`; its note says what the table prints.
         let printed = match row.printed_hz {
-            Some(p) => format!("{:.2}*", row.reference_hz).replace('*', &format!(" (printed {p})")),
+            Some(_) => format!("{:.2}*", row.reference_hz),
             None => format!("{:.2}", row.reference_hz),
         };
         let _ = write!(
@@ -263,8 +264,14 @@ fn comparison_table(c: &Comparison) -> String {
         };
         let _ = write!(out, "  {status}");
         if let Some(note) = &row.note {
-            notes.push(note.clone());
-            let _ = write!(out, " [{}]", notes.len());
+            let number = match notes.iter().position(|n| n == note) {
+                Some(i) => i + 1,
+                None => {
+                    notes.push(note.clone());
+                    notes.len()
+                }
+            };
+            let _ = write!(out, " [{number}]");
         }
         let _ = writeln!(out);
     }

@@ -19,12 +19,16 @@ pub use compare::{compare, ComparedMode, Comparison};
 
 use crate::model::{JointId, Model};
 use crate::units::System;
+use faer::diag::Diag;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::evd::{self, ComputeEigenvectors, SelfAdjointEvdParams};
 use faer::prelude::*;
-use faer::{Mat, Side};
+use faer::{Mat, Par, Side};
 use std::f64::consts::PI;
 
-/// Relative size, against the largest eigenvalue, below which an eigenvalue counts as zero.
-const ZERO_EIGENVALUE: f64 = 1e-9;
+/// An eigenvalue of the mass-scaled matrix is resolved only to about `n·ε·λ_max`;
+/// below this many multiples of `n·λ_max` it counts as zero (rigid-body).
+const ZERO_EIGENVALUE_PER_JOINT: f64 = 1e-12;
 
 /// Errors of the modal solution.
 #[derive(Debug, thiserror::Error)]
@@ -33,8 +37,9 @@ pub enum ModalError {
     NoConvergence { model: String },
     #[error(
         "{model}: connectivity gives {expected} rigid-body mode(s) but the eigen-solution has \
-         {found} eigenvalue(s) near zero (smallest elastic ω² = {first_elastic:.6e}); the model \
-         may contain a mechanism"
+         {found} eigenvalue(s) at its round-off level (smallest elastic ω² = {first_elastic:.6e}); \
+         a joint with a tiny inertia makes the problem ill-conditioned: give it zero inertia so \
+         that it is condensed out exactly"
     )]
     RigidCount {
         model: String,
@@ -123,19 +128,16 @@ pub fn solve(model: &Model) -> Result<Modes, ModalError> {
     let scaled = Mat::from_fn(m, m, |i, j| {
         condensed.kc[(i, j)] * inv_sqrt_mass[i] * inv_sqrt_mass[j]
     });
-    let eigen = scaled
-        .self_adjoint_eigen(Side::Lower)
-        .map_err(|_| ModalError::NoConvergence {
+    let (mut omega2, mut vectors) =
+        symmetric_eigen(&scaled).ok_or_else(|| ModalError::NoConvergence {
             model: model.origin.clone(),
         })?;
-    let mut omega2: Vec<f64> = (0..m).map(|r| eigen.S()[r]).collect();
-    let mut vectors = eigen.U().to_owned();
 
     // Rigid-body modes: one per connected part, from connectivity.
     let parts = rigid_parts(model, &massive);
     let rigid_count = parts.len();
     let largest = omega2.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
-    let threshold = ZERO_EIGENVALUE * largest.max(f64::MIN_POSITIVE);
+    let threshold = ZERO_EIGENVALUE_PER_JOINT * m as f64 * largest.max(f64::MIN_POSITIVE);
     let near_zero = omega2.iter().filter(|w| w.abs() <= threshold).count();
     if near_zero != rigid_count {
         return Err(ModalError::RigidCount {
@@ -182,6 +184,37 @@ pub fn solve(model: &Model) -> Result<Modes, ModalError> {
         rigid_count,
         system: model.units.system,
     })
+}
+
+/// Eigenvalues (ascending) and orthonormal eigenvectors of a symmetric matrix.
+///
+/// faer's tridiagonal divide-and-conquer (its default above 128 rows) leaves residuals
+/// `‖Au − λu‖/‖A‖` of 1e-9 to 1e-8 on the graded matrices of mass-scaled spring
+/// models (300 to 1,000 joints); the implicit QR iteration keeps them near 1e-15 at
+/// about twice the cost, so it is used at every size.
+fn symmetric_eigen(a: &Mat<f64>) -> Option<(Vec<f64>, Mat<f64>)> {
+    let n = a.nrows();
+    let mut params: SelfAdjointEvdParams = faer::auto!(f64);
+    params.recursion_threshold = usize::MAX;
+    let par = if n >= 256 { Par::rayon(0) } else { Par::Seq };
+    let mut vectors = Mat::<f64>::zeros(n, n);
+    let mut values = Diag::<f64>::zeros(n);
+    let mut scratch = MemBuffer::new(evd::self_adjoint_evd_scratch::<f64>(
+        n,
+        ComputeEigenvectors::Yes,
+        par,
+        params.into(),
+    ));
+    evd::self_adjoint_evd(
+        a.as_ref(),
+        values.as_mut(),
+        Some(vectors.as_mut()),
+        par,
+        MemStack::new(&mut scratch),
+        params.into(),
+    )
+    .ok()?;
+    Some(((0..n).map(|i| values[i]).collect(), vectors))
 }
 
 /// The stiffness matrix `K` of the model (n × n, dense).
