@@ -16,7 +16,7 @@ pub enum PlotError {
     Format { path: String, extension: String },
     #[error("{path}: cannot draw the plot: {message}")]
     Draw { path: String, message: String },
-    #[error("{path}: cannot write the plot: {source}")]
+    #[error("{path}: cannot write the plot")]
     Io {
         path: String,
         #[source]
@@ -272,7 +272,7 @@ pub fn mode_shapes(
             .configure_mesh()
             .x_desc(station_label.as_str())
             .y_desc("φ (unit generalized mass)")
-            .y_label_formatter(&|v| format!("{v:.1e}"))
+            .y_label_formatter(&|v| tick_label(*v, y_max - y_min))
             .light_line_style(WHITE.mix(0.0))
             .draw()
             .map_err(|e| e.to_string())?;
@@ -304,8 +304,27 @@ pub fn mode_shapes(
                     .map(|(&x, &y)| Circle::new((x, y), 2, MAIN_LINE.filled())),
             )
             .map_err(|e| e.to_string())?;
+        let named = model.points.values().filter_map(|&id| model.joint_index(id));
+        chart
+            .draw_series(named.map(|j| {
+                Text::new(
+                    model.joints[j].id.to_string(),
+                    (stations[j], shape[j]),
+                    ("sans-serif", 12).into_font().color(&BLACK),
+                )
+            }))
+            .map_err(|e| e.to_string())?;
         Ok(())
     })
+}
+
+/// A tick label in scientific notation, with round-off around zero shown as 0.
+pub(crate) fn tick_label(value: f64, span: f64) -> String {
+    if value.abs() < 1e-9 * span {
+        "0".to_string()
+    } else {
+        format!("{value:.1e}")
+    }
 }
 
 /// A range covering the values with 5 % margins (and a non-empty span).

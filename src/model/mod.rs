@@ -261,7 +261,7 @@ fn format_id_list(ids: &[JointId]) -> String {
 /// An error reading or validating a spec.
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
-    #[error("{path}: cannot read the spec: {source}")]
+    #[error("{path}: cannot read the spec")]
     Read {
         path: String,
         #[source]
@@ -437,19 +437,29 @@ pub(crate) fn closest<'a>(
         .map(|(_, c)| c)
 }
 
+/// Optimal-string-alignment distance: insertions, deletions, substitutions and
+/// transpositions of neighbours each count one (`nmae` is one edit from `name`).
 fn edit_distance(a: &str, b: &str) -> usize {
     let a: Vec<char> = a.chars().collect();
     let b: Vec<char> = b.chars().collect();
-    let mut previous: Vec<usize> = (0..=b.len()).collect();
-    for (i, ca) in a.iter().enumerate() {
-        let mut current = vec![i + 1];
-        for (j, cb) in b.iter().enumerate() {
-            let substitution = previous[j] + usize::from(ca != cb);
-            current.push(substitution.min(previous[j + 1] + 1).min(current[j] + 1));
-        }
-        previous = current;
+    let mut d = vec![vec![0usize; b.len() + 1]; a.len() + 1];
+    for (i, row) in d.iter_mut().enumerate() {
+        row[0] = i;
     }
-    previous[b.len()]
+    for j in 0..=b.len() {
+        d[0][j] = j;
+    }
+    for i in 1..=a.len() {
+        for j in 1..=b.len() {
+            let cost = usize::from(a[i - 1] != b[j - 1]);
+            let mut best = (d[i - 1][j] + 1).min(d[i][j - 1] + 1).min(d[i - 1][j - 1] + cost);
+            if i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1] {
+                best = best.min(d[i - 2][j - 2] + 1);
+            }
+            d[i][j] = best;
+        }
+    }
+    d[a.len()][b.len()]
 }
 
 /// Connected components of a graph given by edges, by union-find.
@@ -609,10 +619,15 @@ fn build(
     })
 }
 
-/// A defined joint whose id is one typo away from `id`, for a did-you-mean.
+/// A defined joint whose id (of two digits or more) is one typo away from `id`, for a
+/// did-you-mean; single digits are all one edit apart, so they get no suggestion.
 fn nearest_id(joints: &[Joint], id: JointId) -> Option<JointId> {
+    let written = id.to_string();
+    if written.len() < 2 {
+        return None;
+    }
     let names: Vec<String> = joints.iter().map(|j| j.id.to_string()).collect();
-    closest(&id.to_string(), names.iter().map(String::as_str)).and_then(|s| s.parse().ok())
+    closest(&written, names.iter().map(String::as_str)).and_then(|s| s.parse().ok())
 }
 
 fn check_connectivity(
