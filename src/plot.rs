@@ -304,7 +304,10 @@ pub fn mode_shapes(
                     .map(|(&x, &y)| Circle::new((x, y), 2, MAIN_LINE.filled())),
             )
             .map_err(|e| e.to_string())?;
-        let named = model.points.values().filter_map(|&id| model.joint_index(id));
+        let named = model
+            .points
+            .values()
+            .filter_map(|&id| model.joint_index(id));
         chart
             .draw_series(named.map(|j| {
                 Text::new(

@@ -46,14 +46,21 @@ fn assert_rejected(name: &str, from: &str, to: &str, line: usize, expected: &str
     assert!(!stderr.contains("panicked"), "{name}: {stderr}");
     let place = format!("{}:{line}:", path.display());
     assert!(stderr.contains(&place), "{name}: no `{place}` in: {stderr}");
-    assert!(stderr.contains(expected), "{name}: no `{expected}` in: {stderr}");
+    assert!(
+        stderr.contains(expected),
+        "{name}: no `{expected}` in: {stderr}"
+    );
 }
 
 #[test]
 fn good_spec_runs() {
     let path = write_spec("good.toml", GOOD);
     let output = beco(&["modes", path.to_str().unwrap(), "--format", "json"]);
-    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     let json: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
     let modes = json["modes"].as_array().unwrap();
     assert_eq!(modes.len(), 3);
@@ -71,33 +78,75 @@ fn unknown_joint_in_a_spring() {
 
 #[test]
 fn duplicate_joint_id() {
-    assert_rejected("duplicate_joint.toml", "id = 3,", "id = 2,", 5, "duplicate joint id 2");
+    assert_rejected(
+        "duplicate_joint.toml",
+        "id = 3,",
+        "id = 2,",
+        5,
+        "duplicate joint id 2",
+    );
 }
 
 #[test]
 fn duplicate_spring() {
-    assert_rejected("duplicate_spring.toml", "[2, 3]", "[2, 1]", 9, "duplicate spring");
+    assert_rejected(
+        "duplicate_spring.toml",
+        "[2, 3]",
+        "[2, 1]",
+        9,
+        "duplicate spring",
+    );
 }
 
 #[test]
 fn negative_inertia() {
-    assert_rejected("negative_inertia.toml", "3e5", "-3e5", 5, "joint 3 has inertia -300000");
+    assert_rejected(
+        "negative_inertia.toml",
+        "3e5",
+        "-3e5",
+        5,
+        "joint 3 has inertia -300000",
+    );
 }
 
 #[test]
 fn non_finite_inertia() {
-    assert_rejected("nan_inertia.toml", "3e5", "nan", 5, "joint 3 has inertia NaN");
+    assert_rejected(
+        "nan_inertia.toml",
+        "3e5",
+        "nan",
+        5,
+        "joint 3 has inertia NaN",
+    );
 }
 
 #[test]
 fn non_positive_stiffness() {
-    assert_rejected("zero_stiffness.toml", "k = 2e8", "k = 0.0", 9, "spring 2-3 has stiffness 0");
-    assert_rejected("negative_stiffness.toml", "k = 2e8", "k = -2e8", 9, "stiffness -200000000");
+    assert_rejected(
+        "zero_stiffness.toml",
+        "k = 2e8",
+        "k = 0.0",
+        9,
+        "spring 2-3 has stiffness 0",
+    );
+    assert_rejected(
+        "negative_stiffness.toml",
+        "k = 2e8",
+        "k = -2e8",
+        9,
+        "stiffness -200000000",
+    );
 }
 
 #[test]
 fn non_finite_stiffness() {
-    assert_rejected("inf_stiffness.toml", "k = 2e8", "k = inf", 9, "spring 2-3 has stiffness inf");
+    assert_rejected(
+        "inf_stiffness.toml",
+        "k = 2e8",
+        "k = inf",
+        9,
+        "spring 2-3 has stiffness inf",
+    );
 }
 
 #[test]
@@ -123,8 +172,17 @@ fn disconnected_model_is_an_error_unless_allowed() {
     let output = beco(&["modes", path.to_str().unwrap()]);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(3), "{stderr}");
-    assert!(stderr.contains(":5:") && stderr.contains("2 unconnected parts"), "{stderr}");
-    let allowed = beco(&["modes", path.to_str().unwrap(), "--allow-disconnected", "--format", "json"]);
+    assert!(
+        stderr.contains(":5:") && stderr.contains("2 unconnected parts"),
+        "{stderr}"
+    );
+    let allowed = beco(&[
+        "modes",
+        path.to_str().unwrap(),
+        "--allow-disconnected",
+        "--format",
+        "json",
+    ]);
     assert!(allowed.status.success());
     let json: serde_json::Value = serde_json::from_slice(&allowed.stdout).unwrap();
     assert_eq!(json["rigid_body_modes"], 2);
@@ -132,17 +190,35 @@ fn disconnected_model_is_an_error_unless_allowed() {
 
 #[test]
 fn unknown_key_with_did_you_mean() {
-    assert_rejected("unknown_key.toml", "station = 1.0", "statoin = 1.0", 4, "did you mean `station`?");
-    assert_rejected("unknown_top_key.toml", "name =", "nmae =", 1, "did you mean `name`?");
+    assert_rejected(
+        "unknown_key.toml",
+        "station = 1.0",
+        "statoin = 1.0",
+        4,
+        "did you mean `station`?",
+    );
+    assert_rejected(
+        "unknown_top_key.toml",
+        "name =",
+        "nmae =",
+        1,
+        "did you mean `name`?",
+    );
 }
 
 #[test]
 fn unknown_unit() {
-    let path = write_spec("unknown_unit.toml", &format!("{GOOD}[units]\nstiffness = \"in*oz/rad\"\n"));
+    let path = write_spec(
+        "unknown_unit.toml",
+        &format!("{GOOD}[units]\nstiffness = \"in*oz/rad\"\n"),
+    );
     let output = beco(&["modes", path.to_str().unwrap()]);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(3));
-    assert!(stderr.contains(":12:") && stderr.contains("unknown stiffness unit \"in*oz/rad\""), "{stderr}");
+    assert!(
+        stderr.contains(":12:") && stderr.contains("unknown stiffness unit \"in*oz/rad\""),
+        "{stderr}"
+    );
 }
 
 #[test]
@@ -155,7 +231,10 @@ fn missing_file() {
     let output = beco(&["modes", "/nonexistent/spec.toml"]);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(3));
-    assert!(stderr.contains("/nonexistent/spec.toml: cannot read the spec"), "{stderr}");
+    assert!(
+        stderr.contains("/nonexistent/spec.toml: cannot read the spec"),
+        "{stderr}"
+    );
 }
 
 #[test]
