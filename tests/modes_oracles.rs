@@ -238,10 +238,10 @@ fn disconnected_model_has_one_rigid_mode_per_part() {
     assert_eq!(modes.rigid_count, 2);
     assert_eq!((modes.omega2[0], modes.omega2[1]), (0.0, 0.0));
     // Each rigid mode is the uniform rotation of one part and zero on the other.
-    let g = 386.0;
+    let g: f64 = 386.0;
     let part = |r: usize| (0..4).map(|i| modes.component(r, i)).collect::<Vec<_>>();
     let first = part(0);
-    let expected = 1.0 / ((1e5 + 2e5) / g as f64).sqrt();
+    let expected = 1.0 / ((1e5 + 2e5) / g).sqrt();
     assert!(close(first[0], expected, 1e-12) && close(first[1], expected, 1e-12));
     assert_eq!((first[2], first[3]), (0.0, 0.0));
     let (residual, orthogonality) = residual_and_orthogonality(&model, &modes);
