@@ -22,6 +22,9 @@ use crate::units::System;
 use faer::diag::Diag;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::evd::{self, ComputeEigenvectors, SelfAdjointEvdParams};
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+};
 use faer::prelude::*;
 use faer::{Mat, Par, Side};
 use std::f64::consts::PI;
@@ -55,6 +58,10 @@ pub enum ModalError {
         "{model}: the massless joints cannot be condensed (their stiffness block is singular)"
     )]
     Condensation { model: String },
+    #[error(
+        "{model}: the mass matrix is not positive definite (check the components' M_rr, M_re, M_ee)"
+    )]
+    MassNotPositive { model: String },
 }
 
 /// Free-free normal modes of a model (see the module docs for conventions).
@@ -72,6 +79,9 @@ pub struct Modes {
     pub generalized_mass: Vec<f64>,
     /// Number of rigid-body modes (connected parts of the model).
     pub rigid_count: usize,
+    /// Names of the rows of [`Modes::shapes`]: the joints, then the modal coordinates of
+    /// components attached in modal form.
+    pub dof_names: Vec<String>,
     /// Unit system of the shapes and generalized masses.
     pub system: System,
 }
@@ -105,53 +115,148 @@ impl Modes {
 
 /// Computes the free-free modes of `model`.
 pub fn solve(model: &Model) -> Result<Modes, ModalError> {
-    let n = model.len();
-    let stiffness = assemble_stiffness(model);
-    let massive: Vec<usize> = (0..n)
-        .filter(|&i| model.joints[i].mass_inertia > 0.0)
-        .collect();
-    let massless: Vec<usize> = (0..n)
-        .filter(|&i| model.joints[i].mass_inertia == 0.0)
-        .collect();
-    let condensed = Condensation::new(&stiffness, &massive, &massless).ok_or_else(|| {
+    let assembly = Assembly::of(model);
+    let eigen = solve_assembly(&assembly, &model.origin)?;
+    Ok(Modes {
+        joint_ids: model.joints.iter().map(|j| j.id).collect(),
+        frequency_hz: eigen
+            .omega2
+            .iter()
+            .map(|w| w.max(0.0).sqrt() / (2.0 * PI))
+            .collect(),
+        omega2: eigen.omega2,
+        shapes: eigen.shapes,
+        generalized_mass: eigen.generalized_mass,
+        rigid_count: eigen.rigid_count,
+        dof_names: assembly.dof_names,
+        system: model.units.system,
+    })
+}
+
+/// The discrete eigenproblem `K x = ω² M x` of a model: joint rotations first, then the
+/// modal coordinates of its components, with the rigid-body vectors known from
+/// connectivity (uniform rotation of each connected part, components' elastic
+/// coordinates at rest).
+#[derive(Debug, Clone)]
+pub struct Assembly {
+    pub k: Mat<f64>,
+    pub m: Mat<f64>,
+    pub rigid: Mat<f64>,
+    pub dof_names: Vec<String>,
+    pub joint_count: usize,
+}
+
+impl Assembly {
+    /// Assembles the stiffness, mass and rigid-body vectors of `model`.
+    pub fn of(model: &Model) -> Assembly {
+        let joints = model.len();
+        let mut dof_names: Vec<String> = model
+            .joints
+            .iter()
+            .map(|j| format!("joint {}", j.id))
+            .collect();
+        for c in &model.components {
+            for r in 0..c.modal.omega2.len() {
+                dof_names.push(format!("{} mode {}", c.name, r + 1));
+            }
+        }
+        let n = dof_names.len();
+        let mut k = Mat::<f64>::zeros(n, n);
+        k.as_mut()
+            .submatrix_mut(0, 0, joints, joints)
+            .copy_from(assemble_stiffness(model));
+        let mut m = Mat::<f64>::zeros(n, n);
+        for (i, joint) in model.joints.iter().enumerate() {
+            m[(i, i)] = joint.mass_inertia;
+        }
+        let mut offset = joints;
+        for c in &model.components {
+            let modal = &c.modal;
+            let a = c.attach;
+            m[(a, a)] += modal.m_rr;
+            for r in 0..modal.omega2.len() {
+                m[(a, offset + r)] += modal.m_re[r];
+                m[(offset + r, a)] += modal.m_re[r];
+                for s in 0..modal.omega2.len() {
+                    m[(offset + r, offset + s)] = modal.m_ee[(r, s)];
+                }
+                k[(offset + r, offset + r)] = modal.omega2[r] * modal.m_ee[(r, r)];
+            }
+            offset += modal.omega2.len();
+        }
+        let parts = model.components();
+        let mut rigid = Mat::<f64>::zeros(n, parts.len());
+        for (p, part) in parts.iter().enumerate() {
+            for &i in part {
+                rigid[(i, p)] = 1.0;
+            }
+        }
+        Assembly {
+            k,
+            m,
+            rigid,
+            dof_names,
+            joint_count: joints,
+        }
+    }
+}
+
+/// The eigen-solution of an [`Assembly`]: ω² ascending, mass-normalized shapes (one
+/// column per mode, one row per degree of freedom).
+#[derive(Debug, Clone)]
+pub struct Eigen {
+    pub omega2: Vec<f64>,
+    pub shapes: Mat<f64>,
+    pub generalized_mass: Vec<f64>,
+    pub rigid_count: usize,
+}
+
+/// Solves an assembly: static condensation of the degrees of freedom without mass,
+/// reduction to standard symmetric form (by `D^{-1/2}` for a diagonal mass, by the
+/// Cholesky factor otherwise), eigen-solution, exact rigid-body vectors, sign rule.
+pub fn solve_assembly(assembly: &Assembly, origin: &str) -> Result<Eigen, ModalError> {
+    let n = assembly.k.nrows();
+    let has_mass = |i: usize| (0..n).any(|j| assembly.m[(i, j)] != 0.0);
+    let massive: Vec<usize> = (0..n).filter(|&i| has_mass(i)).collect();
+    let massless: Vec<usize> = (0..n).filter(|&i| !has_mass(i)).collect();
+    let condensed = Condensation::new(&assembly.k, &massive, &massless).ok_or_else(|| {
         ModalError::Condensation {
-            model: model.origin.clone(),
+            model: origin.to_string(),
         }
     })?;
-
-    let mass: Vec<f64> = massive
-        .iter()
-        .map(|&i| model.joints[i].mass_inertia)
-        .collect();
-    let inv_sqrt_mass: Vec<f64> = mass.iter().map(|m| 1.0 / m.sqrt()).collect();
-    let m = massive.len();
-    let scaled = Mat::from_fn(m, m, |i, j| {
-        condensed.kc[(i, j)] * inv_sqrt_mass[i] * inv_sqrt_mass[j]
+    let mass = Mat::from_fn(massive.len(), massive.len(), |i, j| {
+        assembly.m[(massive[i], massive[j])]
     });
+    let reduction = Reduction::new(&mass).ok_or_else(|| ModalError::MassNotPositive {
+        model: origin.to_string(),
+    })?;
+    let standard = reduction.to_standard(&condensed.kc);
     let (mut omega2, mut vectors) =
-        symmetric_eigen(&scaled).ok_or_else(|| ModalError::NoConvergence {
-            model: model.origin.clone(),
+        symmetric_eigen(&standard).ok_or_else(|| ModalError::NoConvergence {
+            model: origin.to_string(),
         })?;
 
-    // Rigid-body modes: one per connected part, from connectivity.
-    let parts = rigid_parts(model, &massive);
-    let rigid_count = parts.len();
+    let rigid_count = assembly.rigid.ncols();
     let largest = omega2.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
-    let threshold = ZERO_EIGENVALUE_PER_JOINT * m as f64 * largest.max(f64::MIN_POSITIVE);
+    let threshold =
+        ZERO_EIGENVALUE_PER_JOINT * massive.len() as f64 * largest.max(f64::MIN_POSITIVE);
     let near_zero = omega2.iter().filter(|w| w.abs() <= threshold).count();
     if near_zero != rigid_count {
         return Err(ModalError::RigidCount {
-            model: model.origin.clone(),
+            model: origin.to_string(),
             expected: rigid_count,
             found: near_zero,
             first_elastic: omega2.get(rigid_count).copied().unwrap_or(f64::NAN),
         });
     }
-    let rigid = uniform_rotations(&parts, &mass);
+    let rigid_massive = Mat::from_fn(massive.len(), rigid_count, |i, p| {
+        assembly.rigid[(massive[i], p)]
+    });
+    let rigid = reduction.rigid_to_standard(&rigid_massive);
     let subspace_error = subspace_error(&rigid, &vectors, rigid_count);
     if subspace_error > 1e-6 {
         return Err(ModalError::RigidShape {
-            model: model.origin.clone(),
+            model: origin.to_string(),
             error: subspace_error,
         });
     }
@@ -160,30 +265,90 @@ pub fn solve(model: &Model) -> Result<Modes, ModalError> {
         vectors.col_mut(r).copy_from(rigid.col(r));
     }
 
-    // Back to physical coordinates: φ_m = D^{-1/2} u, then the massless joints.
-    let phi_massive = Mat::from_fn(m, m, |i, r| vectors[(i, r)] * inv_sqrt_mass[i]);
+    let phi_massive = reduction.to_physical(&vectors);
     let mut shapes = condensed.expand(&phi_massive, n);
-    apply_sign_rule(&mut shapes);
-
-    let generalized_mass = (0..m)
-        .map(|r| {
-            (0..n)
-                .map(|i| model.joints[i].mass_inertia * shapes[(i, r)].powi(2))
-                .sum()
-        })
+    apply_sign_rule(&mut shapes, assembly.joint_count);
+    let mphi = &assembly.m * &shapes;
+    let generalized_mass = (0..shapes.ncols())
+        .map(|r| (0..n).map(|i| shapes[(i, r)] * mphi[(i, r)]).sum())
         .collect();
-    Ok(Modes {
-        joint_ids: model.joints.iter().map(|j| j.id).collect(),
-        frequency_hz: omega2
-            .iter()
-            .map(|w| w.max(0.0).sqrt() / (2.0 * PI))
-            .collect(),
+    Ok(Eigen {
         omega2,
         shapes,
         generalized_mass,
         rigid_count,
-        system: model.units.system,
     })
+}
+
+/// The change of variables `u = Lᵀ x` that turns `K x = ω² M x` into `A u = ω² u`,
+/// `A = L⁻¹ K L⁻ᵀ`, with `M = L Lᵀ` (`L = D^{1/2}` when `M` is diagonal).
+enum Reduction {
+    Diagonal { sqrt_mass: Vec<f64> },
+    Cholesky { l: Mat<f64> },
+}
+
+impl Reduction {
+    fn new(mass: &Mat<f64>) -> Option<Reduction> {
+        let n = mass.nrows();
+        let diagonal = (0..n).all(|i| (0..n).all(|j| i == j || mass[(i, j)] == 0.0));
+        if diagonal {
+            let sqrt_mass: Vec<f64> = (0..n).map(|i| mass[(i, i)].sqrt()).collect();
+            return sqrt_mass
+                .iter()
+                .all(|m| *m > 0.0)
+                .then_some(Reduction::Diagonal { sqrt_mass });
+        }
+        let l = mass.llt(Side::Lower).ok()?.L().to_owned();
+        Some(Reduction::Cholesky { l })
+    }
+
+    fn to_standard(&self, k: &Mat<f64>) -> Mat<f64> {
+        match self {
+            Reduction::Diagonal { sqrt_mass } => Mat::from_fn(k.nrows(), k.ncols(), |i, j| {
+                k[(i, j)] / (sqrt_mass[i] * sqrt_mass[j])
+            }),
+            Reduction::Cholesky { l } => {
+                let mut x = k.clone();
+                solve_lower_triangular_in_place(l.as_ref(), x.as_mut(), Par::Seq);
+                let mut a = x.transpose().to_owned();
+                solve_lower_triangular_in_place(l.as_ref(), a.as_mut(), Par::Seq);
+                // Symmetrize the round-off.
+                Mat::from_fn(a.nrows(), a.ncols(), |i, j| 0.5 * (a[(i, j)] + a[(j, i)]))
+            }
+        }
+    }
+
+    /// Rigid-body vectors in standard coordinates, normalized.
+    fn rigid_to_standard(&self, rigid: &Mat<f64>) -> Mat<f64> {
+        let mut u = match self {
+            Reduction::Diagonal { sqrt_mass } => {
+                Mat::from_fn(rigid.nrows(), rigid.ncols(), |i, p| {
+                    rigid[(i, p)] * sqrt_mass[i]
+                })
+            }
+            Reduction::Cholesky { l } => l.transpose() * rigid,
+        };
+        for p in 0..u.ncols() {
+            let norm = u.col(p).norm_l2();
+            for x in u.col_mut(p).iter_mut() {
+                *x /= norm;
+            }
+        }
+        u
+    }
+
+    fn to_physical(&self, u: &Mat<f64>) -> Mat<f64> {
+        match self {
+            Reduction::Diagonal { sqrt_mass } => {
+                Mat::from_fn(u.nrows(), u.ncols(), |i, r| u[(i, r)] / sqrt_mass[i])
+            }
+            Reduction::Cholesky { l } => {
+                let mut x = u.clone();
+                solve_upper_triangular_in_place(l.transpose(), x.as_mut(), Par::Seq);
+                x
+            }
+        }
+    }
 }
 
 /// Eigenvalues (ascending) and orthonormal eigenvectors of a symmetric matrix.
@@ -283,37 +448,6 @@ impl Condensation {
     }
 }
 
-/// Connected parts of the model, as row indices into the massive joints.
-fn rigid_parts(model: &Model, massive: &[usize]) -> Vec<Vec<usize>> {
-    let mut row_of = vec![usize::MAX; model.len()];
-    for (row, &i) in massive.iter().enumerate() {
-        row_of[i] = row;
-    }
-    model
-        .components()
-        .into_iter()
-        .map(|part| {
-            part.into_iter()
-                .filter(|&i| row_of[i] != usize::MAX)
-                .map(|i| row_of[i])
-                .collect::<Vec<_>>()
-        })
-        .filter(|rows| !rows.is_empty())
-        .collect()
-}
-
-/// Uniform rotation of each part, in the scaled coordinates `u = D^{1/2} φ`, unit norm.
-fn uniform_rotations(parts: &[Vec<usize>], mass: &[f64]) -> Mat<f64> {
-    let mut rigid = Mat::<f64>::zeros(mass.len(), parts.len());
-    for (c, part) in parts.iter().enumerate() {
-        let total: f64 = part.iter().map(|&i| mass[i]).sum();
-        for &i in part {
-            rigid[(i, c)] = (mass[i] / total).sqrt();
-        }
-    }
-    rigid
-}
-
 /// Largest `1 − ‖P v‖` over the first `count` computed vectors, `P` the projector on
 /// the exact rigid subspace.
 fn subspace_error(rigid: &Mat<f64>, vectors: &Mat<f64>, count: usize) -> f64 {
@@ -326,10 +460,10 @@ fn subspace_error(rigid: &Mat<f64>, vectors: &Mat<f64>, count: usize) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Makes the largest-magnitude component of each mode positive.
-fn apply_sign_rule(shapes: &mut Mat<f64>) {
+/// Makes the largest-magnitude joint component of each mode positive.
+fn apply_sign_rule(shapes: &mut Mat<f64>, joints: usize) {
     for r in 0..shapes.ncols() {
-        let col = shapes.col(r);
+        let col = shapes.col(r).subrows(0, joints);
         let largest = col.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
         let pivot = col
             .iter()

@@ -114,6 +114,9 @@ pub struct Model {
     /// Named points: name → joint id.
     pub points: BTreeMap<String, JointId>,
     pub sensors: Vec<Sensor>,
+    /// Components attached in modal coordinates (those attached as branches are
+    /// already joints and springs).
+    pub components: Vec<crate::synthesis::AttachedComponent>,
     pub reference: Option<ReferenceTable>,
     /// The spec's text, so that results can carry what produced them.
     pub spec_text: String,
@@ -615,6 +618,7 @@ fn build(
         damping,
         points,
         sensors,
+        components: Vec::new(),
         reference,
         spec_text: text.to_string(),
         origin: origin.to_string(),
