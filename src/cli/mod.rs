@@ -1,6 +1,7 @@
 //! Command-line interface. Exit codes: 0 success, 1 internal failure, 2 usage error
 //! (bad flags, unknown point), 3 data error (a spec or record that cannot be used).
 
+mod derive;
 mod modes;
 
 use anyhow::Result;
@@ -29,6 +30,8 @@ struct Cli {
 enum Command {
     /// Free-free torsional modes of a model spec.
     Modes(modes::Args),
+    /// A component's derivation (survey data, engine models) and its equivalent branches.
+    Derive(derive::Args),
 }
 
 /// Output formats of the reporting commands.
@@ -48,6 +51,7 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Modes(args) => modes::run(args),
+        Command::Derive(args) => derive::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

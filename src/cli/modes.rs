@@ -245,10 +245,13 @@ fn comparison_table(c: &Comparison) -> String {
                 "  {:>11.4e} {:>11} {:>7}",
                 row.reference_shape[k],
                 computed.map_or("-".into(), |v| format!("{v:.4e}")),
-                deviation.map_or("-".into(), |d| format!("{d:+.1}"))
+                deviation
+                    .filter(|_| !row.vanishing)
+                    .map_or("-".into(), |d| format!("{d:+.1}"))
             );
         }
         let status = match (row.within(), row.known_discrepancy) {
+            (true, _) if row.vanishing => "ok (vanishes)".to_string(),
             (true, _) => "ok".to_string(),
             (false, true) => "known discrepancy".to_string(),
             (false, false) => {

@@ -3,6 +3,9 @@
 use super::Modes;
 use crate::model::{JointId, Model, ReferenceTable};
 
+/// A component below this fraction of its mode's largest counts as zero.
+const VANISHING: f64 = 1e-6;
+
 /// One published row against the computed mode it describes.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ComparedMode {
@@ -23,6 +26,9 @@ pub struct ComparedMode {
     pub frequency_within: bool,
     pub shape_within: bool,
     pub known_discrepancy: bool,
+    /// The row's components are round-off of zero; the computed ones were checked to
+    /// vanish (below 1e-6 of the mode's largest joint component).
+    pub vanishing: bool,
     pub note: Option<String>,
 }
 
@@ -75,6 +81,17 @@ pub fn compare(model: &Model, modes: &Modes, table: &ReferenceTable) -> Comparis
                 .zip(&row.shape)
                 .map(|(c, p)| 100.0 * (c - p) / p.abs())
                 .collect();
+            let largest = computed.map_or(0.0, |r| {
+                // Over every degree of freedom: in a mode where the joints stand still,
+                // the components' modal coordinates carry the motion.
+                (0..modes.shapes.nrows()).map(|j| modes.shapes[(j, r)].abs()).fold(0.0, f64::max)
+            });
+            let shape_within = computed.is_some()
+                && if row.vanishing {
+                    computed_shape.iter().all(|c| c.abs() <= VANISHING * largest)
+                } else {
+                    shape_deviation_pct.iter().all(|d| d.abs() <= table.shape_tolerance_pct)
+                };
             let frequency_deviation_pct =
                 computed_hz.map(|f| 100.0 * (f - row.frequency_hz) / row.frequency_hz);
             ComparedMode {
@@ -84,15 +101,13 @@ pub fn compare(model: &Model, modes: &Modes, table: &ReferenceTable) -> Comparis
                 computed_hz,
                 frequency_deviation_pct,
                 reference_shape: row.shape.clone(),
-                shape_within: computed.is_some()
-                    && shape_deviation_pct
-                        .iter()
-                        .all(|d| d.abs() <= table.shape_tolerance_pct),
+                shape_within,
                 computed_shape,
                 shape_deviation_pct,
                 frequency_within: frequency_deviation_pct
                     .is_some_and(|d| d.abs() <= table.frequency_tolerance_pct),
                 known_discrepancy: row.known_discrepancy,
+                vanishing: row.vanishing,
                 note: row.note.clone(),
             }
         })

@@ -15,8 +15,10 @@ use std::ops::Range;
 use std::path::Path;
 use toml::Spanned;
 
+pub use components::{AttachError, Form};
 pub use reference::{ReferenceMode, ReferenceTable};
 
+mod components;
 mod reference;
 
 /// Joint identifier as written in the spec (the memorandum's joint numbers).
@@ -167,6 +169,7 @@ pub enum Problem {
     },
     MasslessComponent(Vec<JointId>),
     BadReference(String),
+    BadComponent(String),
 }
 
 impl fmt::Display for Problem {
@@ -248,6 +251,7 @@ impl fmt::Display for Problem {
                 format_id_list(ids)
             ),
             Problem::BadReference(message) => write!(f, "reference table: {message}"),
+            Problem::BadComponent(message) => write!(f, "component: {message}"),
         }
     }
 }
@@ -396,7 +400,7 @@ impl Model {
 }
 
 /// 1-based line and column (in characters) of a byte offset.
-fn line_column(text: &str, offset: usize) -> (usize, usize) {
+pub(crate) fn line_column(text: &str, offset: usize) -> (usize, usize) {
     let offset = offset.min(text.len());
     let before = &text[..offset];
     let line = before.matches('\n').count() + 1;
@@ -406,7 +410,7 @@ fn line_column(text: &str, offset: usize) -> (usize, usize) {
 }
 
 /// Turns serde's "unknown field `x`, expected one of `a`, `b`" into a did-you-mean.
-fn problem_from_toml(message: &str) -> Problem {
+pub(crate) fn problem_from_toml(message: &str) -> Problem {
     let message = message.trim();
     if let Some(rest) = message.strip_prefix("unknown field `") {
         if let Some((key, tail)) = rest.split_once('`') {
@@ -587,7 +591,25 @@ fn build(
     };
     check_connectivity(&joints, &springs, allow_disconnected, joint_span)?;
 
-    let damping = build_damping(raw.damping.as_ref())?;
+    let mut model = Model {
+        name: raw.name.get_ref().clone(),
+        source: raw.source.clone(),
+        description: raw.description.clone(),
+        joints,
+        springs,
+        units,
+        damping: build_damping(raw.damping.as_ref())?,
+        points: BTreeMap::new(),
+        sensors: Vec::new(),
+        components: Vec::new(),
+        reference: None,
+        spec_text: text.to_string(),
+        origin: origin.to_string(),
+    };
+    attach_components(&mut model, &raw.components)?;
+
+    let index_of = |id: JointId| model.joint_index(id);
+    let suggest = |id: JointId| nearest_id(&model.joints, id);
     let mut points = BTreeMap::new();
     for (name, id) in &raw.points {
         if index_of(*id.get_ref()).is_none() {
@@ -602,27 +624,36 @@ fn build(
         }
         points.insert(name.clone(), *id.get_ref());
     }
-    let sensors = build_sensors(&raw.sensors, &joints, station_factor)?;
+    let sensors = build_sensors(&raw.sensors, &model.joints, station_factor)?;
     let reference = match raw.reference {
         Some(r) => Some(reference::build(r, &|id| index_of(id).is_some())?),
         None => None,
     };
+    model.points = points;
+    model.sensors = sensors;
+    model.reference = reference;
+    Ok(model)
+}
 
-    Ok(Model {
-        name: raw.name.into_inner(),
-        source: raw.source,
-        description: raw.description,
-        joints,
-        springs,
-        units,
-        damping,
-        points,
-        sensors,
-        components: Vec::new(),
-        reference,
-        spec_text: text.to_string(),
-        origin: origin.to_string(),
-    })
+/// Loads each `[[components]]` file (relative to the spec) and attaches it.
+fn attach_components(
+    model: &mut Model,
+    refs: &[Spanned<spec::ComponentRef>],
+) -> Result<(), Located> {
+    let base = Path::new(&model.origin)
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default();
+    for entry in refs {
+        let r = entry.get_ref();
+        let bad = |message: String| (entry.span(), Problem::BadComponent(message));
+        let component = crate::synthesis::Component::load(&base.join(&r.file))
+            .map_err(|e| bad(e.to_string()))?;
+        model
+            .attach(&component, r.attach, r.form, r.count.max(1), &r.branch_ids)
+            .map_err(|e| bad(e.to_string()))?;
+    }
+    Ok(())
 }
 
 /// A defined joint whose id (of two digits or more) is one typo away from `id`, for a

@@ -27,6 +27,9 @@ pub struct ReferenceMode {
     pub note: Option<String>,
     /// The model data cannot reproduce this row; the note says why.
     pub known_discrepancy: bool,
+    /// The published components are round-off of zero (a mode in which these joints
+    /// do not move); the computed ones must vanish instead of matching.
+    pub vanishing: bool,
 }
 
 pub(super) fn build(
@@ -82,6 +85,7 @@ pub(super) fn build(
             shape: spec.shape.clone(),
             note: spec.note.clone(),
             known_discrepancy: spec.known_discrepancy,
+            vanishing: spec.vanishing,
         });
     }
     Ok(ReferenceTable {

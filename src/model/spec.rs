@@ -29,7 +29,27 @@ pub(super) struct SpecFile {
     #[serde(default)]
     pub sensors: Vec<Spanned<SensorSpec>>,
     #[serde(default)]
+    pub components: Vec<Spanned<ComponentRef>>,
+    #[serde(default)]
     pub reference: Option<ReferenceSpec>,
+}
+
+/// A component file attached at a joint.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ComponentRef {
+    /// Path of the component file, relative to the spec.
+    pub file: String,
+    pub attach: u32,
+    #[serde(default = "one_count")]
+    pub count: usize,
+    pub form: super::Form,
+    #[serde(default)]
+    pub branch_ids: Vec<u32>,
+}
+
+fn one_count() -> usize {
+    1
 }
 
 #[derive(Debug, Deserialize)]
@@ -125,4 +145,6 @@ pub(super) struct ReferenceModeSpec {
     pub note: Option<String>,
     #[serde(default)]
     pub known_discrepancy: bool,
+    #[serde(default)]
+    pub vanishing: bool,
 }

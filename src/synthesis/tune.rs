@@ -1,0 +1,110 @@
+//! Inverse solution (model updating): the value of one stiffness or inertia that gives a
+//! chosen mode a measured frequency, by Newton iteration on the eigenvalue sensitivity
+//! `dω²/dp = φᵀ (∂K/∂p − ω² ∂M/∂p) φ` (unit generalized mass φ), safeguarded by
+//! bisection inside the bracket.
+
+use super::SynthesisError;
+use crate::modal::{self, Assembly, Eigen};
+use faer::Mat;
+use std::f64::consts::PI;
+
+/// A matrix pair `(K, M)` with no rigid-body modes (a grounded system).
+pub fn eigen(k: &Mat<f64>, m: &Mat<f64>) -> Result<Eigen, SynthesisError> {
+    let n = k.nrows();
+    let assembly = Assembly {
+        k: k.clone(),
+        m: m.clone(),
+        rigid: Mat::zeros(n, 0),
+        dof_names: (1..=n).map(|i| format!("dof {i}")).collect(),
+        joint_count: n,
+    };
+    modal::solve_assembly(&assembly, "inverse solution").map_err(|e| SynthesisError::Eigen(e.to_string()))
+}
+
+/// A one-parameter family of systems: `build(p)` gives `(K, M, ∂K/∂p)` of a grounded
+/// system, or [`ModelParameter`] for a model.
+pub struct Parameter<'a> {
+    pub what: String,
+    pub build: &'a dyn Fn(f64) -> (Mat<f64>, Mat<f64>, Mat<f64>),
+    /// 0-based index of the mode to place.
+    pub mode: usize,
+    pub target_hz: f64,
+    pub initial: f64,
+    pub bounds: (f64, f64),
+}
+
+/// The solution of an inverse problem.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Solved {
+    pub value: f64,
+    pub frequency_hz: f64,
+    pub iterations: usize,
+}
+
+const MAX_ITERATIONS: usize = 100;
+const TOLERANCE: f64 = 1e-12;
+
+/// Solves a grounded [`Parameter`] problem.
+pub fn solve(parameter: &Parameter<'_>) -> Result<Solved, SynthesisError> {
+    let evaluate = |p: f64| -> Result<(f64, f64), SynthesisError> {
+        let (k, m, dk) = (parameter.build)(p);
+        let e = eigen(&k, &m)?;
+        let phi = e.shapes.col(parameter.mode);
+        let slope = (phi.transpose() * &dk * phi).to_owned();
+        Ok((e.omega2[parameter.mode], slope))
+    };
+    newton(&parameter.what, parameter.mode, parameter.target_hz, parameter.initial, parameter.bounds, evaluate)
+}
+
+/// Newton iteration on `ω²(p) = target`, kept inside `bounds` by bisection.
+pub(crate) fn newton(
+    what: &str,
+    mode: usize,
+    target_hz: f64,
+    initial: f64,
+    bounds: (f64, f64),
+    evaluate: impl Fn(f64) -> Result<(f64, f64), SynthesisError>,
+) -> Result<Solved, SynthesisError> {
+    let target = (2.0 * PI * target_hz).powi(2);
+    let (mut low, mut high) = bounds;
+    let no_solution = |low_w: f64, high_w: f64| SynthesisError::NoSolution {
+        what: what.to_string(),
+        mode: mode + 1,
+        target_hz,
+        low: bounds.0,
+        high: bounds.1,
+        low_hz: low_w.max(0.0).sqrt() / (2.0 * PI),
+        high_hz: high_w.max(0.0).sqrt() / (2.0 * PI),
+    };
+    let (w_low, _) = evaluate(low)?;
+    let (w_high, _) = evaluate(high)?;
+    if (w_low - target) * (w_high - target) > 0.0 {
+        return Err(no_solution(w_low, w_high));
+    }
+    let increasing = w_high > w_low;
+    let mut p = initial.clamp(low, high);
+    for iteration in 1..=MAX_ITERATIONS {
+        let (w, slope) = evaluate(p)?;
+        let residual = w - target;
+        if residual.abs() <= TOLERANCE * target {
+            return Ok(Solved {
+                value: p,
+                frequency_hz: w.sqrt() / (2.0 * PI),
+                iterations: iteration,
+            });
+        }
+        if (residual < 0.0) == increasing {
+            low = p;
+        } else {
+            high = p;
+        }
+        let step = p - residual / slope;
+        p = if slope != 0.0 && step > low && step < high {
+            step
+        } else {
+            0.5 * (low + high)
+        };
+    }
+    let (w, _) = evaluate(p)?;
+    Err(no_solution(w, w))
+}
