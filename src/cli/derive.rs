@@ -53,7 +53,12 @@ pub fn run(args: Args) -> Result<()> {
 
 fn table(component: &Component) -> String {
     let mut out = String::new();
-    let _ = writeln!(out, "{} ({})", component.name, component.source.as_deref().unwrap_or("no source given"));
+    let _ = writeln!(
+        out,
+        "{} ({})",
+        component.name,
+        component.source.as_deref().unwrap_or("no source given")
+    );
     if let Some(d) = &component.derivation.description {
         let _ = writeln!(out, "{d}");
     }
@@ -79,7 +84,8 @@ fn table(component: &Component) -> String {
             step.value,
             step.unit,
             step.memorandum.map_or("-".into(), |m| format!("{m:.6e}")),
-            step.deviation_pct().map_or("-".into(), |d| format!("{d:+.2}")),
+            step.deviation_pct()
+                .map_or("-".into(), |d| format!("{d:+.2}")),
             step.description
         );
     }

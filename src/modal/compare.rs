@@ -84,13 +84,19 @@ pub fn compare(model: &Model, modes: &Modes, table: &ReferenceTable) -> Comparis
             let largest = computed.map_or(0.0, |r| {
                 // Over every degree of freedom: in a mode where the joints stand still,
                 // the components' modal coordinates carry the motion.
-                (0..modes.shapes.nrows()).map(|j| modes.shapes[(j, r)].abs()).fold(0.0, f64::max)
+                (0..modes.shapes.nrows())
+                    .map(|j| modes.shapes[(j, r)].abs())
+                    .fold(0.0, f64::max)
             });
             let shape_within = computed.is_some()
                 && if row.vanishing {
-                    computed_shape.iter().all(|c| c.abs() <= VANISHING * largest)
+                    computed_shape
+                        .iter()
+                        .all(|c| c.abs() <= VANISHING * largest)
                 } else {
-                    shape_deviation_pct.iter().all(|d| d.abs() <= table.shape_tolerance_pct)
+                    shape_deviation_pct
+                        .iter()
+                        .all(|d| d.abs() <= table.shape_tolerance_pct)
                 };
             let frequency_deviation_pct =
                 computed_hz.map(|f| 100.0 * (f - row.frequency_hz) / row.frequency_hz);

@@ -55,10 +55,12 @@ impl Model {
             component: component.name.clone(),
             source,
         };
-        let at = self.joint_index(attach).ok_or_else(|| AttachError::UnknownJoint {
-            component: component.name.clone(),
-            id: attach,
-        })?;
+        let at = self
+            .joint_index(attach)
+            .ok_or_else(|| AttachError::UnknownJoint {
+                component: component.name.clone(),
+                id: attach,
+            })?;
         match form {
             Form::Modal => {
                 let modal = component.modal.scaled(mass_factor);
@@ -112,7 +114,10 @@ impl Model {
                         a: at,
                         b: index,
                         k: branch.stiffness(1.0),
-                        label: Some(format!("{} mode {} branch spring", component.name, branch.mode)),
+                        label: Some(format!(
+                            "{} mode {} branch spring",
+                            component.name, branch.mode
+                        )),
                     });
                 }
                 Ok(())

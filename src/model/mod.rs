@@ -146,7 +146,6 @@ pub enum Problem {
     UnknownJoint {
         what: String,
         id: JointId,
-        suggestion: Option<JointId>,
     },
     SelfSpring(JointId),
     BadInertia {
@@ -203,16 +202,8 @@ impl fmt::Display for Problem {
             Problem::DuplicateSpring(a, b) => {
                 write!(f, "duplicate spring between joints {a} and {b}")
             }
-            Problem::UnknownJoint {
-                what,
-                id,
-                suggestion,
-            } => {
-                write!(f, "{what} names joint {id}, which the spec does not define")?;
-                if let Some(s) = suggestion {
-                    write!(f, "; did you mean {s}?")?;
-                }
-                Ok(())
+            Problem::UnknownJoint { what, id } => {
+                write!(f, "{what} names joint {id}, which the spec does not define")
             }
             Problem::SelfSpring(id) => write!(f, "spring connects joint {id} to itself"),
             Problem::BadInertia { id, value } => write!(
@@ -545,7 +536,6 @@ fn build(
     }
     joints.sort_by_key(|j| j.id);
     let index_of = |id: JointId| joints.binary_search_by_key(&id, |j| j.id).ok();
-    let suggest = |id: JointId| nearest_id(&joints, id);
 
     let mut springs = Vec::with_capacity(raw.springs.len());
     let mut pairs: HashMap<(JointId, JointId), ()> = HashMap::new();
@@ -559,7 +549,6 @@ fn build(
                     Problem::UnknownJoint {
                         what: format!("spring {a}-{b}"),
                         id,
-                        suggestion: suggest(id),
                     },
                 ));
             }
@@ -609,7 +598,6 @@ fn build(
     attach_components(&mut model, &raw.components)?;
 
     let index_of = |id: JointId| model.joint_index(id);
-    let suggest = |id: JointId| nearest_id(&model.joints, id);
     let mut points = BTreeMap::new();
     for (name, id) in &raw.points {
         if index_of(*id.get_ref()).is_none() {
@@ -618,7 +606,6 @@ fn build(
                 Problem::UnknownJoint {
                     what: format!("point `{name}`"),
                     id: *id.get_ref(),
-                    suggestion: suggest(*id.get_ref()),
                 },
             ));
         }
@@ -654,17 +641,6 @@ fn attach_components(
             .map_err(|e| bad(e.to_string()))?;
     }
     Ok(())
-}
-
-/// A defined joint whose id (of two digits or more) is one typo away from `id`, for a
-/// did-you-mean; single digits are all one edit apart, so they get no suggestion.
-fn nearest_id(joints: &[Joint], id: JointId) -> Option<JointId> {
-    let written = id.to_string();
-    if written.len() < 2 {
-        return None;
-    }
-    let names: Vec<String> = joints.iter().map(|j| j.id.to_string()).collect();
-    closest(&written, names.iter().map(String::as_str)).and_then(|s| s.parse().ok())
 }
 
 fn check_connectivity(
@@ -838,7 +814,6 @@ fn build_sensors(
                 Problem::UnknownJoint {
                     what: format!("sensor `{}`", spec.name),
                     id: joint,
-                    suggestion: nearest_id(joints, joint),
                 },
             ));
         }

@@ -231,7 +231,10 @@ impl Component {
             }
         };
         let file: ComponentFile = toml::from_str(text).map_err(|e| {
-            invalid(e.span().map_or(0, |s| s.start), problem_from_toml(e.message()))
+            invalid(
+                e.span().map_or(0, |s| s.start),
+                problem_from_toml(e.message()),
+            )
         })?;
         let mut component = match file {
             ComponentFile::Modal(f) => from_modal(f),
@@ -249,7 +252,10 @@ impl Component {
             }
         }
         .map_err(|e| invalid(0, Problem::BadComponent(e.to_string())))?;
-        component.modal.validate().map_err(|e| invalid(0, Problem::BadComponent(e.to_string())))?;
+        component
+            .modal
+            .validate()
+            .map_err(|e| invalid(0, Problem::BadComponent(e.to_string())))?;
         component.text = text.to_string();
         Ok(component)
     }
@@ -339,7 +345,10 @@ impl Component {
         }
         let unit = super::derive::unit_label(self.unit);
         let (stiffness_note, mass_factor) = if self.unit.is_weight() {
-            ("k = omega^2 W / g with g = 386 in/s^2", 1.0 / crate::units::G_IN_S2)
+            (
+                "k = omega^2 W / g with g = 386 in/s^2",
+                1.0 / crate::units::G_IN_S2,
+            )
         } else {
             ("k = omega^2 J", 1.0)
         };
@@ -359,7 +368,10 @@ impl Component {
         }
         out += "]\nsprings = [\n";
         for (b, id) in branches.iter().zip(branch_ids) {
-            out += &format!("  {{ between = [{attach}, {id}], k = {:.6e} }},\n", b.stiffness(mass_factor));
+            out += &format!(
+                "  {{ between = [{attach}, {id}], k = {:.6e} }},\n",
+                b.stiffness(mass_factor)
+            );
         }
         out += "]\n";
         Ok(out)

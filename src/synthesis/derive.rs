@@ -99,7 +99,12 @@ fn branch_steps(steps: &mut Steps<'_>, modal: &ModalComponent, unit: InertiaUnit
     };
     for b in &branches {
         let i = b.mode;
-        steps.add(&format!("mu_{i}"), &format!("renormalization μ = M_re/M_ee, mode {i}"), b.mu, "");
+        steps.add(
+            &format!("mu_{i}"),
+            &format!("renormalization μ = M_re/M_ee, mode {i}"),
+            b.mu,
+            "",
+        );
         steps.add(
             &format!("branch_inertia_{i}"),
             &format!("branch inertia M_re²/M_ee, mode {i}"),
@@ -115,7 +120,12 @@ fn branch_steps(steps: &mut Steps<'_>, modal: &ModalComponent, unit: InertiaUnit
             );
         }
     }
-    steps.add("delta_m", "residual at the attachment ΔM = M_rr − Σ branch inertias", residual, label);
+    steps.add(
+        "delta_m",
+        "residual at the attachment ΔM = M_rr − Σ branch inertias",
+        residual,
+        label,
+    );
 }
 
 pub(super) fn unit_label(unit: InertiaUnit) -> &'static str {
@@ -135,7 +145,12 @@ pub(super) fn branches_derivation(
     description: Option<String>,
 ) -> Derivation {
     let mut steps = Steps::new(reference);
-    steps.add("M_rr", "rigid-body inertia about the roll axis", modal.m_rr, unit_label(unit));
+    steps.add(
+        "M_rr",
+        "rigid-body inertia about the roll axis",
+        modal.m_rr,
+        unit_label(unit),
+    );
     branch_steps(&mut steps, modal, unit);
     steps.finish(description)
 }
@@ -148,7 +163,9 @@ pub(super) fn survey(f: SurveyFile) -> Result<Component, SynthesisError> {
     let label = unit_label(unit);
     let modes = f.frequencies_hz.len();
     if modes == 0 {
-        return Err(SynthesisError::Lengths("the survey gives no frequencies".into()));
+        return Err(SynthesisError::Lengths(
+            "the survey gives no frequencies".into(),
+        ));
     }
     for s in &f.stations {
         if s.shapes.len() != modes {
@@ -166,9 +183,16 @@ pub(super) fn survey(f: SurveyFile) -> Result<Component, SynthesisError> {
             });
         }
     }
-    let zeta = if f.zeta.is_empty() { vec![0.0; modes] } else { f.zeta.clone() };
+    let zeta = if f.zeta.is_empty() {
+        vec![0.0; modes]
+    } else {
+        f.zeta.clone()
+    };
     if zeta.len() != modes {
-        return Err(SynthesisError::Lengths(format!("{} damping ratios for {modes} modes", zeta.len())));
+        return Err(SynthesisError::Lengths(format!(
+            "{} damping ratios for {modes} modes",
+            zeta.len()
+        )));
     }
     let base = base_rotation(&f, modes)?;
 
@@ -176,7 +200,12 @@ pub(super) fn survey(f: SurveyFile) -> Result<Component, SynthesisError> {
     if let Some(total) = f.stations.iter().map(|s| s.weight).sum::<Option<f64>>() {
         steps.add("W", "ΣW: weight of the surveyed structure", total, "lb");
     }
-    let m_rr = steps.add("M_rr", "ΣI_zz: rigid-body inertia about the roll axis", f.stations.iter().map(|s| s.izz).sum(), label);
+    let m_rr = steps.add(
+        "M_rr",
+        "ΣI_zz: rigid-body inertia about the roll axis",
+        f.stations.iter().map(|s| s.izz).sum(),
+        label,
+    );
     let mut m_re_total = vec![0.0; modes];
     let mut m_re = vec![0.0; modes];
     let mut m_ee = Mat::<f64>::zeros(modes, modes);
@@ -184,11 +213,30 @@ pub(super) fn survey(f: SurveyFile) -> Result<Component, SynthesisError> {
         *m_re_r = f.stations.iter().map(|s| s.izz * s.shapes[r]).sum();
     }
     for r in 0..modes {
-        let suffix = if modes > 1 { format!("_{}", r + 1) } else { String::new() };
-        steps.add(&format!("M_re{suffix}"), "ΣI_zz θ: rigid–elastic coupling as surveyed", m_re_total[r], label);
+        let suffix = if modes > 1 {
+            format!("_{}", r + 1)
+        } else {
+            String::new()
+        };
+        steps.add(
+            &format!("M_re{suffix}"),
+            "ΣI_zz θ: rigid–elastic coupling as surveyed",
+            m_re_total[r],
+            label,
+        );
         let measured_m_ee: f64 = f.stations.iter().map(|s| s.izz * s.shapes[r].powi(2)).sum();
-        steps.add(&format!("M_ee{suffix}"), "ΣI_zz θ²: generalized mass as surveyed", measured_m_ee, label);
-        steps.add(&format!("theta_base{suffix}"), "apparent rotation at the attachment", base[r], "rad");
+        steps.add(
+            &format!("M_ee{suffix}"),
+            "ΣI_zz θ²: generalized mass as surveyed",
+            measured_m_ee,
+            label,
+        );
+        steps.add(
+            &format!("theta_base{suffix}"),
+            "apparent rotation at the attachment",
+            base[r],
+            "rad",
+        );
         m_re[r] = steps.add(
             &format!("m_re{suffix}"),
             "M_re − θ_b M_rr: coupling with the base rotation removed",
@@ -204,8 +252,17 @@ pub(super) fn survey(f: SurveyFile) -> Result<Component, SynthesisError> {
                 .map(|st| st.izz * (st.shapes[r] - base[r]) * (st.shapes[s] - base[s]))
                 .sum();
         }
-        let suffix = if modes > 1 { format!("_{}", r + 1) } else { String::new() };
-        steps.add(&format!("m_ee{suffix}"), "Σ I_zz (θ − θ_b)²: generalized mass with the base removed", m_ee[(r, r)], label);
+        let suffix = if modes > 1 {
+            format!("_{}", r + 1)
+        } else {
+            String::new()
+        };
+        steps.add(
+            &format!("m_ee{suffix}"),
+            "Σ I_zz (θ − θ_b)²: generalized mass with the base removed",
+            m_ee[(r, r)],
+            label,
+        );
     }
     let modal = ModalComponent {
         m_rr,
@@ -238,7 +295,9 @@ fn base_rotation(f: &SurveyFile, modes: usize) -> Result<Vec<f64>, SynthesisErro
     let at: Vec<_> = f
         .stations
         .iter()
-        .filter(|s| (s.station - f.attachment_station).abs() <= 1e-9 * f.attachment_station.abs().max(1.0))
+        .filter(|s| {
+            (s.station - f.attachment_station).abs() <= 1e-9 * f.attachment_station.abs().max(1.0)
+        })
         .collect();
     if at.is_empty() {
         return Err(SynthesisError::NoAttachmentStation {
@@ -288,7 +347,12 @@ fn adapter_steps(
 ) -> Result<(), SynthesisError> {
     let g = adapter.g;
     let omega2 = omega2_of(adapter.measured_frequency_hz);
-    let k = steps.add("K", "adapter stiffness ω² M_re / (g θ_b), Eqs. (2)-(3)", omega2 * m_re_surveyed / (g * base), "in*lb/rad");
+    let k = steps.add(
+        "K",
+        "adapter stiffness ω² M_re / (g θ_b), Eqs. (2)-(3)",
+        omega2 * m_re_surveyed / (g * base),
+        "in*lb/rad",
+    );
     let (branches, residual) = modal.branches()?;
     let spacecraft = branches[0].inertia / g;
     let separation = residual / g;
@@ -316,10 +380,30 @@ fn adapter_steps(
         initial,
         bounds: (initial * 1e-3, initial * 1e3),
     })?;
-    let k_s = steps.add("K_s", "spacecraft spring from the inverse solution at the measured frequency", solved.value, "in*lb/rad");
-    steps.add("cantilever_hz", "spacecraft cantilever frequency √(K_s/M45)/2π", frequency_of(k_s / spacecraft), "Hz");
-    let k1 = steps.add("K1", "adapter spring below the accelerometer station, ratio × K", adapter.accelerometer_ratio * k, "in*lb/rad");
-    steps.add("K2", "adapter spring above it, K1 K / (K1 − K)", k1 * k / (k1 - k), "in*lb/rad");
+    let k_s = steps.add(
+        "K_s",
+        "spacecraft spring from the inverse solution at the measured frequency",
+        solved.value,
+        "in*lb/rad",
+    );
+    steps.add(
+        "cantilever_hz",
+        "spacecraft cantilever frequency √(K_s/M45)/2π",
+        frequency_of(k_s / spacecraft),
+        "Hz",
+    );
+    let k1 = steps.add(
+        "K1",
+        "adapter spring below the accelerometer station, ratio × K",
+        adapter.accelerometer_ratio * k,
+        "in*lb/rad",
+    );
+    steps.add(
+        "K2",
+        "adapter spring above it, K1 K / (K1 − K)",
+        k1 * k / (k1 - k),
+        "in*lb/rad",
+    );
     Ok(())
 }
 
@@ -352,19 +436,58 @@ pub(super) fn atlas_engine(f: AtlasEngineFile) -> Result<Component, SynthesisErr
     let mut e = Vec::new();
     for i in 0..2 {
         let n = i + 1;
-        steps.add(&format!("f{n}"), &format!("engine mode {n} on a fixed gimbal block"), frequency_of(omega2[i]), "Hz");
-        steps.add(&format!("omega2_{n}"), &format!("ω² of mode {n}"), omega2[i], "rad^2/s^2");
+        steps.add(
+            &format!("f{n}"),
+            &format!("engine mode {n} on a fixed gimbal block"),
+            frequency_of(omega2[i]),
+            "Hz",
+        );
+        steps.add(
+            &format!("omega2_{n}"),
+            &format!("ω² of mode {n}"),
+            omega2[i],
+            "rad^2/s^2",
+        );
         let (delta, beta) = modes[i];
-        e.push(steps.add(&format!("e{n}"), &format!("e = δ/β of mode {n} (modal matrix, β = 1)"), delta / beta, "ft"));
+        e.push(steps.add(
+            &format!("e{n}"),
+            &format!("e = δ/β of mode {n} (modal matrix, β = 1)"),
+            delta / beta,
+            "ft",
+        ));
         let generalized = m * delta * delta + 2.0 * m * r * delta * beta + i_y * beta * beta;
-        m_ee.push(steps.add(&format!("M_ee_{n}"), &format!("generalized mass of mode {n}"), generalized, "slug*ft^2"));
-        steps.add(&format!("K_ee_{n}"), &format!("generalized stiffness ω² M_ee of mode {n}"), omega2[i] * generalized, "lb*ft");
+        m_ee.push(steps.add(
+            &format!("M_ee_{n}"),
+            &format!("generalized mass of mode {n}"),
+            generalized,
+            "slug*ft^2",
+        ));
+        steps.add(
+            &format!("K_ee_{n}"),
+            &format!("generalized stiffness ω² M_ee of mode {n}"),
+            omega2[i] * generalized,
+            "lb*ft",
+        );
     }
-    let m_rr = steps.add("M_rr", "m a² + I_oz: rigid rotation of the engine about the roll axis", m * a * a + f.roll_inertia_slug_ft2, "slug*ft^2");
+    let m_rr = steps.add(
+        "M_rr",
+        "m a² + I_oz: rigid rotation of the engine about the roll axis",
+        m * a * a + f.roll_inertia_slug_ft2,
+        "slug*ft^2",
+    );
     for i in 0..2 {
-        m_re.push(steps.add(&format!("M_re_{}", i + 1), "−m a (r + e): coupling with the gimbal-block rotation", -m * a * (r + e[i]), "slug*ft^2"));
+        m_re.push(steps.add(
+            &format!("M_re_{}", i + 1),
+            "−m a (r + e): coupling with the gimbal-block rotation",
+            -m * a * (r + e[i]),
+            "slug*ft^2",
+        ));
     }
-    let zeta = if f.zeta.is_empty() { vec![0.0; 2] } else { f.zeta.clone() };
+    let zeta = if f.zeta.is_empty() {
+        vec![0.0; 2]
+    } else {
+        f.zeta.clone()
+    };
     let slug_modal = ModalComponent {
         m_rr,
         m_re,
@@ -374,9 +497,18 @@ pub(super) fn atlas_engine(f: AtlasEngineFile) -> Result<Component, SynthesisErr
     };
     slug_modal.validate()?;
     let (branches, _) = slug_modal.branches()?;
-    let coefficients: Vec<f64> = branches.iter().zip(&e).map(|(b, e)| -(e + r) * b.mu / a).collect();
+    let coefficients: Vec<f64> = branches
+        .iter()
+        .zip(&e)
+        .map(|(b, e)| -(e + r) * b.mu / a)
+        .collect();
     for (i, c) in coefficients.iter().enumerate() {
-        steps.add(&format!("phi_B_{}", i + 1), &format!("plotting coefficient of branch {} in φ_B", i + 1), *c, "");
+        steps.add(
+            &format!("phi_B_{}", i + 1),
+            &format!("plotting coefficient of branch {} in φ_B", i + 1),
+            *c,
+            "",
+        );
     }
     let modal = slug_modal.scaled(f.weight_factor);
     engines_steps(&mut steps, &modal, f.engines);
@@ -433,7 +565,12 @@ pub(super) fn centaur_engine(f: CentaurEngineFile) -> Result<Component, Synthesi
     let mut steps = Steps::new(&f.reference);
     let omega = 2.0 * PI * f.rocking_frequency_hz;
     steps.add("omega_beta", "rocking-mode ω = 2π f", omega, "rad/s");
-    steps.add("K_beta", "gimbal spring K_ββ = ω² I_Y", omega * omega * f.m_ee_slug_ft2, "ft*lb/rad");
+    steps.add(
+        "K_beta",
+        "gimbal spring K_ββ = ω² I_Y",
+        omega * omega * f.m_ee_slug_ft2,
+        "ft*lb/rad",
+    );
     let slug_modal = ModalComponent {
         m_rr: f.m_rr_slug_ft2,
         m_re: vec![f.m_re_slug_ft2],
@@ -444,10 +581,20 @@ pub(super) fn centaur_engine(f: CentaurEngineFile) -> Result<Component, Synthesi
     slug_modal.validate()?;
     let (branches, _) = slug_modal.branches()?;
     let mu = steps.add("mu", "μ = M_re / M_ee", branches[0].mu, "");
-    steps.add("M_re_star", "M*_re = μ M_re = M*_ee (per engine)", mu * f.m_re_slug_ft2, "slug*ft^2");
+    steps.add(
+        "M_re_star",
+        "M*_re = μ M_re = M*_ee (per engine)",
+        mu * f.m_re_slug_ft2,
+        "slug*ft^2",
+    );
     let coefficients = f.r_over_b.map(|ratio| vec![-ratio * mu]);
     if let Some(c) = &coefficients {
-        steps.add("phi_C", "plotting coefficient of the branch in φ_C = −μ r/b", c[0], "");
+        steps.add(
+            "phi_C",
+            "plotting coefficient of the branch in φ_C = −μ r/b",
+            c[0],
+            "",
+        );
     }
     let modal = slug_modal.scaled(f.weight_factor);
     engines_steps(&mut steps, &modal, f.engines);

@@ -60,7 +60,9 @@ pub enum SynthesisError {
     },
     #[error("the survey has no station at the attachment station {station}; the base rotation cannot be removed")]
     NoAttachmentStation { station: f64 },
-    #[error("stations at the attachment station {station} disagree on its rotation in mode {mode}")]
+    #[error(
+        "stations at the attachment station {station} disagree on its rotation in mode {mode}"
+    )]
     AttachmentRotation { station: f64, mode: usize },
     #[error("unknown inertia unit \"{0}\"")]
     Unit(String),
@@ -113,7 +115,11 @@ impl ModalComponent {
     /// Checks lengths, positive generalized masses and a positive-definite mass matrix.
     pub fn validate(&self) -> Result<(), SynthesisError> {
         let n = self.omega2.len();
-        if self.m_re.len() != n || self.zeta.len() != n || self.m_ee.nrows() != n || self.m_ee.ncols() != n {
+        if self.m_re.len() != n
+            || self.zeta.len() != n
+            || self.m_ee.nrows() != n
+            || self.m_ee.ncols() != n
+        {
             return Err(SynthesisError::Lengths(format!(
                 "{n} frequencies, {} M_re, {} damping ratios, M_ee {} × {}",
                 self.m_re.len(),

@@ -18,7 +18,8 @@ pub fn eigen(k: &Mat<f64>, m: &Mat<f64>) -> Result<Eigen, SynthesisError> {
         dof_names: (1..=n).map(|i| format!("dof {i}")).collect(),
         joint_count: n,
     };
-    modal::solve_assembly(&assembly, "inverse solution").map_err(|e| SynthesisError::Eigen(e.to_string()))
+    modal::solve_assembly(&assembly, "inverse solution")
+        .map_err(|e| SynthesisError::Eigen(e.to_string()))
 }
 
 /// A one-parameter family of systems: `build(p)` gives `(K, M, ∂K/∂p)` of a grounded
@@ -53,7 +54,14 @@ pub fn solve(parameter: &Parameter<'_>) -> Result<Solved, SynthesisError> {
         let slope = (phi.transpose() * &dk * phi).to_owned();
         Ok((e.omega2[parameter.mode], slope))
     };
-    newton(&parameter.what, parameter.mode, parameter.target_hz, parameter.initial, parameter.bounds, evaluate)
+    newton(
+        &parameter.what,
+        parameter.mode,
+        parameter.target_hz,
+        parameter.initial,
+        parameter.bounds,
+        evaluate,
+    )
 }
 
 /// Newton iteration on `ω²(p) = target`, kept inside `bounds` by bisection.
