@@ -65,8 +65,8 @@ fn table(component: &Component) -> String {
     let _ = writeln!(out);
     let _ = writeln!(
         out,
-        "{:<22} {:>14} {:<11} {:>14} {:>8}  {}",
-        "quantity", "computed", "unit", "memorandum", "dev_%", "what"
+        "{:<22} {:>14} {:<11} {:>14} {:>8}  what",
+        "quantity", "computed", "unit", "memorandum", "dev_%"
     );
     let mut notes = Vec::new();
     for step in &component.derivation.steps {

@@ -475,11 +475,11 @@ pub(super) fn atlas_engine(f: AtlasEngineFile) -> Result<Component, SynthesisErr
         m * a * a + f.roll_inertia_slug_ft2,
         "slug*ft^2",
     );
-    for i in 0..2 {
+    for (i, e_i) in e.iter().enumerate() {
         m_re.push(steps.add(
             &format!("M_re_{}", i + 1),
             "−m a (r + e): coupling with the gimbal-block rotation",
-            -m * a * (r + e[i]),
+            -m * a * (r + e_i),
             "slug*ft^2",
         ));
     }
@@ -535,6 +535,9 @@ fn engines_steps(steps: &mut Steps<'_>, modal: &ModalComponent, engines: usize) 
     branch_steps(steps, &all, InertiaUnit::LbIn2Weight);
 }
 
+/// Mode shapes (δ, β) with β = 1, and ω², of the two engine modes.
+type EngineModes = ([(f64, f64); 2], [f64; 2]);
+
 /// Frequencies and mode shapes (δ, β with β = 1) of the engine on a fixed gimbal block:
 /// `[[m, m r], [m r, I_y]] q̈ + diag(K_δδ, K_ββ) q = 0`.
 pub(super) fn atlas_engine_modes(
@@ -543,7 +546,7 @@ pub(super) fn atlas_engine_modes(
     i_y: f64,
     k_delta: f64,
     k_beta: f64,
-) -> Result<([(f64, f64); 2], [f64; 2]), SynthesisError> {
+) -> Result<EngineModes, SynthesisError> {
     let mass = Mat::from_fn(2, 2, |i, j| match (i, j) {
         (0, 0) => m,
         (1, 1) => i_y,
