@@ -104,6 +104,14 @@ impl StiffnessUnit {
         }
     }
 
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::InLbPerRad => "in*lb/rad",
+            Self::FtLbPerRad => "ft*lb/rad",
+            Self::NmPerRad => "N*m/rad",
+        }
+    }
+
     pub fn system(self) -> System {
         match self {
             Self::InLbPerRad | Self::FtLbPerRad => System::InchPound,

@@ -374,3 +374,81 @@ fn survey_quality_of_equation_1() {
     let expected = -80.0 / (510.0f64 * 181.0).sqrt();
     assert!((step(&c, "largest_off_diagonal").value - expected).abs() < 1e-12);
 }
+
+#[test]
+fn craig_bampton_converges_to_the_direct_solution() {
+    for (spec, split, modes_checked) in [
+        ("surveyor_final.toml", 13, 16),
+        ("ranger_final.toml", 31, 8),
+    ] {
+        let model = Model::load(common::spec_path(spec), LoadOptions::default()).unwrap();
+        let direct = modal::solve(&model).unwrap();
+        let split = model.joint_index(split).unwrap();
+        let mut previous = f64::INFINITY;
+        for keep in [10, 15, 20, 30, 40] {
+            let (cms, _) = beco::synthesis::cms::solve(&model, split, keep).unwrap();
+            assert_eq!(cms.rigid_count, 1);
+            // Synthesis frequencies bound the direct ones from above (Rayleigh-Ritz).
+            let worst = (1..=modes_checked)
+                .map(|r| {
+                    let (c, d) = (cms.frequency_hz[r], direct.frequency_hz[r]);
+                    assert!(
+                        c >= d * (1.0 - 1e-10),
+                        "{spec} keep {keep} mode {r}: {c} < {d}"
+                    );
+                    (c - d) / d
+                })
+                .fold(0.0, f64::max);
+            assert!(
+                worst <= previous + 1e-11,
+                "{spec}: error grew from {previous:e} to {worst:e} at keep {keep}"
+            );
+            previous = worst;
+        }
+        assert!(
+            previous < 1e-6,
+            "{spec}: error {previous:e} with 40 modes kept"
+        );
+    }
+}
+
+#[test]
+fn craig_bampton_keeping_every_mode_is_exact() {
+    let model = Model::load(
+        common::spec_path("ranger_initial.toml"),
+        LoadOptions::default(),
+    )
+    .unwrap();
+    let direct = modal::solve(&model).unwrap();
+    let (cms, reduction) =
+        beco::synthesis::cms::solve(&model, model.joint_index(31).unwrap(), 1000).unwrap();
+    assert_eq!(cms.len(), direct.len(), "kept {:?}", reduction.kept);
+    for r in 1..direct.len() {
+        let (c, d) = (cms.frequency_hz[r], direct.frequency_hz[r]);
+        assert!((c - d).abs() <= 1e-8 * d, "mode {r}: {c} vs {d}");
+    }
+}
+
+#[test]
+fn tune_places_the_spacecraft_mode() {
+    // Vary K44-45 of the final Ranger model so that its 4th elastic mode is at 66.4 Hz,
+    // and check the result by solving the updated model directly.
+    let model = Model::load(
+        common::spec_path("ranger_final.toml"),
+        LoadOptions::default(),
+    )
+    .unwrap();
+    let s = model
+        .springs
+        .iter()
+        .position(|s| (model.joints[s.a].id, model.joints[s.b].id) == (44, 45))
+        .unwrap();
+    let (solved, updated) = tune::tune_model(&model, tune::Vary::Spring(s), 4, 66.4).unwrap();
+    let check = modal::solve(&updated).unwrap();
+    assert!((check.frequency_hz[4] - 66.4).abs() < 1e-8);
+    assert!((updated.springs[s].k - solved.value).abs() == 0.0);
+    assert!(
+        solved.value < model.springs[s].k,
+        "a lower frequency needs a softer spring"
+    );
+}

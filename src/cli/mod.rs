@@ -3,6 +3,7 @@
 
 mod derive;
 mod modes;
+mod tune;
 
 use anyhow::Result;
 use beco::model::{LoadOptions, Model, ModelError};
@@ -32,6 +33,8 @@ enum Command {
     Modes(modes::Args),
     /// A component's derivation (survey data, engine models) and its equivalent branches.
     Derive(derive::Args),
+    /// Inverse solution: the stiffness or inertia that gives a mode a measured frequency.
+    Tune(tune::Args),
 }
 
 /// Output formats of the reporting commands.
@@ -52,6 +55,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Modes(args) => modes::run(args),
         Command::Derive(args) => derive::run(args),
+        Command::Tune(args) => tune::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -74,7 +78,7 @@ fn exit_code(error: &anyhow::Error) -> u8 {
                 _ => EXIT_DATA,
             };
         }
-        if cause.is::<beco::ModalError>() {
+        if cause.is::<beco::ModalError>() || cause.is::<beco::synthesis::SynthesisError>() {
             return EXIT_DATA;
         }
     }

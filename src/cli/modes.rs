@@ -1,6 +1,6 @@
 //! `beco modes SPEC`: free-free modes, their comparison with a published table, plots.
 
-use super::{load_model, resolve_points, Format};
+use super::{load_model, resolve_points, Format, UsageError};
 use anyhow::{Context, Result};
 use beco::modal::{self, Comparison, Modes};
 use beco::model::Model;
@@ -35,11 +35,53 @@ pub struct Args {
     /// Accept a model that falls apart into several parts.
     #[arg(long)]
     allow_disconnected: bool,
+    /// Solution method: the direct eigen-solution, or Craig-Bampton component mode
+    /// synthesis (`--split`, `--keep`), shown against the direct solution.
+    #[arg(long, value_enum, default_value_t = Method::Direct)]
+    method: Method,
+    /// Joint (name or id) at which `--method cms` splits the model into substructures.
+    #[arg(long, value_name = "POINT")]
+    split: Option<String>,
+    /// Fixed-interface modes kept per substructure by `--method cms`.
+    #[arg(long, default_value_t = 20)]
+    keep: usize,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Method {
+    Direct,
+    Cms,
+}
+
+/// The Craig-Bampton solution beside the direct one.
+struct Synthesis {
+    split_id: u32,
+    keep: usize,
+    kept: Vec<usize>,
+    direct: Modes,
 }
 
 pub fn run(args: Args) -> Result<()> {
     let model = load_model(&args.spec, args.allow_disconnected)?;
-    let modes = modal::solve(&model)?;
+    let (modes, synthesis) = match args.method {
+        Method::Direct => (modal::solve(&model)?, None),
+        Method::Cms => {
+            let split = args
+                .split
+                .as_deref()
+                .ok_or_else(|| UsageError("--method cms needs --split JOINT".into()))?;
+            let split = model.resolve_point(split)?;
+            let (modes, reduction) = beco::synthesis::cms::solve(&model, split, args.keep)
+                .with_context(|| format!("{}: component mode synthesis", model.origin))?;
+            let synthesis = Synthesis {
+                split_id: model.joints[split].id,
+                keep: args.keep,
+                kept: reduction.kept,
+                direct: modal::solve(&model)?,
+            };
+            (modes, Some(synthesis))
+        }
+    };
     let elastic = modes.len() - modes.rigid_count;
     let count = args
         .count
@@ -67,15 +109,19 @@ pub fn run(args: Args) -> Result<()> {
     };
 
     let text = match args.format {
-        Format::Table => table(&model, &modes, &listed, &at, comparison.as_ref()),
+        Format::Table => {
+            let mut text = table(&model, &modes, &listed, &at, comparison.as_ref());
+            if let Some(s) = &synthesis {
+                text += &synthesis_table(s, &modes, &listed);
+            }
+            text
+        }
         Format::Json => {
-            serde_json::to_string_pretty(&to_json(
-                &model,
-                &modes,
-                &listed,
-                &at,
-                comparison.as_ref(),
-            ))? + "\n"
+            let mut value = to_json(&model, &modes, &listed, &at, comparison.as_ref());
+            if let Some(s) = &synthesis {
+                value["synthesis"] = synthesis_json(s, &modes, &listed);
+            }
+            serde_json::to_string_pretty(&value)? + "\n"
         }
         Format::Csv => match &comparison {
             Some(c) => comparison_csv(c),
@@ -389,4 +435,52 @@ fn comparison_csv(c: &Comparison) -> String {
         let _ = writeln!(out, ",{},{}", row.within(), row.known_discrepancy);
     }
     out
+}
+
+/// Per mode: (index, CMS frequency, direct frequency, error per cent).
+fn synthesis_errors(s: &Synthesis, modes: &Modes, listed: &[usize]) -> Vec<(usize, f64, f64, f64)> {
+    listed
+        .iter()
+        .filter(|&&r| !modes.is_rigid(r) && r < s.direct.len())
+        .map(|&r| {
+            let (cms, direct) = (modes.frequency_hz[r], s.direct.frequency_hz[r]);
+            (r + 1, cms, direct, 100.0 * (cms - direct) / direct)
+        })
+        .collect()
+}
+
+fn synthesis_table(s: &Synthesis, modes: &Modes, listed: &[usize]) -> String {
+    let mut out = format!(
+        "\nCraig-Bampton synthesis split at joint {}, {} fixed-interface modes kept per substructure \
+         (kept: {:?}; {} degrees of freedom against {} direct)\n{:>5} {:>12} {:>12} {:>10}\n",
+        s.split_id,
+        s.keep,
+        s.kept,
+        modes.len(),
+        s.direct.len(),
+        "mode",
+        "cms_hz",
+        "direct_hz",
+        "error_%"
+    );
+    for (index, cms, direct, error) in synthesis_errors(s, modes, listed) {
+        let _ = writeln!(out, "{index:>5} {cms:>12.4} {direct:>12.4} {error:>10.2e}");
+    }
+    out
+}
+
+fn synthesis_json(s: &Synthesis, modes: &Modes, listed: &[usize]) -> serde_json::Value {
+    let rows: Vec<serde_json::Value> = synthesis_errors(s, modes, listed)
+        .into_iter()
+        .map(|(index, cms, direct, error)| {
+            json!({"index": index, "cms_hz": cms, "direct_hz": direct, "error_pct": error})
+        })
+        .collect();
+    json!({
+        "method": "craig-bampton",
+        "split_joint": s.split_id,
+        "keep": s.keep,
+        "kept_per_substructure": s.kept,
+        "modes": rows,
+    })
 }

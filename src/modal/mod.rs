@@ -461,7 +461,7 @@ fn subspace_error(rigid: &Mat<f64>, vectors: &Mat<f64>, count: usize) -> f64 {
 }
 
 /// Makes the largest-magnitude joint component of each mode positive.
-fn apply_sign_rule(shapes: &mut Mat<f64>, joints: usize) {
+pub(crate) fn apply_sign_rule(shapes: &mut Mat<f64>, joints: usize) {
     for r in 0..shapes.ncols() {
         let col = shapes.col(r).subrows(0, joints);
         let largest = col.iter().fold(0.0f64, |a, &b| a.max(b.abs()));

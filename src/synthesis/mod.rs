@@ -5,6 +5,7 @@
 
 use faer::Mat;
 
+pub mod cms;
 mod component;
 pub mod derive;
 pub mod tune;

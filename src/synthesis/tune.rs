@@ -116,3 +116,61 @@ pub(crate) fn newton(
     let (w, _) = evaluate(p)?;
     Err(no_solution(w, w))
 }
+
+/// What an inverse solution on a model varies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Vary {
+    /// The stiffness of the spring with this index in [`Model::springs`].
+    Spring(usize),
+    /// The inertia of the joint with this index in [`Model::joints`].
+    Inertia(usize),
+}
+
+/// The value (in the consistent system: in·lb/rad or lb·in·s²) that gives elastic mode
+/// `elastic_mode` (1-based) of `model` the frequency `target_hz`, and the updated model.
+pub fn tune_model(
+    model: &crate::model::Model,
+    vary: Vary,
+    elastic_mode: usize,
+    target_hz: f64,
+) -> Result<(Solved, crate::model::Model), SynthesisError> {
+    let with = |p: f64| {
+        let mut updated = model.clone();
+        match vary {
+            Vary::Spring(s) => updated.springs[s].k = p,
+            Vary::Inertia(j) => updated.joints[j].mass_inertia = p,
+        }
+        updated
+    };
+    let initial = match vary {
+        Vary::Spring(s) => model.springs[s].k,
+        Vary::Inertia(j) => model.joints[j].mass_inertia,
+    };
+    let rigid = model.components().len();
+    let mode = rigid + elastic_mode - 1;
+    let evaluate = |p: f64| -> Result<(f64, f64), SynthesisError> {
+        let modes = modal::solve(&with(p)).map_err(|e| SynthesisError::Eigen(e.to_string()))?;
+        if mode >= modes.len() {
+            return Err(SynthesisError::Lengths(format!(
+                "the model has {} elastic modes, not {elastic_mode}",
+                modes.len() - rigid
+            )));
+        }
+        let phi = |i: usize| modes.shapes[(i, mode)];
+        let slope = match vary {
+            Vary::Spring(s) => (phi(model.springs[s].a) - phi(model.springs[s].b)).powi(2),
+            Vary::Inertia(j) => -modes.omega2[mode] * phi(j).powi(2),
+        };
+        Ok((modes.omega2[mode], slope))
+    };
+    let what = match vary {
+        Vary::Spring(s) => format!(
+            "stiffness of spring {}-{}",
+            model.joints[model.springs[s].a].id, model.joints[model.springs[s].b].id
+        ),
+        Vary::Inertia(j) => format!("inertia of joint {}", model.joints[j].id),
+    };
+    let bounds = (initial * 1e-3, initial * 1e3);
+    let solved = newton(&what, mode, target_hz, initial, bounds, evaluate)?;
+    Ok((solved.clone(), with(solved.value)))
+}
