@@ -452,3 +452,63 @@ fn tune_places_the_spacecraft_mode() {
         "a lower frequency needs a softer spring"
     );
 }
+
+/// Mode `r` of `b` signed to agree with mode `r` of `a` on the first four joints.
+fn aligned_sign(a: &beco::Modes, b: &beco::Modes, r: usize) -> f64 {
+    let dot: f64 = (0..4).map(|j| a.component(r, j) * b.component(r, j)).sum();
+    dot.signum()
+}
+
+#[test]
+fn spacecraft_participation_equals_the_modal_form() {
+    // φ_k = φ44 + μ(φ45 − φ44) α_k from the branch form equals θ_att + q α_k from the
+    // modal form, where q is the component's modal coordinate.
+    let c = component("ranger_survey.toml");
+    let modal_form = modal::solve(&host_with(&c, Form::Modal, 1)).unwrap();
+    let branch_model = host_with(&c, Form::Branches, 1);
+    let branch_form = modal::solve(&branch_model).unwrap();
+    let (attach, branch) = (1, branch_model.joint_index(100).unwrap());
+    for r in 1..modal_form.len() {
+        let sign = aligned_sign(&modal_form, &branch_form, r);
+        let theta = modal_form.component(r, attach);
+        let q = modal_form.shapes[(4, r)];
+        let k = |j| sign * branch_form.component(r, j);
+        let stations = c.participation(k(attach), &[k(branch)]).unwrap();
+        for (point, (_, phi)) in c.stations.iter().zip(&stations) {
+            let expected = theta + q * point.alpha[0];
+            assert!(
+                (phi - expected).abs() <= 1e-7 * theta.abs().max(q.abs()),
+                "mode {r} {}",
+                point.label
+            );
+        }
+    }
+}
+
+#[test]
+fn engine_effective_angle_equals_the_modal_form() {
+    // φ_B = −x_T/a: from the branch form with the 0.5725/0.4273 coefficients, and from
+    // the modal form as α − Σ (e_i + r) q_i / a.
+    let c = component("atlas_engine.toml");
+    let (a, r_cg) = (5.0, 2.5);
+    let e = [step(&c, "e1").value, step(&c, "e2").value];
+    let modal_form = modal::solve(&host_with(&c, Form::Modal, 1)).unwrap();
+    let branch_model = host_with(&c, Form::Branches, 1);
+    let branch_form = modal::solve(&branch_model).unwrap();
+    let (b1, b2) = (
+        branch_model.joint_index(100).unwrap(),
+        branch_model.joint_index(101).unwrap(),
+    );
+    for r in 1..modal_form.len() {
+        let sign = aligned_sign(&modal_form, &branch_form, r);
+        let alpha = modal_form.component(r, 1);
+        let q = [modal_form.shapes[(4, r)], modal_form.shapes[(5, r)]];
+        let expected = alpha - (0..2).map(|i| (e[i] + r_cg) * q[i] / a).sum::<f64>();
+        let k = |j| sign * branch_form.component(r, j);
+        let phi_b = c.effective_angle(k(1), &[k(b1), k(b2)]).unwrap();
+        assert!(
+            (phi_b - expected).abs() <= 1e-7 * expected.abs().max(alpha.abs()),
+            "mode {r}: {phi_b} vs {expected}"
+        );
+    }
+}

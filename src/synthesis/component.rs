@@ -26,8 +26,20 @@ pub struct Component {
     /// Coefficients of the effective angle for plotting (φ_B, φ_C): the attachment's
     /// rotation plus Σ c_i (branch_i − attachment).
     pub plotting_coefficients: Option<Vec<f64>>,
+    /// Surveyed stations and their shapes relative to the attachment (α = θ − θ_b),
+    /// for drawing the component's participation in a vehicle mode.
+    pub stations: Vec<SurveyPoint>,
     /// The file's text, so results can carry what produced them.
     pub text: String,
+}
+
+/// A surveyed station: its label, station, and rotation relative to the attachment in
+/// each surveyed mode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SurveyPoint {
+    pub label: String,
+    pub station: f64,
+    pub alpha: Vec<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -311,6 +323,7 @@ fn from_modal(f: ModalFile) -> Result<Component, SynthesisError> {
         modal,
         derivation,
         plotting_coefficients: None,
+        stations: Vec::new(),
         text: String::new(),
     })
 }
@@ -323,6 +336,43 @@ impl Component {
     fn with_notes(mut self, notes: &BTreeMap<String, String>) -> Self {
         self.derivation = self.derivation.with_notes(notes);
         self
+    }
+
+    /// The effective angle of an engine for plotting (φ_B of II-B, φ_C of III-B): the
+    /// attachment's rotation plus Σ c_i (branch_i − attachment).
+    pub fn effective_angle(&self, attachment: f64, branches: &[f64]) -> Option<f64> {
+        let c = self.plotting_coefficients.as_ref()?;
+        (c.len() == branches.len()).then(|| {
+            attachment
+                + c.iter()
+                    .zip(branches)
+                    .map(|(c, b)| c * (b - attachment))
+                    .sum::<f64>()
+        })
+    }
+
+    /// The rotation of each surveyed station in a vehicle mode (Section II-A-3):
+    /// `φ_k = φ_att + Σ_r μ_r (φ_branch,r − φ_att) α_k,r`, from the mode's rotations at
+    /// the attachment and at the component's branch joints.
+    pub fn participation(&self, attachment: f64, branches: &[f64]) -> Option<Vec<(f64, f64)>> {
+        let (equivalent, _) = self.modal.branches().ok()?;
+        if equivalent.len() != branches.len() || !self.modal.is_diagonal() {
+            return None;
+        }
+        Some(
+            self.stations
+                .iter()
+                .map(|s| {
+                    let elastic: f64 = equivalent
+                        .iter()
+                        .zip(branches)
+                        .zip(&s.alpha)
+                        .map(|((b, phi), alpha)| b.mu * (phi - attachment) * alpha)
+                        .sum();
+                    (s.station, attachment + elastic)
+                })
+                .collect(),
+        )
     }
 
     /// The equivalent branches of `count` identical components at joint `attach`, as a

@@ -4,7 +4,7 @@
 
 use super::component::{parse_unit, AtlasEngineFile, CentaurEngineFile, SurveyFile};
 use super::tune::{self, Parameter};
-use super::{Component, ModalComponent, SynthesisError};
+use super::{Component, ModalComponent, SurveyPoint, SynthesisError};
 use crate::units::InertiaUnit;
 use faer::Mat;
 use std::collections::BTreeMap;
@@ -195,6 +195,15 @@ pub(super) fn survey(f: SurveyFile) -> Result<Component, SynthesisError> {
         )));
     }
     let base = base_rotation(&f, modes)?;
+    let stations: Vec<SurveyPoint> = f
+        .stations
+        .iter()
+        .map(|s| SurveyPoint {
+            label: s.label.clone(),
+            station: s.station,
+            alpha: s.shapes.iter().zip(&base).map(|(t, b)| t - b).collect(),
+        })
+        .collect();
 
     let mut steps = Steps::new(&f.reference);
     if let Some(total) = f.stations.iter().map(|s| s.weight).sum::<Option<f64>>() {
@@ -286,6 +295,7 @@ pub(super) fn survey(f: SurveyFile) -> Result<Component, SynthesisError> {
         modal,
         derivation: steps.finish(f.description),
         plotting_coefficients: None,
+        stations,
         text: String::new(),
     })
 }
@@ -519,6 +529,7 @@ pub(super) fn atlas_engine(f: AtlasEngineFile) -> Result<Component, SynthesisErr
         modal,
         derivation: steps.finish(f.description),
         plotting_coefficients: Some(coefficients),
+        stations: Vec::new(),
         text: String::new(),
     })
 }
@@ -608,6 +619,7 @@ pub(super) fn centaur_engine(f: CentaurEngineFile) -> Result<Component, Synthesi
         modal,
         derivation: steps.finish(f.description),
         plotting_coefficients: coefficients,
+        stations: Vec::new(),
         text: String::new(),
     })
 }

@@ -10,7 +10,7 @@ mod component;
 pub mod derive;
 pub mod tune;
 
-pub use component::Component;
+pub use component::{Component, SurveyPoint};
 
 /// A component in cantilever normal-mode coordinates, attached at one joint, in the
 /// model's consistent mass units (lb·in·s² or kg·m²).
