@@ -25,6 +25,7 @@ pub mod io;
 pub mod modal;
 pub mod model;
 pub mod plot;
+pub mod signal;
 pub mod synthesis;
 pub mod units;
 

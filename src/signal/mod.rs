@@ -1,0 +1,205 @@
+//! Signal processing: real FFT plans, windows, and the regularized frequency-domain
+//! deconvolution of [`deconvolve`].
+//!
+//! FFT convention (RustFFT's): the forward transform is unnormalized,
+//! `X_k = Σ_n x_n e^{−2πikn/N}`; the inverse divides by `N` here, so a forward and an
+//! inverse transform round-trip exactly. Real transforms keep bins `0..=N/2`, bin `k`
+//! at `k/(N·dt)` Hz.
+
+pub mod deconvolve;
+
+use faer::c64;
+use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
+use std::sync::Arc;
+
+/// Errors of signal processing.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SignalError {
+    #[error("{what} is {value}; it must be {requirement}")]
+    Value {
+        what: String,
+        value: f64,
+        requirement: &'static str,
+    },
+    #[error("{0}")]
+    Lengths(String),
+    #[error("the record has a non-finite sample at index {index}")]
+    NonFinite { index: usize },
+}
+
+/// A forward and inverse real FFT of one length, planned once.
+#[derive(Clone)]
+pub struct RealFft {
+    len: usize,
+    forward: Arc<dyn RealToComplex<f64>>,
+    inverse: Arc<dyn ComplexToReal<f64>>,
+}
+
+impl std::fmt::Debug for RealFft {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "RealFft({})", self.len)
+    }
+}
+
+impl RealFft {
+    pub fn new(len: usize) -> RealFft {
+        let mut planner = RealFftPlanner::<f64>::new();
+        RealFft {
+            len,
+            forward: planner.plan_fft_forward(len),
+            inverse: planner.plan_fft_inverse(len),
+        }
+    }
+
+    /// Transform length.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether the length is zero.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Number of bins of the half spectrum, `N/2 + 1`.
+    pub fn bins(&self) -> usize {
+        self.len / 2 + 1
+    }
+
+    /// Forward transform of `x`, zero-padded (or truncated) to the plan's length.
+    pub fn forward(&self, x: &[f64]) -> Vec<c64> {
+        let mut input = vec![0.0; self.len];
+        let used = x.len().min(self.len);
+        input[..used].copy_from_slice(&x[..used]);
+        let mut output = vec![c64::new(0.0, 0.0); self.bins()];
+        self.forward
+            .process(&mut input, &mut output)
+            .expect("buffer lengths match the plan");
+        output
+    }
+
+    /// Inverse transform of a half spectrum, normalized by `1/N`.
+    pub fn inverse(&self, spectrum: &[c64]) -> Vec<f64> {
+        let mut input = spectrum.to_vec();
+        // A real signal's DC and Nyquist bins are real; drop round-off imaginary parts.
+        input[0].im = 0.0;
+        if self.len % 2 == 0 {
+            let last = input.len() - 1;
+            input[last].im = 0.0;
+        }
+        let mut output = vec![0.0; self.len];
+        self.inverse
+            .process(&mut input, &mut output)
+            .expect("buffer lengths match the plan");
+        let scale = 1.0 / self.len as f64;
+        output.iter_mut().for_each(|v| *v *= scale);
+        output
+    }
+
+    /// Frequency of each bin, Hz.
+    pub fn frequencies_hz(&self, dt_s: f64) -> Vec<f64> {
+        (0..self.bins())
+            .map(|k| k as f64 / (self.len as f64 * dt_s))
+            .collect()
+    }
+
+    /// Weight of each half-spectrum bin in a sum over the full spectrum (Parseval):
+    /// 1 for DC (and Nyquist for even lengths), 2 for the others.
+    pub fn bin_weights(&self) -> Vec<f64> {
+        let bins = self.bins();
+        (0..bins)
+            .map(|k| {
+                if k == 0 || (self.len % 2 == 0 && k == bins - 1) {
+                    1.0
+                } else {
+                    2.0
+                }
+            })
+            .collect()
+    }
+}
+
+/// The smallest `2^a 3^b 5^c` not below `n` (fast FFT lengths).
+pub fn fast_len(n: usize) -> usize {
+    let mut best = n.max(1).next_power_of_two();
+    let mut p5 = 1usize;
+    while p5 < best {
+        let mut p35 = p5;
+        while p35 < best {
+            let mut candidate = p35;
+            while candidate < n {
+                candidate *= 2;
+            }
+            best = best.min(candidate);
+            p35 *= 3;
+        }
+        p5 *= 5;
+    }
+    best
+}
+
+/// A Tukey (tapered cosine) window: flat, with cosine tapers over `fraction / 2` of
+/// the length at each end (`fraction` 0 is rectangular, 1 is Hann).
+pub fn tukey(len: usize, fraction: f64) -> Vec<f64> {
+    let fraction = fraction.clamp(0.0, 1.0);
+    let taper = ((fraction * (len.saturating_sub(1)) as f64) / 2.0).floor() as usize;
+    (0..len)
+        .map(|n| {
+            let from_edge = n.min(len - 1 - n);
+            if taper == 0 || from_edge >= taper {
+                1.0
+            } else {
+                0.5 * (1.0 - (std::f64::consts::PI * from_edge as f64 / taper as f64).cos())
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fft_round_trip_and_parseval() {
+        let x: Vec<f64> = (0..30).map(|n| ((n * 7 % 11) as f64 - 5.0) * 0.3).collect();
+        let fft = RealFft::new(30);
+        let spectrum = fft.forward(&x);
+        let back = fft.inverse(&spectrum);
+        for (a, b) in x.iter().zip(&back) {
+            assert!((a - b).abs() < 1e-13);
+        }
+        let energy: f64 = x.iter().map(|v| v * v).sum();
+        let spectral: f64 = spectrum
+            .iter()
+            .zip(fft.bin_weights())
+            .map(|(c, w)| w * c.norm_sqr())
+            .sum::<f64>()
+            / 30.0;
+        assert!((energy - spectral).abs() < 1e-10 * energy);
+        // A plain DFT at one bin.
+        let k = 4;
+        let dft: c64 = x
+            .iter()
+            .enumerate()
+            .map(|(n, v)| c64::from_polar(*v, -2.0 * std::f64::consts::PI * (k * n) as f64 / 30.0))
+            .sum();
+        assert!((dft - spectrum[k]).norm() < 1e-12);
+    }
+
+    #[test]
+    fn fast_lengths() {
+        assert_eq!(fast_len(1000), 1000);
+        assert_eq!(fast_len(1001), 1024);
+        assert_eq!(fast_len(1025), 1080);
+        assert_eq!(fast_len(7), 8);
+    }
+
+    #[test]
+    fn tukey_window() {
+        let w = tukey(11, 0.4);
+        assert_eq!(w[0], 0.0);
+        assert_eq!(w[5], 1.0);
+        assert!((w[1] - w[9]).abs() < 1e-15);
+        assert!(tukey(8, 0.0).iter().all(|&v| v == 1.0));
+    }
+}

@@ -1,0 +1,271 @@
+//! Regularized FFT deconvolution on records with known truth: the Ranger transfer
+//! function from a torque at the gimbal block (41) to the angular acceleration at joint
+//! 43, a documented forcing, and seeded noise.
+
+mod common;
+
+use beco::modal;
+use beco::model::{LoadOptions, Model};
+use beco::signal::deconvolve::{time_domain_inverse, DeconvolutionPlan, Lambda};
+use beco::signal::{fast_len, RealFft};
+use faer::c64;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+const DT_S: f64 = 1.0 / 2000.0;
+const SAMPLES: usize = 3000;
+const BAND_HZ: (f64, f64) = (0.0, 600.0);
+
+/// θ̈43 per unit torque at 41: rigid-body term plus damped elastic modes.
+fn ranger_transfer() -> impl Fn(f64) -> c64 {
+    let model = Model::load(
+        common::spec_path("ranger_final.toml"),
+        LoadOptions::default(),
+    )
+    .unwrap();
+    let modes = modal::solve(&model).unwrap();
+    let (i41, i43) = (
+        model.joint_index(41).unwrap(),
+        model.joint_index(43).unwrap(),
+    );
+    let terms: Vec<(f64, f64, f64)> = (0..modes.len())
+        .map(|r| {
+            let product = modes.component(r, i41) * modes.component(r, i43);
+            (
+                product,
+                modes.omega2[r],
+                if modes.is_rigid(r) { 0.0 } else { 0.01 },
+            )
+        })
+        .collect();
+    move |f_hz: f64| {
+        let w = 2.0 * std::f64::consts::PI * f_hz;
+        terms
+            .iter()
+            .map(|&(p, w2, zeta)| {
+                if w2 == 0.0 {
+                    c64::new(p, 0.0)
+                } else {
+                    let wr = w2.sqrt();
+                    c64::new(-w * w * p, 0.0) / c64::new(w2 - w * w, 2.0 * zeta * wr * w)
+                }
+            })
+            .sum()
+    }
+}
+
+/// The band reaches 600 Hz, where the transfer function is small, so that the choice
+/// of λ matters (below 200 Hz the problem is only mildly ill-posed).
+///
+/// A thrust-decay torque with a 67 Hz pulsation, starting at 0.3 s (in·lb).
+fn truth_torque() -> Vec<f64> {
+    (0..SAMPLES)
+        .map(|n| {
+            let t = n as f64 * DT_S - 0.3;
+            if t < 0.0 {
+                0.0
+            } else {
+                let decay = (-t / 0.08).exp();
+                4.0e4 * (1.0 - decay) * (-t / 0.6).exp()
+                    + 1.5e4 * decay * (2.0 * std::f64::consts::PI * 67.0 * t).sin()
+            }
+        })
+        .collect()
+}
+
+fn plan() -> DeconvolutionPlan {
+    DeconvolutionPlan::new(fast_len(2 * SAMPLES), DT_S, ranger_transfer(), BAND_HZ).unwrap()
+}
+
+/// The response to `torque` on the plan's grid, and the in-band part of the torque,
+/// both over the first `keep` samples.
+fn respond_over(plan: &DeconvolutionPlan, torque: &[f64], keep: usize) -> (Vec<f64>, Vec<f64>) {
+    let fft = RealFft::new(plan.len());
+    let spectrum = fft.forward(torque);
+    let frequencies = fft.frequencies_hz(DT_S);
+    let response: Vec<c64> = spectrum
+        .iter()
+        .zip(plan.transfer())
+        .map(|(t, h)| t * h)
+        .collect();
+    let banded: Vec<c64> = spectrum
+        .iter()
+        .zip(&frequencies)
+        .map(|(t, &f)| {
+            if f <= BAND_HZ.1 {
+                *t
+            } else {
+                c64::new(0.0, 0.0)
+            }
+        })
+        .collect();
+    let mut a = fft.inverse(&response);
+    let mut t = fft.inverse(&banded);
+    a.truncate(keep);
+    t.truncate(keep);
+    (a, t)
+}
+
+/// The response over the record's length: what a recorder would have kept.
+fn respond(plan: &DeconvolutionPlan, torque: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    respond_over(plan, torque, torque.len())
+}
+
+fn add_noise(signal: &[f64], snr_db: f64, seed: u64) -> (Vec<f64>, f64) {
+    let rms = (signal.iter().map(|v| v * v).sum::<f64>() / signal.len() as f64).sqrt();
+    let sigma = rms / 10f64.powf(snr_db / 20.0);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let normal = Normal::new(0.0, sigma).unwrap();
+    (
+        signal.iter().map(|v| v + normal.sample(&mut rng)).collect(),
+        sigma,
+    )
+}
+
+fn relative_error(estimate: &[f64], truth: &[f64]) -> f64 {
+    let error: f64 = estimate
+        .iter()
+        .zip(truth)
+        .map(|(e, t)| (e - t).powi(2))
+        .sum();
+    let norm: f64 = truth.iter().map(|t| t * t).sum();
+    (error / norm).sqrt()
+}
+
+#[test]
+fn noise_free_round_trip_recovers_the_band_to_machine_precision() {
+    // The whole periodic response on the padded grid: nothing is cut off, so the only
+    // loss is outside the band.
+    let plan = plan();
+    let (measured, banded) = respond_over(&plan, &truth_torque(), plan.len());
+    let result = plan
+        .run(&measured, Lambda::Relative(1e-20), Some(0.0))
+        .unwrap();
+    let error = relative_error(&result.forcing, &banded);
+    assert!(error < 1e-9, "relative error {error:e}");
+}
+
+#[test]
+fn error_falls_as_snr_rises() {
+    let plan = plan();
+    let (clean, banded) = respond(&plan, &truth_torque());
+    let mut previous = f64::INFINITY;
+    for snr_db in [20.0, 30.0, 40.0] {
+        let (measured, sigma) = add_noise(&clean, snr_db, 7);
+        let result = plan.run(&measured, Lambda::Gcv, None).unwrap();
+        let error = relative_error(&result.forcing, &banded);
+        assert!(
+            error < previous,
+            "SNR {snr_db} dB: error {error} not below {previous}"
+        );
+        assert!(error < 0.5, "SNR {snr_db} dB: error {error}");
+        // The noise estimate from the spectrum above the band is close to the truth.
+        assert!(
+            (result.noise_rms / sigma - 1.0).abs() < 0.2,
+            "noise {} vs {sigma}",
+            result.noise_rms
+        );
+        // The re-predicted record matches the measured one to within the noise.
+        assert!(
+            result.residual_rms < 1.3 * sigma,
+            "residual {} vs noise {sigma}",
+            result.residual_rms
+        );
+        previous = error;
+    }
+}
+
+#[test]
+fn gcv_and_l_curve_pick_lambda_near_the_best() {
+    let plan = plan();
+    let (clean, banded) = respond(&plan, &truth_torque());
+    let (measured, sigma) = add_noise(&clean, 20.0, 11);
+    // The λ that minimizes the true error, on a fine grid.
+    let (best_lambda, best_error) = (0..200)
+        .map(|i| 10f64.powf(-16.0 + 14.0 * i as f64 / 199.0))
+        .map(|l| {
+            (
+                l,
+                relative_error(
+                    &plan
+                        .run(&measured, Lambda::Relative(l), Some(sigma))
+                        .unwrap()
+                        .forcing,
+                    &banded,
+                ),
+            )
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap();
+    for criterion in [Lambda::Gcv, Lambda::LCurve, Lambda::Discrepancy] {
+        let result = plan.run(&measured, criterion, None).unwrap();
+        let ratio = result.lambda_relative / best_lambda;
+        assert!(
+            (0.2..=5.0).contains(&ratio),
+            "{}: λ {:e} against the best {best_lambda:e}",
+            criterion.name(),
+            result.lambda_relative
+        );
+        let error = relative_error(&result.forcing, &banded);
+        assert!(
+            error < 1.5 * best_error,
+            "{}: error {error} against {best_error}",
+            criterion.name()
+        );
+    }
+    // The Wiener weights come from a raw periodogram, so they are noisier.
+    let wiener = plan.run(&measured, Lambda::Wiener, None).unwrap();
+    let error = relative_error(&wiener.forcing, &banded);
+    assert!(
+        error < 3.0 * best_error,
+        "wiener: error {error} against {best_error}"
+    );
+}
+
+#[test]
+fn uncertainty_band_covers_the_error() {
+    let plan = plan();
+    let (clean, banded) = respond(&plan, &truth_torque());
+    let (measured, _) = add_noise(&clean, 30.0, 5);
+    let result = plan.run(&measured, Lambda::Gcv, None).unwrap();
+    // Noise-only part: run the same filter on the noise alone (the bias of a
+    // regularized solution is not noise and is not in the band).
+    let noise: Vec<f64> = measured.iter().zip(&clean).map(|(m, c)| m - c).collect();
+    let on_noise = plan
+        .run(
+            &noise,
+            Lambda::Relative(result.lambda_relative),
+            Some(result.noise_rms),
+        )
+        .unwrap();
+    let rms = (on_noise.forcing.iter().map(|v| v * v).sum::<f64>() / noise.len() as f64).sqrt();
+    assert!(
+        (rms / result.forcing_std - 1.0).abs() < 0.3,
+        "propagated {} against observed {rms}",
+        result.forcing_std
+    );
+    let _ = banded;
+}
+
+#[test]
+fn time_domain_inverse_diverges_where_the_frequency_domain_stays_bounded() {
+    let plan = plan();
+    let (clean, _) = respond(&plan, &truth_torque());
+    let (measured, _) = add_noise(&clean, 40.0, 3);
+    // Discrete impulse response on the same grid.
+    let fft = RealFft::new(plan.len());
+    let impulse = fft.inverse(plan.transfer());
+    let time_domain = time_domain_inverse(&impulse[..SAMPLES], &measured);
+    let frequency_domain = plan.run(&measured, Lambda::Gcv, None).unwrap();
+    let peak = |x: &[f64]| x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    let truth_peak = peak(&truth_torque());
+    assert!(peak(&frequency_domain.forcing) < 2.0 * truth_peak);
+    let exploded =
+        !time_domain.iter().all(|v| v.is_finite()) || peak(&time_domain) > 1e6 * truth_peak;
+    assert!(
+        exploded,
+        "time-domain peak {:e} against truth {truth_peak:e}",
+        peak(&time_domain)
+    );
+}
