@@ -25,6 +25,7 @@ pub mod io;
 pub mod modal;
 pub mod model;
 pub mod plot;
+pub mod response;
 pub mod units;
 
 pub use modal::{ModalError, Modes};

@@ -1,0 +1,149 @@
+//! Frequency response functions: the steady-state response of an output to a unit
+//! harmonic torque at an input joint, by modal superposition (all modes, no truncation).
+
+use super::{modal_damping, Output, ResponseError};
+use crate::modal::Modes;
+use crate::model::{Damping, Model};
+use faer::c64;
+use std::f64::consts::PI;
+
+/// A frequency response function from a torque at one joint to one [`Output`], ready to
+/// be evaluated at any frequency.
+///
+/// With modal gains `g_r = φ_in,r · c_out,r` (`c` the output's modal coefficient):
+/// the angle is `−g_rigid/ω² + Σ_elastic g_r / (ω_r² − ω² + 2iζ_r ω_r ω)`, the velocity
+/// `iω` times it, the acceleration `−ω²` times it (so the rigid-body term of the
+/// acceleration is the constant `g_rigid`), and a spring's torque is the angle form with
+/// the spring's coefficients `k·(φa − φb)` (zero in a rigid-body mode).
+#[derive(Debug, Clone)]
+pub struct Frf {
+    output: Output,
+    /// Σ over rigid-body modes of φ_in φ_out.
+    rigid_gain: f64,
+    omega2: Vec<f64>,
+    two_zeta_omega: Vec<f64>,
+    gain: Vec<f64>,
+}
+
+impl Frf {
+    /// The FRF from a torque at joint index `input_joint` to `output`, with the modal
+    /// damping of `damping`.
+    pub fn new(
+        model: &Model,
+        modes: &Modes,
+        input_joint: usize,
+        output: Output,
+        damping: &Damping,
+    ) -> Result<Frf, ResponseError> {
+        debug_assert_eq!(model.len(), modes.shapes.nrows());
+        let zeta = modal_damping(modes, damping)?;
+        let gain_of = |r: usize| modes.component(r, input_joint) * output.modal_coefficient(modes, r);
+        let rigid_gain = (0..modes.rigid_count).map(gain_of).sum();
+        let elastic = modes.rigid_count..modes.len();
+        Ok(Frf {
+            output,
+            rigid_gain,
+            omega2: elastic.clone().map(|r| modes.omega2[r]).collect(),
+            two_zeta_omega: elastic
+                .clone()
+                .map(|r| 2.0 * zeta[r] * modes.omega2[r].sqrt())
+                .collect(),
+            gain: elastic.map(gain_of).collect(),
+        })
+    }
+
+    /// The output this FRF is of.
+    pub fn output(&self) -> Output {
+        self.output
+    }
+
+    /// Whether the FRF is finite at 0 Hz (false for the angle and velocity of a joint
+    /// that the rigid-body mode moves).
+    pub fn is_finite_at_zero(&self) -> bool {
+        matches!(self.output, Output::Acceleration(_) | Output::Torque(_)) || self.rigid_gain == 0.0
+    }
+
+    /// The complex response at `freq_hz` (infinite at 0 Hz when
+    /// [`Frf::is_finite_at_zero`] is false).
+    pub fn eval(&self, freq_hz: f64) -> c64 {
+        let w = 2.0 * PI * freq_hz;
+        let w2 = w * w;
+        let elastic: c64 = self
+            .omega2
+            .iter()
+            .zip(&self.two_zeta_omega)
+            .zip(&self.gain)
+            .map(|((&wr2, &c), &g)| c64::new(g, 0.0) / c64::new(wr2 - w2, c * w))
+            .sum();
+        let rigid_angle = if self.rigid_gain == 0.0 {
+            0.0
+        } else {
+            -self.rigid_gain / w2
+        };
+        match self.output {
+            Output::Angle(_) | Output::Torque(_) => elastic + rigid_angle,
+            Output::Velocity(_) => c64::new(0.0, w) * elastic + c64::new(0.0, -self.rigid_gain / w),
+            Output::Acceleration(_) => elastic * -w2 + self.rigid_gain,
+        }
+    }
+
+    /// The response at each frequency, Hz; every frequency must be finite and not
+    /// negative, and above 0 when the FRF is infinite there.
+    pub fn eval_many(&self, freq_hz: &[f64]) -> Result<Vec<c64>, ResponseError> {
+        for &f in freq_hz {
+            if !(f.is_finite() && f >= 0.0) {
+                return Err(ResponseError::BadFrequency { freq_hz: f });
+            }
+            if f == 0.0 && !self.is_finite_at_zero() {
+                return Err(ResponseError::ZeroFrequency {
+                    quantity: self.output.quantity(),
+                });
+            }
+        }
+        Ok(freq_hz.iter().map(|&f| self.eval(f)).collect())
+    }
+}
+
+/// The frequencies of a real FFT of `len` samples at `dt_s`: `k / (len·dt)`,
+/// `k = 0 ..= len/2`.
+pub fn fft_grid_hz(len: usize, dt_s: f64) -> Result<Vec<f64>, ResponseError> {
+    if !(dt_s.is_finite() && dt_s > 0.0) {
+        return Err(ResponseError::BadTimeStep { dt_s });
+    }
+    let df = 1.0 / (len as f64 * dt_s);
+    Ok((0..=len / 2).map(|k| k as f64 * df).collect())
+}
+
+/// Parses a grid `START:STOP:STEP` (Hz, STOP included when on the grid).
+pub fn parse_grid_hz(text: &str) -> Result<Vec<f64>, ResponseError> {
+    let bad = |problem: &str| ResponseError::BadGrid {
+        text: text.to_string(),
+        problem: problem.to_string(),
+    };
+    let parts: Vec<&str> = text.split(':').map(str::trim).collect();
+    let [start, stop, step] = parts[..] else {
+        return Err(bad("write it as START:STOP:STEP, in Hz (e.g. 0:150:0.1)"));
+    };
+    let number = |s: &str, what: &str| {
+        s.parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| bad(&format!("{what} `{s}` is not a finite number")))
+    };
+    let (start, stop, step) = (
+        number(start, "START")?,
+        number(stop, "STOP")?,
+        number(step, "STEP")?,
+    );
+    if start < 0.0 || stop < start {
+        return Err(bad("it needs 0 ≤ START ≤ STOP"));
+    }
+    if step <= 0.0 {
+        return Err(bad("STEP must be positive"));
+    }
+    let count = ((stop - start) / step * (1.0 + 1e-12)).floor() as usize + 1;
+    if count > 10_000_000 {
+        return Err(bad("more than 10⁷ frequencies; use a coarser STEP"));
+    }
+    Ok((0..count).map(|k| start + k as f64 * step).collect())
+}
