@@ -1,7 +1,9 @@
 //! Command-line interface. Exit codes: 0 success, 1 internal failure, 2 usage error
 //! (bad flags, unknown point), 3 data error (a spec or record that cannot be used).
 
+mod frf;
 mod modes;
+mod simulate;
 
 use anyhow::Result;
 use beco::model::{LoadOptions, Model, ModelError};
@@ -29,6 +31,11 @@ struct Cli {
 enum Command {
     /// Free-free torsional modes of a model spec.
     Modes(modes::Args),
+    /// Frequency response between a torque at one joint and a joint's motion or a
+    /// spring's torque.
+    Frf(frf::Args),
+    /// Exact modal transient response to torque histories (CSV or built-in shapes).
+    Simulate(simulate::Args),
 }
 
 /// Output formats of the reporting commands.
@@ -48,6 +55,8 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Modes(args) => modes::run(args),
+        Command::Frf(args) => frf::run(args),
+        Command::Simulate(args) => simulate::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -72,6 +81,13 @@ fn exit_code(error: &anyhow::Error) -> u8 {
         }
         if cause.is::<beco::ModalError>() {
             return EXIT_DATA;
+        }
+        if let Some(response_error) = cause.downcast_ref::<beco::response::ResponseError>() {
+            return if response_error.is_usage() {
+                EXIT_USAGE
+            } else {
+                EXIT_DATA
+            };
         }
     }
     1

@@ -283,6 +283,21 @@ impl TimeHistory {
     }
 }
 
+impl TimeHistory {
+    /// Checks that the history has one column per input; `origin` names it in the error.
+    pub fn check_columns(&self, expected: usize, origin: &str) -> Result<(), ResponseError> {
+        if self.columns.len() == expected {
+            return Ok(());
+        }
+        Err(ResponseError::ColumnCount {
+            path: origin.to_string(),
+            found: self.columns.len(),
+            names: self.names.join(", "),
+            expected,
+        })
+    }
+}
+
 /// Checks that `t` continues the increasing, uniform time `previous`.
 fn check_time(previous: &[f64], t: f64) -> Result<(), String> {
     let Some(&last) = previous.last() else {

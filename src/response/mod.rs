@@ -76,6 +76,16 @@ pub enum ResponseError {
         #[source]
         source: std::io::Error,
     },
+    #[error(
+        "{path}: {found} torque column(s) after `time_s` ({names}) but {expected} input point(s) given; \
+         give one column per input, in the order of the inputs"
+    )]
+    ColumnCount {
+        path: String,
+        found: usize,
+        names: String,
+        expected: usize,
+    },
     #[error("{path}, line {line}: {problem}")]
     Csv {
         path: String,
