@@ -18,7 +18,11 @@ fn chain_model() -> Model {
     let mut spec = String::from("name = \"bench chain\"\njoints = [\n");
     for j in 1..=JOINTS {
         let inertia = 1.0e5 * (1.0 + 0.5 * ((j * 7) % 11) as f64 / 11.0);
-        let _ = writeln!(spec, "  {{ id = {j}, station = {}.0, inertia = {inertia} }},", 10 * j);
+        let _ = writeln!(
+            spec,
+            "  {{ id = {j}, station = {}.0, inertia = {inertia} }},",
+            10 * j
+        );
     }
     spec.push_str("]\nsprings = [\n");
     for j in 1..JOINTS {

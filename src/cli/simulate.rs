@@ -33,7 +33,12 @@ pub struct Args {
     #[arg(long, value_name = "POINTS")]
     output: Option<String>,
     /// Quantities at each output joint, comma separated.
-    #[arg(long, value_enum, value_delimiter = ',', default_value = "acceleration")]
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "acceleration"
+    )]
     quantity: Vec<Quantity>,
     /// Springs whose torque k·(θA − θB) to write, comma separated (e.g. 5-43).
     #[arg(long, value_name = "A-B,...")]
@@ -88,7 +93,9 @@ pub fn run(args: Args) -> Result<()> {
         },
         static_correction: !args.no_static_correction,
     };
-    let plan = TransientPlan::new(&model, &modes, &damping, dt_s, &inputs, &outputs, truncation)?;
+    let plan = TransientPlan::new(
+        &model, &modes, &damping, dt_s, &inputs, &outputs, truncation,
+    )?;
     let histories: Vec<&[f64]> = torques.iter().map(Vec::as_slice).collect();
     let mut response = plan.run(&histories)?;
     response.start_s = start_s;
@@ -109,7 +116,14 @@ pub fn run(args: Args) -> Result<()> {
     let damping_text = describe_damping(&damping);
     print!(
         "{}",
-        summary(&model, &args, &plan, &response, cost.as_deref(), &damping_text)
+        summary(
+            &model,
+            &args,
+            &plan,
+            &response,
+            cost.as_deref(),
+            &damping_text
+        )
     );
     if let Some(path) = &args.out {
         beco::io::write_bytes(path, response.to_csv(&model).as_bytes())
@@ -170,7 +184,9 @@ fn outputs(model: &Model, args: &Args) -> Result<Vec<Output>> {
         }
     }
     if outputs.is_empty() {
-        return Err(UsageError("give --output POINTS or --springs A-B,... (or both)".into()).into());
+        return Err(
+            UsageError("give --output POINTS or --springs A-B,... (or both)".into()).into(),
+        );
     }
     Ok(outputs)
 }
@@ -220,7 +236,8 @@ fn summary(
     if report.kept_elastic == report.total_elastic {
         let _ = writeln!(out, "all {} elastic modes kept", report.total_elastic);
     } else {
-        let _ = writeln!(
+        let _ =
+            writeln!(
             out,
             "{} of {} elastic modes kept (up to {} Hz; first dropped {} Hz); static correction {}",
             report.kept_elastic,
@@ -248,7 +265,10 @@ fn summary(
         let (peak_k, peak) = values
             .iter()
             .enumerate()
-            .fold((0, 0.0f64), |(k, p), (i, v)| if v.abs() > p { (i, v.abs()) } else { (k, p) });
+            .fold(
+                (0, 0.0f64),
+                |(k, p), (i, v)| if v.abs() > p { (i, v.abs()) } else { (k, p) },
+            );
         let _ = write!(
             out,
             "{:>28} {:>14.6e} {:>10.5} {:>14.6e}",

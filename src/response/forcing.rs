@@ -217,9 +217,12 @@ impl TimeHistory {
             .enumerate()
             .map(|(i, l)| (i + 1, l.trim()))
             .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
-        let (header_line, header) = lines
-            .next()
-            .ok_or_else(|| error(1, "the file is empty; expected a header `time_s,...`".into()))?;
+        let (header_line, header) = lines.next().ok_or_else(|| {
+            error(
+                1,
+                "the file is empty; expected a header `time_s,...`".into(),
+            )
+        })?;
         let names: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
         if names[0] != "time_s" {
             return Err(error(
@@ -228,10 +231,7 @@ impl TimeHistory {
             ));
         }
         if names.len() < 2 {
-            return Err(error(
-                header_line,
-                "no torque column after `time_s`".into(),
-            ));
+            return Err(error(header_line, "no torque column after `time_s`".into()));
         }
         let mut time = Vec::new();
         let mut columns = vec![Vec::new(); names.len() - 1];
@@ -251,12 +251,18 @@ impl TimeHistory {
             }
             for (c, field) in fields.iter().enumerate() {
                 let value: f64 = field.parse().map_err(|_| {
-                    error(line, format!("column `{}`: `{field}` is not a number", names[c]))
+                    error(
+                        line,
+                        format!("column `{}`: `{field}` is not a number", names[c]),
+                    )
                 })?;
                 if !value.is_finite() {
                     return Err(error(
                         line,
-                        format!("column `{}`: the value is {value}; values must be finite", names[c]),
+                        format!(
+                            "column `{}`: the value is {value}; values must be finite",
+                            names[c]
+                        ),
                     ));
                 }
                 if c == 0 {

@@ -37,7 +37,8 @@ impl Frf {
     ) -> Result<Frf, ResponseError> {
         debug_assert_eq!(model.len(), modes.shapes.nrows());
         let zeta = modal_damping(modes, damping)?;
-        let gain_of = |r: usize| modes.component(r, input_joint) * output.modal_coefficient(modes, r);
+        let gain_of =
+            |r: usize| modes.component(r, input_joint) * output.modal_coefficient(modes, r);
         let rigid_gain = (0..modes.rigid_count).map(gain_of).sum();
         let elastic = modes.rigid_count..modes.len();
         Ok(Frf {

@@ -34,7 +34,11 @@ pub fn plot_time_histories(
         chart
             .configure_mesh()
             .x_desc("time, s")
-            .y_desc(format!("{}, {}", output.quantity(), output.unit(model.units.system)))
+            .y_desc(format!(
+                "{}, {}",
+                output.quantity(),
+                output.unit(model.units.system)
+            ))
             .y_label_formatter(&|v| format!("{v:.2e}"))
             .draw()
             .map_err(|e| e.to_string())?;
@@ -66,11 +70,20 @@ pub fn plot_frf(
     let (m_lo, m_hi) = magnitude
         .iter()
         .map(|&m| positive(m))
-        .fold((f64::INFINITY, 0.0f64), |(lo, hi), m| (lo.min(m), hi.max(m)));
-    let (m_lo, m_hi) = if m_hi > m_lo { (m_lo / 1.5, m_hi * 1.5) } else { (m_lo / 10.0, m_lo * 10.0) };
+        .fold((f64::INFINITY, 0.0f64), |(lo, hi), m| {
+            (lo.min(m), hi.max(m))
+        });
+    let (m_lo, m_hi) = if m_hi > m_lo {
+        (m_lo / 1.5, m_hi * 1.5)
+    } else {
+        (m_lo / 10.0, m_lo * 10.0)
+    };
     draw_panels(path, 2, |panel, area| {
         let mut builder = ChartBuilder::on(area);
-        builder.margin(8).x_label_area_size(36).y_label_area_size(70);
+        builder
+            .margin(8)
+            .x_label_area_size(36)
+            .y_label_area_size(70);
         if panel == 0 {
             let mut chart = builder
                 .caption(format!("{title}: magnitude"), ("sans-serif", 16))
@@ -83,7 +96,10 @@ pub fn plot_frf(
                 .y_label_formatter(&|v| format!("{v:.1e}"))
                 .draw()
                 .map_err(|e| e.to_string())?;
-            let points = freq_hz.iter().zip(&magnitude).map(|(&f, &m)| (f, positive(m)));
+            let points = freq_hz
+                .iter()
+                .zip(&magnitude)
+                .map(|(&f, &m)| (f, positive(m)));
             chart
                 .draw_series(LineSeries::new(points, LINE.stroke_width(1)))
                 .map_err(|e| e.to_string())?;

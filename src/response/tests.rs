@@ -95,7 +95,11 @@ fn mode_step_matches_closed_forms_in_every_regime() {
             let (q, v) = propagate(&step, |k| f0 + slope * k as f64 * dt, steps);
             let (q_ref, v_ref) = linear_forcing(omega, zeta, f0, slope, t);
             // The size of a response to forcing of magnitude |f0| + |slope|·t.
-            let size = if omega > 0.0 { 2.0 / (omega * omega) } else { t * t };
+            let size = if omega > 0.0 {
+                2.0 / (omega * omega)
+            } else {
+                t * t
+            };
             let q_scale = q_ref.abs().max((f0.abs() + slope.abs() * t) * size);
             let v_scale = v_ref.abs().max(q_scale * omega.max(1.0 / t));
             assert!(
@@ -121,7 +125,10 @@ fn mode_step_matches_closed_forms_in_every_regime() {
             free_vibration(omega, zeta, 1.0, -2.0, t)
         };
         let scale = 1.0 + 2.0 * t + 2.0 / omega.max(1e-300);
-        assert!((q - q_ref).abs() <= 1e-10 * scale, "ω {omega} ζ {zeta}: q {q} vs {q_ref}");
+        assert!(
+            (q - q_ref).abs() <= 1e-10 * scale,
+            "ω {omega} ζ {zeta}: q {q} vs {q_ref}"
+        );
         assert!(
             (v - v_ref).abs() <= 1e-10 * scale * omega.max(1.0),
             "ω {omega} ζ {zeta}: v {v} vs {v_ref}"
@@ -175,8 +182,16 @@ fn two_dof_step_response_is_the_closed_form() {
         Output::Torque(spring),
     ];
     let dt = 1e-4;
-    let plan = TransientPlan::new(&s.model, &modes, &s.model.damping, dt, &[0], &outputs, Truncation::none())
-        .unwrap();
+    let plan = TransientPlan::new(
+        &s.model,
+        &modes,
+        &s.model.damping,
+        dt,
+        &[0],
+        &outputs,
+        Truncation::none(),
+    )
+    .unwrap();
     let torque = 500.0;
     let history = vec![torque; 2001];
     let response = plan.run(&[&history]).unwrap();
@@ -196,13 +211,26 @@ fn two_dof_step_response_is_the_closed_form() {
         ];
         for (o, want) in expected.iter().enumerate() {
             let got = response.values[o][k];
-            let scale = response.values[o].iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            assert!((got - want).abs() <= 1e-9 * scale, "output {o} at {t} s: {got} vs {want}");
+            let scale = response.values[o]
+                .iter()
+                .fold(0.0f64, |m, v| m.max(v.abs()));
+            assert!(
+                (got - want).abs() <= 1e-9 * scale,
+                "output {o} at {t} s: {got} vs {want}"
+            );
         }
     }
     // Undamped, the spring torque is T·m2/(m1 + m2)·(1 − cos ωt): peak twice the static.
-    let plan0 = TransientPlan::new(&s.model, &modes, &uniform_damping(0.0), dt, &[0], &outputs[3..], Truncation::none())
-        .unwrap();
+    let plan0 = TransientPlan::new(
+        &s.model,
+        &modes,
+        &uniform_damping(0.0),
+        dt,
+        &[0],
+        &outputs[3..],
+        Truncation::none(),
+    )
+    .unwrap();
     let torque_response = plan0.run(&[&history]).unwrap();
     for k in 0..history.len() {
         let t = k as f64 * dt;
@@ -217,9 +245,22 @@ fn two_dof_half_sine_response_is_the_closed_form() {
     let modes = modal::solve(&s.model).unwrap();
     let (amp, duration) = (800.0, 0.01);
     let dt = 1e-5;
-    let history = Shape::HalfSine { amp, duration_s: duration }.samples(dt, 0.05).unwrap();
-    let plan = TransientPlan::new(&s.model, &modes, &uniform_damping(0.0), dt, &[0], &[Output::Angle(1), Output::Acceleration(1)], Truncation::none())
-        .unwrap();
+    let history = Shape::HalfSine {
+        amp,
+        duration_s: duration,
+    }
+    .samples(dt, 0.05)
+    .unwrap();
+    let plan = TransientPlan::new(
+        &s.model,
+        &modes,
+        &uniform_damping(0.0),
+        dt,
+        &[0],
+        &[Output::Angle(1), Output::Acceleration(1)],
+        Truncation::none(),
+    )
+    .unwrap();
     let response = plan.run(&[&history]).unwrap();
     let total = s.m1 + s.m2;
     let big = PI / duration;
@@ -227,7 +268,10 @@ fn two_dof_half_sine_response_is_the_closed_form() {
     // Undamped elastic coordinate per unit modal amplitude, q̈ + ω² q = sin(Ω t) on [0, d].
     let forced = |t: f64| {
         let c = 1.0 / (w * w - big * big);
-        (c * ((big * t).sin() - big / w * (w * t).sin()), c * big * ((big * t).cos() - (w * t).cos()))
+        (
+            c * ((big * t).sin() - big / w * (w * t).sin()),
+            c * big * ((big * t).cos() - (w * t).cos()),
+        )
     };
     let (qd, vd) = forced(duration);
     let elastic = |t: f64| {
@@ -244,8 +288,12 @@ fn two_dof_half_sine_response_is_the_closed_form() {
         let rate = a * (1.0 - (big * tt).cos()) / big;
         theta + rate * (t - tt)
     };
-    let angle_scale = response.values[0].iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let accel_scale = response.values[1].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let angle_scale = response.values[0]
+        .iter()
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    let accel_scale = response.values[1]
+        .iter()
+        .fold(0.0f64, |m, v| m.max(v.abs()));
     for k in (0..history.len()).step_by(13) {
         let t = k as f64 * dt;
         let (q, _) = elastic(t);
@@ -254,8 +302,14 @@ fn two_dof_half_sine_response_is_the_closed_form() {
         let angle = rigid(t) + s.phi[1] * modal * q;
         let accel = amp * force_now / total + s.phi[1] * modal * (force_now - w * w * q);
         // Tolerance: the first-order hold of a sine sampled 1000 times per half period.
-        assert!((response.values[0][k] - angle).abs() <= 1e-5 * angle_scale, "angle at {t}");
-        assert!((response.values[1][k] - accel).abs() <= 1e-5 * accel_scale, "accel at {t}");
+        assert!(
+            (response.values[0][k] - angle).abs() <= 1e-5 * angle_scale,
+            "angle at {t}"
+        );
+        assert!(
+            (response.values[1][k] - accel).abs() <= 1e-5 * accel_scale,
+            "accel at {t}"
+        );
     }
 }
 
@@ -278,15 +332,20 @@ impl Physical {
             stiffness[s.b][s.a] -= s.k;
         }
         let mut damping = vec![vec![0.0; n]; n];
-        for r in 0..modes.len() {
-            let c = 2.0 * zeta[r] * modes.omega2[r].sqrt();
+        for (r, z) in zeta.iter().enumerate() {
+            let c = 2.0 * z * modes.omega2[r].sqrt();
             for i in 0..n {
                 for j in 0..n {
-                    damping[i][j] += mass[i] * modes.component(r, i) * c * modes.component(r, j) * mass[j];
+                    damping[i][j] +=
+                        mass[i] * modes.component(r, i) * c * modes.component(r, j) * mass[j];
                 }
             }
         }
-        Physical { mass, stiffness, damping }
+        Physical {
+            mass,
+            stiffness,
+            damping,
+        }
     }
 
     fn acceleration(&self, theta: &[f64], rate: &[f64], torque: &[f64]) -> Vec<f64> {
@@ -310,10 +369,29 @@ fn modal_transient_agrees_with_direct_integration_on_ranger() {
     let out = model.resolve_point("adapter_accelerometers").unwrap();
     let base = model.resolve_point("agena_adapter_base").unwrap();
     let spring = SpringRef::find(&model, base, out).unwrap();
-    let outputs = [Output::Angle(out), Output::Velocity(out), Output::Acceleration(out), Output::Torque(spring)];
+    let outputs = [
+        Output::Angle(out),
+        Output::Velocity(out),
+        Output::Acceleration(out),
+        Output::Torque(spring),
+    ];
     let dt = 1e-4;
-    let forcing = Shape::HalfSine { amp: 1.0e4, duration_s: 0.02 }.samples(dt, 0.06).unwrap();
-    let plan = TransientPlan::new(&model, &modes, &model.damping, dt, &[input], &outputs, Truncation::none()).unwrap();
+    let forcing = Shape::HalfSine {
+        amp: 1.0e4,
+        duration_s: 0.02,
+    }
+    .samples(dt, 0.06)
+    .unwrap();
+    let plan = TransientPlan::new(
+        &model,
+        &modes,
+        &model.damping,
+        dt,
+        &[input],
+        &outputs,
+        Truncation::none(),
+    )
+    .unwrap();
     let response = plan.run(&[&forcing]).unwrap();
 
     // RK4 with 20 substeps per sample; the torque is the same piecewise-linear history.
@@ -321,7 +399,10 @@ fn modal_transient_agrees_with_direct_integration_on_ranger() {
     let substeps = 20;
     let h = dt / substeps as f64;
     let omega_max = modes.omega2.iter().fold(0.0f64, |m, &w| m.max(w)).sqrt();
-    assert!(omega_max * h < 0.5, "RK4 step {h} s too long for ω_max {omega_max}");
+    assert!(
+        omega_max * h < 0.5,
+        "RK4 step {h} s too long for ω_max {omega_max}"
+    );
     let n = model.len();
     let torque_at = |t: f64| {
         let x = t / dt;
@@ -332,7 +413,9 @@ fn modal_transient_agrees_with_direct_integration_on_ranger() {
         torque
     };
     let (mut theta, mut rate) = (vec![0.0; n], vec![0.0; n]);
-    let axpy = |x: &[f64], a: f64, y: &[f64]| -> Vec<f64> { x.iter().zip(y).map(|(x, y)| x + a * y).collect() };
+    let axpy = |x: &[f64], a: f64, y: &[f64]| -> Vec<f64> {
+        x.iter().zip(y).map(|(x, y)| x + a * y).collect()
+    };
     let mut direct = vec![Vec::new(); 4];
     for k in 0..forcing.len() {
         let t = k as f64 * dt;
@@ -360,14 +443,20 @@ fn modal_transient_agrees_with_direct_integration_on_ranger() {
             }
         }
     }
-    for (o, name) in ["angle", "velocity", "acceleration", "torque"].iter().enumerate() {
+    for (o, name) in ["angle", "velocity", "acceleration", "torque"]
+        .iter()
+        .enumerate()
+    {
         let scale = direct[o].iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let error = response.values[o]
             .iter()
             .zip(&direct[o])
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
-        assert!(error <= 1e-6 * scale, "{name}: error {error:e} against peak {scale:e}");
+        assert!(
+            error <= 1e-6 * scale,
+            "{name}: error {error:e} against peak {scale:e}"
+        );
     }
 }
 
@@ -379,14 +468,29 @@ fn frf_is_the_dft_of_the_impulse_response() {
     let input = model.resolve_point("41").unwrap();
     let out = model.resolve_point("43").unwrap();
     let spring = SpringRef::find(&model, model.resolve_point("5").unwrap(), out).unwrap();
-    let outputs = [Output::Acceleration(out), Output::Torque(spring), Output::Acceleration(input)];
+    let outputs = [
+        Output::Acceleration(out),
+        Output::Torque(spring),
+        Output::Acceleration(input),
+    ];
     let dt = 2.5e-5;
     let samples = 200_001; // 5 s: the slowest mode decays by e^-20
     let mut impulse = vec![0.0; samples];
     impulse[1] = 1.0 / dt; // a unit-area triangle centred on t = dt
-    let plan = TransientPlan::new(&model, &modes, &damping, dt, &[input], &outputs, Truncation::none()).unwrap();
+    let plan = TransientPlan::new(
+        &model,
+        &modes,
+        &damping,
+        dt,
+        &[input],
+        &outputs,
+        Truncation::none(),
+    )
+    .unwrap();
     let response = plan.run(&[&impulse]).unwrap();
-    let freqs = [0.0, 5.0, 12.57, 20.0, 34.56, 45.0, 55.27, 67.54, 80.0, 100.0, 150.0];
+    let freqs = [
+        0.0, 5.0, 12.57, 20.0, 34.56, 45.0, 55.27, 67.54, 80.0, 100.0, 150.0,
+    ];
     for (o, output) in outputs.iter().enumerate() {
         let frf = Frf::new(&model, &modes, input, *output, &damping).unwrap();
         let exact = frf.eval_many(&freqs).unwrap();
@@ -417,13 +521,30 @@ fn internal_torques_balance_applied_torque_minus_inertia_loads() {
     let model = ranger();
     let modes = modal::solve(&model).unwrap();
     let input = model.resolve_point("gimbal_block").unwrap();
-    let springs: Vec<SpringRef> = model.springs.iter().map(|s| SpringRef { a: s.a, b: s.b, k: s.k }).collect();
+    let springs: Vec<SpringRef> = model
+        .springs
+        .iter()
+        .map(|s| SpringRef {
+            a: s.a,
+            b: s.b,
+            k: s.k,
+        })
+        .collect();
     let mut outputs: Vec<Output> = (0..model.len()).map(Output::Acceleration).collect();
     outputs.extend(springs.iter().map(|&s| Output::Torque(s)));
     let dt = 1e-4;
     let forcing = Shape::Beco(BecoTorque::default()).samples(dt, 0.3).unwrap();
     // Undamped: modal damping is a distributed torque `C θ̇` that no spring carries.
-    let plan = TransientPlan::new(&model, &modes, &uniform_damping(0.0), dt, &[input], &outputs, Truncation::none()).unwrap();
+    let plan = TransientPlan::new(
+        &model,
+        &modes,
+        &uniform_damping(0.0),
+        dt,
+        &[input],
+        &outputs,
+        Truncation::none(),
+    )
+    .unwrap();
     let response = plan.run(&[&forcing]).unwrap();
     let level = BecoTorque::default().level_in_lb;
     for k in (0..forcing.len()).step_by(7) {
@@ -464,15 +585,34 @@ fn static_correction_restores_what_truncation_drops() {
     let outputs = [Output::Angle(out), Output::Torque(spring)];
     let dt = 1e-4;
     // A slow ramp: the dropped (high) modes respond quasi-statically.
-    let forcing = Shape::Ramp { amp: 1.0e4, rise_s: 0.2 }.samples(dt, 0.4).unwrap();
+    let forcing = Shape::Ramp {
+        amp: 1.0e4,
+        rise_s: 0.2,
+    }
+    .samples(dt, 0.4)
+    .unwrap();
     let run = |truncation| {
-        TransientPlan::new(&model, &modes, &model.damping, dt, &[input], &outputs, truncation)
-            .unwrap()
+        TransientPlan::new(
+            &model,
+            &modes,
+            &model.damping,
+            dt,
+            &[input],
+            &outputs,
+            truncation,
+        )
+        .unwrap()
     };
     let full = run(Truncation::none()).run(&[&forcing]).unwrap();
     let keep = ModeSelection::Count(3);
-    let corrected_plan = run(Truncation { keep, static_correction: true });
-    let bare_plan = run(Truncation { keep, static_correction: false });
+    let corrected_plan = run(Truncation {
+        keep,
+        static_correction: true,
+    });
+    let bare_plan = run(Truncation {
+        keep,
+        static_correction: false,
+    });
     let corrected = corrected_plan.run(&[&forcing]).unwrap();
     let bare = bare_plan.run(&[&forcing]).unwrap();
     let report = corrected_plan.truncation_report();
@@ -482,18 +622,32 @@ fn static_correction_restores_what_truncation_drops() {
     let torque_share = report.outputs[1].dropped_static_share.unwrap();
     // The spring's elastic static torque is a small difference of large modal terms:
     // the dropped modes carry more than all of it (the kept ones overshoot).
-    assert!(torque_share > 0.1 && torque_share.is_finite(), "{torque_share}");
+    assert!(
+        torque_share > 0.1 && torque_share.is_finite(),
+        "{torque_share}"
+    );
     let with = corrected.peak_difference(&full);
     let without = bare.peak_difference(&full);
     for o in 0..2 {
         let scale = full.values[o].iter().fold(0.0f64, |m, v| m.max(v.abs()));
         // What is left is the dynamic response of the dropped modes to the ramp's kinks.
-        assert!(with[o] < 0.05 * without[o], "output {o}: {} vs {}", with[o], without[o]);
-        assert!(with[o] < 0.1 * scale, "output {o}: {} against {scale}", with[o]);
+        assert!(
+            with[o] < 0.05 * without[o],
+            "output {o}: {} vs {}",
+            with[o],
+            without[o]
+        );
+        assert!(
+            with[o] < 0.1 * scale,
+            "output {o}: {} against {scale}",
+            with[o]
+        );
     }
     // Truncating by frequency keeps the same modes.
     let by_frequency = run(Truncation {
-        keep: ModeSelection::UpToHz(0.5 * (report.highest_kept_hz.unwrap() + report.lowest_dropped_hz.unwrap())),
+        keep: ModeSelection::UpToHz(
+            0.5 * (report.highest_kept_hz.unwrap() + report.lowest_dropped_hz.unwrap()),
+        ),
         static_correction: true,
     });
     assert_eq!(by_frequency.mode_count(), corrected_plan.mode_count());
@@ -505,9 +659,22 @@ fn a_uniform_initial_spin_stays_rigid() {
     let modes = modal::solve(&model).unwrap();
     let out = model.resolve_point("43").unwrap();
     let spring = SpringRef::find(&model, model.resolve_point("5").unwrap(), out).unwrap();
-    let outputs = [Output::Angle(out), Output::Acceleration(out), Output::Torque(spring)];
+    let outputs = [
+        Output::Angle(out),
+        Output::Acceleration(out),
+        Output::Torque(spring),
+    ];
     let dt = 1e-4;
-    let plan = TransientPlan::new(&model, &modes, &model.damping, dt, &[out], &outputs, Truncation::none()).unwrap();
+    let plan = TransientPlan::new(
+        &model,
+        &modes,
+        &model.damping,
+        dt,
+        &[out],
+        &outputs,
+        Truncation::none(),
+    )
+    .unwrap();
     let initial = InitialConditions {
         angle_rad: vec![0.01; model.len()],
         velocity_rad_s: vec![0.5; model.len()],
@@ -517,11 +684,25 @@ fn a_uniform_initial_spin_stays_rigid() {
         let t = response.time_s(k);
         assert!((response.values[0][k] - (0.01 + 0.5 * t)).abs() < 1e-12);
         // The projection leaves rounding (~1e-18) in the elastic coordinates; ω² up to 1e9.
-        assert!(response.values[1][k].abs() < 1e-6, "{}", response.values[1][k]);
-        assert!(response.values[2][k].abs() < 1e-3, "{}", response.values[2][k]);
+        assert!(
+            response.values[1][k].abs() < 1e-6,
+            "{}",
+            response.values[1][k]
+        );
+        assert!(
+            response.values[2][k].abs() < 1e-3,
+            "{}",
+            response.values[2][k]
+        );
     }
     assert!(matches!(
-        plan.run_from(&[&[0.0]], &InitialConditions { angle_rad: vec![0.0], velocity_rad_s: vec![] }),
+        plan.run_from(
+            &[&[0.0]],
+            &InitialConditions {
+                angle_rad: vec![0.0],
+                velocity_rad_s: vec![]
+            }
+        ),
         Err(ResponseError::InitialLength { .. })
     ));
 }
@@ -531,27 +712,53 @@ fn frf_rigid_body_terms() {
     let s = two_dof();
     let modes = modal::solve(&s.model).unwrap();
     let total = s.m1 + s.m2;
-    let accel = Frf::new(&s.model, &modes, 0, Output::Acceleration(1), &uniform_damping(0.0)).unwrap();
+    let accel = Frf::new(
+        &s.model,
+        &modes,
+        0,
+        Output::Acceleration(1),
+        &uniform_damping(0.0),
+    )
+    .unwrap();
     assert!((accel.eval(0.0).re - 1.0 / total).abs() < 1e-12 / total);
     let angle = Frf::new(&s.model, &modes, 0, Output::Angle(1), &uniform_damping(0.0)).unwrap();
     assert!(!angle.is_finite_at_zero());
-    assert!(matches!(angle.eval_many(&[0.0, 1.0]), Err(ResponseError::ZeroFrequency { .. })));
+    assert!(matches!(
+        angle.eval_many(&[0.0, 1.0]),
+        Err(ResponseError::ZeroFrequency { .. })
+    ));
     // Undamped two-DOF angle FRF by hand: −1/(M ω²) + φ1 φ2 / (ω_e² − ω²).
     let f = 7.0;
     let w2 = (2.0 * PI * f).powi(2);
     let want = -1.0 / (total * w2) + s.phi[0] * s.phi[1] / (s.omega * s.omega - w2);
     assert!((angle.eval(f).re - want).abs() < 1e-9 * want.abs());
     let spring = SpringRef::find(&s.model, 0, 1).unwrap();
-    let torque = Frf::new(&s.model, &modes, 0, Output::Torque(spring), &uniform_damping(0.0)).unwrap();
-    assert!((torque.eval(0.0).re - s.m2 / total).abs() < 1e-9, "static torque share");
+    let torque = Frf::new(
+        &s.model,
+        &modes,
+        0,
+        Output::Torque(spring),
+        &uniform_damping(0.0),
+    )
+    .unwrap();
+    assert!(
+        (torque.eval(0.0).re - s.m2 / total).abs() < 1e-9,
+        "static torque share"
+    );
 }
 
 #[test]
 fn grids() {
-    assert_eq!(parse_grid_hz("0:1:0.25").unwrap(), vec![0.0, 0.25, 0.5, 0.75, 1.0]);
+    assert_eq!(
+        parse_grid_hz("0:1:0.25").unwrap(),
+        vec![0.0, 0.25, 0.5, 0.75, 1.0]
+    );
     assert_eq!(parse_grid_hz("0:0.3:0.1").unwrap().len(), 4);
     for bad in ["1:0:0.1", "0:1", "0:1:0", "a:1:0.1", "-1:1:0.1"] {
-        assert!(matches!(parse_grid_hz(bad), Err(ResponseError::BadGrid { .. })), "{bad}");
+        assert!(
+            matches!(parse_grid_hz(bad), Err(ResponseError::BadGrid { .. })),
+            "{bad}"
+        );
     }
     let grid = fft_grid_hz(8, 0.125).unwrap();
     assert_eq!(grid, vec![0.0, 1.0, 2.0, 3.0, 4.0]);
@@ -560,10 +767,19 @@ fn grids() {
 #[test]
 fn shapes_and_the_beco_torque() {
     assert_eq!(Shape::parse("step:2.5").unwrap(), Shape::Step { amp: 2.5 });
-    assert_eq!(Shape::parse("halfsine:1:0.01").unwrap(), Shape::HalfSine { amp: 1.0, duration_s: 0.01 });
+    assert_eq!(
+        Shape::parse("halfsine:1:0.01").unwrap(),
+        Shape::HalfSine {
+            amp: 1.0,
+            duration_s: 0.01
+        }
+    );
     assert!(Shape::parse("decaysine:1:68:0").is_ok());
     for bad in ["step", "ramp:1:-1", "square:1", "halfsine:1:nan", "beco:3"] {
-        assert!(matches!(Shape::parse(bad), Err(ResponseError::BadShape { .. })), "{bad}");
+        assert!(
+            matches!(Shape::parse(bad), Err(ResponseError::BadShape { .. })),
+            "{bad}"
+        );
     }
     let ramp = Shape::parse("ramp:4:0.2").unwrap();
     assert_eq!(ramp.sample(0.1), 2.0);
@@ -572,11 +788,19 @@ fn shapes_and_the_beco_torque() {
     assert_eq!(samples.len(), 11);
     let beco = BecoTorque::default();
     assert_eq!(beco.sample(beco.onset_s - 1e-3), 0.0);
-    assert!(beco.sample(beco.onset_s).abs() < 1e-9, "continuous at onset with phase 0");
-    assert_eq!(beco.sample(beco.onset_s + beco.decay_s + 0.01), -beco.level_in_lb);
+    assert!(
+        beco.sample(beco.onset_s).abs() < 1e-9,
+        "continuous at onset with phase 0"
+    );
+    assert_eq!(
+        beco.sample(beco.onset_s + beco.decay_s + 0.01),
+        -beco.level_in_lb
+    );
     // Mid-decay: half the thrust left, times the pulsation.
     let tau = beco.decay_s / 2.0;
-    let p = beco.pulsation_fraction * (-tau / beco.pulsation_decay_s).exp() * (2.0 * PI * beco.pulsation_hz * tau).sin();
+    let p = beco.pulsation_fraction
+        * (-tau / beco.pulsation_decay_s).exp()
+        * (2.0 * PI * beco.pulsation_hz * tau).sin();
     let want = beco.level_in_lb * (0.5 * (1.0 + p) - 1.0);
     assert!((beco.sample(beco.onset_s + tau) - want).abs() < 1e-9);
 }
@@ -592,16 +816,29 @@ fn csv_time_histories_and_their_errors() {
         ("", "line 1", "empty"),
         ("t,torque\n0,1\n", "line 1", "must be `time_s`"),
         ("time_s\n0\n1\n", "line 1", "no torque column"),
-        ("time_s,a\n0,1\n0.1,2\n0.05,3\n", "line 4", "time must increase"),
-        ("time_s,a\n0,1\n0.1,2\n0.3,3\n", "line 4", "uniformly sampled"),
+        (
+            "time_s,a\n0,1\n0.1,2\n0.05,3\n",
+            "line 4",
+            "time must increase",
+        ),
+        (
+            "time_s,a\n0,1\n0.1,2\n0.3,3\n",
+            "line 4",
+            "uniformly sampled",
+        ),
         ("time_s,a\n0,1\n0.1,NaN\n", "line 3", "must be finite"),
         ("time_s,a\n0,1\n0.1,x\n", "line 3", "not a number"),
         ("time_s,a\n0,1\n0.1,2,3\n", "line 3", "3 field(s)"),
         ("time_s,a\n0,1\n", "line 2", "at least 2"),
     ];
     for (text, line, problem) in cases {
-        let message = TimeHistory::from_csv_str(text, "bad.csv").unwrap_err().to_string();
-        assert!(message.starts_with(&format!("bad.csv, {line}:")), "{message}");
+        let message = TimeHistory::from_csv_str(text, "bad.csv")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            message.starts_with(&format!("bad.csv, {line}:")),
+            "{message}"
+        );
         assert!(message.contains(problem), "{message}");
     }
 }
@@ -611,17 +848,51 @@ fn bad_inputs_to_a_plan_are_errors() {
     let s = two_dof();
     let modes = modal::solve(&s.model).unwrap();
     assert!(matches!(
-        TransientPlan::new(&s.model, &modes, &s.model.damping, 0.0, &[0], &[Output::Angle(1)], Truncation::none()),
+        TransientPlan::new(
+            &s.model,
+            &modes,
+            &s.model.damping,
+            0.0,
+            &[0],
+            &[Output::Angle(1)],
+            Truncation::none()
+        ),
         Err(ResponseError::BadTimeStep { .. })
     ));
     assert!(matches!(
-        TransientPlan::new(&s.model, &modes, &uniform_damping(-0.1), 1e-3, &[0], &[Output::Angle(1)], Truncation::none()),
+        TransientPlan::new(
+            &s.model,
+            &modes,
+            &uniform_damping(-0.1),
+            1e-3,
+            &[0],
+            &[Output::Angle(1)],
+            Truncation::none()
+        ),
         Err(ResponseError::BadDamping { .. })
     ));
-    let plan = TransientPlan::new(&s.model, &modes, &s.model.damping, 1e-3, &[0], &[Output::Angle(1)], Truncation::none()).unwrap();
-    assert!(matches!(plan.run(&[]), Err(ResponseError::InputCount { .. })));
-    assert!(matches!(plan.run(&[&[1.0, f64::NAN]]), Err(ResponseError::NonFiniteTorque { index: 1, .. })));
-    assert!(matches!(SpringRef::find(&ranger(), 0, 5), Err(ResponseError::UnknownSpring { .. })));
+    let plan = TransientPlan::new(
+        &s.model,
+        &modes,
+        &s.model.damping,
+        1e-3,
+        &[0],
+        &[Output::Angle(1)],
+        Truncation::none(),
+    )
+    .unwrap();
+    assert!(matches!(
+        plan.run(&[]),
+        Err(ResponseError::InputCount { .. })
+    ));
+    assert!(matches!(
+        plan.run(&[&[1.0, f64::NAN]]),
+        Err(ResponseError::NonFiniteTorque { index: 1, .. })
+    ));
+    assert!(matches!(
+        SpringRef::find(&ranger(), 0, 5),
+        Err(ResponseError::UnknownSpring { .. })
+    ));
     assert!(SpringRef::split_name("5-43").is_ok());
     assert!(SpringRef::split_name("43").is_err());
 }

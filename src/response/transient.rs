@@ -220,7 +220,12 @@ impl Response {
         self.values
             .iter()
             .zip(&other.values)
-            .map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max))
+            .map(|(a, b)| {
+                a.iter()
+                    .zip(b)
+                    .map(|(x, y)| (x - y).abs())
+                    .fold(0.0, f64::max)
+            })
             .collect()
     }
 }
@@ -300,7 +305,9 @@ impl TransientPlan {
             recursion.b1q.push(step.b1[0]);
             recursion.b0v.push(step.b0[1]);
             recursion.b1v.push(step.b1[1]);
-            recursion.two_zeta_omega.push(2.0 * zeta[r] * modes.omega2[r].sqrt());
+            recursion
+                .two_zeta_omega
+                .push(2.0 * zeta[r] * modes.omega2[r].sqrt());
             recursion.omega2.push(modes.omega2[r]);
         }
         let input_gain = inputs
@@ -474,8 +481,14 @@ impl TransientPlan {
                 let column = j * m..(j + 1) * m;
                 let k = start + j;
                 if k == 0 {
-                    self.recursion
-                        .initial(&q, &v, &f_prev, &mut qb[column.clone()], &mut vb[column.clone()], &mut ab[column]);
+                    self.recursion.initial(
+                        &q,
+                        &v,
+                        &f_prev,
+                        &mut qb[column.clone()],
+                        &mut vb[column.clone()],
+                        &mut ab[column],
+                    );
                     continue;
                 }
                 self.modal_force(torques, k, &mut f_next);
@@ -484,7 +497,11 @@ impl TransientPlan {
                     &mut v,
                     &f_prev,
                     &f_next,
-                    [&mut qb[column.clone()], &mut vb[column.clone()], &mut ab[column]],
+                    [
+                        &mut qb[column.clone()],
+                        &mut vb[column.clone()],
+                        &mut ab[column],
+                    ],
                 );
                 std::mem::swap(&mut f_prev, &mut f_next);
             }
@@ -553,7 +570,15 @@ impl TransientPlan {
 
 impl Recursion {
     /// Writes the state and acceleration of sample 0.
-    fn initial(&self, q: &[f64], v: &[f64], f: &[f64], qo: &mut [f64], vo: &mut [f64], ao: &mut [f64]) {
+    fn initial(
+        &self,
+        q: &[f64],
+        v: &[f64],
+        f: &[f64],
+        qo: &mut [f64],
+        vo: &mut [f64],
+        ao: &mut [f64],
+    ) {
         qo.copy_from_slice(q);
         vo.copy_from_slice(v);
         for r in 0..q.len() {
@@ -569,8 +594,18 @@ impl Recursion {
         let [qo, vo, ao] = out;
         let (qo, vo, ao) = (&mut qo[..m], &mut vo[..m], &mut ao[..m]);
         let (v, f0, f1) = (&mut v[..m], &f0[..m], &f1[..m]);
-        let (a00, a01, a10, a11) = (&self.a00[..m], &self.a01[..m], &self.a10[..m], &self.a11[..m]);
-        let (b0q, b1q, b0v, b1v) = (&self.b0q[..m], &self.b1q[..m], &self.b0v[..m], &self.b1v[..m]);
+        let (a00, a01, a10, a11) = (
+            &self.a00[..m],
+            &self.a01[..m],
+            &self.a10[..m],
+            &self.a11[..m],
+        );
+        let (b0q, b1q, b0v, b1v) = (
+            &self.b0q[..m],
+            &self.b1q[..m],
+            &self.b0v[..m],
+            &self.b1v[..m],
+        );
         let (c, w2) = (&self.two_zeta_omega[..m], &self.omega2[..m]);
         for r in 0..m {
             let qn = a00[r] * q[r] + a01[r] * v[r] + b0q[r] * f0[r] + b1q[r] * f1[r];
