@@ -230,13 +230,46 @@ impl Response {
     }
 }
 
+/// Modal state and block buffers of a running transient.
+struct State {
+    q: Vec<f64>,
+    v: Vec<f64>,
+    /// Modal forces at the last and the next sample.
+    f_prev: Vec<f64>,
+    f_next: Vec<f64>,
+    /// q, q̇, q̈ of the block's samples, modes × samples, column-major.
+    blocks: [Vec<f64>; 3],
+}
+
+/// One block of steps, run with the best SIMD instruction set of the machine (pulp picks
+/// it at run time), so that the loop over modes vectorizes beyond the baseline SSE2.
+struct BlockStep<'a> {
+    plan: &'a TransientPlan,
+    torques: &'a [&'a [f64]],
+    start: usize,
+    len: usize,
+    state: &'a mut State,
+}
+
+impl pulp::WithSimd for BlockStep<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        self.plan
+            .step_block(self.torques, self.start, self.len, self.state);
+    }
+}
+
 /// Outputs recovered from one modal state vector (`q`, `q̇` or `q̈`).
 #[derive(Debug, Clone)]
 struct Recovery {
     /// Indices into the plan's outputs.
     rows: Vec<usize>,
-    /// Modal coefficients, rows × kept modes.
-    coefficients: Mat<f64>,
+    /// Modal coefficients, rows × kept modes, column-major without padding: faer's
+    /// kernels read whole SIMD panels, and a padded `Mat` leaves them uninitialized
+    /// memory, whose denormals slowed the products tenfold.
+    coefficients: Vec<f64>,
 }
 
 /// Per-mode recursion coefficients, structure of arrays over the kept modes.
@@ -465,47 +498,30 @@ impl TransientPlan {
         Ok(())
     }
 
-    fn integrate(&self, torques: &[&[f64]], mut q: Vec<f64>, mut v: Vec<f64>) -> Response {
+    fn integrate(&self, torques: &[&[f64]], q: Vec<f64>, v: Vec<f64>) -> Response {
         let n = torques.first().map_or(0, |t| t.len());
         let m = self.mode_count();
         let mut values = vec![vec![0.0; n]; self.outputs.len()];
-        let mut blocks = [0, 1, 2].map(|_| vec![0.0; m * BLOCK]);
-        let mut f_prev = vec![0.0; m];
-        let mut f_next = vec![0.0; m];
-        self.modal_force(torques, 0, &mut f_prev);
+        let mut state = State {
+            q,
+            v,
+            f_prev: vec![0.0; m],
+            f_next: vec![0.0; m],
+            blocks: [0, 1, 2].map(|_| vec![0.0; m * BLOCK]),
+        };
+        self.modal_force(torques, 0, &mut state.f_prev);
+        let arch = pulp::Arch::new();
         let mut start = 0;
         while start < n {
             let len = BLOCK.min(n - start);
-            let [qb, vb, ab] = &mut blocks;
-            for j in 0..len {
-                let column = j * m..(j + 1) * m;
-                let k = start + j;
-                if k == 0 {
-                    self.recursion.initial(
-                        &q,
-                        &v,
-                        &f_prev,
-                        &mut qb[column.clone()],
-                        &mut vb[column.clone()],
-                        &mut ab[column],
-                    );
-                    continue;
-                }
-                self.modal_force(torques, k, &mut f_next);
-                self.recursion.advance(
-                    &mut q,
-                    &mut v,
-                    &f_prev,
-                    &f_next,
-                    [
-                        &mut qb[column.clone()],
-                        &mut vb[column.clone()],
-                        &mut ab[column],
-                    ],
-                );
-                std::mem::swap(&mut f_prev, &mut f_next);
-            }
-            self.recover(&blocks, start, len, torques, &mut values);
+            arch.dispatch(BlockStep {
+                plan: self,
+                torques,
+                start,
+                len,
+                state: &mut state,
+            });
+            self.recover(&state.blocks, start, len, torques, &mut values);
             start += len;
         }
         Response {
@@ -516,13 +532,58 @@ impl TransientPlan {
         }
     }
 
-    /// `f_r = Σ_inputs φ_in,r T_in[k]` into `force`.
+    /// Advances every mode over samples `start .. start + len`, filling the block buffers.
+    #[inline(always)]
+    fn step_block(&self, torques: &[&[f64]], start: usize, len: usize, state: &mut State) {
+        let m = self.mode_count();
+        let [qb, vb, ab] = &mut state.blocks;
+        for j in 0..len {
+            let column = j * m..(j + 1) * m;
+            let k = start + j;
+            if k == 0 {
+                self.recursion.initial(
+                    &state.q,
+                    &state.v,
+                    &state.f_prev,
+                    [
+                        &mut qb[column.clone()],
+                        &mut vb[column.clone()],
+                        &mut ab[column],
+                    ],
+                );
+                continue;
+            }
+            self.modal_force(torques, k, &mut state.f_next);
+            self.recursion.advance(
+                &mut state.q,
+                &mut state.v,
+                &state.f_prev,
+                &state.f_next,
+                [
+                    &mut qb[column.clone()],
+                    &mut vb[column.clone()],
+                    &mut ab[column],
+                ],
+            );
+            std::mem::swap(&mut state.f_prev, &mut state.f_next);
+        }
+    }
+
+    /// `f_r = Σ_inputs φ_in,r T_in[k]` into `force` (the first input assigns, so that no
+    /// clearing pass stalls the loads that follow).
+    #[inline(always)]
     fn modal_force(&self, torques: &[&[f64]], k: usize, force: &mut [f64]) {
-        force.fill(0.0);
-        for (gain, t) in self.input_gain.iter().zip(torques) {
+        for (i, (gain, t)) in self.input_gain.iter().zip(torques).enumerate() {
             let tk = t[k];
-            for (f, g) in force.iter_mut().zip(gain) {
-                *f += g * tk;
+            let force = &mut force[..gain.len()];
+            if i == 0 {
+                for (f, g) in force.iter_mut().zip(gain) {
+                    *f = g * tk;
+                }
+            } else {
+                for (f, g) in force.iter_mut().zip(gain) {
+                    *f += g * tk;
+                }
             }
         }
     }
@@ -546,7 +607,7 @@ impl TransientPlan {
             matmul(
                 y.as_mut(),
                 Accum::Replace,
-                recovery.coefficients.as_ref(),
+                MatRef::from_column_major_slice(&recovery.coefficients, recovery.rows.len(), m),
                 states,
                 1.0,
                 Par::Seq,
@@ -570,15 +631,8 @@ impl TransientPlan {
 
 impl Recursion {
     /// Writes the state and acceleration of sample 0.
-    fn initial(
-        &self,
-        q: &[f64],
-        v: &[f64],
-        f: &[f64],
-        qo: &mut [f64],
-        vo: &mut [f64],
-        ao: &mut [f64],
-    ) {
+    fn initial(&self, q: &[f64], v: &[f64], f: &[f64], out: [&mut [f64]; 3]) {
+        let [qo, vo, ao] = out;
         qo.copy_from_slice(q);
         vo.copy_from_slice(v);
         for r in 0..q.len() {
@@ -588,7 +642,7 @@ impl Recursion {
 
     /// One exact step of every mode; writes the new q, q̇, q̈ into `out`. A tight loop
     /// over arrays of equal length, which the compiler vectorizes.
-    #[inline]
+    #[inline(always)]
     fn advance(&self, q: &mut [f64], v: &mut [f64], f0: &[f64], f1: &[f64], out: [&mut [f64]; 3]) {
         let m = q.len();
         let [qo, vo, ao] = out;
@@ -640,8 +694,12 @@ fn recovery(modes: &Modes, kept: &[usize], outputs: &[Output], state: usize) -> 
     let rows: Vec<usize> = (0..outputs.len())
         .filter(|&o| reads(&outputs[o]) == state)
         .collect();
-    let coefficients = Mat::from_fn(rows.len(), kept.len(), |i, c| {
-        outputs[rows[i]].modal_coefficient(modes, kept[c])
-    });
+    let coefficients = kept
+        .iter()
+        .flat_map(|&r| {
+            rows.iter()
+                .map(move |&o| outputs[o].modal_coefficient(modes, r))
+        })
+        .collect();
     Recovery { rows, coefficients }
 }
