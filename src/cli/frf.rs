@@ -45,7 +45,7 @@ pub struct Args {
     /// The grid of a real FFT of N samples at DT_S seconds: k/(N·DT_S), k = 0..=N/2.
     #[arg(long, value_name = "N:DT_S")]
     fft: Option<String>,
-    /// Damping ratio of every elastic mode, overriding the spec's.
+    /// Damping ratio of every elastic mode, overriding the spec's default and per-mode values.
     #[arg(long)]
     zeta: Option<f64>,
     /// Output format.
@@ -177,8 +177,9 @@ fn frf_unit(model: &Model, output: Output) -> String {
     )
 }
 
+/// Phase in degrees, with −0 shown as 0.
 fn phase_deg(v: c64) -> f64 {
-    v.arg().to_degrees()
+    v.arg().to_degrees() + 0.0
 }
 
 fn table(
@@ -205,8 +206,8 @@ fn table(
         let _ = writeln!(
             out,
             "{f:>10.3} {:>14.6e} {:>14.6e} {:>14.6e} {:>10.2}",
-            v.re,
-            v.im,
+            v.re + 0.0,
+            v.im + 0.0,
             v.norm(),
             phase_deg(*v)
         );

@@ -43,7 +43,7 @@ pub struct Args {
     /// Springs whose torque k·(θA − θB) to write, comma separated (e.g. 5-43).
     #[arg(long, value_name = "A-B,...")]
     springs: Option<String>,
-    /// Damping ratio of every elastic mode, overriding the spec's.
+    /// Damping ratio of every elastic mode, overriding the spec's default and per-mode values.
     #[arg(long)]
     zeta: Option<f64>,
     /// Duration of a built-in shape's history, s [default: 0.5].

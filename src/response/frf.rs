@@ -76,14 +76,17 @@ impl Frf {
             .zip(&self.gain)
             .map(|((&wr2, &c), &g)| c64::new(g, 0.0) / c64::new(wr2 - w2, c * w))
             .sum();
-        let rigid_angle = if self.rigid_gain == 0.0 {
-            0.0
-        } else {
-            -self.rigid_gain / w2
+        // The rigid-body angle −g/ω², kept out of 0/0 when g = 0.
+        let rigid = |power: i32| {
+            if self.rigid_gain == 0.0 {
+                0.0
+            } else {
+                -self.rigid_gain / w.powi(power)
+            }
         };
         match self.output {
-            Output::Angle(_) | Output::Torque(_) => elastic + rigid_angle,
-            Output::Velocity(_) => c64::new(0.0, w) * elastic + c64::new(0.0, -self.rigid_gain / w),
+            Output::Angle(_) | Output::Torque(_) => elastic + rigid(2),
+            Output::Velocity(_) => c64::new(0.0, w) * elastic + c64::new(0.0, rigid(1)),
             Output::Acceleration(_) => elastic * -w2 + self.rigid_gain,
         }
     }

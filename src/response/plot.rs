@@ -39,7 +39,7 @@ pub fn plot_time_histories(
                 output.quantity(),
                 output.unit(model.units.system)
             ))
-            .y_label_formatter(&|v| format!("{v:.2e}"))
+            .y_label_formatter(&|v| label(*v, y_max - y_min))
             .draw()
             .map_err(|e| e.to_string())?;
         let points = (0..n).map(|k| (response.time_s(k), values[k]));
@@ -48,6 +48,15 @@ pub fn plot_time_histories(
             .map_err(|e| e.to_string())?;
         Ok(())
     })
+}
+
+/// An axis label, with rounding noise around zero shown as 0.
+fn label(value: f64, span: f64) -> String {
+    if value.abs() < 1e-9 * span {
+        "0".into()
+    } else {
+        format!("{value:.2e}")
+    }
 }
 
 /// Magnitude (log scale) and phase (degrees) of an FRF against frequency.

@@ -266,9 +266,10 @@ impl pulp::WithSimd for BlockStep<'_> {
 struct Recovery {
     /// Indices into the plan's outputs.
     rows: Vec<usize>,
-    /// Modal coefficients, rows × kept modes, column-major without padding: faer's
-    /// kernels read whole SIMD panels, and a padded `Mat` leaves them uninitialized
-    /// memory, whose denormals slowed the products tenfold.
+    /// Modal coefficients, rows × kept modes, column-major without padding. faer's gemm
+    /// kernels compute whole SIMD panels; with the row padding of a `Mat` (left
+    /// uninitialized, presumably holding denormals at times) the 70-mode benchmark ran
+    /// 4–5 times slower.
     coefficients: Vec<f64>,
 }
 
