@@ -92,6 +92,49 @@ fn frf_csv_and_json() {
 }
 
 #[test]
+fn frf_zeta_override() {
+    // At the 34.56 Hz resonance the response scales as 1/ζ.
+    let at = |zeta: &str| -> f64 {
+        let run = beco(&[
+            "frf",
+            RANGER,
+            "--input",
+            "41",
+            "--output",
+            "43",
+            "--freq",
+            "34.56:34.56:1",
+            "--format",
+            "csv",
+            "--zeta",
+            zeta,
+        ]);
+        assert!(run.status.success(), "{}", stderr(&run));
+        stdout(&run)
+            .lines()
+            .nth(1)
+            .unwrap()
+            .split(',')
+            .nth(3)
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let ratio = at("0.01") / at("0.02");
+    assert!((ratio - 2.0).abs() < 0.1, "{ratio}");
+    let negative = beco(&[
+        "frf",
+        RANGER,
+        "--input",
+        "41",
+        "--output",
+        "43",
+        "--zeta=-0.1",
+    ]);
+    assert_fails(&negative, 2, &["damping ratio -0.1"]);
+}
+
+#[test]
 fn frf_errors() {
     let unknown = beco(&["frf", RANGER, "--input", "gimbal_blok", "--output", "43"]);
     assert_fails(&unknown, 2, &["gimbal_blok", "did you mean `gimbal_block`"]);

@@ -896,3 +896,54 @@ fn bad_inputs_to_a_plan_are_errors() {
     assert!(SpringRef::split_name("5-43").is_ok());
     assert!(SpringRef::split_name("43").is_err());
 }
+
+#[test]
+fn per_mode_damping_reaches_the_frf_and_the_transient() {
+    // Three inertias in a chain: two elastic modes; the spec damps mode 2 apart.
+    let spec = r#"
+name = "three inertias"
+joints = [ { id = 1, station = 0.0, inertia = 3000.0 }, { id = 2, station = 1.0, inertia = 1000.0 },
+           { id = 3, station = 2.0, inertia = 2000.0 } ]
+springs = [ { between = [1, 2], k = 2.0e6 }, { between = [2, 3], k = 5.0e6 } ]
+[damping]
+default_zeta = 0.01
+modes = [ { mode = 2, zeta = 0.2 } ]
+"#;
+    let model = Model::from_spec_str(spec, "three", LoadOptions::default()).unwrap();
+    let modes = modal::solve(&model).unwrap();
+    assert_eq!(
+        modal_damping(&modes, &model.damping).unwrap(),
+        vec![0.0, 0.01, 0.2]
+    );
+    let frf = Frf::new(&model, &modes, 0, Output::Angle(2), &model.damping).unwrap();
+    let f = 30.0;
+    let w = 2.0 * PI * f;
+    let mut want = faer::c64::new(
+        -modes.component(0, 0) * modes.component(0, 2) / (w * w),
+        0.0,
+    );
+    for (r, zeta) in [(1, 0.01), (2, 0.2)] {
+        let wr = modes.omega2[r].sqrt();
+        let g = modes.component(r, 0) * modes.component(r, 2);
+        want += faer::c64::new(g, 0.0) / faer::c64::new(wr * wr - w * w, 2.0 * zeta * wr * w);
+    }
+    assert!((frf.eval(f) - want).norm() < 1e-12 * want.norm());
+    // The transient damps mode 2 at 0.2 as well: its free decay per period is e^{-2πζ/√(1-ζ²)}.
+    let step = ModeStep::new(modes.omega2[2], 0.2, 1e-5);
+    let period_steps = (2.0 * PI / modes.omega2[2].sqrt() / 1e-5).round() as usize;
+    let (mut q, mut v) = (1.0, 0.0);
+    for _ in 0..period_steps {
+        (q, v) = (
+            step.a[0][0] * q + step.a[0][1] * v,
+            step.a[1][0] * q + step.a[1][1] * v,
+        );
+    }
+    let (q_ref, _) = free_vibration(
+        modes.omega2[2].sqrt(),
+        0.2,
+        1.0,
+        0.0,
+        period_steps as f64 * 1e-5,
+    );
+    assert!((q - q_ref).abs() < 1e-10, "{q} vs {q_ref}");
+}
