@@ -304,6 +304,7 @@ pub struct TransientPlan {
     residual: Vec<Vec<f64>>,
     /// `φ_r,j · m_j` for the kept modes, `[mode][joint]`, to project initial conditions.
     projection: Vec<Vec<f64>>,
+    joints: usize,
     report: TruncationReport,
 }
 
@@ -328,34 +329,12 @@ impl TransientPlan {
             .filter(|r| !kept.contains(r))
             .collect();
 
-        let mut recursion = Recursion::default();
-        for &r in &kept {
-            let step = ModeStep::new(modes.omega2[r], zeta[r], dt_s);
-            recursion.a00.push(step.a[0][0]);
-            recursion.a01.push(step.a[0][1]);
-            recursion.a10.push(step.a[1][0]);
-            recursion.a11.push(step.a[1][1]);
-            recursion.b0q.push(step.b0[0]);
-            recursion.b1q.push(step.b1[0]);
-            recursion.b0v.push(step.b0[1]);
-            recursion.b1v.push(step.b1[1]);
-            recursion
-                .two_zeta_omega
-                .push(2.0 * zeta[r] * modes.omega2[r].sqrt());
-            recursion.omega2.push(modes.omega2[r]);
-        }
+        let recursion = Recursion::new(modes, &zeta, &kept, dt_s);
         let input_gain = inputs
             .iter()
             .map(|&i| kept.iter().map(|&r| modes.component(r, i)).collect())
             .collect();
         let recoveries = [0, 1, 2].map(|state| recovery(modes, &kept, outputs, state));
-        let static_flexibility = |o: &Output, i: usize, modes_set: &[usize]| -> f64 {
-            modes_set
-                .iter()
-                .map(|&r| o.modal_coefficient(modes, r) * modes.component(r, i) / modes.omega2[r])
-                .sum()
-        };
-        let corrected = |o: &Output| matches!(o, Output::Angle(_) | Output::Torque(_));
         let residual = outputs
             .iter()
             .map(|o| {
@@ -363,7 +342,7 @@ impl TransientPlan {
                     .iter()
                     .map(|&i| {
                         if truncation.static_correction && corrected(o) {
-                            static_flexibility(o, i, &dropped)
+                            static_flexibility(modes, o, i, &dropped)
                         } else {
                             0.0
                         }
@@ -371,36 +350,7 @@ impl TransientPlan {
                     .collect()
             })
             .collect();
-        let elastic: Vec<usize> = (modes.rigid_count..modes.len()).collect();
-        let report = TruncationReport {
-            kept_elastic: kept.len() - modes.rigid_count,
-            total_elastic: elastic.len(),
-            highest_kept_hz: kept
-                .last()
-                .filter(|&&r| !modes.is_rigid(r))
-                .map(|&r| modes.frequency_hz[r]),
-            lowest_dropped_hz: dropped.first().map(|&r| modes.frequency_hz[r]),
-            static_correction: truncation.static_correction,
-            outputs: outputs
-                .iter()
-                .map(|o| OutputTruncation {
-                    dropped_static_share: corrected(o).then(|| {
-                        inputs
-                            .iter()
-                            .map(|&i| {
-                                let total = static_flexibility(o, i, &elastic);
-                                let lost = static_flexibility(o, i, &dropped);
-                                if total == 0.0 {
-                                    0.0
-                                } else {
-                                    (lost / total).abs()
-                                }
-                            })
-                            .fold(0.0, f64::max)
-                    }),
-                })
-                .collect(),
-        };
+        let report = truncation_report(modes, &kept, &dropped, inputs, outputs, truncation);
         let projection = kept
             .iter()
             .map(|&r| {
@@ -418,6 +368,7 @@ impl TransientPlan {
             recoveries,
             residual,
             projection,
+            joints: model.len(),
             report,
         })
     }
@@ -457,7 +408,7 @@ impl TransientPlan {
         initial: &InitialConditions,
     ) -> Result<Response, ResponseError> {
         self.check(torques)?;
-        let joints = self.projection.first().map_or(0, Vec::len);
+        let joints = self.joints;
         for given in [initial.angle_rad.len(), initial.velocity_rad_s.len()] {
             if given != joints {
                 return Err(ResponseError::InitialLength { given, joints });
@@ -631,6 +582,27 @@ impl TransientPlan {
 }
 
 impl Recursion {
+    /// The recursion of the `kept` modes over `dt_s`.
+    fn new(modes: &Modes, zeta: &[f64], kept: &[usize], dt_s: f64) -> Recursion {
+        let mut recursion = Recursion::default();
+        for &r in kept {
+            let step = ModeStep::new(modes.omega2[r], zeta[r], dt_s);
+            recursion.a00.push(step.a[0][0]);
+            recursion.a01.push(step.a[0][1]);
+            recursion.a10.push(step.a[1][0]);
+            recursion.a11.push(step.a[1][1]);
+            recursion.b0q.push(step.b0[0]);
+            recursion.b1q.push(step.b1[0]);
+            recursion.b0v.push(step.b0[1]);
+            recursion.b1v.push(step.b1[1]);
+            recursion
+                .two_zeta_omega
+                .push(2.0 * zeta[r] * modes.omega2[r].sqrt());
+            recursion.omega2.push(modes.omega2[r]);
+        }
+        recursion
+    }
+
     /// Writes the state and acceleration of sample 0.
     fn initial(&self, q: &[f64], v: &[f64], f: &[f64], out: [&mut [f64]; 3]) {
         let [qo, vo, ao] = out;
@@ -671,6 +643,60 @@ impl Recursion {
             vo[r] = vn;
             ao[r] = f1[r] - c[r] * vn - w2[r] * qn;
         }
+    }
+}
+
+/// Whether the static correction covers an output (angles and spring torques).
+fn corrected(output: &Output) -> bool {
+    matches!(output, Output::Angle(_) | Output::Torque(_))
+}
+
+/// `Σ_r c_out,r φ_in,r / ω_r²` over the elastic modes `set`: the output per unit static
+/// torque at joint `input` that those modes carry.
+fn static_flexibility(modes: &Modes, output: &Output, input: usize, set: &[usize]) -> f64 {
+    set.iter()
+        .map(|&r| output.modal_coefficient(modes, r) * modes.component(r, input) / modes.omega2[r])
+        .sum()
+}
+
+fn truncation_report(
+    modes: &Modes,
+    kept: &[usize],
+    dropped: &[usize],
+    inputs: &[usize],
+    outputs: &[Output],
+    truncation: Truncation,
+) -> TruncationReport {
+    let elastic: Vec<usize> = (modes.rigid_count..modes.len()).collect();
+    let share = |o: &Output| {
+        inputs
+            .iter()
+            .map(|&i| {
+                let total = static_flexibility(modes, o, i, &elastic);
+                let lost = static_flexibility(modes, o, i, dropped);
+                if total == 0.0 {
+                    0.0
+                } else {
+                    (lost / total).abs()
+                }
+            })
+            .fold(0.0, f64::max)
+    };
+    TruncationReport {
+        kept_elastic: kept.len() - modes.rigid_count,
+        total_elastic: elastic.len(),
+        highest_kept_hz: kept
+            .last()
+            .filter(|&&r| !modes.is_rigid(r))
+            .map(|&r| modes.frequency_hz[r]),
+        lowest_dropped_hz: dropped.first().map(|&r| modes.frequency_hz[r]),
+        static_correction: truncation.static_correction,
+        outputs: outputs
+            .iter()
+            .map(|o| OutputTruncation {
+                dropped_static_share: corrected(o).then(|| share(o)),
+            })
+            .collect(),
     }
 }
 
