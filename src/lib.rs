@@ -20,6 +20,9 @@
 //!   fictitious mass.
 //! - **Joint ids** are the spec's (the memorandum's joint numbers); points may also be
 //!   named in the spec's `[points]` table.
+//! - **Responses** ([`response`]) take torques at joints and give joint angles, angular
+//!   velocities and accelerations, or the torque `k·(θa − θb)` a spring carries (positive
+//!   when `a` is turned ahead of `b`); torque histories are linear between samples.
 
 pub mod io;
 pub mod modal;
