@@ -459,7 +459,11 @@ impl TransientPlan {
             v,
             f_prev: vec![0.0; m],
             f_next: vec![0.0; m],
-            blocks: [0, 1, 2].map(|_| vec![0.0; m * BLOCK]),
+            // A state no output reads gets one column, rewritten every step (in L1).
+            blocks: self.recoveries.each_ref().map(|r| {
+                let columns = if r.rows.is_empty() { 1 } else { BLOCK };
+                vec![0.0; m * columns]
+            }),
         };
         self.modal_force(torques, 0, &mut state.f_prev);
         let arch = pulp::Arch::new();
@@ -490,19 +494,17 @@ impl TransientPlan {
         let m = self.mode_count();
         let [qb, vb, ab] = &mut state.blocks;
         for j in 0..len {
-            let column = j * m..(j + 1) * m;
+            // Column j of a block buffer, or its only column when no output reads it.
+            let column = |block: &[f64]| {
+                let c = if block.len() > m { j } else { 0 };
+                c * m..(c + 1) * m
+            };
+            let (cq, cv, ca) = (column(qb), column(vb), column(ab));
+            let out = [&mut qb[cq], &mut vb[cv], &mut ab[ca]];
             let k = start + j;
             if k == 0 {
-                self.recursion.initial(
-                    &state.q,
-                    &state.v,
-                    &state.f_prev,
-                    [
-                        &mut qb[column.clone()],
-                        &mut vb[column.clone()],
-                        &mut ab[column],
-                    ],
-                );
+                self.recursion
+                    .initial(&state.q, &state.v, &state.f_prev, out);
                 continue;
             }
             self.modal_force(torques, k, &mut state.f_next);
@@ -511,11 +513,7 @@ impl TransientPlan {
                 &mut state.v,
                 &state.f_prev,
                 &state.f_next,
-                [
-                    &mut qb[column.clone()],
-                    &mut vb[column.clone()],
-                    &mut ab[column],
-                ],
+                out,
             );
             std::mem::swap(&mut state.f_prev, &mut state.f_next);
         }
