@@ -135,6 +135,59 @@ fn frf_zeta_override() {
 }
 
 #[test]
+fn plots_are_written_and_bad_extensions_refused() {
+    let dir = scratch("plots");
+    let svg = dir.join("step.svg");
+    let run = beco(&[
+        "simulate",
+        RANGER,
+        "--input",
+        "41",
+        "--force",
+        "step:1",
+        "--output",
+        "43",
+        "--duration",
+        "0.05",
+        "--plot",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert!(std::fs::read_to_string(&svg).unwrap().starts_with("<svg"));
+    let png = dir.join("frf.png");
+    let run = beco(&[
+        "frf",
+        RANGER,
+        "--input",
+        "41",
+        "--output",
+        "43",
+        "--plot",
+        png.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert!(std::fs::metadata(&png).unwrap().len() > 1000);
+    let jpg = dir.join("frf.jpg");
+    let run = beco(&[
+        "frf",
+        RANGER,
+        "--input",
+        "41",
+        "--output",
+        "43",
+        "--plot",
+        jpg.to_str().unwrap(),
+    ]);
+    assert_fails(&run, 2, &["frf.jpg", ".svg or .png"]);
+    assert_eq!(
+        std::fs::read_dir(&dir).unwrap().count(),
+        2,
+        "nothing left behind"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn frf_errors() {
     let unknown = beco(&["frf", RANGER, "--input", "gimbal_blok", "--output", "43"]);
     assert_fails(&unknown, 2, &["gimbal_blok", "did you mean `gimbal_block`"]);

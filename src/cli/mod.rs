@@ -82,6 +82,9 @@ fn exit_code(error: &anyhow::Error) -> u8 {
         if cause.is::<beco::ModalError>() {
             return EXIT_DATA;
         }
+        if let Some(beco::plot::PlotError::Format { .. }) = cause.downcast_ref() {
+            return EXIT_USAGE;
+        }
         if let Some(response_error) = cause.downcast_ref::<beco::response::ResponseError>() {
             return if response_error.is_usage() {
                 EXIT_USAGE
