@@ -204,14 +204,15 @@ impl TimeHistory {
         TimeHistory::from_csv_str(&text, &shown)
     }
 
-    /// Parses CSV text; `origin` names it in errors. Blank lines and lines starting with
-    /// `#` are skipped. Time must be finite, increasing and uniform; values finite.
+    /// Parses CSV text; `origin` names it in errors. A byte-order mark, blank lines and
+    /// lines starting with `#` are skipped. Time must be finite, increasing and uniform; values finite.
     pub fn from_csv_str(text: &str, origin: &str) -> Result<TimeHistory, ResponseError> {
         let error = |line: usize, problem: String| ResponseError::Csv {
             path: origin.to_string(),
             line,
             problem,
         };
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let mut lines = text
             .lines()
             .enumerate()

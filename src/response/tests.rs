@@ -812,6 +812,11 @@ fn csv_time_histories_and_their_errors() {
     assert_eq!(history.start_s, 0.5);
     assert!((history.dt_s - 1e-4).abs() < 1e-15);
     assert_eq!(history.columns, vec![vec![1.0, 2.0, 3.0]]);
+    let windows = "\u{feff}time_s,torque\r\n0,1\r\n0.1,2\r\n";
+    assert_eq!(
+        TimeHistory::from_csv_str(windows, "w.csv").unwrap().columns,
+        vec![vec![1.0, 2.0]]
+    );
     let cases = [
         ("", "line 1", "empty"),
         ("t,torque\n0,1\n", "line 1", "must be `time_s`"),
