@@ -1,7 +1,7 @@
 //! Forcing: built-in torque shapes, the BECO torque model, and torque histories read
 //! from CSV.
 
-use super::ResponseError;
+use super::{ResponseError, MAX_SAMPLES};
 use std::f64::consts::PI;
 use std::path::Path;
 
@@ -171,7 +171,15 @@ impl Shape {
         if !(duration_s.is_finite() && duration_s >= 0.0) {
             return Err(ResponseError::BadDuration { duration_s });
         }
-        let steps = (duration_s / dt_s).round() as usize;
+        let steps = (duration_s / dt_s).round();
+        if steps >= MAX_SAMPLES as f64 {
+            return Err(ResponseError::TooManySamples {
+                what: "the torque history",
+                count: steps + 1.0,
+                limit: MAX_SAMPLES,
+            });
+        }
+        let steps = steps as usize;
         Ok((0..=steps).map(|k| self.sample(k as f64 * dt_s)).collect())
     }
 }

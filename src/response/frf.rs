@@ -1,7 +1,7 @@
 //! Frequency response functions: the steady-state response of an output to a unit
 //! harmonic torque at an input joint, by modal superposition (all modes, no truncation).
 
-use super::{modal_damping, Output, ResponseError};
+use super::{modal_damping, Output, ResponseError, MAX_SAMPLES};
 use crate::modal::Modes;
 use crate::model::{Damping, Model};
 use faer::c64;
@@ -114,6 +114,13 @@ pub fn fft_grid_hz(len: usize, dt_s: f64) -> Result<Vec<f64>, ResponseError> {
     if !(dt_s.is_finite() && dt_s > 0.0) {
         return Err(ResponseError::BadTimeStep { dt_s });
     }
+    if len / 2 >= MAX_SAMPLES {
+        return Err(ResponseError::TooManySamples {
+            what: "the FFT grid",
+            count: (len / 2 + 1) as f64,
+            limit: MAX_SAMPLES,
+        });
+    }
     let df = 1.0 / (len as f64 * dt_s);
     Ok((0..=len / 2).map(|k| k as f64 * df).collect())
 }
@@ -145,9 +152,12 @@ pub fn parse_grid_hz(text: &str) -> Result<Vec<f64>, ResponseError> {
     if step <= 0.0 {
         return Err(bad("STEP must be positive"));
     }
-    let count = ((stop - start) / step * (1.0 + 1e-12)).floor() as usize + 1;
-    if count > 10_000_000 {
-        return Err(bad("more than 10⁷ frequencies; use a coarser STEP"));
+    let count = ((stop - start) / step * (1.0 + 1e-12)).floor() + 1.0;
+    if count > MAX_SAMPLES as f64 {
+        return Err(bad(&format!(
+            "{count:e} frequencies, more than the limit {MAX_SAMPLES}; use a coarser STEP"
+        )));
     }
+    let count = count as usize;
     Ok((0..count).map(|k| start + k as f64 * step).collect())
 }

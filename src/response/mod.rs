@@ -46,6 +46,12 @@ pub enum ResponseError {
     BadTimeStep { dt_s: f64 },
     #[error("duration {duration_s} s: it must be finite and not negative")]
     BadDuration { duration_s: f64 },
+    #[error("{what} would need {count} samples; the limit is {limit}")]
+    TooManySamples {
+        what: &'static str,
+        count: f64,
+        limit: usize,
+    },
     #[error("damping ratio {zeta} of elastic mode {mode}: it must be finite and not negative")]
     BadDamping { mode: usize, zeta: f64 },
     #[error("{count} torque histories given for {expected} input(s)")]
@@ -104,6 +110,7 @@ impl ResponseError {
                 | ResponseError::BadSpringName { .. }
                 | ResponseError::BadTimeStep { .. }
                 | ResponseError::BadDuration { .. }
+                | ResponseError::TooManySamples { .. }
                 | ResponseError::BadDamping { .. }
                 | ResponseError::BadFrequency { .. }
                 | ResponseError::ZeroFrequency { .. }
@@ -112,6 +119,11 @@ impl ResponseError {
         )
     }
 }
+
+/// Most samples a built-in history or a frequency grid may have, and most values
+/// (samples × outputs) a transient may return: 5·10⁷, 400 MB, so that a mistyped `--dt`
+/// is an error, not an allocation failure.
+pub const MAX_SAMPLES: usize = 50_000_000;
 
 /// A spring, oriented: its torque is `k·(θa − θb)`, `a` and `b` joint indices in the
 /// order the user named them.

@@ -760,6 +760,18 @@ fn grids() {
             "{bad}"
         );
     }
+    assert!(matches!(
+        parse_grid_hz("0:1e9:1e-3"),
+        Err(ResponseError::BadGrid { .. })
+    ));
+    assert!(matches!(
+        fft_grid_hz(usize::MAX, 1.0),
+        Err(ResponseError::TooManySamples { .. })
+    ));
+    assert!(matches!(
+        Shape::Step { amp: 1.0 }.samples(1e-9, 1e9),
+        Err(ResponseError::TooManySamples { .. })
+    ));
     let grid = fft_grid_hz(8, 0.125).unwrap();
     assert_eq!(grid, vec![0.0, 1.0, 2.0, 3.0, 4.0]);
 }

@@ -14,7 +14,7 @@
 //! dropped by truncation can be replaced by their static (residual-flexibility)
 //! contribution `Σ_dropped c_out φ_in / ω² · T(t)` on angles and spring torques.
 
-use super::{modal_damping, Output, ResponseError};
+use super::{modal_damping, Output, ResponseError, MAX_SAMPLES};
 use crate::modal::Modes;
 use crate::model::{Damping, Model};
 use faer::linalg::matmul::matmul;
@@ -437,6 +437,16 @@ impl TransientPlan {
         let lengths: Vec<usize> = torques.iter().map(|t| t.len()).collect();
         if lengths.iter().any(|&n| n == 0 || n != lengths[0]) {
             return Err(ResponseError::InputLength { lengths });
+        }
+        let values = lengths
+            .first()
+            .map_or(0, |&n| n.saturating_mul(self.outputs.len()));
+        if values > MAX_SAMPLES {
+            return Err(ResponseError::TooManySamples {
+                what: "the response (samples × outputs)",
+                count: values as f64,
+                limit: MAX_SAMPLES,
+            });
         }
         for (input, t) in torques.iter().enumerate() {
             if let Some(index) = t.iter().position(|v| !v.is_finite()) {
