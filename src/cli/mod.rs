@@ -2,7 +2,9 @@
 //! (bad flags, unknown point), 3 data error (a spec or record that cannot be used).
 
 mod derive;
+mod frf;
 mod modes;
+mod simulate;
 mod tune;
 
 use anyhow::Result;
@@ -35,6 +37,11 @@ enum Command {
     Derive(derive::Args),
     /// Inverse solution: the stiffness or inertia that gives a mode a measured frequency.
     Tune(tune::Args),
+    /// Frequency response between a torque at one joint and a joint's motion or a
+    /// spring's torque.
+    Frf(frf::Args),
+    /// Exact modal transient response to torque histories (CSV or built-in shapes).
+    Simulate(simulate::Args),
 }
 
 /// Output formats of the reporting commands.
@@ -56,6 +63,8 @@ pub fn main() -> ExitCode {
         Command::Modes(args) => modes::run(args),
         Command::Derive(args) => derive::run(args),
         Command::Tune(args) => tune::run(args),
+        Command::Frf(args) => frf::run(args),
+        Command::Simulate(args) => simulate::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -80,6 +89,16 @@ fn exit_code(error: &anyhow::Error) -> u8 {
         }
         if cause.is::<beco::ModalError>() || cause.is::<beco::synthesis::SynthesisError>() {
             return EXIT_DATA;
+        }
+        if let Some(beco::plot::PlotError::Format { .. }) = cause.downcast_ref() {
+            return EXIT_USAGE;
+        }
+        if let Some(response_error) = cause.downcast_ref::<beco::response::ResponseError>() {
+            return if response_error.is_usage() {
+                EXIT_USAGE
+            } else {
+                EXIT_DATA
+            };
         }
     }
     1
