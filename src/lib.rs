@@ -21,11 +21,13 @@
 //! - **Joint ids** are the spec's (the memorandum's joint numbers); points may also be
 //!   named in the spec's `[points]` table.
 
+pub mod flight;
 pub mod io;
 pub mod modal;
 pub mod model;
 pub mod plot;
 pub mod units;
 
+pub use flight::{FlightError, FlightRecord};
 pub use modal::{ModalError, Modes};
 pub use model::{LoadOptions, Model, ModelError};

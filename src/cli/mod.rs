@@ -2,6 +2,7 @@
 //! (bad flags, unknown point), 3 data error (a spec or record that cannot be used).
 
 mod modes;
+mod replay;
 
 use anyhow::Result;
 use beco::model::{LoadOptions, Model, ModelError};
@@ -29,6 +30,8 @@ struct Cli {
 enum Command {
     /// Free-free torsional modes of a model spec.
     Modes(modes::Args),
+    /// Summary of a flight record (MCAP, WAV, CSV) and, with a spec, joint angular acceleration.
+    Replay(replay::Args),
 }
 
 /// Output formats of the reporting commands.
@@ -48,6 +51,7 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Modes(args) => modes::run(args),
+        Command::Replay(args) => replay::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -69,6 +73,9 @@ fn exit_code(error: &anyhow::Error) -> u8 {
                 ModelError::UnknownPoint { .. } => EXIT_USAGE,
                 _ => EXIT_DATA,
             };
+        }
+        if cause.is::<beco::FlightError>() {
+            return EXIT_DATA;
         }
         if cause.is::<beco::ModalError>() {
             return EXIT_DATA;

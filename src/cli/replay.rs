@@ -1,0 +1,323 @@
+//! `beco replay RECORD`: what a flight record holds (channels, schema, rates, start,
+//! duration, problems) and, with a spec, the angular acceleration of each sensor joint.
+
+use super::{load_model, Format, UsageError};
+use anyhow::Result;
+use beco::flight::{
+    self, csv, format_seconds, FlightRecord, JointSeries, McapWriter, ReadOptions, RecordFormat,
+    SampleTimes,
+};
+use beco::model::Model;
+use serde_json::{json, Value};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Flight record: .mcap, .wav or .csv.
+    record: PathBuf,
+    /// Model spec whose [[sensors]] convert the channels to joint angular acceleration.
+    #[arg(long)]
+    spec: Option<PathBuf>,
+    /// Output format of the summary (table or json).
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    format: Format,
+    /// Write the result: FILE.csv (time_s, then θ̈ of each joint; without a spec, the
+    /// channels) or FILE.mcap (the channels as beco.Sample, and θ̈ on /derived/thetaN_ddot).
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
+    /// WAV channel names in file order (default: the spec's sensor names, in order).
+    #[arg(long, value_delimiter = ',')]
+    channels: Option<Vec<String>>,
+    /// Full scale in g: WAV integer PCM is scaled to it, and samples at or beyond it are
+    /// reported as saturated.
+    #[arg(long, value_name = "G")]
+    full_scale: Option<f64>,
+    /// Time of the first WAV sample, in seconds.
+    #[arg(
+        long,
+        value_name = "S",
+        default_value = "0",
+        allow_hyphen_values = true
+    )]
+    start_time: String,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    if args.format == Format::Csv {
+        return Err(
+            UsageError("--format is table or json (write CSV with --out FILE.csv)".into()).into(),
+        );
+    }
+    let model = args
+        .spec
+        .as_ref()
+        .map(|p| load_model(p, true))
+        .transpose()?;
+    let options = read_options(&args, model.as_ref())?;
+    let record = flight::read_record(&args.record, &options)?;
+    let series = match &model {
+        Some(model) => flight::joint_accelerations(&record, model)?,
+        None => Vec::new(),
+    };
+    if let Some(out) = &args.out {
+        write_output(out, &record, model.as_ref(), &series)?;
+    }
+    let text = match args.format {
+        Format::Json => serde_json::to_string_pretty(&to_json(&record, &series))? + "\n",
+        _ => table(&record, &series),
+    };
+    print!("{text}");
+    if let Some(out) = &args.out {
+        eprintln!("beco: wrote {}", out.display());
+    }
+    Ok(())
+}
+
+fn read_options(args: &Args, model: Option<&Model>) -> Result<ReadOptions> {
+    let start_time_ns = csv::parse_seconds_ns(args.start_time.trim()).ok_or_else(|| {
+        UsageError(format!(
+            "--start-time {}: not a time in seconds",
+            args.start_time
+        ))
+    })?;
+    if let Some(fs) = args.full_scale.filter(|fs| !(fs.is_finite() && *fs > 0.0)) {
+        return Err(
+            UsageError(format!("--full-scale {fs}: must be a positive number of g")).into(),
+        );
+    }
+    let channel_names = match (&args.channels, model) {
+        (Some(names), _) => names.iter().map(|n| n.trim().to_string()).collect(),
+        (None, Some(model)) => model.sensors.iter().map(|s| s.name.clone()).collect(),
+        (None, None) => Vec::new(),
+    };
+    let is_wav = RecordFormat::from_path(&args.record) == Some(RecordFormat::Wav);
+    if is_wav && channel_names.is_empty() {
+        return Err(UsageError(
+            "a WAV record needs its channel names: --channels ch12,ch11 (or --spec)".into(),
+        )
+        .into());
+    }
+    Ok(ReadOptions {
+        channel_names,
+        full_scale_g: args.full_scale,
+        start_time_ns,
+    })
+}
+
+fn write_output(
+    out: &Path,
+    record: &FlightRecord,
+    model: Option<&Model>,
+    series: &[JointSeries],
+) -> Result<()> {
+    match RecordFormat::from_path(out) {
+        Some(RecordFormat::Csv) if series.is_empty() => {
+            csv::write_csv(out, &csv::record_table(record)?)?
+        }
+        Some(RecordFormat::Csv) => csv::write_csv(out, &series_table(record, series)?)?,
+        Some(RecordFormat::Mcap) => write_mcap(out, record, model, series)?,
+        _ => {
+            return Err(UsageError(format!(
+                "--out {}: expected FILE.csv or FILE.mcap",
+                out.display()
+            ))
+            .into())
+        }
+    }
+    Ok(())
+}
+
+/// time_s (from the record's first sample) and one column per joint.
+fn series_table<'a>(record: &FlightRecord, series: &'a [JointSeries]) -> Result<csv::Table<'a>> {
+    let first = &series[0];
+    if let Some(other) = series.iter().find(|s| s.times_ns != first.times_ns) {
+        anyhow::bail!(
+            "{}: {} and {} have different time bases: write MCAP instead of CSV",
+            record.source,
+            first.name,
+            other.name
+        );
+    }
+    Ok(csv::Table {
+        times_ns: &first.times_ns,
+        origin_ns: record.start_ns().unwrap_or(0),
+        columns: series
+            .iter()
+            .map(|s| (s.column_name(), s.accel_rad_s2.as_slice()))
+            .collect(),
+    })
+}
+
+/// The record's channels (on their topics; CSV and WAV channels on the spec's sensor
+/// topic, or `/NAME`) and the derived joints.
+fn write_mcap(
+    out: &Path,
+    record: &FlightRecord,
+    model: Option<&Model>,
+    series: &[JointSeries],
+) -> Result<()> {
+    let spec_text = model
+        .map(|m| m.spec_text.as_str())
+        .or(record.spec_text.as_deref());
+    let mut writer = McapWriter::create(out, spec_text, &record.flight)?;
+    for channel in &record.channels {
+        let topic = channel.topic.clone().unwrap_or_else(|| {
+            model
+                .and_then(|m| m.sensors.iter().find(|s| s.name == channel.name))
+                .map_or_else(|| format!("/{}", channel.name), |s| s.topic.clone())
+        });
+        let id = writer.add_channel(&topic, channel.unit.as_deref().unwrap_or("g"))?;
+        writer.write_samples(id, SampleTimes::Stamps(&channel.times_ns), &channel.values)?;
+    }
+    for s in series {
+        let id = writer.add_channel(&s.topic(), "rad/s^2")?;
+        writer.write_samples(id, SampleTimes::Stamps(&s.times_ns), &s.accel_rad_s2)?;
+    }
+    writer.finish()?;
+    Ok(())
+}
+
+fn seconds(time_ns: Option<i64>) -> Value {
+    time_ns.map_or(Value::Null, |t| json!(t as f64 / 1e9))
+}
+
+fn to_json(record: &FlightRecord, series: &[JointSeries]) -> Value {
+    let channels: Vec<Value> = record
+        .channels
+        .iter()
+        .map(|c| {
+            json!({
+                "name": c.name, "topic": c.topic, "schema": c.schema, "unit": c.unit,
+                "samples": c.len(), "sample_rate_hz": c.sample_rate_hz(),
+                "start_s": seconds(c.start_ns()),
+                "duration_s": c.start_ns().zip(c.end_ns()).map(|(a, b)| (b - a) as f64 / 1e9),
+            })
+        })
+        .collect();
+    let problems: Vec<Value> = record
+        .problems
+        .iter()
+        .map(|p| json!({"kind": p.kind.name(), "channel": p.channel, "time_s": seconds(p.time_ns), "message": p.message}))
+        .collect();
+    let derived: Vec<Value> = series
+        .iter()
+        .map(|s| {
+            json!({
+                "joint": s.joint, "name": s.column_name(), "topic": s.topic(), "unit": "rad/s^2",
+                "sensors": s.sensors, "resampled": s.resampled, "samples": s.times_ns.len(),
+                "start_s": seconds(s.times_ns.first().copied()),
+                "peak_abs_rad_s2": peak_abs(&s.accel_rad_s2),
+            })
+        })
+        .collect();
+    json!({
+        "record": record.source, "format": record.format.name(), "read_mode": record.read_mode,
+        "partial": record.partial, "flight": record.flight.to_map(),
+        "start_s": seconds(record.start_ns()),
+        "duration_s": record.start_ns().zip(record.end_ns()).map(|(a, b)| (b - a) as f64 / 1e9),
+        "channels": channels,
+        "other_channels": record.other_channels.iter().map(|c| json!({
+            "topic": c.topic, "schema": c.schema, "message_encoding": c.message_encoding, "messages": c.message_count,
+        })).collect::<Vec<_>>(),
+        "metadata": record.metadata.iter().map(|m| json!({"name": m.name, "metadata": m.metadata})).collect::<Vec<_>>(),
+        "attachments": record.attachments.iter().map(|a| json!({
+            "name": a.name, "media_type": a.media_type, "bytes": a.size_bytes,
+        })).collect::<Vec<_>>(),
+        "problems": problems,
+        "derived": derived,
+    })
+}
+
+fn peak_abs(values: &[f64]) -> f64 {
+    values.iter().fold(0.0, |m, v| m.max(v.abs()))
+}
+
+fn table(record: &FlightRecord, series: &[JointSeries]) -> String {
+    let mut t = String::new();
+    let _ = writeln!(
+        t,
+        "Record {} ({}, {} read)",
+        record.source,
+        record.format.name(),
+        record.read_mode
+    );
+    if record.partial {
+        let _ = writeln!(
+            t,
+            "PARTIAL RECORD: the file is damaged; only the data before the damage are used"
+        );
+    }
+    let flight = record.flight.to_map();
+    if !flight.is_empty() {
+        let items: Vec<String> = flight.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        let _ = writeln!(t, "Flight: {}", items.join(", "));
+    }
+    let _ = writeln!(
+        t,
+        "\n{:<16} {:<12} {:<6} {:>10} {:>12} {:>16} {:>12}",
+        "channel", "schema", "unit", "samples", "rate (Hz)", "start (s)", "duration (s)"
+    );
+    for c in &record.channels {
+        let duration = c
+            .start_ns()
+            .zip(c.end_ns())
+            .map_or(String::new(), |(a, b)| format_seconds(b - a));
+        let _ = writeln!(
+            t,
+            "{:<16} {:<12} {:<6} {:>10} {:>12} {:>16} {:>12}",
+            c.name,
+            c.schema,
+            c.unit.as_deref().unwrap_or("?"),
+            c.len(),
+            c.sample_rate_hz().map_or("-".into(), |r| format!("{r:.3}")),
+            c.start_ns().map_or("-".into(), format_seconds),
+            duration
+        );
+    }
+    for c in &record.other_channels {
+        let _ = writeln!(
+            t,
+            "{:<16} (not read: schema {}, encoding {}, {} messages)",
+            c.topic,
+            c.schema.as_deref().unwrap_or("none"),
+            c.message_encoding,
+            c.message_count
+        );
+    }
+    for a in &record.attachments {
+        let _ = writeln!(
+            t,
+            "Attachment {} ({}, {} bytes)",
+            a.name, a.media_type, a.size_bytes
+        );
+    }
+    for m in record.metadata.iter().filter(|m| m.name != "flight") {
+        let _ = writeln!(t, "Metadata {}: {:?}", m.name, m.metadata);
+    }
+    if record.problems.is_empty() {
+        let _ = writeln!(t, "\nProblems: none");
+    } else {
+        let _ = writeln!(t, "\nProblems:");
+        for p in &record.problems {
+            let _ = writeln!(t, "  - {p}");
+        }
+    }
+    for s in series {
+        let _ = writeln!(
+            t,
+            "\nJoint {}: {} from {} ({} samples{}), peak |θ̈| = {:.4} rad/s²",
+            s.joint,
+            s.column_name(),
+            s.sensors.join(" + "),
+            s.times_ns.len(),
+            if s.resampled {
+                ", interpolated onto a common time base"
+            } else {
+                ""
+            },
+            peak_abs(&s.accel_rad_s2)
+        );
+    }
+    t
+}

@@ -1,0 +1,185 @@
+//! CSV records: a header line `time_s,NAME,...`, then one row per time. `time_s` is read
+//! exactly to the nanosecond when written in plain decimal (it is what [`write_csv`]
+//! writes), values as `f64` (`NaN`, `nan` or an empty cell are non-finite samples). Every
+//! channel shares the `time_s` column; its unit is unknown (taken as g by a conversion).
+
+use super::{format_seconds, Channel, FlightError, FlightRecord, RecordFormat, NS_PER_S};
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// Reads a CSV record.
+pub fn read_csv(path: &Path) -> Result<FlightRecord, FlightError> {
+    let text = std::fs::read_to_string(path).map_err(|e| FlightError::io(path, e))?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let (_, header) = lines.next().ok_or_else(|| {
+        FlightError::malformed(path, "line 1", "empty file: expected a header `time_s,...`")
+    })?;
+    let names: Vec<&str> = header.split(',').map(str::trim).collect();
+    if names[0] != "time_s" || names.len() < 2 {
+        let problem = format!("header `{header}`: expected `time_s` then one column per channel");
+        return Err(FlightError::malformed(path, "line 1", problem));
+    }
+    let mut record = FlightRecord::new(path, RecordFormat::Csv);
+    record.channels = names[1..]
+        .iter()
+        .map(|name| Channel::new(*name, "csv"))
+        .collect();
+    for (number, line) in lines {
+        let place = format!("line {}", number + 1);
+        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        if cells.len() != names.len() {
+            let problem = format!("{} cells, the header has {}", cells.len(), names.len());
+            return Err(FlightError::malformed(path, place, problem));
+        }
+        let time_ns = parse_seconds_ns(cells[0]).ok_or_else(|| {
+            FlightError::malformed(path, &place, format!("time_s `{}` is not a time", cells[0]))
+        })?;
+        for (channel, cell) in record.channels.iter_mut().zip(&cells[1..]) {
+            let value = parse_value(cell).ok_or_else(|| FlightError::Channel {
+                file: path.display().to_string(),
+                channel: channel.name.clone(),
+                time_ns: Some(time_ns),
+                problem: format!("{place}: `{cell}` is not a number"),
+            })?;
+            channel.times_ns.push(time_ns);
+            channel.values.push(value);
+        }
+    }
+    Ok(record)
+}
+
+fn parse_value(cell: &str) -> Option<f64> {
+    if cell.is_empty() {
+        return Some(f64::NAN);
+    }
+    cell.parse().ok()
+}
+
+/// Seconds to integer ns: exact for plain decimals (up to 9 fraction digits, more are
+/// rounded), through `f64` for exponent notation.
+pub fn parse_seconds_ns(text: &str) -> Option<i64> {
+    let (negative, digits) = match text.strip_prefix('-') {
+        Some(rest) => (true, rest),
+        None => (false, text.strip_prefix('+').unwrap_or(text)),
+    };
+    let plain = !digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit() || b == b'.');
+    if !plain || digits.matches('.').count() > 1 {
+        let seconds: f64 = text.parse().ok()?;
+        let ns = (seconds * 1e9).round();
+        return (ns.is_finite() && ns.abs() < 9.2e18).then_some(ns as i64);
+    }
+    let (whole, fraction) = digits.split_once('.').unwrap_or((digits, ""));
+    let whole: i64 = if whole.is_empty() {
+        0
+    } else {
+        whole.parse().ok()?
+    };
+    let mut fraction_ns: i64 = 0;
+    for (i, b) in fraction.bytes().take(9).enumerate() {
+        fraction_ns += i64::from(b - b'0') * 10_i64.pow(8 - i as u32);
+    }
+    if fraction.as_bytes().get(9).is_some_and(|&b| b >= b'5') {
+        fraction_ns += 1;
+    }
+    let ns = whole.checked_mul(NS_PER_S)?.checked_add(fraction_ns)?;
+    Some(if negative { -ns } else { ns })
+}
+
+/// A CSV table: `time_s` (seconds from `origin_ns`, exact to the ns) then one column per
+/// channel; every column must have one value per time.
+pub struct Table<'a> {
+    pub times_ns: &'a [i64],
+    pub origin_ns: i64,
+    pub columns: Vec<(String, &'a [f64])>,
+}
+
+impl Table<'_> {
+    /// The CSV text. Values are written with the shortest representation that reads back
+    /// to the same `f64`.
+    pub fn to_csv(&self) -> String {
+        let mut text = String::from("time_s");
+        for (name, _) in &self.columns {
+            text.push(',');
+            text.push_str(name);
+        }
+        text.push('\n');
+        for (i, &t) in self.times_ns.iter().enumerate() {
+            text.push_str(&format_seconds(t - self.origin_ns));
+            for (_, values) in &self.columns {
+                let _ = write!(text, ",{:?}", values[i]);
+            }
+            text.push('\n');
+        }
+        text
+    }
+}
+
+/// Writes a table atomically.
+pub fn write_csv(path: &Path, table: &Table<'_>) -> Result<(), FlightError> {
+    if let Some((name, values)) = table
+        .columns
+        .iter()
+        .find(|(_, v)| v.len() != table.times_ns.len())
+    {
+        return Err(FlightError::Write {
+            file: path.display().to_string(),
+            problem: format!(
+                "column {name} has {} values for {} times",
+                values.len(),
+                table.times_ns.len()
+            ),
+        });
+    }
+    crate::io::write_bytes(path, table.to_csv().as_bytes()).map_err(|e| FlightError::io(path, e))
+}
+
+/// The record's channels as a table, when they share their time stamps.
+pub fn record_table(record: &FlightRecord) -> Result<Table<'_>, FlightError> {
+    let first = record.channels.first().ok_or_else(|| FlightError::Write {
+        file: record.source.clone(),
+        problem: "the record has no sample channel to write".into(),
+    })?;
+    if let Some(other) = record
+        .channels
+        .iter()
+        .find(|c| c.times_ns != first.times_ns)
+    {
+        return Err(FlightError::Channel {
+            file: record.source.clone(),
+            channel: other.name.clone(),
+            time_ns: other.start_ns(),
+            problem: format!(
+                "its time stamps differ from {}'s: a CSV table needs one time base (convert with a spec, or write MCAP)",
+                first.name
+            ),
+        });
+    }
+    Ok(Table {
+        times_ns: &first.times_ns,
+        origin_ns: record.start_ns().unwrap_or(0),
+        columns: record
+            .channels
+            .iter()
+            .map(|c| (c.name.clone(), c.values.as_slice()))
+            .collect(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seconds_parse_exactly() {
+        assert_eq!(parse_seconds_ns("1.000000001"), Some(1_000_000_001));
+        assert_eq!(parse_seconds_ns("-0.5"), Some(-500_000_000));
+        assert_eq!(parse_seconds_ns("12"), Some(12 * NS_PER_S));
+        assert_eq!(parse_seconds_ns("1e-3"), Some(1_000_000));
+        assert_eq!(parse_seconds_ns("0.0000000005"), Some(1));
+        assert_eq!(parse_seconds_ns("x"), None);
+        assert_eq!(parse_seconds_ns("1.2.3"), None);
+    }
+}

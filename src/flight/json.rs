@@ -1,0 +1,126 @@
+//! Decoding of the `beco.Sample` and `beco.Block` JSON messages, liberal in what it takes:
+//! numbers written as integers or floats, `null` for a missing sample, and the `NaN` /
+//! `Infinity` tokens some JSON writers (Python's `json`) emit, all read as non-finite
+//! samples (which the channel checks then report).
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Deserialize)]
+struct SampleIn {
+    value: Option<f64>,
+}
+
+#[derive(Deserialize)]
+struct BlockIn {
+    start_time_ns: i64,
+    sample_rate_hz: f64,
+    values: Vec<Option<f64>>,
+}
+
+/// A decoded `beco.Block`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Block {
+    pub start_time_ns: i64,
+    pub sample_rate_hz: f64,
+    pub values: Vec<f64>,
+}
+
+#[derive(Serialize)]
+pub(crate) struct SampleOut {
+    pub value: f64,
+}
+
+#[derive(Serialize)]
+pub(crate) struct BlockOut<'a> {
+    pub start_time_ns: i64,
+    pub sample_rate_hz: f64,
+    pub values: &'a [f64],
+}
+
+/// Parses with serde; on failure, retries once with the non-standard number tokens
+/// replaced by `null`.
+fn parse<'a, T: Deserialize<'a>>(data: &'a [u8]) -> Result<T, String> {
+    match serde_json::from_slice(data) {
+        Ok(v) => Ok(v),
+        Err(first) => {
+            let text = std::str::from_utf8(data).map_err(|e| format!("not UTF-8: {e}"))?;
+            if !(text.contains("NaN") || text.contains("Infinity")) {
+                return Err(first.to_string());
+            }
+            let cleaned = text
+                .replace("-Infinity", "null")
+                .replace("Infinity", "null")
+                .replace("NaN", "null");
+            serde_json::from_str::<serde_json::Value>(&cleaned)
+                .and_then(T::deserialize)
+                .map_err(|_| first.to_string())
+        }
+    }
+}
+
+/// The value of a `beco.Sample` message (NaN for null or a non-standard token).
+pub fn sample_value(data: &[u8]) -> Result<f64, String> {
+    parse::<SampleIn>(data).map(|s| s.value.unwrap_or(f64::NAN))
+}
+
+/// A `beco.Block` message, checked: a positive, finite rate.
+pub fn block(data: &[u8]) -> Result<Block, String> {
+    let block: BlockIn = parse(data)?;
+    if !(block.sample_rate_hz.is_finite() && block.sample_rate_hz > 0.0) {
+        return Err(format!(
+            "sample_rate_hz = {} (must be positive and finite)",
+            block.sample_rate_hz
+        ));
+    }
+    Ok(Block {
+        start_time_ns: block.start_time_ns,
+        sample_rate_hz: block.sample_rate_hz,
+        values: block
+            .values
+            .into_iter()
+            .map(|v| v.unwrap_or(f64::NAN))
+            .collect(),
+    })
+}
+
+/// Which of the two schemas a schemaless JSON message looks like.
+pub fn guess_schema(data: &[u8]) -> Option<&'static str> {
+    let value: serde_json::Value = serde_json::from_slice(data).ok()?;
+    let object = value.as_object()?;
+    if object.contains_key("values") && object.contains_key("sample_rate_hz") {
+        Some(super::BLOCK_SCHEMA)
+    } else if object.contains_key("value") {
+        Some(super::SAMPLE_SCHEMA)
+    } else {
+        None
+    }
+}
+
+/// The time of sample `index` of a block: `start + round(index · 10⁹ / rate)` ns.
+pub fn block_sample_time_ns(start_time_ns: i64, sample_rate_hz: f64, index: usize) -> i64 {
+    start_time_ns.saturating_add((index as f64 * 1e9 / sample_rate_hz).round() as i64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn liberal_numbers() {
+        assert_eq!(sample_value(br#"{"value": 3}"#).unwrap(), 3.0);
+        assert_eq!(
+            sample_value(br#"{"value":-1.5e-3,"x":1}"#).unwrap(),
+            -1.5e-3
+        );
+        assert!(sample_value(br#"{"value": NaN}"#).unwrap().is_nan());
+        assert!(sample_value(br#"{"value": null}"#).unwrap().is_nan());
+        assert!(sample_value(br#"{"v": 1}"#).is_err());
+        let b = block(
+            br#"{"start_time_ns": 5, "sample_rate_hz": 1000, "values": [1, NaN, -Infinity]}"#,
+        )
+        .unwrap();
+        assert_eq!(b.values[0], 1.0);
+        assert!(b.values[1].is_nan() && b.values[2].is_nan());
+        assert!(block(br#"{"start_time_ns": 5, "sample_rate_hz": 0, "values": []}"#).is_err());
+    }
+}

@@ -1,0 +1,611 @@
+//! Reading MCAP records: `beco.Sample` and `beco.Block` JSON channels, channel metadata
+//! (`unit`), the `flight` metadata record, attachments.
+//!
+//! **Memory is bounded by a chunk, not by the file.** The file is read through a
+//! [`std::fs::File`], never whole into memory and never memory-mapped:
+//!
+//! - *Indexed reading*, where the file has a summary with chunk indexes: the summary
+//!   (schemas, channels, chunk, metadata and attachment indexes) is read from the end of
+//!   the file, then each chunk is read on its own (seek, read that chunk's bytes,
+//!   decompress, check its CRC, decode), in file order.
+//! - *Linear reading*, where it has none (or the summary cannot be read, as in a truncated
+//!   file): mcap's sans-I/O linear reader pulls the file record by record; a chunk is read
+//!   whole, decompressed and checked before any of its messages is used.
+//!
+//! Either way a chunk's messages are used only once the whole chunk has been decoded and
+//! its CRC checked, so a damaged chunk contributes nothing half-read. A file that ends
+//! early (truncated) keeps every complete chunk and record before the end, and the record
+//! is marked partial. Messages may come in any order: each channel is sorted by log time
+//! (a note says so). Decoded samples take 16 bytes each (time and value).
+
+use super::{
+    format_time_ns, json, AttachmentInfo, Channel, FlightError, FlightMetadata, FlightRecord,
+    MetadataRecord, OtherChannel, Problem, ProblemKind, RecordFormat, BLOCK_SCHEMA,
+    FLIGHT_METADATA_NAME, SAMPLE_SCHEMA,
+};
+use mcap::records::{op, ChunkHeader, Record};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+use mcap::McapError;
+use std::collections::HashMap;
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom};
+use std::path::Path;
+
+/// Name of the attachment that holds the model spec a result was produced with.
+pub const SPEC_ATTACHMENT_NAME: &str = "spec.toml";
+
+/// The most a chunk may claim to inflate to, per compressed byte (guards against a damaged
+/// header asking for an absurd allocation).
+const MAX_INFLATION: u64 = 4096;
+
+/// How a linear read ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReadEnd {
+    /// The file ended with its footer and end magic.
+    Complete,
+    /// The file ended inside a record: every complete record before was visited.
+    Truncated { bytes_read: u64 },
+}
+
+/// Receives the records of a file in file order, chunks flattened (a chunk's records are
+/// visited after the whole chunk decoded and passed its CRC check).
+pub trait RecordVisitor {
+    fn record(&mut self, record: &Record<'_>) -> Result<(), FlightError>;
+
+    /// How to name channel `id` in a message about a damaged chunk.
+    fn channel_name(&self, id: u16) -> String {
+        format!("id {id}")
+    }
+}
+
+/// Reads `path` linearly, streaming, and visits every record. Checks the data-section,
+/// summary-section and chunk CRCs; message indexes are visited like any other record.
+pub fn for_each_record(
+    path: &Path,
+    visitor: &mut dyn RecordVisitor,
+) -> Result<ReadEnd, FlightError> {
+    let mut file = File::open(path).map_err(|e| FlightError::io(path, e))?;
+    let file_len = file.metadata().map_err(|e| FlightError::io(path, e))?.len();
+    let options = LinearReaderOptions::default()
+        .with_emit_chunks(true)
+        .with_validate_data_section_crc(true)
+        .with_validate_summary_section_crc(true)
+        .with_record_length_limit(usize::try_from(file_len).unwrap_or(usize::MAX));
+    let mut reader = LinearReader::new_with_options(options);
+    let mut bytes_read = 0u64;
+    let mut chunk_number = 0usize;
+    while let Some(event) = reader.next_event() {
+        match event {
+            Ok(LinearReadEvent::ReadRequest(need)) => {
+                let need = need.min(usize::try_from(file_len).unwrap_or(usize::MAX).max(1));
+                let got = file
+                    .read(reader.insert(need))
+                    .map_err(|e| FlightError::io(path, e))?;
+                reader.notify_read(got);
+                bytes_read += got as u64;
+            }
+            Ok(LinearReadEvent::Record { opcode, data }) if opcode == op::CHUNK => {
+                chunk_number += 1;
+                let records = decode_chunk(path, chunk_number, data, visitor)?;
+                for record in &records {
+                    visitor.record(record)?;
+                }
+            }
+            Ok(LinearReadEvent::Record { opcode, data }) => {
+                let record = mcap::parse_record(opcode, data).map_err(|e| {
+                    FlightError::malformed(
+                        path,
+                        format!("record (opcode {opcode:#04x}) before byte {bytes_read}"),
+                        e,
+                    )
+                })?;
+                visitor.record(&record)?;
+            }
+            Err(McapError::UnexpectedEof) => return Ok(ReadEnd::Truncated { bytes_read }),
+            Err(McapError::BadMagic) if bytes_read <= 8 => {
+                return Err(FlightError::malformed(
+                    path,
+                    "start",
+                    "not an MCAP file (bad magic)",
+                ))
+            }
+            Err(e) => {
+                return Err(FlightError::malformed(
+                    path,
+                    format!("before byte {bytes_read}"),
+                    e,
+                ))
+            }
+        }
+    }
+    Ok(ReadEnd::Complete)
+}
+
+/// Decodes a chunk record (`body` without opcode and length) into its records, checking
+/// its compression and CRC. An error names the chunk, its log times and the channels of
+/// the messages it held.
+fn decode_chunk(
+    path: &Path,
+    chunk_number: usize,
+    body: &[u8],
+    visitor: &dyn RecordVisitor,
+) -> Result<Vec<Record<'static>>, FlightError> {
+    let place = |header: Option<&ChunkHeader>, channels: &[u16]| {
+        let mut place = format!("chunk {chunk_number}");
+        if let Some(h) = header {
+            place += &format!(
+                " (log time {} to {})",
+                format_time_ns(h.message_start_time as i64),
+                format_time_ns(h.message_end_time as i64)
+            );
+        }
+        if !channels.is_empty() {
+            let names: Vec<String> = channels
+                .iter()
+                .map(|&id| visitor.channel_name(id))
+                .collect();
+            place += &format!(", channel {}", names.join(", "));
+        }
+        place
+    };
+    let (header, data) = match mcap::parse_record(op::CHUNK, body) {
+        Ok(Record::Chunk { header, data }) => (header, data),
+        Ok(_) => unreachable!("parse_record(op::CHUNK) returns a chunk"),
+        Err(e) => return Err(FlightError::malformed(path, place(None, &[]), e)),
+    };
+    if header.uncompressed_size > header.compressed_size.saturating_mul(MAX_INFLATION) + (1 << 20) {
+        let problem = format!(
+            "damaged header: {} bytes claimed to inflate to {}",
+            header.compressed_size, header.uncompressed_size
+        );
+        return Err(FlightError::malformed(
+            path,
+            place(Some(&header), &[]),
+            problem,
+        ));
+    }
+    let mut records = Vec::new();
+    let mut channels: Vec<u16> = Vec::new();
+    let reader = mcap::read::ChunkReader::new(header.clone(), &data)
+        .map_err(|e| FlightError::malformed(path, place(Some(&header), &[]), e))?;
+    for record in reader {
+        match record {
+            Ok(record) => {
+                if let Record::Message { header, .. } = &record {
+                    if !channels.contains(&header.channel_id) {
+                        channels.push(header.channel_id);
+                    }
+                }
+                records.push(record.into_owned());
+            }
+            Err(e) => {
+                let problem = match e {
+                    McapError::UnexpectedEoc => "chunk ended in the middle of a record".to_string(),
+                    other => other.to_string(),
+                };
+                return Err(FlightError::malformed(
+                    path,
+                    place(Some(&header), &channels),
+                    problem,
+                ));
+            }
+        }
+    }
+    Ok(records)
+}
+
+/// What the decoder knows of a channel id.
+#[derive(Debug, Clone, Copy)]
+enum Slot {
+    /// Samples go to `FlightRecord::channels[index]`; `kind` is the schema, or `None` while
+    /// a schemaless JSON channel waits for its first message to tell.
+    Samples {
+        index: usize,
+        kind: Option<&'static str>,
+    },
+    /// Counted in `FlightRecord::other_channels[index]`.
+    Other { index: usize },
+}
+
+/// Builds a [`FlightRecord`] from MCAP records.
+struct Decoder {
+    path: std::path::PathBuf,
+    schemas: HashMap<u16, (String, String)>,
+    slots: HashMap<u16, Slot>,
+    /// Per sample channel: the messages came out of log-time order; the first bad message.
+    reordered: Vec<bool>,
+    bad_message: Vec<Option<(i64, String, usize)>>,
+    record: FlightRecord,
+}
+
+impl Decoder {
+    fn new(path: &Path) -> Self {
+        Decoder {
+            path: path.to_path_buf(),
+            schemas: HashMap::new(),
+            slots: HashMap::new(),
+            reordered: Vec::new(),
+            bad_message: Vec::new(),
+            record: FlightRecord::new(path, RecordFormat::Mcap),
+        }
+    }
+
+    fn add_channel(&mut self, channel: &mcap::records::Channel) {
+        if self.slots.contains_key(&channel.id) {
+            return; // repeated in the summary, or in another chunk
+        }
+        let schema = self.schemas.get(&channel.schema_id).cloned();
+        let json = channel.message_encoding == "json";
+        let kind = match schema.as_ref().map(|(name, _)| name.as_str()) {
+            Some(SAMPLE_SCHEMA) => Some(Some(SAMPLE_SCHEMA)),
+            Some(BLOCK_SCHEMA) => Some(Some(BLOCK_SCHEMA)),
+            None if channel.schema_id == 0 => Some(None),
+            _ => None,
+        };
+        let slot = match kind {
+            Some(kind) if json => {
+                let mut c = Channel::new(&channel.topic, kind.unwrap_or("json"));
+                c.topic = Some(channel.topic.clone());
+                c.unit = channel.metadata.get("unit").cloned();
+                self.record.channels.push(c);
+                self.reordered.push(false);
+                self.bad_message.push(None);
+                Slot::Samples {
+                    index: self.record.channels.len() - 1,
+                    kind,
+                }
+            }
+            _ => {
+                self.record.other_channels.push(OtherChannel {
+                    topic: channel.topic.clone(),
+                    schema: schema.map(|(name, _)| name),
+                    message_encoding: channel.message_encoding.clone(),
+                    metadata: channel.metadata.clone(),
+                    message_count: 0,
+                });
+                Slot::Other {
+                    index: self.record.other_channels.len() - 1,
+                }
+            }
+        };
+        self.slots.insert(channel.id, slot);
+    }
+
+    fn message(&mut self, channel_id: u16, log_time: u64, data: &[u8]) -> Result<(), FlightError> {
+        let log_time_ns = i64::try_from(log_time).unwrap_or(i64::MAX);
+        let slot = self.slots.get(&channel_id).copied().ok_or_else(|| {
+            let place = format!("message at log time {}", format_time_ns(log_time_ns));
+            FlightError::malformed(
+                &self.path,
+                place,
+                format!("unknown channel id {channel_id}"),
+            )
+        })?;
+        let (index, kind) = match slot {
+            Slot::Other { index } => {
+                self.record.other_channels[index].message_count += 1;
+                return Ok(());
+            }
+            Slot::Samples {
+                index,
+                kind: Some(kind),
+            } => (index, kind),
+            Slot::Samples { index, kind: None } => match json::guess_schema(data) {
+                Some(kind) => {
+                    self.slots.insert(
+                        channel_id,
+                        Slot::Samples {
+                            index,
+                            kind: Some(kind),
+                        },
+                    );
+                    self.record.channels[index].schema = kind.to_string();
+                    (index, kind)
+                }
+                None => {
+                    self.note_bad(
+                        index,
+                        log_time_ns,
+                        "neither beco.Sample nor beco.Block JSON".into(),
+                    );
+                    return Ok(());
+                }
+            },
+        };
+        let decoded = if kind == SAMPLE_SCHEMA {
+            json::sample_value(data).map(|v| self.push(index, log_time_ns, v))
+        } else {
+            json::block(data).map(|b| self.push_block(index, &b))
+        };
+        if let Err(problem) = decoded {
+            self.note_bad(index, log_time_ns, problem);
+        }
+        Ok(())
+    }
+
+    fn push(&mut self, index: usize, time_ns: i64, value: f64) {
+        let channel = &mut self.record.channels[index];
+        if channel.times_ns.last().is_some_and(|&last| time_ns < last) {
+            self.reordered[index] = true;
+        }
+        channel.times_ns.push(time_ns);
+        channel.values.push(value);
+    }
+
+    fn push_block(&mut self, index: usize, block: &json::Block) {
+        self.record.channels[index].declared_rate_hz = Some(block.sample_rate_hz);
+        for (i, &value) in block.values.iter().enumerate() {
+            let t = json::block_sample_time_ns(block.start_time_ns, block.sample_rate_hz, i);
+            self.push(index, t, value);
+        }
+    }
+
+    fn note_bad(&mut self, index: usize, time_ns: i64, problem: String) {
+        match &mut self.bad_message[index] {
+            Some((_, _, count)) => *count += 1,
+            none => *none = Some((time_ns, problem, 1)),
+        }
+    }
+
+    fn attachment(&mut self, header: &mcap::records::AttachmentHeader, data: &[u8]) {
+        self.record.attachments.push(AttachmentInfo {
+            name: header.name.clone(),
+            media_type: header.media_type.clone(),
+            log_time_ns: header.log_time,
+            create_time_ns: header.create_time,
+            size_bytes: data.len() as u64,
+        });
+        if header.name == SPEC_ATTACHMENT_NAME {
+            self.record.spec_text = std::str::from_utf8(data).ok().map(str::to_string);
+        }
+    }
+
+    fn metadata(&mut self, metadata: &mcap::records::Metadata) {
+        if metadata.name == FLIGHT_METADATA_NAME {
+            self.record.flight = FlightMetadata::from_map(&metadata.metadata);
+        }
+        self.record.metadata.push(MetadataRecord {
+            name: metadata.name.clone(),
+            metadata: metadata.metadata.clone(),
+        });
+    }
+
+    /// Sorts reordered channels by log time and turns notes into problems.
+    fn finish(mut self) -> FlightRecord {
+        for (index, channel) in self.record.channels.iter_mut().enumerate() {
+            if self.reordered[index] {
+                sort_by_time(channel);
+                self.record.problems.push(Problem {
+                    kind: ProblemKind::Reordered,
+                    channel: Some(channel.name.clone()),
+                    time_ns: None,
+                    message: "messages were out of log-time order in the file; sorted by log time"
+                        .into(),
+                });
+            }
+            if let Some((time_ns, problem, count)) = self.bad_message[index].take() {
+                self.record.problems.push(Problem {
+                    kind: ProblemKind::Skipped,
+                    channel: Some(channel.name.clone()),
+                    time_ns: Some(time_ns),
+                    message: format!("{count} message(s) could not be decoded and were skipped; the first: {problem}"),
+                });
+            }
+        }
+        for other in &self.record.other_channels {
+            self.record.problems.push(Problem {
+                kind: ProblemKind::Skipped,
+                channel: Some(other.topic.clone()),
+                time_ns: None,
+                message: format!(
+                    "not a beco sample channel (schema {}, encoding {}); {} message(s) not read",
+                    other.schema.as_deref().unwrap_or("none"),
+                    other.message_encoding,
+                    other.message_count
+                ),
+            });
+        }
+        self.record
+    }
+}
+
+/// Sorts a channel's samples by time, keeping the file order of equal times.
+fn sort_by_time(channel: &mut Channel) {
+    let mut order: Vec<usize> = (0..channel.times_ns.len()).collect();
+    order.sort_by_key(|&i| channel.times_ns[i]);
+    channel.times_ns = order.iter().map(|&i| channel.times_ns[i]).collect();
+    channel.values = order.iter().map(|&i| channel.values[i]).collect();
+}
+
+impl RecordVisitor for Decoder {
+    fn record(&mut self, record: &Record<'_>) -> Result<(), FlightError> {
+        match record {
+            Record::Schema { header, .. } => {
+                self.schemas
+                    .entry(header.id)
+                    .or_insert_with(|| (header.name.clone(), header.encoding.clone()));
+            }
+            Record::Channel(channel) => self.add_channel(channel),
+            Record::Message { header, data } => {
+                self.message(header.channel_id, header.log_time, data)?
+            }
+            Record::Attachment { header, data, .. } => self.attachment(header, data),
+            Record::Metadata(metadata) => self.metadata(metadata),
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn channel_name(&self, id: u16) -> String {
+        match self.slots.get(&id) {
+            Some(Slot::Samples { index, .. }) => self.record.channels[*index].name.clone(),
+            Some(Slot::Other { index }) => self.record.other_channels[*index].topic.clone(),
+            None => format!("id {id}"),
+        }
+    }
+}
+
+/// Reads an MCAP record: indexed where the file has a summary with chunk indexes, linear
+/// otherwise. Sample channels are `beco.Sample` and `beco.Block` JSON (schemaless JSON
+/// channels are recognized by their first message); other channels are listed, not read.
+pub fn read_mcap(path: &Path) -> Result<FlightRecord, FlightError> {
+    let mut file = File::open(path).map_err(|e| FlightError::io(path, e))?;
+    let record = match read_summary(&mut file) {
+        Some(summary) if !summary.chunk_indexes.is_empty() => {
+            read_indexed(path, &mut file, &summary)?
+        }
+        _ => read_linear(path)?,
+    };
+    Ok(record)
+}
+
+fn read_linear(path: &Path) -> Result<FlightRecord, FlightError> {
+    let mut decoder = Decoder::new(path);
+    let end = for_each_record(path, &mut decoder)?;
+    let mut record = decoder.finish();
+    if let ReadEnd::Truncated { bytes_read } = end {
+        record.partial = true;
+        record
+            .problems
+            .insert(0, truncation_problem(&record, bytes_read));
+    }
+    Ok(record)
+}
+
+fn truncation_problem(record: &FlightRecord, bytes_read: u64) -> Problem {
+    let last = record.end_ns();
+    let kept = match last {
+        Some(t) => format!("the data up to {} are kept", format_time_ns(t)),
+        None => "no complete sample came before the end".to_string(),
+    };
+    Problem {
+        kind: ProblemKind::Truncated,
+        channel: None,
+        time_ns: last,
+        message: format!(
+            "the file ends inside a record after {bytes_read} bytes; {kept} (partial record)"
+        ),
+    }
+}
+
+/// The summary section, if the file has one that can be read.
+fn read_summary(file: &mut File) -> Option<mcap::Summary> {
+    let file_len = file.metadata().ok()?.len();
+    let options = SummaryReaderOptions::default()
+        .with_file_size(file_len)
+        .with_record_length_limit(usize::try_from(file_len).ok()?);
+    let mut reader = SummaryReader::new_with_options(options);
+    while let Some(event) = reader.next_event() {
+        match event.ok()? {
+            SummaryReadEvent::ReadRequest(need) => {
+                let got = file.read(reader.insert(need)).ok()?;
+                reader.notify_read(got);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                let position = file.seek(to).ok()?;
+                reader.notify_seeked(position);
+            }
+        }
+    }
+    reader.finish()
+}
+
+/// Reads `length` bytes at `offset` (a record the summary points to).
+fn read_at(path: &Path, file: &mut File, offset: u64, length: u64) -> Result<Vec<u8>, FlightError> {
+    let file_len = file.metadata().map_err(|e| FlightError::io(path, e))?.len();
+    if offset.checked_add(length).is_none_or(|end| end > file_len) || length < 9 {
+        let problem = format!(
+            "summary points to {length} bytes at byte {offset}, beyond the file's {file_len}"
+        );
+        return Err(FlightError::malformed(path, "summary", problem));
+    }
+    let mut buffer = vec![0u8; length as usize];
+    file.seek(SeekFrom::Start(offset))
+        .and_then(|_| file.read_exact(&mut buffer))
+        .map_err(|e| FlightError::io(path, e))?;
+    Ok(buffer)
+}
+
+/// Parses a record read whole (opcode, length, body), checking its opcode.
+fn parse_whole<'a>(
+    path: &Path,
+    bytes: &'a [u8],
+    opcode: u8,
+    place: &str,
+) -> Result<Record<'a>, FlightError> {
+    if bytes[0] != opcode {
+        let problem = format!("expected opcode {opcode:#04x}, found {:#04x}", bytes[0]);
+        return Err(FlightError::malformed(path, place, problem));
+    }
+    mcap::parse_record(opcode, &bytes[9..]).map_err(|e| FlightError::malformed(path, place, e))
+}
+
+fn read_indexed(
+    path: &Path,
+    file: &mut File,
+    summary: &mcap::Summary,
+) -> Result<FlightRecord, FlightError> {
+    let mut decoder = Decoder::new(path);
+    decoder.record.read_mode = "indexed";
+    let mut schema_ids: Vec<&u16> = summary.schemas.keys().collect();
+    schema_ids.sort();
+    for id in schema_ids {
+        let schema = &summary.schemas[id];
+        decoder
+            .schemas
+            .insert(*id, (schema.name.clone(), schema.encoding.clone()));
+    }
+    let mut channel_ids: Vec<&u16> = summary.channels.keys().collect();
+    channel_ids.sort();
+    for id in channel_ids {
+        let channel = &summary.channels[id];
+        decoder.add_channel(&mcap::records::Channel {
+            id: *id,
+            schema_id: channel.schema.as_ref().map_or(0, |s| s.id),
+            topic: channel.topic.clone(),
+            message_encoding: channel.message_encoding.clone(),
+            metadata: channel.metadata.clone(),
+        });
+    }
+    for index in &summary.metadata_indexes {
+        let bytes = read_at(path, file, index.offset, index.length)?;
+        decoder.record(&parse_whole(path, &bytes, op::METADATA, "metadata index")?)?;
+    }
+    for index in &summary.attachment_indexes {
+        if index.name == SPEC_ATTACHMENT_NAME {
+            let bytes = read_at(path, file, index.offset, index.length)?;
+            decoder.record(&parse_whole(
+                path,
+                &bytes,
+                op::ATTACHMENT,
+                "attachment index",
+            )?)?;
+        } else {
+            decoder.record.attachments.push(AttachmentInfo {
+                name: index.name.clone(),
+                media_type: index.media_type.clone(),
+                log_time_ns: index.log_time,
+                create_time_ns: index.create_time,
+                size_bytes: index.data_size,
+            });
+        }
+    }
+    let mut chunks: Vec<&mcap::records::ChunkIndex> = summary.chunk_indexes.iter().collect();
+    chunks.sort_by_key(|c| c.chunk_start_offset);
+    for (number, index) in chunks.into_iter().enumerate() {
+        let bytes = read_at(path, file, index.chunk_start_offset, index.chunk_length)?;
+        if bytes[0] != op::CHUNK {
+            let place = format!("chunk index {}", number + 1);
+            return Err(FlightError::malformed(
+                path,
+                place,
+                "does not point to a chunk",
+            ));
+        }
+        for record in decode_chunk(path, number + 1, &bytes[9..], &decoder)? {
+            decoder.record(&record)?;
+        }
+    }
+    Ok(decoder.finish())
+}
