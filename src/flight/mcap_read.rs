@@ -165,11 +165,11 @@ fn decode_chunk(
             problem,
         ));
     }
+    let records_bytes = decompress(&header, &data)
+        .map_err(|problem| FlightError::malformed(path, place(Some(&header), &[]), problem))?;
     let mut records = Vec::new();
     let mut channels: Vec<u16> = Vec::new();
-    let reader = mcap::read::ChunkReader::new(header.clone(), &data)
-        .map_err(|e| FlightError::malformed(path, place(Some(&header), &[]), e))?;
-    for record in reader {
+    for record in mcap::read::LinearReader::sans_magic(&records_bytes) {
         match record {
             Ok(record) => {
                 if let Record::Message { header, .. } = &record {
@@ -181,7 +181,7 @@ fn decode_chunk(
             }
             Err(e) => {
                 let problem = match e {
-                    McapError::UnexpectedEoc => "chunk ended in the middle of a record".to_string(),
+                    McapError::UnexpectedEof => "chunk ends in the middle of a record".to_string(),
                     other => other.to_string(),
                 };
                 return Err(FlightError::malformed(
@@ -192,7 +192,49 @@ fn decode_chunk(
             }
         }
     }
+    let computed = crc32fast::hash(&records_bytes);
+    if header.uncompressed_crc != 0 && computed != header.uncompressed_crc {
+        let problem = format!(
+            "bad CRC: the chunk records {:08X}, its content gives {computed:08X} (the chunk is damaged)",
+            header.uncompressed_crc
+        );
+        return Err(FlightError::malformed(
+            path,
+            place(Some(&header), &channels),
+            problem,
+        ));
+    }
     Ok(records)
+}
+
+/// The records of a chunk, decompressed into at most `uncompressed_size` bytes (checked
+/// against the compressed size before).
+fn decompress(header: &ChunkHeader, data: &[u8]) -> Result<Vec<u8>, String> {
+    let expected = usize::try_from(header.uncompressed_size).map_err(|e| e.to_string())?;
+    let bytes = match header.compression.as_str() {
+        "" => data.to_vec(),
+        "zstd" => zstd::bulk::decompress(data, expected).map_err(|e| format!("zstd: {e}"))?,
+        "lz4" => {
+            let mut decoder = lz4::Decoder::new(data).map_err(|e| format!("lz4: {e}"))?;
+            let mut bytes = Vec::with_capacity(expected);
+            std::io::copy(&mut (&mut decoder).take(expected as u64 + 1), &mut bytes)
+                .map_err(|e| format!("lz4: {e}"))?;
+            bytes
+        }
+        other => {
+            return Err(format!(
+                "unknown compression `{other}` (zstd, lz4 or none are read)"
+            ))
+        }
+    };
+    if bytes.len() != expected {
+        return Err(format!(
+            "{} compression gives {} bytes, the chunk header says {expected}",
+            header.compression,
+            bytes.len()
+        ));
+    }
+    Ok(bytes)
 }
 
 /// What the decoder knows of a channel id.
