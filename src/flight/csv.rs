@@ -23,6 +23,7 @@ pub fn read_csv(path: &Path) -> Result<FlightRecord, FlightError> {
         return Err(FlightError::malformed(path, "line 1", problem));
     }
     let mut record = FlightRecord::new(path, RecordFormat::Csv);
+    record.read_mode = "whole file";
     record.channels = names[1..]
         .iter()
         .map(|name| Channel::new(*name, "csv"))

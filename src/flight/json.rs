@@ -7,7 +7,13 @@ use serde::{Deserialize, Serialize};
 
 #[derive(Deserialize)]
 struct SampleIn {
-    value: Option<f64>,
+    /// `None`: no `value` field; `Some(None)`: `"value": null`.
+    #[serde(default, deserialize_with = "present")]
+    value: Option<Option<f64>>,
+}
+
+fn present<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Option<f64>>, D::Error> {
+    Option::<f64>::deserialize(d).map(Some)
 }
 
 #[derive(Deserialize)]
@@ -60,7 +66,10 @@ fn parse<'a, T: Deserialize<'a>>(data: &'a [u8]) -> Result<T, String> {
 
 /// The value of a `beco.Sample` message (NaN for null or a non-standard token).
 pub fn sample_value(data: &[u8]) -> Result<f64, String> {
-    parse::<SampleIn>(data).map(|s| s.value.unwrap_or(f64::NAN))
+    match parse::<SampleIn>(data)?.value {
+        Some(value) => Ok(value.unwrap_or(f64::NAN)),
+        None => Err("no `value` field (not a beco.Sample message)".into()),
+    }
 }
 
 /// A `beco.Block` message, checked: a positive, finite rate.

@@ -389,7 +389,8 @@ pub struct FlightRecord {
     pub problems: Vec<Problem>,
     /// The file was damaged (truncated): only the data before the damage is here.
     pub partial: bool,
-    /// How MCAP messages were read: `indexed` (from the summary's chunk indexes) or `linear`.
+    /// How the file was read: MCAP `indexed` (from the summary's chunk indexes) or
+    /// `linear`; WAV `streamed`; CSV `whole file`.
     pub read_mode: &'static str,
 }
 
@@ -473,7 +474,8 @@ const SATURATION_RUN: usize = 3;
 
 /// Adds the problems of each channel: non-finite samples, duplicate and non-monotonic time
 /// stamps, gaps, and saturation (samples at or beyond `full_scale_g`, or a run of
-/// [`SATURATION_RUN`] samples at the channel's extreme value, the mark of a clipped signal).
+/// [`SATURATION_RUN`] samples at the extreme value of a channel that otherwise varies,
+/// the mark of a clipped signal).
 pub fn check_channels(record: &mut FlightRecord, full_scale_g: Option<f64>) {
     let mut problems = Vec::new();
     for channel in &record.channels {
@@ -570,8 +572,9 @@ fn saturation(values: &[f64], full_scale_g: Option<f64>) -> Option<(usize, usize
         .iter()
         .filter(|v| v.is_finite())
         .fold(0.0_f64, |m, v| m.max(v.abs()));
-    if extreme == 0.0 {
-        return None;
+    let varies = values.iter().any(|v| v.abs() < 0.5 * extreme);
+    if extreme == 0.0 || !varies {
+        return None; // a constant signal is not clipped
     }
     let at_extreme: Vec<bool> = values.iter().map(|v| v.abs() == extreme).collect();
     let mut first = None;

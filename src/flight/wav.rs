@@ -38,6 +38,7 @@ pub fn read_wav(path: &Path, options: &ReadOptions) -> Result<FlightRecord, Flig
     }
     let scale = sample_scale(path, spec, options.full_scale_g)?;
     let mut record = FlightRecord::new(path, RecordFormat::Wav);
+    record.read_mode = "streamed";
     let schema = match spec.sample_format {
         hound::SampleFormat::Float => format!("wav float{}", spec.bits_per_sample),
         hound::SampleFormat::Int => format!("wav pcm{}", spec.bits_per_sample),
