@@ -193,7 +193,7 @@ fn common_time_base(
     let reference_dt = interval(reference);
     for channel in &channels[1..] {
         let mismatch = (interval(channel) - reference_dt).abs() / reference_dt;
-        if !(mismatch <= MAX_RATE_MISMATCH) {
+        if mismatch.is_nan() || mismatch > MAX_RATE_MISMATCH {
             return Err(FlightError::Channel {
                 file: record.source.clone(),
                 channel: channel.name.clone(),
