@@ -66,10 +66,37 @@ fn parse<'a, T: Deserialize<'a>>(data: &'a [u8]) -> Result<T, String> {
 
 /// The value of a `beco.Sample` message (NaN for null or a non-standard token).
 pub fn sample_value(data: &[u8]) -> Result<f64, String> {
+    if let Some(value) = plain_sample_value(data) {
+        return Ok(value);
+    }
     match parse::<SampleIn>(data)?.value {
         Some(value) => Ok(value.unwrap_or(f64::NAN)),
         None => Err("no `value` field (not a beco.Sample message)".into()),
     }
+}
+
+/// The fast path for the common shape `{"value": NUMBER}` (any spacing): the number is
+/// parsed by `str::parse`, correctly rounded like serde_json's `float_roundtrip`. Anything
+/// else (other fields, `null`, `NaN`) goes to serde.
+fn plain_sample_value(data: &[u8]) -> Option<f64> {
+    let text = std::str::from_utf8(data).ok()?.trim();
+    let inner = text.strip_prefix('{')?.strip_suffix('}')?.trim_start();
+    let number = inner
+        .strip_prefix("\"value\"")?
+        .trim_start()
+        .strip_prefix(':')?
+        .trim();
+    let is_json_number = number
+        .bytes()
+        .all(|b| b.is_ascii_digit() || matches!(b, b'-' | b'+' | b'.' | b'e' | b'E'))
+        && number
+            .bytes()
+            .next()
+            .is_some_and(|b| b == b'-' || b.is_ascii_digit());
+    if !is_json_number {
+        return None;
+    }
+    number.parse().ok()
 }
 
 /// A `beco.Block` message, checked: a positive, finite rate.

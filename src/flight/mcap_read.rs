@@ -27,6 +27,7 @@ use mcap::records::{op, ChunkHeader, Record};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
 use mcap::McapError;
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
@@ -87,10 +88,7 @@ pub fn for_each_record(
             }
             Ok(LinearReadEvent::Record { opcode, data }) if opcode == op::CHUNK => {
                 chunk_number += 1;
-                let records = decode_chunk(path, chunk_number, data, visitor)?;
-                for record in &records {
-                    visitor.record(record)?;
-                }
+                visit_chunk(path, chunk_number, data, visitor)?;
             }
             Ok(LinearReadEvent::Record { opcode, data }) => {
                 let record = mcap::parse_record(opcode, data).map_err(|e| {
@@ -122,16 +120,16 @@ pub fn for_each_record(
     Ok(ReadEnd::Complete)
 }
 
-/// Decodes a chunk record (`body` without opcode and length) into its records, checking
-/// its compression and CRC. An error names the chunk, its log times and the channels of
-/// the messages it held.
-fn decode_chunk(
+/// Decodes a chunk record (`body` without opcode and length) and visits its records, once
+/// the whole chunk has been decompressed, parsed and its CRC checked. An error names the
+/// chunk, its log times and the channels of the messages it held.
+fn visit_chunk(
     path: &Path,
     chunk_number: usize,
     body: &[u8],
-    visitor: &dyn RecordVisitor,
-) -> Result<Vec<Record<'static>>, FlightError> {
-    let place = |header: Option<&ChunkHeader>, channels: &[u16]| {
+    visitor: &mut dyn RecordVisitor,
+) -> Result<(), FlightError> {
+    let place = |visitor: &dyn RecordVisitor, header: Option<&ChunkHeader>, channels: &[u16]| {
         let mut place = format!("chunk {chunk_number}");
         if let Some(h) = header {
             place += &format!(
@@ -152,7 +150,7 @@ fn decode_chunk(
     let (header, data) = match mcap::parse_record(op::CHUNK, body) {
         Ok(Record::Chunk { header, data }) => (header, data),
         Ok(_) => unreachable!("parse_record(op::CHUNK) returns a chunk"),
-        Err(e) => return Err(FlightError::malformed(path, place(None, &[]), e)),
+        Err(e) => return Err(FlightError::malformed(path, place(visitor, None, &[]), e)),
     };
     if header.uncompressed_size > header.compressed_size.saturating_mul(MAX_INFLATION) + (1 << 20) {
         let problem = format!(
@@ -161,65 +159,121 @@ fn decode_chunk(
         );
         return Err(FlightError::malformed(
             path,
-            place(Some(&header), &[]),
+            place(visitor, Some(&header), &[]),
             problem,
         ));
     }
-    let records_bytes = decompress(&header, &data)
-        .map_err(|problem| FlightError::malformed(path, place(Some(&header), &[]), problem))?;
-    let mut records = Vec::new();
-    let mut channels: Vec<u16> = Vec::new();
-    for record in mcap::read::LinearReader::sans_magic(&records_bytes) {
-        match record {
-            Ok(record) => {
-                if let Record::Message { header, .. } = &record {
-                    if !channels.contains(&header.channel_id) {
-                        channels.push(header.channel_id);
-                    }
-                }
-                records.push(record.into_owned());
-            }
-            Err(e) => {
-                let problem = match e {
-                    McapError::UnexpectedEof => "chunk ends in the middle of a record".to_string(),
-                    other => other.to_string(),
-                };
-                return Err(FlightError::malformed(
-                    path,
-                    place(Some(&header), &channels),
-                    problem,
-                ));
-            }
-        }
-    }
-    let computed = crc32fast::hash(&records_bytes);
-    if header.uncompressed_crc != 0 && computed != header.uncompressed_crc {
-        let problem = format!(
+    let records = decompress(&header, &data).map_err(|problem| {
+        FlightError::malformed(path, place(visitor, Some(&header), &[]), problem)
+    })?;
+    let (channels, parsed) = check_records(&records);
+    let computed = crc32fast::hash(&records);
+    let problem = if header.uncompressed_crc != 0 && computed != header.uncompressed_crc {
+        Some(format!(
             "bad CRC: the chunk records {:08X}, its content gives {computed:08X} (the chunk is damaged)",
             header.uncompressed_crc
-        );
+        ))
+    } else {
+        parsed.err()
+    };
+    if let Some(problem) = problem {
         return Err(FlightError::malformed(
             path,
-            place(Some(&header), &channels),
+            place(visitor, Some(&header), &channels),
             problem,
         ));
     }
-    Ok(records)
+    for record in chunk_records(&records) {
+        visitor.record(&record.map_err(|e| FlightError::malformed(path, "chunk", e))?)?;
+    }
+    Ok(())
+}
+
+/// The records packed in a chunk's decompressed content, borrowed from it.
+fn chunk_records(mut rest: &[u8]) -> impl Iterator<Item = Result<Record<'_>, String>> {
+    std::iter::from_fn(move || {
+        if rest.is_empty() {
+            return None;
+        }
+        if rest.len() < 9 {
+            rest = &[];
+            return Some(Err("the chunk ends in the middle of a record".to_string()));
+        }
+        let opcode = rest[0];
+        let len = u64::from_le_bytes(rest[1..9].try_into().expect("8 bytes"));
+        let Some(end) = usize::try_from(len)
+            .ok()
+            .and_then(|l| l.checked_add(9))
+            .filter(|&e| e <= rest.len())
+        else {
+            rest = &[];
+            return Some(Err(format!("a record of {len} bytes overruns the chunk")));
+        };
+        let (body, after) = (&rest[9..end], &rest[end..]);
+        rest = after;
+        if opcode == op::MESSAGE {
+            return Some(message_record(body));
+        }
+        Some(mcap::parse_record(opcode, body).map_err(|e| e.to_string()))
+    })
+}
+
+/// Length of a message record's fixed fields: channel id, sequence, log and publish time.
+const MESSAGE_HEADER_LEN: usize = 2 + 4 + 8 + 8;
+
+/// A message record read directly (the hot path: one per sample for `beco.Sample`).
+fn message_record(body: &[u8]) -> Result<Record<'_>, String> {
+    if body.len() < MESSAGE_HEADER_LEN {
+        return Err(format!(
+            "a message record of {} bytes (at least {MESSAGE_HEADER_LEN})",
+            body.len()
+        ));
+    }
+    let u64_at = |at: usize| u64::from_le_bytes(body[at..at + 8].try_into().expect("8 bytes"));
+    let header = mcap::records::MessageHeader {
+        channel_id: u16::from_le_bytes([body[0], body[1]]),
+        sequence: u32::from_le_bytes(body[2..6].try_into().expect("4 bytes")),
+        log_time: u64_at(6),
+        publish_time: u64_at(14),
+    };
+    Ok(Record::Message {
+        header,
+        data: Cow::Borrowed(&body[MESSAGE_HEADER_LEN..]),
+    })
+}
+
+/// The channel ids of a chunk's messages, and whether all its records parse.
+fn check_records(records: &[u8]) -> (Vec<u16>, Result<(), String>) {
+    let mut channels: Vec<u16> = Vec::new();
+    for record in chunk_records(records) {
+        match record {
+            Ok(Record::Message { header, .. }) => {
+                if !channels.contains(&header.channel_id) {
+                    channels.push(header.channel_id);
+                }
+            }
+            Ok(_) => {}
+            Err(problem) => return (channels, Err(problem)),
+        }
+    }
+    (channels, Ok(()))
 }
 
 /// The records of a chunk, decompressed into at most `uncompressed_size` bytes (checked
 /// against the compressed size before).
-fn decompress(header: &ChunkHeader, data: &[u8]) -> Result<Vec<u8>, String> {
+fn decompress<'a>(header: &ChunkHeader, data: &'a [u8]) -> Result<Cow<'a, [u8]>, String> {
     let expected = usize::try_from(header.uncompressed_size).map_err(|e| e.to_string())?;
     let bytes = match header.compression.as_str() {
-        "" => data.to_vec(),
-        "zstd" => zstd::bulk::decompress(data, expected).map_err(|e| format!("zstd: {e}"))?,
+        "" => Cow::Borrowed(data),
+        "zstd" => {
+            Cow::Owned(zstd::bulk::decompress(data, expected).map_err(|e| format!("zstd: {e}"))?)
+        }
         "lz4" => {
             let mut decoder = lz4::Decoder::new(data).map_err(|e| format!("lz4: {e}"))?;
             let mut bytes = Vec::with_capacity(expected);
             std::io::copy(&mut (&mut decoder).take(expected as u64 + 1), &mut bytes)
                 .map_err(|e| format!("lz4: {e}"))?;
-            bytes
+            Cow::Owned(bytes)
         }
         other => {
             return Err(format!(
@@ -645,9 +699,7 @@ fn read_indexed(
                 "does not point to a chunk",
             ));
         }
-        for record in decode_chunk(path, number + 1, &bytes[9..], &decoder)? {
-            decoder.record(&record)?;
-        }
+        visit_chunk(path, number + 1, &bytes[9..], &mut decoder)?;
     }
     Ok(decoder.finish())
 }
