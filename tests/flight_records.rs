@@ -758,3 +758,30 @@ fn block_writer_round_trip() {
     assert!(record.problems.is_empty(), "{:?}", record.problems);
     assert_eq!(mcap_read::SPEC_ATTACHMENT_NAME, "spec.toml");
 }
+
+/// A summary whose chunk index points astray: the file is read linearly instead.
+#[test]
+fn broken_chunk_index_falls_back_to_linear_reading() {
+    let d = dir("index");
+    let path = d.join("index.mcap");
+    let messages: Vec<(&str, u64, String)> = (0..50u64)
+        .map(|k| ("/accel/ch12", k, format!("{{\"value\": {k}}}")))
+        .collect();
+    foreign_mcap(&path, None, true, &messages);
+    let mut bytes = std::fs::read(&path).unwrap();
+    let footer = bytes.len() - 8 - 29;
+    let summary_start =
+        u64::from_le_bytes(bytes[footer + 9..footer + 17].try_into().unwrap()) as usize;
+    let mut at = summary_start;
+    while bytes[at] != 0x08 {
+        at += 9 + u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+    }
+    bytes[at + 9 + 16] ^= 0x01; // chunk_start_offset
+    std::fs::write(&path, &bytes).unwrap();
+    let record = read(&path);
+    assert_eq!(record.read_mode, "linear");
+    assert_eq!(
+        record.channel("/accel/ch12").unwrap().values,
+        (0..50).map(f64::from).collect::<Vec<_>>()
+    );
+}

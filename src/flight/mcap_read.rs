@@ -47,6 +47,9 @@ pub enum ReadEnd {
     Complete,
     /// The file ended inside a record: every complete record before was visited.
     Truncated { bytes_read: u64 },
+    /// Every record was visited, but the summary section fails its CRC (the data section,
+    /// whose records were used, is not concerned).
+    BadSummaryCrc { saved: u32, calculated: u32 },
 }
 
 /// Receives the records of a file in file order, chunks flattened (a chunk's records are
@@ -101,6 +104,9 @@ pub fn for_each_record(
                 visitor.record(&record)?;
             }
             Err(McapError::UnexpectedEof) => return Ok(ReadEnd::Truncated { bytes_read }),
+            Err(McapError::BadSummaryCrc { saved, calculated }) => {
+                return Ok(ReadEnd::BadSummaryCrc { saved, calculated })
+            }
             Err(McapError::BadMagic) if bytes_read <= 8 => {
                 return Err(FlightError::malformed(
                     path,
@@ -547,24 +553,48 @@ impl RecordVisitor for Decoder {
 /// channels are recognized by their first message); other channels are listed, not read.
 pub fn read_mcap(path: &Path) -> Result<FlightRecord, FlightError> {
     let mut file = File::open(path).map_err(|e| FlightError::io(path, e))?;
-    let record = match read_summary(&mut file) {
-        Some(summary) if !summary.chunk_indexes.is_empty() => {
-            read_indexed(path, &mut file, &summary)?
-        }
-        _ => read_linear(path)?,
+    let summary = match read_summary(&mut file) {
+        Some(summary) if !summary.chunk_indexes.is_empty() => summary,
+        _ => return read_linear(path),
     };
-    Ok(record)
+    match read_indexed(path, &mut file, &summary) {
+        Ok(record) => Ok(record),
+        // A summary that points astray (or a damaged chunk): the linear read either
+        // succeeds without it, with a note, or fails with its own, more exact, message.
+        Err(indexed_error) => {
+            let mut record = read_linear(path)?;
+            record.problems.push(Problem {
+                kind: ProblemKind::Skipped,
+                channel: None,
+                time_ns: None,
+                message: format!(
+                    "the summary could not be used ({indexed_error}); the file was read linearly"
+                ),
+            });
+            Ok(record)
+        }
+    }
 }
 
 fn read_linear(path: &Path) -> Result<FlightRecord, FlightError> {
     let mut decoder = Decoder::new(path);
     let end = for_each_record(path, &mut decoder)?;
     let mut record = decoder.finish();
-    if let ReadEnd::Truncated { bytes_read } = end {
-        record.partial = true;
-        record
-            .problems
-            .insert(0, truncation_problem(&record, bytes_read));
+    match end {
+        ReadEnd::Complete => {}
+        ReadEnd::Truncated { bytes_read } => {
+            record.partial = true;
+            record.problems.insert(0, truncation_problem(&record, bytes_read));
+        }
+        ReadEnd::BadSummaryCrc { saved, calculated } => record.problems.push(Problem {
+            kind: ProblemKind::Skipped,
+            channel: None,
+            time_ns: None,
+            message: format!(
+                "the summary section fails its CRC (recorded {saved:08X}, computed {calculated:08X}); \
+                 it was not used, the data section was read linearly"
+            ),
+        }),
     }
     Ok(record)
 }
@@ -605,6 +635,26 @@ fn read_summary(file: &mut File) -> Option<mcap::Summary> {
         }
     }
     reader.finish()
+}
+
+/// Reserves room for each `beco.Sample` channel's samples, from the summary's message
+/// counts (one sample per message), so that a long record is not copied as it grows.
+fn reserve_from_statistics(decoder: &mut Decoder, summary: &mcap::Summary) {
+    let Some(stats) = &summary.stats else {
+        return;
+    };
+    for (id, &count) in &stats.channel_message_counts {
+        if let Some(Slot::Samples {
+            index,
+            kind: Some(SAMPLE_SCHEMA),
+        }) = decoder.slots.get(id)
+        {
+            let channel = &mut decoder.record.channels[*index];
+            let count = usize::try_from(count).unwrap_or(0).min(1 << 28);
+            channel.times_ns.reserve_exact(count);
+            channel.values.reserve_exact(count);
+        }
+    }
 }
 
 /// Reads `length` bytes at `offset` (a record the summary points to).
@@ -664,6 +714,7 @@ fn read_indexed(
             metadata: channel.metadata.clone(),
         });
     }
+    reserve_from_statistics(&mut decoder, summary);
     for index in &summary.metadata_indexes {
         let bytes = read_at(path, file, index.offset, index.length)?;
         decoder.record(&parse_whole(path, &bytes, op::METADATA, "metadata index")?)?;

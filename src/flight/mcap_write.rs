@@ -2,7 +2,9 @@
 //! schema encoding `jsonschema`, message encoding `json`, `log_time = publish_time` = the
 //! sample time in ns; the model spec that produced them as the attachment `spec.toml`;
 //! the `flight` metadata record; zstd chunks with the usual indexes and summary, so any
-//! MCAP reader (and Foxglove's Plot panel) reads the file.
+//! MCAP reader (and Foxglove's Plot panel) reads the file. Values are written with the
+//! shortest decimal that reads back to the same `f64`; a non-finite sample is written as
+//! `{"value": null}` (JSON has no NaN), which `beco` reads back as NaN.
 //!
 //! The file is written to a temporary path beside the target and renamed over it by
 //! [`McapWriter::finish`] (the convention of [`crate::io`]); a writer dropped without
