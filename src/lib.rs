@@ -20,6 +20,11 @@
 //!   fictitious mass.
 //! - **Joint ids** are the spec's (the memorandum's joint numbers); points may also be
 //!   named in the spec's `[points]` table.
+//! - **Flight records** ([`flight`]) carry integer time stamps in ns (MCAP log time) and
+//!   accelerometer samples in g; a joint's angular acceleration is the mean over its
+//!   spec sensors of `polarity · ratio · g · a / radius` (rad/s²), written as
+//!   `/derived/thetaN_ddot` (MCAP) or `thetaN_ddot_rad_s2` (CSV, `time_s` from the
+//!   record's first sample).
 
 pub mod flight;
 pub mod io;

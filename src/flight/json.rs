@@ -86,22 +86,32 @@ fn plain_sample_value(data: &[u8]) -> Option<f64> {
         .trim_start()
         .strip_prefix(':')?
         .trim();
-    let is_json_number = number
+    json_number(number)
+}
+
+/// A number token in JSON's form (leading `-` or digit; digits, `.`, exponent), parsed by
+/// `str::parse`; `None` for anything else.
+fn json_number(token: &str) -> Option<f64> {
+    let starts_well = token
         .bytes()
-        .all(|b| b.is_ascii_digit() || matches!(b, b'-' | b'+' | b'.' | b'e' | b'E'))
-        && number
-            .bytes()
-            .next()
-            .is_some_and(|b| b == b'-' || b.is_ascii_digit());
-    if !is_json_number {
-        return None;
+        .next()
+        .is_some_and(|b| b == b'-' || b.is_ascii_digit());
+    let chars_ok = token
+        .bytes()
+        .all(|b| b.is_ascii_digit() || b"+-.eE".contains(&b));
+    if starts_well && chars_ok {
+        token.parse().ok()
+    } else {
+        None
     }
-    number.parse().ok()
 }
 
 /// A `beco.Block` message, checked: a positive, finite rate.
 pub fn block(data: &[u8]) -> Result<Block, String> {
-    let block: BlockIn = parse(data)?;
+    let block: BlockIn = match plain_block(data) {
+        Some(block) => block,
+        None => parse(data)?,
+    };
     if !(block.sample_rate_hz.is_finite() && block.sample_rate_hz > 0.0) {
         return Err(format!(
             "sample_rate_hz = {} (must be positive and finite)",
@@ -117,6 +127,42 @@ pub fn block(data: &[u8]) -> Result<Block, String> {
             .map(|v| v.unwrap_or(f64::NAN))
             .collect(),
     })
+}
+
+/// The fast path for a block whose one `"values"` array holds plain numbers (or `null`,
+/// `NaN`, `Infinity`): the numbers are parsed by `str::parse` (correctly rounded), the
+/// rest of the object by serde with the array emptied. Anything unusual goes to serde.
+fn plain_block(data: &[u8]) -> Option<BlockIn> {
+    let text = std::str::from_utf8(data).ok()?;
+    const KEY: &str = "\"values\"";
+    if text.matches(KEY).count() != 1 {
+        return None;
+    }
+    let after_key = text.find(KEY)? + KEY.len();
+    let open = after_key + text[after_key..].find('[')?;
+    if !text[after_key..open]
+        .trim()
+        .strip_prefix(':')?
+        .trim()
+        .is_empty()
+    {
+        return None;
+    }
+    let close = open + text[open..].find(']')?;
+    let inner = text[open + 1..close].trim();
+    let mut values = Vec::with_capacity(inner.len() / 8 + 1);
+    if !inner.is_empty() {
+        for token in inner.split(',') {
+            values.push(match token.trim() {
+                "null" | "NaN" | "Infinity" | "-Infinity" => None,
+                number => Some(json_number(number)?),
+            });
+        }
+    }
+    let rest = format!("{}[]{}", &text[..open], &text[close + 1..]);
+    let mut block: BlockIn = serde_json::from_str(&rest).ok()?;
+    block.values = values;
+    Some(block)
 }
 
 /// Which of the two schemas a schemaless JSON message looks like.
@@ -158,5 +204,17 @@ mod tests {
         assert_eq!(b.values[0], 1.0);
         assert!(b.values[1].is_nan() && b.values[2].is_nan());
         assert!(block(br#"{"start_time_ns": 5, "sample_rate_hz": 0, "values": []}"#).is_err());
+        let b = block(br#"{"values" : [ 0.30000000000000004,-2e-3 , 7 ],"sample_rate_hz":1e3,"start_time_ns":-4}"#)
+            .unwrap();
+        assert_eq!(
+            (b.values.as_slice(), b.start_time_ns),
+            ([0.1 + 0.2, -2e-3, 7.0].as_slice(), -4)
+        );
+        assert!(
+            block(br#"{"start_time_ns": 5, "sample_rate_hz": 1, "values": [1, "x"]}"#).is_err()
+        );
+        assert!(block(br#"{"start_time_ns": 5, "sample_rate_hz": 1, "values": [1, .5]}"#).is_err());
+        let empty = block(br#"{"start_time_ns": 5, "sample_rate_hz": 1, "values": []}"#).unwrap();
+        assert!(empty.values.is_empty());
     }
 }

@@ -163,10 +163,6 @@ impl FlightMetadata {
         }
         map
     }
-
-    pub fn is_empty(&self) -> bool {
-        self.to_map().is_empty()
-    }
 }
 
 /// The file format a record was read from.
