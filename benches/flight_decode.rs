@@ -5,6 +5,9 @@
 //! The record lasts `BECO_BENCH_SECONDS` seconds (default 10, so the whole bench stays
 //! short); the target is a 10-minute, 2-channel, 10 kHz record (12·10⁶ samples) decoded in
 //! a few seconds: run with `BECO_BENCH_SECONDS=600` to measure that size directly.
+//! Measured so (2 cores shared with other builds, load average 2 to 4): 1.6 s for
+//! `beco.Block` uncompressed, 2.0 s zstd, 1.7 s lz4; 3.3 s for `beco.Sample`
+//! uncompressed, 4.6 s zstd (one JSON message per sample).
 
 use beco::flight::{self, ReadOptions};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};

@@ -785,3 +785,52 @@ fn broken_chunk_index_falls_back_to_linear_reading() {
         (0..50).map(f64::from).collect::<Vec<_>>()
     );
 }
+
+/// Damaged WAV and CSV files: an answer or an error, never a panic.
+#[test]
+fn damaged_wav_and_csv_never_panic() {
+    let d = dir("fuzz-wav");
+    let path = d.join("small.wav");
+    let spec = hound::WavSpec {
+        channels: 2,
+        sample_rate: 1000,
+        bits_per_sample: 24,
+        sample_format: hound::SampleFormat::Int,
+    };
+    let mut w = hound::WavWriter::create(&path, spec).unwrap();
+    for i in 0..40 {
+        w.write_sample(i * 1000).unwrap();
+    }
+    w.finalize().unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let damaged = d.join("damaged.wav");
+    let options = ReadOptions {
+        channel_names: vec!["ch12".into(), "ch11".into()],
+        full_scale_g: Some(5.0),
+        start_time_ns: 0,
+    };
+    for i in 0..bytes.len() {
+        for (cut, flip) in [(i, None), (bytes.len(), Some(i))] {
+            let mut copy = bytes[..cut].to_vec();
+            if let Some(at) = flip {
+                copy[at] ^= 0xa5;
+            }
+            std::fs::write(&damaged, &copy).unwrap();
+            let _ = flight::read_record(&damaged, &options);
+        }
+    }
+    let csv_path = d.join("damaged.csv");
+    for text in [
+        "",
+        "time_s\n",
+        "x,y\n1,2\n",
+        "time_s,a\n1\n",
+        "time_s,a\nq,1\n",
+        "time_s,a\n1,w\n",
+        "time_s,a\n1e999,1\n",
+        "time_s,a\n99999999999999999999,1\n",
+    ] {
+        std::fs::write(&csv_path, text).unwrap();
+        let _ = flight::read_record(&csv_path, &ReadOptions::default());
+    }
+}
