@@ -97,6 +97,16 @@ fn csv_record_to_csv_and_mcap_and_back() {
     );
     assert_eq!(summary["attachments"][0]["name"], "spec.toml");
     assert_eq!(summary["read_mode"], "indexed");
+    let again = d.join("again.mcap");
+    let (code, _, stderr) = beco(&[
+        "replay",
+        mcap.to_str().unwrap(),
+        "--spec",
+        spec().to_str().unwrap(),
+        "--out",
+        again.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "a result replayed again: {stderr}");
 }
 
 #[test]

@@ -167,6 +167,9 @@ fn write_mcap(
                 .and_then(|m| m.sensors.iter().find(|s| s.name == channel.name))
                 .map_or_else(|| format!("/{}", channel.name), |s| s.topic.clone())
         });
+        if series.iter().any(|s| s.topic() == topic) {
+            continue; // a derived channel of an earlier run, derived anew below
+        }
         let id = writer.add_channel(&topic, channel.unit.as_deref().unwrap_or("g"))?;
         writer.write_samples(id, SampleTimes::Stamps(&channel.times_ns), &channel.values)?;
     }
