@@ -114,14 +114,10 @@ fn mcap_to_mcap_round_trip_is_exact() {
     let copy = copy_to_mcap(&record, &d.join("b.mcap"));
     assert_same_samples(&record, &copy);
     assert_eq!(copy.flight, record.flight);
-    let names: Vec<&str> = std::fs::read_dir(&d)
+    let names: Vec<String> = std::fs::read_dir(&d)
         .unwrap()
         .flatten()
-        .map(|e| e.file_name().into_string().unwrap())
-        .collect::<Vec<_>>()
-        .leak()
-        .iter()
-        .map(|s| s.as_str())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
         .collect();
     assert_eq!(names.len(), 2, "no temporary file left: {names:?}");
 }
@@ -833,4 +829,35 @@ fn damaged_wav_and_csv_never_panic() {
         std::fs::write(&csv_path, text).unwrap();
         let _ = flight::read_record(&csv_path, &ReadOptions::default());
     }
+}
+
+/// A writer dropped before `finish` (a failed run) leaves neither the target nor its
+/// temporary file; an existing target is left as it was.
+#[test]
+fn unfinished_writer_leaves_target_untouched() {
+    let d = dir("unfinished");
+    let path = d.join("result.mcap");
+    std::fs::write(&path, b"old").unwrap();
+    let mut writer = McapWriter::create(&path, None, &FlightMetadata::default()).unwrap();
+    let id = writer
+        .add_channel("/derived/theta43_ddot", "rad/s^2")
+        .unwrap();
+    writer
+        .write_samples(id, SampleTimes::Stamps(&[1, 2]), &[0.5, 0.25])
+        .unwrap();
+    let error = writer
+        .write_samples(id, SampleTimes::Stamps(&[-5]), &[1.0])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        error.contains("result.mcap") && error.contains("negative"),
+        "{error}"
+    );
+    drop(writer);
+    assert_eq!(std::fs::read(&path).unwrap(), b"old");
+    assert_eq!(
+        std::fs::read_dir(&d).unwrap().count(),
+        1,
+        "temporary file removed"
+    );
 }

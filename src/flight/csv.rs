@@ -173,6 +173,14 @@ pub fn record_table(record: &FlightRecord) -> Result<Table<'_>, FlightError> {
 mod tests {
     use super::*;
 
+    proptest::proptest! {
+        /// Oracle: integer arithmetic. Writing then reading `time_s` gives back the ns.
+        #[test]
+        fn seconds_round_trip(ns in -4_000_000_000_000_000_000_i64..4_000_000_000_000_000_000) {
+            proptest::prop_assert_eq!(parse_seconds_ns(&format_seconds(ns)), Some(ns));
+        }
+    }
+
     #[test]
     fn seconds_parse_exactly() {
         assert_eq!(parse_seconds_ns("1.000000001"), Some(1_000_000_001));
