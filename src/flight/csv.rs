@@ -5,31 +5,34 @@
 
 use super::{format_seconds, Channel, FlightError, FlightRecord, RecordFormat, NS_PER_S};
 use std::fmt::Write as _;
+use std::io::BufRead;
 use std::path::Path;
 
-/// Reads a CSV record.
+/// Reads a CSV record, streaming it line by line.
 pub fn read_csv(path: &Path) -> Result<FlightRecord, FlightError> {
-    let text = std::fs::read_to_string(path).map_err(|e| FlightError::io(path, e))?;
-    let mut lines = text
+    let file = std::fs::File::open(path).map_err(|e| FlightError::io(path, e))?;
+    let mut lines = std::io::BufReader::new(file)
         .lines()
         .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
+        .filter(|(_, l)| l.as_ref().map_or(true, |l| !l.trim().is_empty()));
     let (_, header) = lines.next().ok_or_else(|| {
         FlightError::malformed(path, "line 1", "empty file: expected a header `time_s,...`")
     })?;
+    let header = header.map_err(|e| FlightError::io(path, e))?;
     let names: Vec<&str> = header.split(',').map(str::trim).collect();
     if names[0] != "time_s" || names.len() < 2 {
         let problem = format!("header `{header}`: expected `time_s` then one column per channel");
         return Err(FlightError::malformed(path, "line 1", problem));
     }
     let mut record = FlightRecord::new(path, RecordFormat::Csv);
-    record.read_mode = "whole file";
+    record.read_mode = "streamed";
     record.channels = names[1..]
         .iter()
         .map(|name| Channel::new(*name, "csv"))
         .collect();
     for (number, line) in lines {
         let place = format!("line {}", number + 1);
+        let line = line.map_err(|e| FlightError::io(path, e))?;
         let cells: Vec<&str> = line.split(',').map(str::trim).collect();
         if cells.len() != names.len() {
             let problem = format!("{} cells, the header has {}", cells.len(), names.len());

@@ -386,7 +386,7 @@ pub struct FlightRecord {
     /// The file was damaged (truncated): only the data before the damage is here.
     pub partial: bool,
     /// How the file was read: MCAP `indexed` (from the summary's chunk indexes) or
-    /// `linear`; WAV `streamed`; CSV `whole file`.
+    /// `linear`; WAV and CSV `streamed`.
     pub read_mode: &'static str,
 }
 
