@@ -23,7 +23,13 @@
 //! - **Responses** ([`response`]) take torques at joints and give joint angles, angular
 //!   velocities and accelerations, or the torque `k·(θa − θb)` a spring carries (positive
 //!   when `a` is turned ahead of `b`); torque histories are linear between samples.
+//! - **Flight records** ([`flight`]) carry integer time stamps in ns (MCAP log time) and
+//!   accelerometer samples in g; a joint's angular acceleration is the mean over its
+//!   spec sensors of `polarity · ratio · g · a / radius` (rad/s²), written as
+//!   `/derived/thetaN_ddot` (MCAP) or `thetaN_ddot_rad_s2` (CSV, `time_s` from the
+//!   record's first sample).
 
+pub mod flight;
 pub mod io;
 pub mod modal;
 pub mod model;
@@ -33,5 +39,6 @@ pub mod signal;
 pub mod synthesis;
 pub mod units;
 
+pub use flight::{FlightError, FlightRecord};
 pub use modal::{ModalError, Modes};
 pub use model::{LoadOptions, Model, ModelError};

@@ -4,6 +4,7 @@
 mod derive;
 mod frf;
 mod modes;
+mod replay;
 mod simulate;
 mod tune;
 
@@ -42,6 +43,8 @@ enum Command {
     Frf(frf::Args),
     /// Exact modal transient response to torque histories (CSV or built-in shapes).
     Simulate(simulate::Args),
+    /// Summary of a flight record (MCAP, WAV, CSV) and, with a spec, joint angular acceleration.
+    Replay(replay::Args),
 }
 
 /// Output formats of the reporting commands.
@@ -65,6 +68,7 @@ pub fn main() -> ExitCode {
         Command::Tune(args) => tune::run(args),
         Command::Frf(args) => frf::run(args),
         Command::Simulate(args) => simulate::run(args),
+        Command::Replay(args) => replay::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -86,6 +90,9 @@ fn exit_code(error: &anyhow::Error) -> u8 {
                 ModelError::UnknownPoint { .. } => EXIT_USAGE,
                 _ => EXIT_DATA,
             };
+        }
+        if cause.is::<beco::FlightError>() {
+            return EXIT_DATA;
         }
         if cause.is::<beco::ModalError>() || cause.is::<beco::synthesis::SynthesisError>() {
             return EXIT_DATA;
