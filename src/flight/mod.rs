@@ -470,7 +470,7 @@ const SATURATION_RUN: usize = 3;
 
 /// Adds the problems of each channel: non-finite samples, duplicate and non-monotonic time
 /// stamps, gaps, and saturation (samples at or beyond `full_scale_g`, or a run of
-/// three samples at the extreme value of a channel that otherwise varies,
+/// three or more samples at the extreme value of a channel that otherwise varies,
 /// the mark of a clipped signal).
 pub fn check_channels(record: &mut FlightRecord, full_scale_g: Option<f64>) {
     let mut problems = Vec::new();
