@@ -36,6 +36,7 @@ pub mod model;
 pub mod plot;
 pub mod response;
 pub mod signal;
+pub mod synth;
 pub mod synthesis;
 pub mod units;
 

@@ -6,6 +6,7 @@ mod frf;
 mod modes;
 mod replay;
 mod simulate;
+mod synth;
 mod tune;
 
 use anyhow::Result;
@@ -45,6 +46,8 @@ enum Command {
     Simulate(simulate::Args),
     /// Summary of a flight record (MCAP, WAV, CSV) and, with a spec, joint angular acceleration.
     Replay(replay::Args),
+    /// A synthetic BECO flight record (MCAP, CSV or WAV) with its truth.
+    Synth(synth::Args),
 }
 
 /// Output formats of the reporting commands.
@@ -69,6 +72,7 @@ pub fn main() -> ExitCode {
         Command::Frf(args) => frf::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Replay(args) => replay::run(args),
+        Command::Synth(args) => synth::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -91,7 +95,7 @@ fn exit_code(error: &anyhow::Error) -> u8 {
                 _ => EXIT_DATA,
             };
         }
-        if cause.is::<beco::FlightError>() {
+        if cause.is::<beco::synth::SynthError>() || cause.is::<beco::FlightError>() {
             return EXIT_DATA;
         }
         if cause.is::<beco::ModalError>() || cause.is::<beco::synthesis::SynthesisError>() {

@@ -540,6 +540,11 @@ fn check_values(channel: &Channel, full_scale_g: Option<f64>, problems: &mut Vec
     if channel.schema.starts_with("wav pcm") {
         return; // judged by the PCM rails on reading
     }
+    if channel.unit.as_deref().is_some_and(|unit| unit != "g") {
+        // Only accelerometer channels (unit g, or unknown) go through a converter that
+        // clips; a derived torque that settles at its extreme is not saturated.
+        return;
+    }
     if let Some((i, count, why)) = saturation(&channel.values, full_scale_g) {
         let message = format!("{count} sample(s) {why}");
         problems.push(problem(
