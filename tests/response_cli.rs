@@ -405,19 +405,68 @@ fn simulate_usage_errors() {
         "43",
     ]);
     assert_fails(&shape, 2, &["halfsine:AMP:DURATION_S"]);
-    let mcap = beco(&[
-        "simulate", RANGER, "--input", "41", "--force", "beco", "--output", "43", "--out", "x.mcap",
+    let jpeg = beco(&[
+        "simulate", RANGER, "--input", "41", "--force", "beco", "--output", "43", "--out", "x.jpg",
     ]);
-    assert_fails(
-        &mcap,
-        2,
-        &["MCAP output arrives with the flight-records module"],
-    );
-    assert!(!Path::new("x.mcap").exists());
+    assert_fails(&jpeg, 2, &["--out writes .csv files"]);
+    assert!(!Path::new("x.jpg").exists());
     let dt = beco(&[
         "simulate", RANGER, "--input", "41", "--force", "step:1", "--output", "43", "--dt", "0",
     ]);
     assert_fails(&dt, 2, &["time step 0 s"]);
     let nothing = beco(&["simulate", RANGER, "--input", "41", "--force", "step:1"]);
     assert_fails(&nothing, 2, &["--output"]);
+}
+
+#[test]
+fn simulate_writes_mcap_channels_equal_to_the_csv() {
+    let dir = std::env::temp_dir().join(format!("beco-simulate-mcap-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (csv, mcap) = (dir.join("s.csv"), dir.join("s.mcap"));
+    for out in [&csv, &mcap] {
+        let output = beco(&[
+            "simulate",
+            RANGER,
+            "--input",
+            "41",
+            "--force",
+            "beco",
+            "--output",
+            "43",
+            "--quantity",
+            "angle,acceleration",
+            "--duration",
+            "0.2",
+            "--dt",
+            "1e-3",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+    }
+    let record = beco::flight::read_record(&mcap, &beco::flight::ReadOptions::default()).unwrap();
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    for (column, name) in header.iter().enumerate().skip(1) {
+        let channel = record
+            .channel(&format!("/simulate/{name}"))
+            .expect("channel per column");
+        let values: Vec<f64> = text
+            .lines()
+            .skip(1)
+            .map(|line| line.split(',').nth(column).unwrap().parse().unwrap())
+            .collect();
+        assert_eq!(channel.values.len(), values.len());
+        for (a, b) in channel.values.iter().zip(&values) {
+            assert!(
+                (a - b).abs() <= 1e-12 * b.abs().max(1e-30),
+                "{name}: {a} vs {b}"
+            );
+        }
+    }
+    assert!(record.spec_text.is_some());
 }

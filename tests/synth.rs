@@ -62,7 +62,7 @@ fn shipped_records_regenerate_byte_for_byte() {
 }
 
 /// θ̈ at joint 43 from a written and re-read record.
-fn replayed(path: &PathBuf, model: &Model) -> Vec<f64> {
+fn replayed(path: &std::path::Path, model: &Model) -> Vec<f64> {
     let record = read_record(path, &ReadOptions::default()).unwrap();
     let series = convert::joint_accelerations(&record, model).unwrap();
     series[0].accel_rad_s2.clone()

@@ -61,7 +61,7 @@ pub struct Args {
     /// Do not replace the dropped modes by their static contribution.
     #[arg(long)]
     no_static_correction: bool,
-    /// Write the time histories: .csv (.mcap arrives with the flight-records module).
+    /// Write the time histories: .csv, or .mcap (`beco.Sample` channels, Foxglove-ready).
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
     /// Plot the time histories, one panel per output (.svg or .png).
@@ -126,8 +126,7 @@ pub fn run(args: Args) -> Result<()> {
         )
     );
     if let Some(path) = &args.out {
-        beco::io::write_bytes(path, response.to_csv(&model).as_bytes())
-            .with_context(|| format!("{}: cannot write the time histories", path.display()))?;
+        write_out(path, &model, &response)?;
         eprintln!("beco: wrote {}", path.display());
     }
     if let Some(path) = &args.plot {
@@ -138,19 +137,43 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// `.csv` is written; `.mcap` is refused until the flight-records module provides it.
-fn check_out_path(path: &Path) -> Result<()> {
-    let extension = path
-        .extension()
+/// Writes the histories as CSV, or as MCAP `beco.Sample` channels named
+/// `/simulate/<column>` with the spec attached (replayable in Foxglove).
+fn write_out(path: &Path, model: &Model, response: &beco::response::Response) -> Result<()> {
+    if extension(path) == "csv" {
+        return beco::io::write_bytes(path, response.to_csv(model).as_bytes())
+            .with_context(|| format!("{}: cannot write the time histories", path.display()));
+    }
+    use beco::flight::mcap_write::{McapWriter, SampleTimes};
+    let flight = beco::flight::FlightMetadata {
+        event: Some("simulate".into()),
+        ..Default::default()
+    };
+    let mut writer = McapWriter::create(path, Some(&model.spec_text), &flight)?;
+    let start_ns = (response.start_s * 1e9).round() as i64;
+    for (output, values) in response.outputs.iter().zip(&response.values) {
+        let topic = format!("/simulate/{}", output.column_name(model));
+        let id = writer.add_channel(&topic, output.unit(model.units.system))?;
+        let times = SampleTimes::Uniform {
+            t0_ns: start_ns,
+            sample_rate_hz: 1.0 / response.dt_s,
+        };
+        writer.write_samples(id, times, values)?;
+    }
+    Ok(writer.finish()?)
+}
+
+fn extension(path: &Path) -> String {
+    path.extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
-        .unwrap_or_default();
+        .unwrap_or_default()
+}
+
+/// `--out` writes `.csv` or `.mcap`.
+fn check_out_path(path: &Path) -> Result<()> {
+    let extension = extension(path);
     match extension.as_str() {
-        "csv" => Ok(()),
-        "mcap" => Err(UsageError(format!(
-            "{}: MCAP output arrives with the flight-records module; write .csv for now",
-            path.display()
-        ))
-        .into()),
+        "csv" | "mcap" => Ok(()),
         _ => Err(UsageError(format!(
             "{}: --out writes .csv files, not `{extension}`",
             path.display()
