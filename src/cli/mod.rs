@@ -1,6 +1,7 @@
 //! Command-line interface. Exit codes: 0 success, 1 internal failure, 2 usage error
 //! (bad flags, unknown point), 3 data error (a spec or record that cannot be used).
 
+mod deconvolve;
 mod derive;
 mod frf;
 mod modes;
@@ -46,6 +47,8 @@ enum Command {
     Simulate(simulate::Args),
     /// Summary of a flight record (MCAP, WAV, CSV) and, with a spec, joint angular acceleration.
     Replay(replay::Args),
+    /// Recover the BECO torque from a record by regularized FFT deconvolution.
+    Deconvolve(deconvolve::Args),
     /// A synthetic BECO flight record (MCAP, CSV or WAV) with its truth.
     Synth(synth::Args),
 }
@@ -72,6 +75,7 @@ pub fn main() -> ExitCode {
         Command::Frf(args) => frf::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Replay(args) => replay::run(args),
+        Command::Deconvolve(args) => deconvolve::run(args),
         Command::Synth(args) => synth::run(args),
     };
     match result {
@@ -95,7 +99,10 @@ fn exit_code(error: &anyhow::Error) -> u8 {
                 _ => EXIT_DATA,
             };
         }
-        if cause.is::<beco::synth::SynthError>() || cause.is::<beco::FlightError>() {
+        if cause.is::<beco::synth::SynthError>()
+            || cause.is::<beco::FlightError>()
+            || cause.is::<beco::signal::SignalError>()
+        {
             return EXIT_DATA;
         }
         if cause.is::<beco::ModalError>() || cause.is::<beco::synthesis::SynthesisError>() {
