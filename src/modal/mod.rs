@@ -117,20 +117,27 @@ impl Modes {
 pub fn solve(model: &Model) -> Result<Modes, ModalError> {
     let assembly = Assembly::of(model);
     let eigen = solve_assembly(&assembly, &model.origin)?;
-    Ok(Modes {
-        joint_ids: model.joints.iter().map(|j| j.id).collect(),
-        frequency_hz: eigen
-            .omega2
-            .iter()
-            .map(|w| w.max(0.0).sqrt() / (2.0 * PI))
-            .collect(),
-        omega2: eigen.omega2,
-        shapes: eigen.shapes,
-        generalized_mass: eigen.generalized_mass,
-        rigid_count: eigen.rigid_count,
-        dof_names: assembly.dof_names,
-        system: model.units.system,
-    })
+    Ok(Modes::new(model, eigen, assembly.dof_names))
+}
+
+impl Modes {
+    /// The modes of `model` from an eigen-solution whose shape rows are `dof_names`.
+    pub fn new(model: &Model, eigen: Eigen, dof_names: Vec<String>) -> Modes {
+        Modes {
+            joint_ids: model.joints.iter().map(|j| j.id).collect(),
+            frequency_hz: eigen
+                .omega2
+                .iter()
+                .map(|w| w.max(0.0).sqrt() / (2.0 * PI))
+                .collect(),
+            omega2: eigen.omega2,
+            shapes: eigen.shapes,
+            generalized_mass: eigen.generalized_mass,
+            rigid_count: eigen.rigid_count,
+            dof_names,
+            system: model.units.system,
+        }
+    }
 }
 
 /// The discrete eigenproblem `K x = ω² M x` of a model: joint rotations first, then the

@@ -9,7 +9,6 @@ use crate::modal::{self, Assembly, Modes};
 use crate::model::Model;
 use faer::prelude::*;
 use faer::{Mat, Side};
-use std::f64::consts::PI;
 
 /// The reduction of a model at one boundary joint.
 #[derive(Debug, Clone)]
@@ -142,19 +141,6 @@ pub fn solve(
         .map_err(|e| SynthesisError::Eigen(e.to_string()))?;
     let mut shapes = &reduction.transform * &eigen.shapes;
     modal::apply_sign_rule(&mut shapes, model.len());
-    let modes = Modes {
-        joint_ids: model.joints.iter().map(|j| j.id).collect(),
-        frequency_hz: eigen
-            .omega2
-            .iter()
-            .map(|w| w.max(0.0).sqrt() / (2.0 * PI))
-            .collect(),
-        omega2: eigen.omega2,
-        shapes,
-        generalized_mass: eigen.generalized_mass,
-        rigid_count: eigen.rigid_count,
-        dof_names: assembly.dof_names,
-        system: model.units.system,
-    };
+    let modes = Modes::new(model, modal::Eigen { shapes, ..eigen }, assembly.dof_names);
     Ok((modes, reduction))
 }

@@ -68,8 +68,9 @@ struct ModalFile {
     m_ee_matrix: Option<Vec<Vec<f64>>>,
     #[serde(default)]
     reference: BTreeMap<String, f64>,
-    #[serde(default)]
-    notes: BTreeMap<String, String>,
+    /// Read by `notes_of` for every kind; declared so that the file may carry it.
+    #[serde(default, rename = "notes")]
+    _notes: BTreeMap<String, String>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -105,8 +106,9 @@ pub(super) struct SurveyFile {
     pub adapter: Option<AdapterFile>,
     #[serde(default)]
     pub reference: BTreeMap<String, f64>,
-    #[serde(default)]
-    pub notes: BTreeMap<String, String>,
+    /// Read by `notes_of` for every kind; declared so that the file may carry it.
+    #[serde(default, rename = "notes")]
+    pub _notes: BTreeMap<String, String>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -166,8 +168,9 @@ pub(super) struct AtlasEngineFile {
     pub zeta: Vec<f64>,
     #[serde(default)]
     pub reference: BTreeMap<String, f64>,
-    #[serde(default)]
-    pub notes: BTreeMap<String, String>,
+    /// Read by `notes_of` for every kind; declared so that the file may carry it.
+    #[serde(default, rename = "notes")]
+    pub _notes: BTreeMap<String, String>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -199,8 +202,18 @@ pub(super) struct CentaurEngineFile {
     pub zeta: Option<f64>,
     #[serde(default)]
     pub reference: BTreeMap<String, f64>,
-    #[serde(default)]
-    pub notes: BTreeMap<String, String>,
+    /// Read by `notes_of` for every kind; declared so that the file may carry it.
+    #[serde(default, rename = "notes")]
+    pub _notes: BTreeMap<String, String>,
+}
+
+/// The file's `[notes]` (why a step differs from the memorandum), whatever its kind.
+fn notes_of(text: &str) -> BTreeMap<String, String> {
+    toml::from_str::<toml::Table>(text)
+        .ok()
+        .and_then(|table| table.get("notes").cloned())
+        .and_then(|notes| notes.try_into().ok())
+        .unwrap_or_default()
 }
 
 fn one() -> usize {
@@ -250,24 +263,16 @@ impl Component {
         })?;
         let mut component = match file {
             ComponentFile::Modal(f) => from_modal(f),
-            ComponentFile::Survey(f) => {
-                let notes = f.notes.clone();
-                derive::survey(f).map(|c| c.with_notes(&notes))
-            }
-            ComponentFile::AtlasEngine(f) => {
-                let notes = f.notes.clone();
-                derive::atlas_engine(f).map(|c| c.with_notes(&notes))
-            }
-            ComponentFile::CentaurEngine(f) => {
-                let notes = f.notes.clone();
-                derive::centaur_engine(f).map(|c| c.with_notes(&notes))
-            }
+            ComponentFile::Survey(f) => derive::survey(f),
+            ComponentFile::AtlasEngine(f) => derive::atlas_engine(f),
+            ComponentFile::CentaurEngine(f) => derive::centaur_engine(f),
         }
         .map_err(|e| invalid(0, Problem::BadComponent(e.to_string())))?;
         component
             .modal
             .validate()
             .map_err(|e| invalid(0, Problem::BadComponent(e.to_string())))?;
+        component.derivation = component.derivation.with_notes(&notes_of(text));
         component.text = text.to_string();
         Ok(component)
     }
@@ -314,8 +319,7 @@ fn from_modal(f: ModalFile) -> Result<Component, SynthesisError> {
             .collect(),
         zeta: f.modes.iter().map(|m| m.zeta).collect(),
     };
-    let derivation =
-        derive::branches_derivation(&modal, unit, &f.reference, f.description).with_notes(&f.notes);
+    let derivation = derive::branches_derivation(&modal, unit, &f.reference, f.description);
     Ok(Component {
         name: f.name,
         source: f.source,
@@ -333,11 +337,6 @@ pub(super) fn parse_unit(text: &str) -> Result<InertiaUnit, SynthesisError> {
 }
 
 impl Component {
-    fn with_notes(mut self, notes: &BTreeMap<String, String>) -> Self {
-        self.derivation = self.derivation.with_notes(notes);
-        self
-    }
-
     /// The effective angle of an engine for plotting (φ_B of II-B, φ_C of III-B): the
     /// attachment's rotation plus Σ c_i (branch_i − attachment).
     pub fn effective_angle(&self, attachment: f64, branches: &[f64]) -> Option<f64> {
