@@ -29,6 +29,7 @@ pub mod modal;
 pub mod model;
 pub mod plot;
 pub mod response;
+pub mod shock;
 pub mod signal;
 pub mod synthesis;
 pub mod units;

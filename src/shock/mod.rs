@@ -1,0 +1,386 @@
+//! Shock response spectra (SRS) of base-excitation single-degree-of-freedom systems, and
+//! Fourier amplitude spectra of transients.
+//!
+//! ## The SDOF and the spectra
+//!
+//! A mass on a spring and a viscous damper is driven by the acceleration `ÿ(t)` of its
+//! base. With `z = x − y` the motion of the mass relative to the base,
+//! `z̈ + 2ζω ż + ω² z = −ÿ`, `ω = 2π·freq_hz`, `ζ = 1/(2Q)` (Q = 10 by default). The
+//! spectra are the extremes over time, one value per natural frequency, of
+//!
+//! - **absolute acceleration** `ẍ = −(2ζω ż + ω² z)` ([`SrsType::AbsAcc`], the input's unit),
+//! - **pseudo-velocity** `ω·z` ([`SrsType::PVel`], the input's unit × s),
+//! - **relative displacement** `z` ([`SrsType::RelDisp`], the input's unit × s²).
+//!
+//! Each is given as *positive* (largest value), *negative* (magnitude of the most
+//! negative value) and *maximax* (the larger of the two), over the *primary* interval
+//! (the samples of the input) and the *residual* one (the free vibration after the last
+//! sample, the input being zero from then on). The residual extremes are computed
+//! exactly, in closed form, from the filter state at the last sample (the first positive
+//! and negative peaks of the decaying free vibration), not by running on appended zeros.
+//!
+//! ## The filter
+//!
+//! Between samples the input is taken as linear (first-order hold): the recursion is the
+//! ramp-invariant discretization of Smallwood (1981) and ISO 18431-4, written in state
+//! form, `[z, ż]_{k+1} = Φ [z, ż]_k + g₀ ÿ_k + g₁ ÿ_{k+1}`, with `Φ`, `g₀`, `g₁` taken
+//! from the exponential of the SDOF augmented by the input and its slope. It is exact at
+//! the samples for a piecewise-linear input; it is the same filter as Smallwood's
+//! second-order recursions for `ẍ` and `z`, in one state for all three spectra. The
+//! system is at rest at the first sample.
+//!
+//! Peaks between samples are missed by up to `1 − cos(π/p)` at `p` points per cycle (0.5 %
+//! at 10). When a frequency has fewer than [`SrsOptions::min_points_per_cycle`] points
+//! per cycle the input is upsampled by an integer factor, by band-limited FFT
+//! interpolation of the zero-padded record ([`upsample`]), or, with
+//! [`SrsOptions::upsample`] off, the plan is refused.
+//!
+//! The inner loop runs over blocks of frequencies in structure-of-arrays form (every
+//! frequency's state updated per sample, vectorized), blocks in parallel across cores.
+
+mod filter;
+mod fourier;
+mod plot;
+mod upsample;
+
+pub use fourier::{fourier_amplitude, FourierSpectrum};
+pub use plot::plot_srs;
+pub use upsample::upsample;
+
+use crate::response::MAX_SAMPLES;
+
+/// Errors of shock spectra.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ShockError {
+    #[error("time step {dt_s} s: it must be finite and positive")]
+    BadTimeStep { dt_s: f64 },
+    #[error("Q = {q}: it must be finite and above 0.5 (an underdamped system)")]
+    BadQ { q: f64 },
+    #[error("natural frequency {freq_hz} Hz: it must be finite and positive")]
+    BadFrequency { freq_hz: f64 },
+    #[error("no natural frequency given")]
+    NoFrequencies,
+    #[error("frequency range {fmin_hz} Hz to {fmax_hz} Hz: it needs 0 < fmin ≤ fmax, both finite")]
+    BadRange { fmin_hz: f64, fmax_hz: f64 },
+    #[error("{per_octave} frequencies per octave: it must be from 1 to {limit}")]
+    BadOctave { per_octave: u32, limit: u32 },
+    #[error("{count} natural frequencies; the limit is {limit}")]
+    TooManyFrequencies { count: usize, limit: usize },
+    #[error("minimum points per cycle {points}: it must be finite and at least 2")]
+    BadPointsPerCycle { points: f64 },
+    #[error(
+        "{freq_hz} Hz has {points_per_cycle:.3} points per cycle at the record's time step, \
+         below the minimum {minimum}; allow upsampling, lower the highest frequency or the minimum"
+    )]
+    TooFewPointsPerCycle {
+        freq_hz: f64,
+        points_per_cycle: f64,
+        minimum: f64,
+    },
+    #[error("upsampling by {factor} would need {count} samples; the limit is {limit}")]
+    TooManySamples {
+        factor: usize,
+        count: f64,
+        limit: usize,
+    },
+    #[error("the signal has {len} sample(s); a spectrum needs at least 2")]
+    TooShort { len: usize },
+    #[error("sample {index} is {value}; samples must be finite")]
+    NonFinite { index: usize, value: f64 },
+}
+
+impl ShockError {
+    /// Whether the error is in what the user asked for (Q, frequencies, options) rather
+    /// than in the data (the record).
+    pub fn is_usage(&self) -> bool {
+        !matches!(
+            self,
+            ShockError::TooShort { .. } | ShockError::NonFinite { .. }
+        )
+    }
+}
+
+/// Most frequencies per octave of [`octave_frequencies`].
+pub const MAX_PER_OCTAVE: u32 = 1000;
+/// Most natural frequencies of a plan.
+pub const MAX_FREQUENCIES: usize = 100_000;
+/// Largest upsampling factor: beyond it the frequency is far above the record's content.
+pub const MAX_UPSAMPLING: usize = 64;
+
+/// Natural frequencies `f_k = fmin_hz · 2^(k/per_octave)`, `k = 0, 1, …`, up to `fmax_hz`
+/// (kept when within 10⁻⁹ relative, so that a whole number of octaves ends on `fmax_hz`).
+/// They start at `fmin_hz`, not at the 1 kHz-referenced band centres.
+pub fn octave_frequencies(
+    fmin_hz: f64,
+    fmax_hz: f64,
+    per_octave: u32,
+) -> Result<Vec<f64>, ShockError> {
+    if !(fmin_hz.is_finite() && fmax_hz.is_finite() && fmin_hz > 0.0 && fmax_hz >= fmin_hz) {
+        return Err(ShockError::BadRange { fmin_hz, fmax_hz });
+    }
+    if per_octave == 0 || per_octave > MAX_PER_OCTAVE {
+        return Err(ShockError::BadOctave {
+            per_octave,
+            limit: MAX_PER_OCTAVE,
+        });
+    }
+    let octaves = (fmax_hz / fmin_hz).log2();
+    let count = (octaves * per_octave as f64 * (1.0 + 1e-9) + 1e-9).floor() + 1.0;
+    if count > MAX_FREQUENCIES as f64 {
+        return Err(ShockError::TooManyFrequencies {
+            count: count as usize,
+            limit: MAX_FREQUENCIES,
+        });
+    }
+    Ok((0..count as usize)
+        .map(|k| fmin_hz * (k as f64 / per_octave as f64).exp2())
+        .collect())
+}
+
+/// Options of an SRS plan.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SrsOptions {
+    /// Quality factor, `Q = 1/(2ζ)`.
+    pub q: f64,
+    /// Fewest samples per cycle of the highest natural frequency before the input is
+    /// upsampled (or the plan refused).
+    pub min_points_per_cycle: f64,
+    /// Whether to upsample when a frequency has too few points per cycle.
+    pub upsample: bool,
+}
+
+impl Default for SrsOptions {
+    /// Q = 10, 10 points per cycle, upsampling on.
+    fn default() -> Self {
+        SrsOptions {
+            q: 10.0,
+            min_points_per_cycle: 10.0,
+            upsample: true,
+        }
+    }
+}
+
+/// The kind of response a spectrum is taken of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SrsType {
+    /// Absolute acceleration of the mass.
+    AbsAcc,
+    /// Pseudo-velocity, `ω` × relative displacement.
+    PVel,
+    /// Relative displacement of the mass to the base.
+    RelDisp,
+}
+
+/// Extremes of one response, one value per natural frequency.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
+pub struct Peaks {
+    /// Largest value (0 if the response is never positive).
+    pub positive: Vec<f64>,
+    /// Magnitude of the most negative value (0 if never negative).
+    pub negative: Vec<f64>,
+}
+
+impl Peaks {
+    /// The larger of positive and negative, per frequency.
+    pub fn maximax(&self) -> Vec<f64> {
+        self.positive
+            .iter()
+            .zip(&self.negative)
+            .map(|(p, n)| p.max(*n))
+            .collect()
+    }
+
+    /// Both scaled by `factor_per_freq` (positive factors).
+    fn scaled(&self, factor_per_freq: &[f64]) -> Peaks {
+        let scale = |v: &[f64]| v.iter().zip(factor_per_freq).map(|(a, f)| a * f).collect();
+        Peaks {
+            positive: scale(&self.positive),
+            negative: scale(&self.negative),
+        }
+    }
+
+    /// The extremes over both intervals.
+    fn combined(&self, other: &Peaks) -> Peaks {
+        let larger = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x.max(*y)).collect();
+        Peaks {
+            positive: larger(&self.positive, &other.positive),
+            negative: larger(&self.negative, &other.negative),
+        }
+    }
+}
+
+/// The spectra of one response: primary, residual and over all time.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
+pub struct Spectra {
+    /// During the input (its samples).
+    pub primary: Peaks,
+    /// After the input (free vibration from the last sample on).
+    pub residual: Peaks,
+    /// Over all time: the larger of primary and residual.
+    pub overall: Peaks,
+}
+
+impl Spectra {
+    fn new(primary: Peaks, residual: Peaks) -> Spectra {
+        let overall = primary.combined(&residual);
+        Spectra {
+            primary,
+            residual,
+            overall,
+        }
+    }
+}
+
+/// Shock response spectra of one signal.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Srs {
+    pub freq_hz: Vec<f64>,
+    pub q: f64,
+    /// Integer factor the input was upsampled by (1: not upsampled).
+    pub upsampling: usize,
+    pub absacc: Spectra,
+    pub pvel: Spectra,
+    pub reldisp: Spectra,
+}
+
+impl Srs {
+    /// The spectra of `kind`.
+    pub fn spectra(&self, kind: SrsType) -> &Spectra {
+        match kind {
+            SrsType::AbsAcc => &self.absacc,
+            SrsType::PVel => &self.pvel,
+            SrsType::RelDisp => &self.reldisp,
+        }
+    }
+}
+
+/// An SRS computation planned once for a set of natural frequencies, a time step and a
+/// Q (the filter coefficients of every frequency), and run on any number of signals.
+#[derive(Debug, Clone)]
+pub struct SrsPlan {
+    freq_hz: Vec<f64>,
+    dt_s: f64,
+    q: f64,
+    upsampling: usize,
+    bank: filter::Bank,
+}
+
+impl SrsPlan {
+    /// Plans spectra at `freq_hz` for signals sampled every `dt_s` seconds.
+    pub fn new(freq_hz: &[f64], dt_s: f64, options: &SrsOptions) -> Result<SrsPlan, ShockError> {
+        if !(dt_s.is_finite() && dt_s > 0.0) {
+            return Err(ShockError::BadTimeStep { dt_s });
+        }
+        if !(options.q.is_finite() && options.q > 0.5) {
+            return Err(ShockError::BadQ { q: options.q });
+        }
+        let minimum = options.min_points_per_cycle;
+        if !(minimum.is_finite() && minimum >= 2.0) {
+            return Err(ShockError::BadPointsPerCycle { points: minimum });
+        }
+        if freq_hz.is_empty() {
+            return Err(ShockError::NoFrequencies);
+        }
+        if freq_hz.len() > MAX_FREQUENCIES {
+            return Err(ShockError::TooManyFrequencies {
+                count: freq_hz.len(),
+                limit: MAX_FREQUENCIES,
+            });
+        }
+        if let Some(&bad) = freq_hz.iter().find(|f| !(f.is_finite() && **f > 0.0)) {
+            return Err(ShockError::BadFrequency { freq_hz: bad });
+        }
+        let highest_hz = freq_hz.iter().copied().fold(0.0, f64::max);
+        let upsampling = upsampling_factor(highest_hz, dt_s, options)?;
+        let zeta = 1.0 / (2.0 * options.q);
+        let bank = filter::Bank::new(freq_hz, dt_s / upsampling as f64, zeta);
+        Ok(SrsPlan {
+            freq_hz: freq_hz.to_vec(),
+            dt_s,
+            q: options.q,
+            upsampling,
+            bank,
+        })
+    }
+
+    pub fn freq_hz(&self) -> &[f64] {
+        &self.freq_hz
+    }
+
+    /// Time step of the signals the plan takes, s.
+    pub fn dt_s(&self) -> f64 {
+        self.dt_s
+    }
+
+    /// Integer factor signals are upsampled by (1: not upsampled).
+    pub fn upsampling(&self) -> usize {
+        self.upsampling
+    }
+
+    /// The spectra of the base acceleration `signal`, sampled at the plan's time step.
+    pub fn run(&self, signal: &[f64]) -> Result<Srs, ShockError> {
+        if signal.len() < 2 {
+            return Err(ShockError::TooShort { len: signal.len() });
+        }
+        if let Some((index, &value)) = signal.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(ShockError::NonFinite { index, value });
+        }
+        let raw = if self.upsampling > 1 {
+            let count = (signal.len() - 1) as f64 * self.upsampling as f64 + 1.0;
+            if count > MAX_SAMPLES as f64 {
+                return Err(ShockError::TooManySamples {
+                    factor: self.upsampling,
+                    count,
+                    limit: MAX_SAMPLES,
+                });
+            }
+            self.bank.run(&upsample(signal, self.upsampling))
+        } else {
+            self.bank.run(signal)
+        };
+        let omega: Vec<f64> = self
+            .freq_hz
+            .iter()
+            .map(|f| 2.0 * std::f64::consts::PI * f)
+            .collect();
+        let pvel = Spectra::new(
+            raw.reldisp_primary.scaled(&omega),
+            raw.reldisp_residual.scaled(&omega),
+        );
+        Ok(Srs {
+            freq_hz: self.freq_hz.clone(),
+            q: self.q,
+            upsampling: self.upsampling,
+            absacc: Spectra::new(raw.absacc_primary, raw.absacc_residual),
+            pvel,
+            reldisp: Spectra::new(raw.reldisp_primary, raw.reldisp_residual),
+        })
+    }
+}
+
+/// The integer factor that gives the highest frequency at least the minimum points per
+/// cycle, or an error when upsampling is off (or would exceed [`MAX_UPSAMPLING`]).
+fn upsampling_factor(
+    highest_hz: f64,
+    dt_s: f64,
+    options: &SrsOptions,
+) -> Result<usize, ShockError> {
+    let points_per_cycle = 1.0 / (highest_hz * dt_s);
+    let minimum = options.min_points_per_cycle;
+    if points_per_cycle >= minimum {
+        return Ok(1);
+    }
+    let factor = (minimum / points_per_cycle).ceil();
+    if !options.upsample || factor > MAX_UPSAMPLING as f64 {
+        return Err(ShockError::TooFewPointsPerCycle {
+            freq_hz: highest_hz,
+            points_per_cycle,
+            minimum,
+        });
+    }
+    Ok(factor as usize)
+}
+
+#[cfg(test)]
+mod tests;
