@@ -1,0 +1,65 @@
+//! SRS throughput: 10⁶ samples at 10 kHz, 92 natural frequencies (1/12 octave from
+//! 10 Hz to 2 kHz), Q = 10, all spectra (absacc, pvel, reldisp; primary and residual).
+//! Timed on all cores and on one. The signal is written to
+//! `target/srs_bench_signal.csv` for `benches/srs_scipy.py`, which times scipy and pyyeti
+//! on the same signal, frequencies and Q.
+
+use beco::shock::{octave_frequencies, SrsOptions, SrsPlan};
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use std::fmt::Write as _;
+use std::hint::black_box;
+use std::path::Path;
+
+const SAMPLES: usize = 1_000_000;
+const DT_S: f64 = 1e-4;
+const SEED: u64 = 2026;
+
+/// Seeded Gaussian white noise (ChaCha8, seed 2026), unit standard deviation.
+fn signal() -> Vec<f64> {
+    let mut rng = ChaCha8Rng::seed_from_u64(SEED);
+    (0..SAMPLES).map(|_| StandardNormal.sample(&mut rng)).collect()
+}
+
+fn write_signal(x: &[f64]) {
+    let mut text = String::with_capacity(x.len() * 32);
+    text.push_str("time_s,accel\n");
+    for (k, v) in x.iter().enumerate() {
+        let _ = writeln!(text, "{},{v:e}", k as f64 * DT_S);
+    }
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/srs_bench_signal.csv");
+    beco::io::write_bytes(&path, text.as_bytes()).expect("write the bench signal");
+}
+
+fn srs(c: &mut Criterion) {
+    let x = signal();
+    write_signal(&x);
+    let freq_hz = octave_frequencies(10.0, 2000.0, 12).expect("frequencies");
+    // 2 kHz has 5 points per cycle at 10 kHz: accept it without upsampling, as the
+    // per-frequency lfilter loop it is compared with does.
+    let options = SrsOptions {
+        min_points_per_cycle: 5.0,
+        ..SrsOptions::default()
+    };
+    let plan = SrsPlan::new(&freq_hz, DT_S, &options).expect("plan");
+    assert_eq!(plan.upsampling(), 1);
+    let one_thread = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("thread pool");
+    let mut group = c.benchmark_group("srs");
+    group.sample_size(10);
+    group.throughput(Throughput::Elements((SAMPLES * freq_hz.len()) as u64));
+    group.bench_function("1e6_samples_92_freqs_all_cores", |b| {
+        b.iter(|| black_box(plan.run(black_box(&x)).expect("run")))
+    });
+    group.bench_function("1e6_samples_92_freqs_one_core", |b| {
+        b.iter(|| one_thread.install(|| black_box(plan.run(black_box(&x)).expect("run"))))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, srs);
+criterion_main!(benches);
