@@ -1,10 +1,11 @@
 //! SRS throughput: 10⁶ samples at 10 kHz, 92 natural frequencies (1/12 octave from
 //! 10 Hz to 2 kHz), Q = 10, all spectra (absacc, pvel, reldisp; primary and residual).
-//! Timed on all cores and on one. The signal is written to
-//! `target/srs_bench_signal.csv` for `benches/srs_scipy.py`, which times scipy and pyyeti
-//! on the same signal, frequencies and Q.
+//! Timed on all cores and on one. The signal and its absacc SRS are written to
+//! `target/srs_bench_signal.csv` and `target/srs_bench_rust.csv` for
+//! `benches/srs_scipy.py`, which times scipy and pyyeti on the same signal, frequencies
+//! and Q and compares the values.
 
-use beco::shock::{octave_frequencies, SrsOptions, SrsPlan};
+use beco::shock::{octave_frequencies, Srs, SrsOptions, SrsPlan};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -20,7 +21,16 @@ const SEED: u64 = 2026;
 /// Seeded Gaussian white noise (ChaCha8, seed 2026), unit standard deviation.
 fn signal() -> Vec<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(SEED);
-    (0..SAMPLES).map(|_| StandardNormal.sample(&mut rng)).collect()
+    (0..SAMPLES)
+        .map(|_| StandardNormal.sample(&mut rng))
+        .collect()
+}
+
+/// `target/NAME` in the crate.
+fn target_file(name: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("target")
+        .join(name)
 }
 
 fn write_signal(x: &[f64]) {
@@ -29,8 +39,19 @@ fn write_signal(x: &[f64]) {
     for (k, v) in x.iter().enumerate() {
         let _ = writeln!(text, "{},{v:e}", k as f64 * DT_S);
     }
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/srs_bench_signal.csv");
-    beco::io::write_bytes(&path, text.as_bytes()).expect("write the bench signal");
+    beco::io::write_bytes(&target_file("srs_bench_signal.csv"), text.as_bytes())
+        .expect("write the bench signal");
+}
+
+/// The maximax absolute-acceleration SRS (primary and residual), for the script to
+/// compare its values with.
+fn write_spectrum(srs: &Srs) {
+    let mut text = String::from("frequency_hz,absacc\n");
+    for (f, v) in srs.freq_hz.iter().zip(srs.absacc.overall.maximax()) {
+        let _ = writeln!(text, "{f},{v:e}");
+    }
+    beco::io::write_bytes(&target_file("srs_bench_rust.csv"), text.as_bytes())
+        .expect("write the bench spectrum");
 }
 
 fn srs(c: &mut Criterion) {
@@ -45,6 +66,7 @@ fn srs(c: &mut Criterion) {
     };
     let plan = SrsPlan::new(&freq_hz, DT_S, &options).expect("plan");
     assert_eq!(plan.upsampling(), 1);
+    write_spectrum(&plan.run(&x).expect("run"));
     let one_thread = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()

@@ -6,7 +6,7 @@ use rayon::prelude::*;
 use std::f64::consts::PI;
 
 /// Frequencies updated together per sample (one block of structure-of-arrays state).
-const LANES: usize = 8;
+const LANES: usize = 16;
 
 /// The filter of one natural frequency: `[z, ż]_{k+1} = Φ [z, ż]_k + g₀ u_k + g₁ u_{k+1}`,
 /// and the free-vibration constants of its residual.
@@ -70,8 +70,9 @@ struct Block {
     a1: [f64; LANES],
     b0: [f64; LANES],
     b1: [f64; LANES],
-    omega2: [f64; LANES],
-    two_sigma: [f64; LANES],
+    /// `−ω²` and `−2ζω`: `ẍ = −ω²z − 2ζωż`.
+    neg_omega2: [f64; LANES],
+    neg_two_sigma: [f64; LANES],
 }
 
 impl Block {
@@ -86,8 +87,8 @@ impl Block {
             block.a1[j] = s.g1[0];
             block.b0[j] = s.g0[1];
             block.b1[j] = s.g1[1];
-            block.omega2[j] = s.omega2;
-            block.two_sigma[j] = s.two_sigma;
+            block.neg_omega2[j] = -s.omega2;
+            block.neg_two_sigma[j] = -s.two_sigma;
         }
         block
     }
@@ -125,16 +126,21 @@ fn smaller(a: f64, b: f64) -> f64 {
 }
 
 /// The recursion of one block over the whole signal, from rest. Every sample updates
-/// all `LANES` states in a loop the compiler vectorizes.
+/// all `LANES` states in a loop the compiler vectorizes. The products are fused
+/// (`mul_add`, one FMA instruction under [`pulp`]'s dispatch on CPUs that have it), and
+/// the input terms are summed apart from the state so that the chain carried from sample
+/// to sample is two FMAs long.
 #[inline(always)]
 fn run_block(c: &Block, u: &[f64]) -> BlockRun {
     let mut r = BlockRun::default();
     for pair in u.windows(2) {
         let (u0, u1) = (pair[0], pair[1]);
         for j in 0..LANES {
-            let z = c.p00[j] * r.z[j] + c.p01[j] * r.v[j] + c.a0[j] * u0 + c.a1[j] * u1;
-            let v = c.p10[j] * r.z[j] + c.p11[j] * r.v[j] + c.b0[j] * u0 + c.b1[j] * u1;
-            let acc = -(c.omega2[j] * z + c.two_sigma[j] * v);
+            let z_in = c.a0[j].mul_add(u0, c.a1[j] * u1);
+            let v_in = c.b0[j].mul_add(u0, c.b1[j] * u1);
+            let z = c.p00[j].mul_add(r.z[j], c.p01[j].mul_add(r.v[j], z_in));
+            let v = c.p10[j].mul_add(r.z[j], c.p11[j].mul_add(r.v[j], v_in));
+            let acc = c.neg_omega2[j].mul_add(z, c.neg_two_sigma[j] * v);
             r.z[j] = z;
             r.v[j] = v;
             r.z_max[j] = larger(z, r.z_max[j]);
