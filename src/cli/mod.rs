@@ -5,6 +5,7 @@ mod derive;
 mod frf;
 mod modes;
 mod simulate;
+mod srs;
 mod tune;
 
 use anyhow::Result;
@@ -42,6 +43,8 @@ enum Command {
     Frf(frf::Args),
     /// Exact modal transient response to torque histories (CSV or built-in shapes).
     Simulate(simulate::Args),
+    /// Shock response spectra of base-acceleration records (CSV).
+    Srs(srs::Args),
 }
 
 /// Output formats of the reporting commands.
@@ -65,6 +68,7 @@ pub fn main() -> ExitCode {
         Command::Tune(args) => tune::run(args),
         Command::Frf(args) => frf::run(args),
         Command::Simulate(args) => simulate::run(args),
+        Command::Srs(args) => srs::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -92,6 +96,13 @@ fn exit_code(error: &anyhow::Error) -> u8 {
         }
         if let Some(beco::plot::PlotError::Format { .. }) = cause.downcast_ref() {
             return EXIT_USAGE;
+        }
+        if let Some(shock_error) = cause.downcast_ref::<beco::shock::ShockError>() {
+            return if shock_error.is_usage() {
+                EXIT_USAGE
+            } else {
+                EXIT_DATA
+            };
         }
         if let Some(response_error) = cause.downcast_ref::<beco::response::ResponseError>() {
             return if response_error.is_usage() {

@@ -1,0 +1,249 @@
+//! `beco srs FILE.csv`: shock response spectra of base-acceleration records.
+
+use super::{Format, UsageError};
+use anyhow::Result;
+use beco::response::TimeHistory;
+use beco::shock::{self, Peaks, Srs, SrsOptions, SrsPlan, SrsType};
+use serde_json::json;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+/// Lowest natural frequency by default, Hz.
+const DEFAULT_FMIN_HZ: f64 = 1.0;
+
+/// The response a spectrum is taken of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Kind {
+    /// Absolute acceleration (the input's unit).
+    Absacc,
+    /// Pseudo-velocity ω·z (the input's unit × s).
+    Pvel,
+    /// Relative displacement z (the input's unit × s²).
+    Reldisp,
+}
+
+impl Kind {
+    fn srs_type(self) -> SrsType {
+        match self {
+            Kind::Absacc => SrsType::AbsAcc,
+            Kind::Pvel => SrsType::PVel,
+            Kind::Reldisp => SrsType::RelDisp,
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Kind::Absacc => "absacc",
+            Kind::Pvel => "pvel",
+            Kind::Reldisp => "reldisp",
+        }
+    }
+
+    fn axis_label(self) -> &'static str {
+        match self {
+            Kind::Absacc => "absolute acceleration (input unit)",
+            Kind::Pvel => "pseudo-velocity (input unit × s)",
+            Kind::Reldisp => "relative displacement (input unit × s²)",
+        }
+    }
+}
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Base-acceleration record (CSV: `time_s`, then one column per signal).
+    file: PathBuf,
+    /// Quality factor Q = 1/(2ζ).
+    #[arg(long, default_value_t = 10.0)]
+    q: f64,
+    /// Frequencies per octave: f_k = fmin·2^(k/N) up to fmax.
+    #[arg(long, value_name = "N", default_value_t = 12)]
+    octave: u32,
+    /// Lowest natural frequency, Hz [default: 1].
+    #[arg(long, value_name = "F")]
+    fmin: Option<f64>,
+    /// Highest natural frequency, Hz [default: a tenth of the sampling rate].
+    #[arg(long, value_name = "F")]
+    fmax: Option<f64>,
+    /// Natural frequencies as a comma-separated list, Hz (instead of octaves).
+    #[arg(long, value_name = "F,F,...", conflicts_with_all = ["octave", "fmin", "fmax"])]
+    freqs: Option<String>,
+    /// Response the spectrum is taken of.
+    #[arg(long = "type", value_enum, default_value_t = Kind::Absacc)]
+    kind: Kind,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    format: Format,
+    /// Plot the maximax spectra, log-log (.svg or .png).
+    #[arg(long, value_name = "FILE")]
+    plot: Option<PathBuf>,
+    /// Fewest samples per cycle of the highest frequency before the record is upsampled.
+    #[arg(long, value_name = "N", default_value_t = 10.0)]
+    min_points_per_cycle: f64,
+    /// Refuse, rather than upsample, when a frequency has too few points per cycle.
+    #[arg(long)]
+    no_upsample: bool,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let history = TimeHistory::load(&args.file)?;
+    let freq_hz = frequencies(&args, history.dt_s)?;
+    let options = SrsOptions {
+        q: args.q,
+        min_points_per_cycle: args.min_points_per_cycle,
+        upsample: !args.no_upsample,
+    };
+    let plan = SrsPlan::new(&freq_hz, history.dt_s, &options)?;
+    let spectra = history
+        .columns
+        .iter()
+        .zip(&history.names)
+        .map(|(column, name)| {
+            plan.run(column)
+                .map_err(|e| anyhow::Error::new(e).context(format!("column `{name}`")))
+        })
+        .collect::<Result<Vec<Srs>>>()?;
+    let text = match args.format {
+        Format::Table => table(&args, &plan, &history.names, &spectra),
+        Format::Csv => csv(&args, &plan, &history.names, &spectra),
+        Format::Json => {
+            serde_json::to_string_pretty(&to_json(&args, &plan, &history.names, &spectra))? + "\n"
+        }
+    };
+    print!("{text}");
+    if let Some(path) = &args.plot {
+        let lines: Vec<(String, Vec<f64>)> = history
+            .names
+            .iter()
+            .zip(&spectra)
+            .map(|(name, srs)| {
+                (
+                    format!("{name}, {}, Q = {}", args.kind.name(), args.q),
+                    maximax(&args, srs),
+                )
+            })
+            .collect();
+        shock::plot_srs(plan.freq_hz(), &lines, args.kind.axis_label(), path)?;
+        eprintln!("beco: wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// The natural frequencies: the list given, or octave fractions between the bounds.
+fn frequencies(args: &Args, dt_s: f64) -> Result<Vec<f64>> {
+    if let Some(list) = &args.freqs {
+        return list
+            .split(',')
+            .map(str::trim)
+            .filter(|s| !s.is_empty())
+            .map(|s| {
+                s.parse::<f64>().map_err(|_| {
+                    UsageError(format!("--freqs: `{s}` is not a frequency in Hz")).into()
+                })
+            })
+            .collect();
+    }
+    let fmin_hz = args.fmin.unwrap_or(DEFAULT_FMIN_HZ);
+    let fmax_hz = args.fmax.unwrap_or(0.1 / dt_s);
+    Ok(shock::octave_frequencies(fmin_hz, fmax_hz, args.octave)?)
+}
+
+fn maximax(args: &Args, srs: &Srs) -> Vec<f64> {
+    srs.spectra(args.kind.srs_type()).overall.maximax()
+}
+
+/// What was computed, for the table's heading.
+fn describe(args: &Args, plan: &SrsPlan) -> String {
+    let f = plan.freq_hz();
+    let grid = match &args.freqs {
+        Some(_) => format!("{} given frequencies", f.len()),
+        None => format!(
+            "1/{} octave, {} frequencies from {} Hz to {:.6} Hz",
+            args.octave,
+            f.len(),
+            f[0],
+            f[f.len() - 1]
+        ),
+    };
+    let mut text = format!(
+        "SRS of {}: {} maximax (primary and residual), Q = {}, {grid}, dt = {} s",
+        args.file.display(),
+        args.kind.name(),
+        args.q,
+        plan.dt_s()
+    );
+    if plan.upsampling() > 1 {
+        let _ = write!(text, ", upsampled ×{}", plan.upsampling());
+    }
+    text
+}
+
+fn table(args: &Args, plan: &SrsPlan, names: &[String], spectra: &[Srs]) -> String {
+    let mut out = describe(args, plan) + "\n";
+    let _ = write!(out, "{:>14}", "frequency_hz");
+    for name in names {
+        let _ = write!(out, " {name:>14}");
+    }
+    out.push('\n');
+    let columns: Vec<Vec<f64>> = spectra.iter().map(|s| maximax(args, s)).collect();
+    for (i, f) in plan.freq_hz().iter().enumerate() {
+        let _ = write!(out, "{f:>14.4}");
+        for column in &columns {
+            let _ = write!(out, " {:>14.6e}", column[i]);
+        }
+        out.push('\n');
+    }
+    out
+}
+
+fn csv(args: &Args, plan: &SrsPlan, names: &[String], spectra: &[Srs]) -> String {
+    let mut out = String::from("frequency_hz");
+    for name in names {
+        let _ = write!(out, ",{name}");
+    }
+    out.push('\n');
+    let columns: Vec<Vec<f64>> = spectra.iter().map(|s| maximax(args, s)).collect();
+    for (i, f) in plan.freq_hz().iter().enumerate() {
+        let _ = write!(out, "{f}");
+        for column in &columns {
+            let _ = write!(out, ",{:e}", column[i]);
+        }
+        out.push('\n');
+    }
+    out
+}
+
+fn peaks_json(peaks: &Peaks) -> serde_json::Value {
+    json!({
+        "maximax": peaks.maximax(),
+        "positive": peaks.positive,
+        "negative": peaks.negative,
+    })
+}
+
+fn to_json(args: &Args, plan: &SrsPlan, names: &[String], spectra: &[Srs]) -> serde_json::Value {
+    let signals: Vec<serde_json::Value> = names
+        .iter()
+        .zip(spectra)
+        .map(|(name, srs)| {
+            let s = srs.spectra(args.kind.srs_type());
+            json!({
+                "name": name,
+                "maximax": s.overall.maximax(),
+                "positive": s.overall.positive,
+                "negative": s.overall.negative,
+                "primary": peaks_json(&s.primary),
+                "residual": peaks_json(&s.residual),
+            })
+        })
+        .collect();
+    json!({
+        "file": args.file.display().to_string(),
+        "type": args.kind.name(),
+        "q": args.q,
+        "dt_s": plan.dt_s(),
+        "upsampling": plan.upsampling(),
+        "negative_is": "the magnitude of the most negative value",
+        "frequency_hz": plan.freq_hz(),
+        "signals": signals,
+    })
+}

@@ -1,0 +1,125 @@
+//! `beco srs`, run as the built binary: CSV, JSON and plot outputs, and clear errors
+//! (exit 2 for usage, 3 for data, no panic) on bad input.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn beco(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_beco"))
+        .args(args)
+        .output()
+        .expect("run beco")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("beco-shock-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A 10 ms unit half-sine and a unit step, 1 ms more of record, at 10 kHz.
+fn record(dir: &Path) -> String {
+    let mut text = String::from("time_s,halfsine,step\n");
+    for k in 0..=110 {
+        let t = k as f64 * 1e-4;
+        let half = if k <= 100 {
+            (std::f64::consts::PI * t / 0.01).sin()
+        } else {
+            0.0
+        };
+        text.push_str(&format!("{t},{half},1\n"));
+    }
+    let path = dir.join("record.csv");
+    std::fs::write(&path, text).unwrap();
+    path.display().to_string()
+}
+
+fn assert_fails(output: &Output, code: i32, needle: &str) {
+    let message = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(code), "stderr: {message}");
+    assert!(!message.contains("panicked"), "{message}");
+    assert!(message.contains(needle), "`{needle}` not in: {message}");
+}
+
+#[test]
+fn csv_gives_one_maximax_column_per_signal() {
+    let dir = scratch("csv");
+    let file = record(&dir);
+    let out = beco(&[
+        "srs", &file, "--freqs", "81,100", "--q", "1e6", "--format", "csv",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines[0], "frequency_hz,halfsine,step");
+    assert_eq!(lines.len(), 3);
+    let row: Vec<f64> = lines[1].split(',').map(|v| v.parse().unwrap()).collect();
+    // Undamped half-sine at f·T = 0.81: 1.7685; a step: 2.
+    assert!((row[1] - 1.7685).abs() < 1e-3, "{row:?}");
+    assert!((row[2] - 2.0).abs() < 1e-3, "{row:?}");
+}
+
+#[test]
+fn json_has_primary_and_residual_and_the_plot_is_written() {
+    let dir = scratch("json");
+    let file = record(&dir);
+    let plot = dir.join("srs.svg").display().to_string();
+    let out = beco(&[
+        "srs", &file, "--fmin", "20", "--fmax", "2000", "--octave", "6", "--type", "pvel",
+        "--format", "json", "--plot", &plot,
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let value: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(value["type"], "pvel");
+    // 2 kHz at 10 kHz is 5 points per cycle: upsampled by 2 for 10.
+    assert_eq!(value["upsampling"], 2);
+    let count = value["frequency_hz"].as_array().unwrap().len();
+    assert_eq!(count, 40); // log2(100)·6 = 39.9
+    let signal = &value["signals"][0];
+    assert_eq!(signal["name"], "halfsine");
+    for key in ["maximax", "positive", "negative"] {
+        assert_eq!(signal[key].as_array().unwrap().len(), count);
+        assert_eq!(signal["primary"][key].as_array().unwrap().len(), count);
+        assert_eq!(signal["residual"][key].as_array().unwrap().len(), count);
+    }
+    assert!(std::fs::read_to_string(&plot).unwrap().contains("<svg"));
+}
+
+#[test]
+fn bad_options_are_usage_errors() {
+    let dir = scratch("usage");
+    let file = record(&dir);
+    assert_fails(&beco(&["srs", &file, "--q", "0.3"]), 2, "Q = 0.3");
+    assert_fails(
+        &beco(&["srs", &file, "--fmax", "3000", "--no-upsample"]),
+        2,
+        "points per cycle",
+    );
+    assert_fails(&beco(&["srs", &file, "--freqs", "10,abc"]), 2, "`abc`");
+    assert_fails(
+        &beco(&["srs", &file, "--fmin", "100", "--fmax", "10"]),
+        2,
+        "frequency range",
+    );
+    let plot = dir.join("srs.jpg").display().to_string();
+    assert_fails(&beco(&["srs", &file, "--plot", &plot]), 2, ".svg or .png");
+}
+
+#[test]
+fn bad_records_are_data_errors() {
+    let dir = scratch("data");
+    let missing = dir.join("missing.csv").display().to_string();
+    assert_fails(&beco(&["srs", &missing]), 3, "missing.csv");
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, "time_s,a\n0,1\n0.001,x\n").unwrap();
+    assert_fails(&beco(&["srs", &bad.display().to_string()]), 3, "line 3");
+}
