@@ -152,6 +152,25 @@ fn run_block(c: &Block, u: &[f64]) -> BlockRun {
     r
 }
 
+/// [`run_block`] compiled for the widest SIMD the CPU has: AVX-512 when present (pulp,
+/// as faer uses it, stops at AVX2 unless its `x86-v4` feature is on), else pulp's
+/// dispatch (AVX2 and FMA, or plain SSE2).
+fn run_block_widest(block: &Block, u: &[f64]) -> BlockRun {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("fma")
+    {
+        // SAFETY: the CPU has just been found to support both features.
+        return unsafe { run_block_avx512(block, u) };
+    }
+    pulp::Arch::new().dispatch(|| run_block(block, u))
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,fma")]
+fn run_block_avx512(block: &Block, u: &[f64]) -> BlockRun {
+    run_block(block, u)
+}
+
 /// Primary and residual extremes of relative displacement and absolute acceleration.
 #[derive(Debug, Clone, Default)]
 pub(super) struct RawSpectra {
@@ -178,11 +197,10 @@ impl Bank {
     /// Runs every block on `u` (blocks in parallel, each with the widest SIMD the CPU
     /// has) and gathers the extremes per frequency.
     pub fn run(&self, u: &[f64]) -> RawSpectra {
-        let arch = pulp::Arch::new();
         let runs: Vec<BlockRun> = self
             .blocks
             .par_iter()
-            .map(|block| arch.dispatch(|| run_block(block, u)))
+            .map(|block| run_block_widest(block, u))
             .collect();
         let mut out = RawSpectra::default();
         for (i, sdof) in self.sdofs.iter().enumerate() {
