@@ -23,6 +23,10 @@
 //! - **Responses** ([`response`]) take torques at joints and give joint angles, angular
 //!   velocities and accelerations, or the torque `k·(θa − θb)` a spring carries (positive
 //!   when `a` is turned ahead of `b`); torque histories are linear between samples.
+//! - **Shock response spectra** ([`shock`]) are of base-excitation SDOFs, Q = 10 by
+//!   default (ζ = 1/(2Q)), the input linear between samples (ramp-invariant filters);
+//!   negative spectra are magnitudes; residual spectra are exact free-vibration peaks
+//!   after the last sample; octave frequencies are `fmin·2^(k/N)`.
 
 pub mod io;
 pub mod modal;
