@@ -28,6 +28,10 @@
 //!   spec sensors of `polarity · ratio · g · a / radius` (rad/s²), written as
 //!   `/derived/thetaN_ddot` (MCAP) or `thetaN_ddot_rad_s2` (CSV, `time_s` from the
 //!   record's first sample).
+//! - **Shock response spectra** ([`shock`]) are of base-excitation SDOFs, Q = 10 by
+//!   default (ζ = 1/(2Q)), the input linear between samples (ramp-invariant filters);
+//!   negative spectra are magnitudes; residual spectra are exact free-vibration peaks
+//!   after the last sample; octave frequencies are `fmin·2^(k/N)`.
 
 pub mod flight;
 pub mod io;
@@ -35,6 +39,7 @@ pub mod modal;
 pub mod model;
 pub mod plot;
 pub mod response;
+pub mod shock;
 pub mod signal;
 pub mod synth;
 pub mod synthesis;

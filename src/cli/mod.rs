@@ -7,6 +7,7 @@ mod frf;
 mod modes;
 mod replay;
 mod simulate;
+mod srs;
 mod synth;
 mod tune;
 
@@ -51,6 +52,8 @@ enum Command {
     Deconvolve(deconvolve::Args),
     /// A synthetic BECO flight record (MCAP, CSV or WAV) with its truth.
     Synth(synth::Args),
+    /// Shock response spectra of base-acceleration records (CSV).
+    Srs(srs::Args),
 }
 
 /// Output formats of the reporting commands.
@@ -77,6 +80,7 @@ pub fn main() -> ExitCode {
         Command::Replay(args) => replay::run(args),
         Command::Deconvolve(args) => deconvolve::run(args),
         Command::Synth(args) => synth::run(args),
+        Command::Srs(args) => srs::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -110,6 +114,13 @@ fn exit_code(error: &anyhow::Error) -> u8 {
         }
         if let Some(beco::plot::PlotError::Format { .. }) = cause.downcast_ref() {
             return EXIT_USAGE;
+        }
+        if let Some(shock_error) = cause.downcast_ref::<beco::shock::ShockError>() {
+            return if shock_error.is_usage() {
+                EXIT_USAGE
+            } else {
+                EXIT_DATA
+            };
         }
         if let Some(response_error) = cause.downcast_ref::<beco::response::ResponseError>() {
             return if response_error.is_usage() {
