@@ -35,7 +35,8 @@ impl Frf {
         output: Output,
         damping: &Damping,
     ) -> Result<Frf, ResponseError> {
-        debug_assert_eq!(model.len(), modes.shapes.nrows());
+        // Shapes have a row per joint, then one per modal coordinate of components.
+        debug_assert!(model.len() <= modes.shapes.nrows());
         let zeta = modal_damping(modes, damping)?;
         let gain_of =
             |r: usize| modes.component(r, input_joint) * output.modal_coefficient(modes, r);
