@@ -520,22 +520,26 @@ pub(super) fn atlas_engine(f: AtlasEngineFile) -> Result<Component, SynthesisErr
             "",
         );
     }
+    let identity = (f.name, f.source, f.description);
     let modal = slug_modal.scaled(f.weight_factor);
-    engines_steps(&mut steps, &modal, f.engines);
-    Ok(Component {
-        name: f.name,
-        source: f.source,
-        unit: InertiaUnit::LbIn2Weight,
+    Ok(engine_component(
+        steps,
         modal,
-        derivation: steps.finish(f.description),
-        plotting_coefficients: Some(coefficients),
-        stations: Vec::new(),
-        text: String::new(),
-    })
+        f.engines,
+        identity,
+        Some(coefficients),
+    ))
 }
 
-/// Branch steps for `engines` identical engines at one attachment, in weight units.
-fn engines_steps(steps: &mut Steps<'_>, modal: &ModalComponent, engines: usize) {
+/// An engine component in weight-unit lb·in² (`modal`, one engine), with the branch
+/// steps for `engines` identical engines at one attachment, as the memorandum prints them.
+fn engine_component(
+    mut steps: Steps<'_>,
+    modal: ModalComponent,
+    engines: usize,
+    (name, source, description): (String, Option<String>, Option<String>),
+    plotting_coefficients: Option<Vec<f64>>,
+) -> Component {
     let all = modal.scaled(engines as f64);
     steps.add(
         "W_rr",
@@ -543,7 +547,17 @@ fn engines_steps(steps: &mut Steps<'_>, modal: &ModalComponent, engines: usize) 
         all.m_rr,
         "lb*in^2",
     );
-    branch_steps(steps, &all, InertiaUnit::LbIn2Weight);
+    branch_steps(&mut steps, &all, InertiaUnit::LbIn2Weight);
+    Component {
+        name,
+        source,
+        unit: InertiaUnit::LbIn2Weight,
+        modal,
+        derivation: steps.finish(description),
+        plotting_coefficients,
+        stations: Vec::new(),
+        text: String::new(),
+    }
 }
 
 /// Mode shapes (δ, β) with β = 1, and ω², of the two engine modes.
@@ -610,16 +624,13 @@ pub(super) fn centaur_engine(f: CentaurEngineFile) -> Result<Component, Synthesi
             "",
         );
     }
+    let identity = (f.name, f.source, f.description);
     let modal = slug_modal.scaled(f.weight_factor);
-    engines_steps(&mut steps, &modal, f.engines);
-    Ok(Component {
-        name: f.name,
-        source: f.source,
-        unit: InertiaUnit::LbIn2Weight,
+    Ok(engine_component(
+        steps,
         modal,
-        derivation: steps.finish(f.description),
-        plotting_coefficients: coefficients,
-        stations: Vec::new(),
-        text: String::new(),
-    })
+        f.engines,
+        identity,
+        coefficients,
+    ))
 }
