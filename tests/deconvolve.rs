@@ -226,7 +226,7 @@ fn gcv_and_l_curve_pick_lambda_near_the_best() {
 #[test]
 fn uncertainty_band_covers_the_error() {
     let plan = plan();
-    let (clean, banded) = respond(&plan, &truth_torque());
+    let (clean, _) = respond(&plan, &truth_torque());
     let (measured, _) = add_noise(&clean, 30.0, 5);
     let result = plan.run(&measured, Lambda::Gcv, None).unwrap();
     // Noise-only part: run the same filter on the noise alone (the bias of a
@@ -245,7 +245,6 @@ fn uncertainty_band_covers_the_error() {
         "propagated {} against observed {rms}",
         result.forcing_std
     );
-    let _ = banded;
 }
 
 #[test]
