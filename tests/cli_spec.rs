@@ -265,3 +265,23 @@ fn bad_flag_is_a_usage_error() {
     let output = beco(&["modes", "x.toml", "--format", "xml"]);
     assert_eq!(output.status.code(), Some(2));
 }
+
+#[test]
+#[cfg(unix)]
+fn a_closed_pipe_ends_quietly() {
+    use std::io::Read;
+    use std::process::Stdio;
+    let spec = concat!(env!("CARGO_MANIFEST_DIR"), "/specs/surveyor_final.toml");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_beco"))
+        .args(["modes", spec, "--format", "json"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Read a little, then close the pipe, as `| head` does.
+    let mut first = [0u8; 16];
+    child.stdout.take().unwrap().read_exact(&mut first).unwrap();
+    let output = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
