@@ -12,12 +12,32 @@ use std::process::{Command, Output};
 
 const SPEC: &str = "specs/ranger_final.toml";
 
-fn beco(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_beco"))
+const SLURM_ARRAY: [&str; 5] = [
+    "SLURM_ARRAY_TASK_ID",
+    "SLURM_ARRAY_TASK_MIN",
+    "SLURM_ARRAY_TASK_MAX",
+    "SLURM_ARRAY_TASK_STEP",
+    "SLURM_ARRAY_TASK_COUNT",
+];
+
+/// `beco ARGS` in the crate's folder, with the Slurm array environment `slurm`
+/// (variable, value) and none of the caller's, so that the tests shard alike when
+/// `cargo test` itself runs as an array task.
+fn beco_in(slurm: &[(&str, String)], args: &[&str]) -> Output {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_beco"));
+    for name in SLURM_ARRAY {
+        command.env_remove(name);
+    }
+    command
+        .envs(slurm.iter().map(|(k, v)| (k, v)))
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .args(args)
         .output()
         .unwrap()
+}
+
+fn beco(args: &[&str]) -> Output {
+    beco_in(&[], args)
 }
 
 fn stderr(output: &Output) -> String {
@@ -578,6 +598,100 @@ fn shards_cover_every_record_once_and_merge_to_the_unsharded_batch() {
     ]);
     assert_eq!(output.status.code(), Some(3), "{}", stderr(&output));
     assert!(stderr(&output).contains("other specs, options"));
+    fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The environment of task `id` of `sbatch --array=MIN-MAX:STEP`.
+fn array_task(id: u64, min: u64, max: u64, step: u64) -> Vec<(&'static str, String)> {
+    let count = (max - min) / step + 1;
+    SLURM_ARRAY
+        .into_iter()
+        .zip([id, min, max, step, count])
+        .map(|(name, value)| (name, value.to_string()))
+        .collect()
+}
+
+#[test]
+fn slurm_array_tasks_take_their_shard_from_the_environment() {
+    let dir = fresh_dir("slurm");
+    let inputs = dir.join("in");
+    fs::create_dir_all(&inputs).unwrap();
+    for seed in 1..=4 {
+        good_mcap(&inputs.join(format!("r{seed}.mcap")), seed);
+    }
+    let run = |out: &Path, slurm: &[(&str, String)], extra: &[&str]| {
+        let mut args = vec![
+            "batch",
+            inputs.to_str().unwrap(),
+            "--spec",
+            SPEC,
+            "--out",
+            out.to_str().unwrap(),
+            "--jobs",
+            "1",
+        ];
+        args.extend_from_slice(extra);
+        beco_in(slurm, &args)
+    };
+    // Tasks 10, 12, 14 of --array=10-14:2 are shards 1/3, 2/3, 3/3: their summaries
+    // equal those of --shard K/3, byte for byte.
+    for (k, id) in [(1, 10), (2, 12), (3, 14)] {
+        let from_env = dir.join(format!("task{id}"));
+        let output = run(&from_env, &array_task(id, 10, 14, 2), &[]);
+        assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+        assert!(
+            stderr(&output).contains(&format!(
+                "shard {k}/3 from the Slurm array task {id} of 10-14:2"
+            )),
+            "{}",
+            stderr(&output)
+        );
+        let from_flag = dir.join(format!("shard{k}"));
+        let output = run(&from_flag, &[], &["--shard", &format!("{k}/3")]);
+        assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+        for file in ["summary.json", "summary.csv"] {
+            assert_eq!(
+                fs::read(from_env.join(file)).unwrap(),
+                fs::read(from_flag.join(file)).unwrap(),
+                "task {id}: {file}"
+            );
+        }
+        // The same shard given both ways is fine.
+        let output = run(
+            &from_env,
+            &array_task(id, 10, 14, 2),
+            &["--shard", &format!("{k}/3")],
+        );
+        assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    }
+    // A --shard that disagrees with the task's is a usage error, naming both.
+    let out = dir.join("conflict");
+    let output = run(&out, &array_task(12, 10, 14, 2), &["--shard", "1/3"]);
+    assert_eq!(output.status.code(), Some(2), "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains(
+            "--shard 1/3 disagrees with the Slurm array task 12 of 10-14:2, whose shard is 2/3"
+        ),
+        "{}",
+        stderr(&output)
+    );
+    // An array that is not one range (--array=1,6-7,12) has no shard numbers.
+    let mut irregular = array_task(6, 1, 12, 1);
+    irregular[4].1 = "4".into();
+    let output = run(&out, &irregular, &[]);
+    assert_eq!(output.status.code(), Some(2), "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains("not one range"),
+        "{}",
+        stderr(&output)
+    );
+    // ... unless --shard says which; --shard all runs every record in a task.
+    let output = run(&out, &irregular, &["--shard", "2/3"]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    let output = run(&out, &array_task(12, 10, 14, 2), &["--shard", "all"]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    assert_eq!(rows_of(&out).len(), 4);
+    assert!(summary(&out)["shard"].is_null());
     fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -1,11 +1,15 @@
-//! `beco batch INPUTS... --spec SPEC [--target SPEC] [--out DIR] [--jobs N] [--shard K/N]`
+//! `beco batch INPUTS... --spec SPEC [--target SPEC] [--out DIR] [--jobs N] [--shard K/N|all]`
 //! and `beco batch --merge DIRS... --out DIR` (see `beco::pipeline::batch`).
+//!
+//! Inside a Slurm job-array task the shard is the task's place in the array
+//! ([`super::slurm`]); an explicit `--shard K/N` that disagrees with it is a usage error
+//! (every task would run the same shard), and `--shard all` runs every record there.
 //!
 //! Exit codes: 0 every record recovered; 4 ([`super::EXIT_PARTIAL`]) the batch ran but some
 //! records failed (the summary lists them with their reasons); 2 usage; 3 a spec or a
 //! summary that cannot be used; 1 the output folder cannot be written.
 
-use super::{load_model, UsageError};
+use super::{load_model, slurm, UsageError};
 use anyhow::{Context, Result};
 use beco::pipeline::batch::{
     self, collect_inputs, merge, parse_map, parse_shard, Batch, BatchOptions, Event, RecordOptions,
@@ -36,8 +40,10 @@ pub struct Args {
     /// Records processed at once (worker threads); 0: one per core.
     #[arg(long, default_value_t = 0)]
     jobs: usize,
-    /// Process only shard K of N (deterministic, by a hash of each record's key).
-    #[arg(long, value_name = "K/N")]
+    /// Process only shard K of N (deterministic, by a hash of each record's key). In a
+    /// Slurm array task the default is the task's place in the array (from
+    /// SLURM_ARRAY_TASK_ID, _MIN, _STEP, _COUNT); `all`: every record even there.
+    #[arg(long, value_name = "K/N|all")]
     shard: Option<String>,
     /// Combine the summaries (and record folders) of the output folders INPUTS into --out.
     #[arg(long, conflicts_with_all = ["spec", "target", "shard"])]
@@ -132,7 +138,7 @@ pub fn run(args: Args) -> Result<()> {
         full_scale_g: args.full_scale,
         start_time_ns: 0,
     };
-    let shard = args.shard.as_deref().map(parse_shard).transpose()?;
+    let shard = choose_shard(args.shard.as_deref(), |name| std::env::var(name).ok())?;
     let inputs = collect_inputs(&args.inputs, &defaults, Some(&args.out))?;
     let batch = Batch::new(&model, target.as_ref(), options)?;
     let selected = match shard {
@@ -161,6 +167,36 @@ pub fn run(args: Args) -> Result<()> {
         args.out.join(batch::SUMMARY_CSV).display()
     );
     finish(&args, &summary)
+}
+
+/// The shard to run: `--shard` when given (`all`: none), else the Slurm array task's,
+/// else none. A `--shard K/N` that disagrees with the array task's is a usage error.
+fn choose_shard(
+    flag: Option<&str>,
+    var: impl Fn(&str) -> Option<String>,
+) -> Result<Option<(usize, usize)>> {
+    if flag == Some("all") {
+        return Ok(None);
+    }
+    let task = slurm::array_task(var);
+    let Some(text) = flag else {
+        let task = task.map_err(|m| UsageError(format!("{m} (or --shard all)")))?;
+        if let Some(task) = &task {
+            eprintln!("beco: shard {}/{} from the {task}", task.index, task.count);
+        }
+        return Ok(task.map(|t| (t.index, t.count)));
+    };
+    let (k, n) = parse_shard(text)?;
+    match task {
+        Ok(Some(task)) if (task.index, task.count) != (k, n) => Err(UsageError(format!(
+            "--shard {k}/{n} disagrees with the {task}, whose shard is {}/{}: \
+             drop --shard to take the array's, or give --shard all",
+            task.index, task.count
+        ))
+        .into()),
+        // --shard wins over an environment that names no usable shard.
+        _ => Ok(Some((k, n))),
+    }
 }
 
 /// Lists the failures and turns them into the exit code.

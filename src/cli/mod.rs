@@ -10,6 +10,7 @@ mod modes;
 mod qualify;
 mod replay;
 mod simulate;
+mod slurm;
 mod srs;
 mod synth;
 mod tune;
