@@ -861,3 +861,37 @@ fn unfinished_writer_leaves_target_untouched() {
         "temporary file removed"
     );
 }
+
+#[test]
+fn records_from_arrays_are_checked_like_files() {
+    use beco::flight::{Channel, FlightMetadata, FlightRecord, RecordFormat};
+    let channel = |name: &str, values: Vec<f64>| {
+        let mut c = Channel::new(name, "array");
+        c.times_ns = (0..values.len() as i64).map(|i| i * 250_000).collect();
+        c.values = values;
+        c
+    };
+    let mut values: Vec<f64> = (0..100).map(|i| (i as f64 * 0.1).sin()).collect();
+    let clean = FlightRecord::from_channels(
+        "<array>",
+        FlightMetadata::default(),
+        vec![channel("ch12", values.clone())],
+        None,
+    );
+    assert_eq!(clean.format, RecordFormat::Memory);
+    assert!(clean.problems.is_empty(), "{:?}", clean.problems);
+    assert_eq!(
+        clean.channel("ch12").unwrap().sample_rate_hz(),
+        Some(4000.0)
+    );
+    values[40] = f64::NAN;
+    let damaged = FlightRecord::from_channels(
+        "<array>",
+        FlightMetadata::default(),
+        vec![channel("ch12", values)],
+        None,
+    );
+    let problem = damaged.problems.first().expect("the NaN is reported");
+    assert_eq!(problem.channel.as_deref(), Some("ch12"));
+    assert_eq!(problem.time_ns, Some(40 * 250_000));
+}

@@ -171,6 +171,8 @@ pub enum RecordFormat {
     Mcap,
     Wav,
     Csv,
+    /// Arrays given by a caller ([`FlightRecord::from_channels`]), not a file.
+    Memory,
 }
 
 impl RecordFormat {
@@ -190,6 +192,7 @@ impl RecordFormat {
             RecordFormat::Mcap => "mcap",
             RecordFormat::Wav => "wav",
             RecordFormat::Csv => "csv",
+            RecordFormat::Memory => "memory",
         }
     }
 }
@@ -407,6 +410,23 @@ impl FlightRecord {
         }
     }
 
+    /// A record of `channels` that came from no file (arrays from a caller, a
+    /// simulation), named `source` in messages, with its channels checked as a read
+    /// record's are ([`check_channels`]).
+    pub fn from_channels(
+        source: &str,
+        flight: FlightMetadata,
+        channels: Vec<Channel>,
+        full_scale_g: Option<f64>,
+    ) -> FlightRecord {
+        let mut record = FlightRecord::new(Path::new(source), RecordFormat::Memory);
+        record.flight = flight;
+        record.channels = channels;
+        record.read_mode = "memory";
+        check_channels(&mut record, full_scale_g);
+        record
+    }
+
     pub fn channel(&self, name: &str) -> Option<&Channel> {
         self.channels
             .iter()
@@ -448,7 +468,8 @@ pub fn read_record(path: &Path, options: &ReadOptions) -> Result<FlightRecord, F
         Some(RecordFormat::Mcap) => mcap_read::read_mcap(path)?,
         Some(RecordFormat::Wav) => wav::read_wav(path, options)?,
         Some(RecordFormat::Csv) => csv::read_csv(path)?,
-        None => {
+        // No file name says "memory".
+        Some(RecordFormat::Memory) | None => {
             return Err(FlightError::malformed(
                 path,
                 "file name",

@@ -1,0 +1,27 @@
+"""Shared helpers: the repository's shipped specs and records, and a spec's K and M
+assembled here from the TOML file itself (independently of beco)."""
+
+import pathlib
+import tomllib
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+
+
+def assemble(spec_path):
+    """(ids, K, M) of a spec without components: K in in·lb/rad, M = inertia/g."""
+    spec = tomllib.loads(pathlib.Path(spec_path).read_text())
+    g = spec.get("units", {}).get("g", 386.0)
+    ids = [j["id"] for j in spec["joints"]]
+    index = {j: i for i, j in enumerate(ids)}
+    n = len(ids)
+    K = np.zeros((n, n))
+    for s in spec["springs"]:
+        a, b = (index[j] for j in s["between"])
+        K[a, a] += s["k"]
+        K[b, b] += s["k"]
+        K[a, b] -= s["k"]
+        K[b, a] -= s["k"]
+    M = np.array([j["inertia"] / g for j in spec["joints"]])
+    return np.array(ids), K, M
