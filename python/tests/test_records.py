@@ -97,8 +97,8 @@ def test_errors_name_the_file_and_the_place(tmp_path):
 
 def test_long_calls_release_the_gil():
     """While beco.srs runs in one thread, another keeps running Python."""
-    sig = np.random.default_rng(1).standard_normal(400_000)
-    freq = np.geomspace(1, 1000, 100)
+    sig = np.random.default_rng(1).standard_normal(1_000_000)
+    freq = np.geomspace(1, 1000, 50)
     done = threading.Event()
     ticks = 0
 
@@ -114,5 +114,5 @@ def test_long_calls_release_the_gil():
         time.sleep(0.0005)
     worker.join()
     elapsed = time.perf_counter() - start
-    # Holding the GIL, the loop could not tick at all during the call.
-    assert elapsed < 0.05 or ticks > 10, (elapsed, ticks)
+    # Holding the GIL for the call (≥ 0.1 s), the loop could not tick during it.
+    assert ticks >= 10, (elapsed, ticks)
