@@ -2,7 +2,7 @@
 //!
 //! `cargo bench --bench modes` (add `-- tree_5000` etc. to pick one).
 
-#[path = "../tests/common/mod.rs"]
+#[path = "../tests/it/common.rs"]
 mod common;
 
 use beco::modal;

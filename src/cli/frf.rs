@@ -85,7 +85,7 @@ pub fn run(args: Args) -> Result<()> {
     };
     print!("{text}");
     if let Some(path) = &args.plot {
-        response::plot_frf(&freq_hz, &values, &title, &unit, path)?;
+        beco::plot::plot_frf(&freq_hz, &values, &title, &unit, path)?;
         eprintln!("beco: wrote {}", path.display());
     }
     Ok(())

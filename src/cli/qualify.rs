@@ -64,9 +64,9 @@ pub struct Args {
     /// Seed of the test transient's wavelet delays and signs.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Plot format.
-    #[arg(long, value_parser = ["svg", "png"], default_value = "svg")]
-    plots: String,
+    /// Figures: svg, png, or none (a headless run draws nothing).
+    #[arg(long, default_value = "svg")]
+    plots: beco::plot::PlotFormat,
     /// Shaker limit on the test transient's angular acceleration, rad/s².
     #[arg(long)]
     shaker_accel: Option<f64>,
@@ -130,7 +130,7 @@ pub fn run(args: Args) -> Result<()> {
         target_spec: args.target.clone(),
         options: options_table(&args),
         failures: failures.clone(),
-        plot_extension: args.plots.clone(),
+        plots: args.plots,
     };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create the output folder", args.out.display()))?;

@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use beco::modal;
 use beco::model::Model;
 use beco::response::{
-    self, ModeSelection, Output, Response, Shape, TimeHistory, TransientPlan, Truncation,
+    ModeSelection, Output, Response, Shape, TimeHistory, TransientPlan, Truncation,
 };
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -131,7 +131,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     if let Some(path) = &args.plot {
         let title = format!("{} at {}", args.force, args.input);
-        response::plot_time_histories(&model, &response, &title, path)?;
+        beco::plot::plot_time_histories(&model, &response, &title, path)?;
         eprintln!("beco: wrote {}", path.display());
     }
     Ok(())

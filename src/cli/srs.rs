@@ -132,7 +132,7 @@ pub fn run(args: Args) -> Result<()> {
                 )
             })
             .collect();
-        shock::plot_srs(plan.freq_hz(), &lines, args.kind.axis_label(), path)?;
+        beco::plot::plot_srs(plan.freq_hz(), &lines, args.kind.axis_label(), path)?;
         eprintln!("beco: wrote {}", path.display());
     }
     Ok(())

@@ -6,8 +6,8 @@ use super::qualify::{FlightAnalysis, Qualification};
 use super::{PipelineError, Recovery};
 use crate::flight::csv::{write_csv, Table};
 use crate::flight::{FlightError, McapWriter, SampleTimes};
-use crate::plot::{plot_time_panels, PlotError, TimePanel, Trace};
-use crate::shock::{fourier_amplitude, plot_spec, SpecPlot, Synthesis};
+use crate::plot::{plot_spec, plot_time_panels, PlotError, PlotFormat, SpecPlot, TimePanel, Trace};
+use crate::shock::{fourier_amplitude, Synthesis};
 use serde_json::json;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -195,10 +195,9 @@ pub fn flight_stem(flight: &FlightAnalysis) -> String {
         .unwrap_or_else(|| flight.name.replace(' ', "_"))
 }
 
-/// Paths of a flight's outputs under `dir`.
-pub fn flight_paths(dir: &Path, flight: &FlightAnalysis, plot_extension: &str) -> [PathBuf; 3] {
-    let stem = flight_stem(flight);
-    ["csv", "mcap", plot_extension].map(|ext| dir.join(format!("{stem}.{ext}")))
+/// Path of a flight's output with this extension under `dir`.
+fn flight_path(dir: &Path, flight: &FlightAnalysis, extension: &str) -> PathBuf {
+    dir.join(format!("{}.{extension}", flight_stem(flight)))
 }
 
 /// What the run was given, for the summary and the report.
@@ -210,8 +209,8 @@ pub struct RunInputs {
     pub options: Vec<(String, String)>,
     /// Records that could not be used, with the reason.
     pub failures: Vec<(PathBuf, String)>,
-    /// Plot format: `svg` or `png`.
-    pub plot_extension: String,
+    /// Which figures to draw (none for a headless run).
+    pub plots: PlotFormat,
 }
 
 /// Writes every output of a qualification run under `dir`; returns the files written.
@@ -230,19 +229,14 @@ pub fn write_run(
             &flights_dir,
             flight,
             target_field_joint,
-            &inputs.plot_extension,
+            inputs.plots,
         )?);
     }
-    written.extend(write_spec(
-        dir,
-        flights,
-        qualification,
-        &inputs.plot_extension,
-    )?);
+    written.extend(write_spec(dir, flights, qualification, inputs.plots)?);
     written.extend(write_transient(
         dir,
         &qualification.transient,
-        &inputs.plot_extension,
+        inputs.plots,
     )?);
     let summary = dir.join("summary.json");
     let json = summary_json(flights, qualification, inputs);
@@ -262,15 +256,23 @@ fn write_flight(
     dir: &Path,
     flight: &FlightAnalysis,
     field_joint: u32,
-    plot_extension: &str,
+    plots: PlotFormat,
 ) -> Result<Vec<PathBuf>, PipelineError> {
-    let [csv, mcap, svg] = flight_paths(dir, flight, plot_extension);
+    let (csv, mcap) = (
+        flight_path(dir, flight, "csv"),
+        flight_path(dir, flight, "mcap"),
+    );
     let columns = flight_columns(flight, field_joint);
     let times = &flight.recovery.times_ns;
     write_columns_csv(&csv, times, &columns)?;
     let spec_text = flight.record.spec_text.as_deref();
     write_columns_mcap(&mcap, times, &columns, spec_text, &flight.record.flight)?;
-    plot_flight(&svg, flight, field_joint)?;
+    let mut written = vec![csv, mcap];
+    if let Some(extension) = plots.extension() {
+        let figure = flight_path(dir, flight, extension);
+        plot_flight(&figure, flight, field_joint)?;
+        written.push(figure);
+    }
     let fourier = dir.join(format!("{}.fourier.csv", flight_stem(flight)));
     let recovery = &flight.recovery;
     let out = recovery.output_joint;
@@ -289,7 +291,8 @@ fn write_flight(
             ),
         ],
     )?;
-    Ok(vec![csv, mcap, svg, fourier])
+    written.push(fourier);
+    Ok(written)
 }
 
 /// Fourier amplitude spectra (rectangular window over the whole history, no padding,
@@ -323,7 +326,7 @@ fn write_spec(
     dir: &Path,
     flights: &[FlightAnalysis],
     qualification: &Qualification,
-    plot_extension: &str,
+    plots: PlotFormat,
 ) -> Result<Vec<PathBuf>, PipelineError> {
     let spec = &qualification.specification;
     let transient = &qualification.transient;
@@ -386,7 +389,10 @@ fn write_spec(
     }
     let csv = dir.join("spec.csv");
     crate::io::write_bytes(&csv, text.as_bytes()).map_err(|e| PipelineError::io(&csv, e))?;
-    let svg = dir.join(format!("spec.{plot_extension}"));
+    let Some(extension) = plots.extension() else {
+        return Ok(vec![csv]);
+    };
+    let figure = dir.join(format!("spec.{extension}"));
     let named: Vec<(String, Vec<f64>)> = flights
         .iter()
         .map(|f| (f.name.clone(), f.srs_rad_s2.clone()))
@@ -397,15 +403,15 @@ fn write_spec(
         synthesized: Some(&transient.srs),
         y_label: "SRS of field-joint angular acceleration, rad/s² (Q = 10)",
     };
-    plot_spec(spec, &plot, &svg)?;
-    Ok(vec![csv, svg])
+    plot_spec(spec, &plot, &figure)?;
+    Ok(vec![csv, figure])
 }
 
 /// `transient.csv`, `transient.mcap` and `transient.svg`: the synthesized test transient.
 fn write_transient(
     dir: &Path,
     transient: &Synthesis,
-    plot_extension: &str,
+    plots: PlotFormat,
 ) -> Result<Vec<PathBuf>, PipelineError> {
     let n = transient.accel.len();
     let times_ns: Vec<i64> = (0..n)
@@ -437,17 +443,32 @@ fn write_transient(
             &transient.displacement,
         ),
     ];
-    let (csv, mcap, svg) = (
-        dir.join("transient.csv"),
-        dir.join("transient.mcap"),
-        dir.join(format!("transient.{plot_extension}")),
-    );
+    let (csv, mcap) = (dir.join("transient.csv"), dir.join("transient.mcap"));
     write_columns_csv(&csv, &times_ns, &columns)?;
     let metadata = crate::flight::FlightMetadata {
         event: Some("synthesized qualification test transient".into()),
         ..Default::default()
     };
     write_columns_mcap(&mcap, &times_ns, &columns, None, &metadata)?;
+    let mut written = vec![csv, mcap];
+    if let Some(extension) = plots.extension() {
+        let figure = dir.join(format!("transient.{extension}"));
+        plot_transient(&figure, transient)?;
+        written.push(figure);
+    }
+    let fourier = dir.join("transient.fourier.csv");
+    write_fourier(
+        &fourier,
+        transient.dt_s,
+        &[("accel_rad_s2".into(), &transient.accel)],
+    )?;
+    written.push(fourier);
+    Ok(written)
+}
+
+/// Angular acceleration, velocity and angle of the test transient, one panel each.
+fn plot_transient(path: &Path, transient: &Synthesis) -> Result<(), PlotError> {
+    let n = transient.accel.len();
     let times: Vec<f64> = (0..n).map(|k| k as f64 * transient.dt_s).collect();
     fn panel<'a>(title: &str, y_label: &str, times: &'a [f64], values: &'a [f64]) -> TimePanel<'a> {
         TimePanel {
@@ -466,14 +487,7 @@ fn write_transient(
         panel("angular velocity", "rad/s", &times, &transient.velocity),
         panel("angle", "rad", &times, &transient.displacement),
     ];
-    plot_time_panels(&svg, &panels)?;
-    let fourier = dir.join("transient.fourier.csv");
-    write_fourier(
-        &fourier,
-        transient.dt_s,
-        &[("accel_rad_s2".into(), &transient.accel)],
-    )?;
-    Ok(vec![csv, mcap, svg, fourier])
+    plot_time_panels(path, &panels)
 }
 
 fn peak(values: &[f64]) -> f64 {
@@ -600,15 +614,17 @@ fn report_markdown(
     {
         let _ = writeln!(md, "> **The records are synthetic** (made by `beco synth`, each says so in its metadata); they are not flight data.\n");
     }
-    let ext = &inputs.plot_extension;
-    write_flight_table(&mut md, flights, ext);
+    let figures = inputs.plots.extension();
+    write_flight_table(&mut md, flights, figures.unwrap_or("csv"));
     for (path, reason) in &inputs.failures {
         let _ = writeln!(md, "- **Not used:** `{}`: {reason}", path.display());
     }
-    let _ = writeln!(
-        md,
-        "\n![spectra, envelope, specification and test transient](spec.{ext})\n"
-    );
+    if let Some(ext) = figures {
+        let _ = writeln!(
+            md,
+            "\n![spectra, envelope, specification and test transient](spec.{ext})\n"
+        );
+    }
     write_spec_section(&mut md, qualification);
     let _ = writeln!(md, "## Test transient\n");
     let (low, high) = transient.error_range_db();
@@ -649,16 +665,21 @@ fn report_markdown(
             "| {quantity} | {value:.4e} {unit} | {limit_text} | {verdict} |"
         );
     }
-    let _ = writeln!(md, "\n![test transient](transient.{ext})\n");
+    if let Some(ext) = figures {
+        let _ = writeln!(md, "\n![test transient](transient.{ext})\n");
+    }
     write_truth_section(&mut md, qualification);
     let _ = writeln!(md, "## Options\n");
     let _ = writeln!(md, "| option | value |\n|---|---|");
     for (name, value) in &inputs.options {
         let _ = writeln!(md, "| {name} | {value} |");
     }
+    let plots = figures.map_or(String::new(), |ext| {
+        format!("- `flights/*.{ext}`: the same as plots.\n")
+    });
     let _ = writeln!(
         md,
-        "\n## Files\n\n- `summary.json`: every number above.\n- `spec.csv`: the spectra, envelope, specification and band at each frequency.\n- `transient.csv`, `transient.mcap`: the test transient (acceleration, velocity, angle).\n- `flights/*.csv`, `flights/*.mcap`: per flight, the measured and re-predicted angular acceleration, the recovered torque and its 1σ band, the field-joint transient and the spring torques at the field joint (MCAP: `beco.Sample` channels, replayable in Foxglove).\n- `flights/*.{ext}`: the same as plots.\n- `flights/*.fourier.csv`, `transient.fourier.csv`: Fourier amplitude spectra of the measured angular acceleration, the recovered torque, the field-joint transient and the test transient (rectangular window over the whole history, no padding; amplitude `2|X_k|/N`, so a sine of amplitude A at a bin frequency reads A).\n"
+        "\n## Files\n\n- `summary.json`: every number above.\n- `spec.csv`: the spectra, envelope, specification and band at each frequency.\n- `transient.csv`, `transient.mcap`: the test transient (acceleration, velocity, angle).\n- `flights/*.csv`, `flights/*.mcap`: per flight, the measured and re-predicted angular acceleration, the recovered torque and its 1σ band, the field-joint transient and the spring torques at the field joint (MCAP: `beco.Sample` channels, replayable in Foxglove).\n{plots}- `flights/*.fourier.csv`, `transient.fourier.csv`: Fourier amplitude spectra of the measured angular acceleration, the recovered torque, the field-joint transient and the test transient (rectangular window over the whole history, no padding; amplitude `2|X_k|/N`, so a sine of amplitude A at a bin frequency reads A).\n"
     );
     md
 }

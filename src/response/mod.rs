@@ -16,12 +16,10 @@
 
 mod forcing;
 mod frf;
-mod plot;
 mod transient;
 
 pub use forcing::{BecoTorque, Shape, TimeHistory};
 pub use frf::{fft_grid_hz, parse_grid_hz, Frf};
-pub use plot::{plot_frf, plot_time_histories};
 pub use transient::{
     InitialConditions, ModeSelection, ModeStep, OutputTruncation, Response, TransientPlan,
     Truncation, TruncationReport,

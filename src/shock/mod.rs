@@ -47,7 +47,7 @@
 //! envelope everywhere, breakpoints listed). [`synthesize`] builds a sum of wavelets whose
 //! SRS meets the spec within a tolerance band (−1.5/+3 dB by default), at rest at both
 //! ends, and reports its peaks, which [`Synthesis::check_limits`] compares with a
-//! shaker's. [`plot_spec`] draws it all. Levels are in the unit of the signals the SRS
+//! shaker's. `beco::plot::plot_spec` draws it all. Levels are in the unit of the signals the SRS
 //! were taken of (rad/s² for a joint's angular acceleration); nothing assumes g.
 //!
 //! ```
@@ -81,7 +81,6 @@
 pub mod envelope;
 mod filter;
 mod fourier;
-mod plot;
 pub mod smooth;
 pub mod synthesize;
 mod upsample;
@@ -91,7 +90,6 @@ pub use envelope::{
     Specification,
 };
 pub use fourier::{fourier_amplitude, FourierSpectrum};
-pub use plot::{plot_spec, plot_srs, SpecPlot};
 pub use smooth::{smooth, Breakpoint, LogLogLine, SmoothingOptions};
 pub use synthesize::{synthesize, LimitCheck, ShakerLimits, Synthesis, SynthesisOptions, Wavelet};
 pub use upsample::upsample;

@@ -2,7 +2,7 @@
 //! Appendix A, Table 7 from Appendix C), static condensation of massless joints, and
 //! SI specs equal to their inch-pound originals.
 
-mod common;
+use crate::common;
 
 use beco::modal::{self, compare, Modes};
 use beco::model::{LoadOptions, Model};

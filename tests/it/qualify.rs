@@ -143,6 +143,73 @@ fn qualify_writes_a_complete_output_folder() {
         .any(|c| c.name == "/target/theta16_ddot"));
 }
 
+/// PNG figures need no installed font (the font is embedded): with fontconfig pointed
+/// at a configuration that lists none, `qualify` still draws every figure.
+#[test]
+fn qualify_draws_png_without_system_fonts_and_nothing_with_plots_none() {
+    let config = temp_dir("nofonts").join("fonts.conf");
+    std::fs::write(
+        &config,
+        "<?xml version=\"1.0\"?>\n<fontconfig><dir>/nonexistent</dir></fontconfig>\n",
+    )
+    .unwrap();
+    let out = temp_dir("png");
+    let output = Command::new(env!("CARGO_BIN_EXE_beco"))
+        .current_dir(root())
+        .env("FONTCONFIG_FILE", &config)
+        .args(["qualify", "--out", out.to_str().unwrap(), "--plots", "png"])
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let png = std::fs::read(out.join("flights/ranger_vi.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG"), "a PNG");
+    assert!(out.join("spec.png").is_file() && out.join("transient.png").is_file());
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("(spec.png)"),
+        "the report shows the figures"
+    );
+
+    let none = temp_dir("noplots");
+    let output = beco(&[
+        "qualify",
+        "--out",
+        none.to_str().unwrap(),
+        "--plots",
+        "none",
+    ]);
+    assert!(output.status.success());
+    let mut figures = Vec::new();
+    for dir in [none.clone(), none.join("flights")] {
+        for entry in std::fs::read_dir(dir).unwrap().flatten() {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            if name.ends_with(".svg") || name.ends_with(".png") {
+                figures.push(name);
+            }
+        }
+    }
+    assert!(
+        figures.is_empty(),
+        "no figure with --plots none: {figures:?}"
+    );
+    let report = std::fs::read_to_string(none.join("report.md")).unwrap();
+    assert!(
+        !report.contains("!["),
+        "no image links in a headless report"
+    );
+    assert!(
+        report.contains("](flights/ranger_vi.csv)"),
+        "flights link to their CSV"
+    );
+    for dir in [&out, &none, &config.parent().unwrap().to_path_buf()] {
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}
+
 #[test]
 fn a_bad_record_is_listed_and_the_rest_is_used() {
     let dir = temp_dir("partial");

@@ -2,7 +2,7 @@
 //! chains, nalgebra's eigen-solver on random trees, the eigen-residual and mass
 //! orthogonality, and identities that hold for any model (property tests).
 
-mod common;
+use crate::common;
 
 use beco::modal::{self, assemble_stiffness, Modes};
 use beco::model::{LoadOptions, Model};

@@ -4,10 +4,11 @@
 //! synthesized transient's SRS recomputed independently of the synthesis iteration.
 
 use beco::flight::{convert, read_record, ReadOptions};
+use beco::plot::SpecPlot;
 use beco::shock::{
     self, maximum_envelope, normal_tolerance_factor, smooth, synthesize, tolerance_limit,
     Breakpoint, EnvelopeKind, LogLogLine, ShakerLimits, ShockError, SmoothingOptions, SpecOptions,
-    SpecPlot, Specification, SrsOptions, SrsPlan, SynthesisOptions,
+    Specification, SrsOptions, SrsPlan, SynthesisOptions,
 };
 use beco::{LoadOptions, Model};
 use rand::SeedableRng;
@@ -386,8 +387,8 @@ fn the_shipped_flights_give_a_spec_the_synthesis_meets() {
         synthesized: Some(&s.srs),
         y_label: "θ̈43 absolute acceleration SRS, rad/s²",
     };
-    shock::plot_spec(&spec, &extras, &plot).unwrap();
+    beco::plot::plot_spec(&spec, &extras, &plot).unwrap();
     assert!(std::fs::read_to_string(&plot).unwrap().contains("<svg"));
-    shock::plot_spec(&spec, &extras, &png).unwrap();
+    beco::plot::plot_spec(&spec, &extras, &png).unwrap();
     assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
 }

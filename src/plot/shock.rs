@@ -1,8 +1,9 @@
 //! Log-log plots of shock response spectra and test specifications (SVG or PNG by
 //! extension, atomic).
 
-use super::Specification;
-use crate::plot::{draw_panels, log_tick_label, PlotError};
+use super::figures::{draw_panels, log_tick_label};
+use super::{PlotError, SpecPlot};
+use crate::shock::Specification;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -45,20 +46,6 @@ pub fn plot_srs(
             .map_err(|e| e.to_string())?;
         Ok(())
     })
-}
-
-/// What a specification plot shows besides the spec: the flights' SRS, the tolerance
-/// band about the spec line, and optionally the synthesized transient's SRS (at the
-/// spec's frequencies).
-#[derive(Debug, Clone, Copy)]
-pub struct SpecPlot<'a> {
-    /// Name and maximax SRS of each flight, at the spec's frequencies.
-    pub flights: &'a [(String, Vec<f64>)],
-    /// Tolerance band about the spec line, dB: (low, high), e.g. (−1.5, 3).
-    pub band_db: (f64, f64),
-    pub synthesized: Option<&'a [f64]>,
-    /// Axis label with the unit.
-    pub y_label: &'a str,
 }
 
 /// One log-log panel: each flight's SRS (thin grey), the envelope with its margin

@@ -2,7 +2,7 @@
 //! channel sum cancels the lateral motion exactly, and the replayed θ̈43 matches the
 //! truth within the noise.
 
-mod common;
+use crate::common;
 
 use beco::flight::{convert, read_record, ReadOptions};
 use beco::model::{LoadOptions, Model};

@@ -2,7 +2,7 @@
 //! function from a torque at the gimbal block (41) to the angular acceleration at joint
 //! 43, a documented forcing, and seeded noise.
 
-mod common;
+use crate::common;
 
 use beco::modal;
 use beco::model::{LoadOptions, Model};

@@ -1,4 +1,5 @@
-//! Shared helpers of the integration tests and benches: spec files and random models.
+//! Shared helpers of the integration tests and benches: spec files, the shared folder,
+//! random models.
 #![allow(dead_code)]
 
 use rand::{Rng, SeedableRng};
@@ -18,6 +19,32 @@ pub fn shared_dir() -> PathBuf {
     std::env::var_os("BECO_SHARED_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared"))
+}
+
+/// A file or folder under the shared folder, or `None` when it is absent on a
+/// developer's machine, with a message the test harness does not capture (so a skip is
+/// never a silent "ok"). With `CI` or `BECO_SHARED_DIR` set the shared files are
+/// required: a missing one fails the test.
+pub fn shared_file(relative: &str) -> Option<PathBuf> {
+    let path = shared_dir().join(relative);
+    if path.exists() {
+        return Some(path);
+    }
+    let required =
+        std::env::var_os("CI").is_some() || std::env::var_os("BECO_SHARED_DIR").is_some();
+    assert!(
+        !required,
+        "{} is missing; with CI or BECO_SHARED_DIR set the shared files are required",
+        path.display()
+    );
+    use std::io::Write as _;
+    let test = std::thread::current().name().unwrap_or("?").to_owned();
+    let _ = writeln!(
+        std::io::stderr(),
+        "SKIPPED {test}: no {} (set BECO_SHARED_DIR to the shared folder)",
+        path.display()
+    );
+    None
 }
 
 /// TOML text of a random tree of `n` joints (seeded): each joint `i > 1` hangs on a

@@ -1,42 +1,31 @@
-//! Plots (SVG or PNG, by the file's extension), drawn with `plotters` and written
-//! atomically.
+//! The drawing of every figure: panels, the run-time SVG/PNG backend, mode shapes and
+//! time histories.
 
+use super::{PlotError, TimePanel};
 use crate::modal::Modes;
 use crate::model::Model;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters_backend::DrawingErrorKind;
-use std::collections::VecDeque;
 use std::path::Path;
-
-/// Errors of plotting.
-#[derive(Debug, thiserror::Error)]
-pub enum PlotError {
-    #[error("{path}: plots are written as .svg or .png, not `{extension}`")]
-    Format { path: String, extension: String },
-    #[error("{path}: cannot draw the plot: {message}")]
-    Draw { path: String, message: String },
-    #[error("{path}: cannot write the plot")]
-    Io {
-        path: String,
-        #[source]
-        source: std::io::Error,
-    },
-}
-
-impl From<std::io::Error> for PlotError {
-    fn from(source: std::io::Error) -> Self {
-        PlotError::Io {
-            path: String::new(),
-            source,
-        }
-    }
-}
 
 const PANEL_WIDTH: u32 = 560;
 const PANEL_HEIGHT: u32 = 320;
 const MAIN_LINE: RGBColor = RGBColor(31, 90, 170);
 const BRANCH: RGBColor = RGBColor(220, 110, 20);
+
+/// DejaVu Sans 2.37 (licence: `assets/fonts/LICENSE-DejaVu.txt`): every plot's text,
+/// Greek and combining marks included (θ̈ is θ followed by U+0308).
+static DEJAVU_SANS: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+
+/// Registers the embedded font as plotters' `sans-serif` family, once; false if the
+/// font does not parse (it always does: a test draws with it).
+fn register_fonts() -> bool {
+    static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *REGISTERED.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, DEJAVU_SANS).is_ok()
+    })
+}
 
 /// Draws a figure of `panels` panels, two per row, as SVG or PNG.
 pub(crate) fn draw_panels(
@@ -45,6 +34,12 @@ pub(crate) fn draw_panels(
     mut draw: impl FnMut(usize, &DrawingArea<DynBackend<'_>, Shift>) -> Result<(), String>,
 ) -> Result<(), PlotError> {
     let shown = path.display().to_string();
+    if !register_fonts() {
+        return Err(PlotError::Draw {
+            path: shown,
+            message: "the embedded font does not parse".to_string(),
+        });
+    }
     let extension = path
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
@@ -188,7 +183,10 @@ impl plotters::prelude::DrawingBackend for DynBackend<'_> {
         style: &TStyle,
         pos: (i32, i32),
     ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
-        forward!(self, b => b.draw_text(text, style, pos))
+        match self {
+            DynBackend::Svg(b) => b.draw_text(text, style, pos).map_err(convert_error),
+            DynBackend::Bitmap(b) => draw_bitmap_text(b, text, style, pos).map_err(convert_error),
+        }
     }
 
     fn estimate_text_size<TStyle: plotters_backend::BackendTextStyle>(
@@ -203,42 +201,102 @@ impl plotters::prelude::DrawingBackend for DynBackend<'_> {
     }
 }
 
-/// The springs of the model's main line: the longest chain of joints (a diameter of
-/// the spring graph); every other spring belongs to a branch drawn off it.
-pub fn main_line(model: &Model) -> Vec<bool> {
-    let n = model.len();
-    let mut neighbours = vec![Vec::new(); n];
-    for (s, spring) in model.springs.iter().enumerate() {
-        neighbours[spring.a].push((spring.b, s));
-        neighbours[spring.b].push((spring.a, s));
+/// The embedded font, parsed once.
+fn font() -> &'static ab_glyph::FontRef<'static> {
+    static FONT: std::sync::OnceLock<ab_glyph::FontRef<'static>> = std::sync::OnceLock::new();
+    FONT.get_or_init(|| ab_glyph::FontRef::try_from_slice(DEJAVU_SANS).expect("DejaVu Sans parses"))
+}
+
+/// Draws `text` on a bitmap as plotters' default text path does (layout box, anchor,
+/// rotation, clipping, alpha), but puts each glyph at its own side bearing and each
+/// combining mark over its letter. plotters' `ab_glyph` renderer starts every outline at
+/// the pen position, which moves a combining mark (U+0308, the dots of θ̈: zero advance,
+/// negative bearing) beside its letter instead of over it.
+fn draw_bitmap_text<TStyle: plotters_backend::BackendTextStyle>(
+    backend: &mut BitMapBackend<'_>,
+    text: &str,
+    style: &TStyle,
+    pos: (i32, i32),
+) -> Result<(), DrawingErrorKind<<BitMapBackend<'static> as DrawingBackend>::ErrorType>> {
+    use ab_glyph::{Font as _, ScaleFont as _};
+    use plotters_backend::text_anchor::{HPos, VPos};
+    let color = style.color();
+    if color.alpha == 0.0 {
+        return Ok(());
     }
-    let farthest = |start: usize| {
-        let mut previous = vec![None; n];
-        let mut seen = vec![false; n];
-        let mut queue = VecDeque::from([start]);
-        seen[start] = true;
-        let mut last = start;
-        while let Some(i) = queue.pop_front() {
-            last = i;
-            for &(j, s) in &neighbours[i] {
-                if !seen[j] {
-                    seen[j] = true;
-                    previous[j] = Some((i, s));
-                    queue.push_back(j);
-                }
+    let ((min_x, min_y), (max_x, max_y)) = style
+        .layout_box(text)
+        .map_err(|e| DrawingErrorKind::FontError(Box::new(e)))?;
+    let (width, height) = (max_x - min_x, max_y - min_y);
+    let dx = match style.anchor().h_pos {
+        HPos::Left => 0,
+        HPos::Right => -width,
+        HPos::Center => -width / 2,
+    };
+    let dy = match style.anchor().v_pos {
+        VPos::Top => 0,
+        VPos::Center => -height / 2,
+        VPos::Bottom => -height,
+    };
+    let rotation = style.transform();
+    let (w, h) = backend.get_size();
+    let size = style.size() as f32;
+    let font = font().as_scaled(size);
+    let mut pen = 0f32;
+    let mut previous = None;
+    let mut base: Option<ab_glyph::Rect> = None;
+    for c in text.chars() {
+        let id = font.glyph_id(c);
+        let mut glyph = id.with_scale_and_position(font.scale(), ab_glyph::point(pen, 0.0));
+        let mark = is_combining_mark(c);
+        if !mark {
+            if let Some(p) = previous {
+                pen += font.kern(p, id);
+                glyph.position.x = pen;
+            }
+            previous = Some(id);
+            pen += font.h_advance(id);
+        }
+        let Some(mut outline) = font.outline_glyph(glyph.clone()) else {
+            continue;
+        };
+        if let (true, Some(base)) = (mark, base) {
+            // A mark centred over its letter, clear of the letter's top (the font's
+            // marks sit at x-height, over a tall letter like θ they would touch it).
+            let bounds = outline.px_bounds();
+            let gap = 0.06 * size;
+            glyph.position.x += (base.min.x + base.max.x - bounds.min.x - bounds.max.x) / 2.0;
+            glyph.position.y += (base.min.y - gap - bounds.max.y).min(0.0);
+            match font.outline_glyph(glyph) {
+                Some(moved) => outline = moved,
+                None => continue,
+            }
+        } else {
+            base = Some(outline.px_bounds());
+        }
+        let bounds = outline.px_bounds();
+        // The baseline where plotters puts it (half the size below the layout's top).
+        let (x0, y0) = (bounds.min.x as i32, (size / 2.0 + bounds.min.y) as i32);
+        let mut coverage = Vec::new();
+        outline.draw(|x, y, a| coverage.push((x as i32, y as i32, a)));
+        for (x, y, a) in coverage {
+            let (x, y) = rotation.transform(x0 + x + dx - min_x, y0 + y + dy - min_y);
+            let (x, y) = (pos.0 + x, pos.1 + y);
+            if x >= 0 && x < w as i32 && y >= 0 && y < h as i32 {
+                let shade = plotters_backend::BackendColor {
+                    alpha: color.alpha * f64::from(a),
+                    rgb: color.rgb,
+                };
+                backend.draw_pixel((x, y), shade)?;
             }
         }
-        (last, previous)
-    };
-    let (end, _) = farthest(0);
-    let (other_end, previous) = farthest(end);
-    let mut on_line = vec![false; model.springs.len()];
-    let mut at = other_end;
-    while let Some((from, s)) = previous[at] {
-        on_line[s] = true;
-        at = from;
     }
-    on_line
+    Ok(())
+}
+
+/// Combining diacritical marks (U+0300–U+036F): drawn over the letter before them.
+fn is_combining_mark(c: char) -> bool {
+    ('\u{300}'..='\u{36f}').contains(&c)
 }
 
 /// Mode shapes against station, one panel per mode, as the memorandum's Appendices B
@@ -249,7 +307,7 @@ pub fn mode_shapes(
     selected: &[usize],
     path: &Path,
 ) -> Result<(), PlotError> {
-    let on_line = main_line(model);
+    let on_line = super::main_line(model);
     let stations: Vec<f64> = model.joints.iter().map(|j| j.station).collect();
     let (x_min, x_max) = padded_range(stations.iter().copied());
     let station_label = format!("station, {}", model.units.station.label());
@@ -346,36 +404,6 @@ pub(crate) fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
         lo.abs().max(1e-12)
     };
     (lo - 0.05 * span, hi + 0.05 * span)
-}
-
-/// One line of a [`TimePanel`]: values against times, with an optional ±band drawn as a
-/// shaded area around it.
-pub struct Trace<'a> {
-    pub label: String,
-    pub times_s: &'a [f64],
-    pub values: &'a [f64],
-    /// Half-width of the band at each sample (a 1σ band, say).
-    pub band: Option<&'a [f64]>,
-}
-
-impl<'a> Trace<'a> {
-    /// A trace without a band, of the samples that both slices have.
-    pub fn new(label: &str, times_s: &'a [f64], values: &'a [f64]) -> Trace<'a> {
-        let n = times_s.len().min(values.len());
-        Trace {
-            label: label.to_string(),
-            times_s: &times_s[..n],
-            values: &values[..n],
-            band: None,
-        }
-    }
-}
-
-/// A panel of traces against time, with a legend.
-pub struct TimePanel<'a> {
-    pub title: String,
-    pub y_label: String,
-    pub traces: Vec<Trace<'a>>,
 }
 
 const PALETTE: [RGBColor; 4] = [
@@ -476,5 +504,53 @@ pub(crate) fn log_tick_label(value: f64) -> String {
         format!("{}", (value * 1e6).round() / 1e6)
     } else {
         format!("{value:.0e}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Dark pixels of `text` drawn at 64 px on a white bitmap, as (x, y).
+    fn ink(text: &str) -> Vec<(u32, u32)> {
+        let (w, h) = (160u32, 160u32);
+        let mut buffer = vec![255u8; (w * h * 3) as usize];
+        {
+            let backend = DynBackend::Bitmap(BitMapBackend::with_buffer(&mut buffer, (w, h)));
+            let root = backend.into_drawing_area();
+            assert!(register_fonts());
+            let style = ("sans-serif", 64).into_font().color(&BLACK);
+            root.draw_text(text, &style, (20, 60)).unwrap();
+            root.present().unwrap();
+        }
+        let mut dark = Vec::new();
+        for y in 0..h {
+            for x in 0..w {
+                if buffer[((y * w + x) * 3) as usize] < 128 {
+                    dark.push((x, y));
+                }
+            }
+        }
+        dark
+    }
+
+    #[test]
+    fn combining_diaeresis_sits_over_its_letter_in_png() {
+        let theta = ink("θ");
+        let theta_ddot = ink("θ\u{308}");
+        assert!(!theta.is_empty());
+        let (x_lo, x_hi) = theta
+            .iter()
+            .fold((u32::MAX, 0), |(lo, hi), &(x, _)| (lo.min(x), hi.max(x)));
+        let top = theta.iter().map(|&(_, y)| y).min().unwrap();
+        let dots: Vec<_> = theta_ddot.iter().filter(|p| !theta.contains(p)).collect();
+        assert!(dots.len() > 20, "the dots are drawn: {} pixels", dots.len());
+        for &&(x, y) in &dots {
+            assert!(
+                (x_lo..=x_hi).contains(&x),
+                "dot pixel ({x}, {y}) beside θ ({x_lo}..{x_hi})"
+            );
+            assert!(y < top, "dot pixel ({x}, {y}) not above θ's top {top}");
+        }
     }
 }

@@ -8,8 +8,8 @@
 //! 2. the decoded record (`read_mcap`, indexed where the file has a summary) lists the
 //!    JSON's channels with their message counts, its metadata records and attachments.
 //!
-//! Without the fixtures the test prints a notice and passes (they are never copied into
-//! the project).
+//! Without the fixtures the test says SKIPPED and passes on a developer's machine (they
+//! are never copied into the project); with `CI` or `BECO_SHARED_DIR` set it fails.
 
 use beco::flight::mcap_read::{for_each_record, read_mcap, ReadEnd, RecordVisitor};
 use beco::FlightError;
@@ -18,18 +18,9 @@ use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-fn fixtures_dir() -> PathBuf {
-    match std::env::var_os("BECO_SHARED_DIR") {
-        Some(dir) => PathBuf::from(dir).join("mcap_conformance"),
-        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/mcap_conformance"),
-    }
-}
-
-fn fixtures() -> Vec<(PathBuf, PathBuf)> {
+fn fixtures(dir: &Path) -> Vec<(PathBuf, PathBuf)> {
     let mut pairs = Vec::new();
-    let Ok(groups) = std::fs::read_dir(fixtures_dir()) else {
-        return pairs;
-    };
+    let groups = std::fs::read_dir(dir).unwrap();
     for group in groups.flatten().filter(|e| e.path().is_dir()) {
         for file in std::fs::read_dir(group.path()).unwrap().flatten() {
             let mcap = file.path();
@@ -286,14 +277,11 @@ fn check_decoded(mcap: &Path, expected: &[Value]) {
 
 #[test]
 fn conformance_fixtures() {
-    let pairs = fixtures();
-    if pairs.is_empty() {
-        eprintln!(
-            "mcap_conformance: no fixtures at {} (set BECO_SHARED_DIR); skipped",
-            fixtures_dir().display()
-        );
+    let Some(dir) = crate::common::shared_file("mcap_conformance") else {
         return;
-    }
+    };
+    let pairs = fixtures(&dir);
+    assert!(!pairs.is_empty(), "no fixtures in {}", dir.display());
     for (mcap, expected_path) in &pairs {
         let expected: Value =
             serde_json::from_str(&std::fs::read_to_string(expected_path).unwrap()).unwrap();

@@ -8,10 +8,11 @@
 //! 2. when the memorandum text is available (`../shared/seed/TM-33-277.txt` relative to
 //!    the crate, or `$BECO_SHARED_DIR/seed/TM-33-277.txt`), against every number of
 //!    Tables, C-1, C-2, C-3 and Tables 4 and 7, parsed out of the text.
-//!    Without the text that part prints a notice and passes.
+//!    Without the text that part says SKIPPED and passes, unless `CI` or
+//!    `BECO_SHARED_DIR` is set (then it fails).
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use toml::Value;
 
@@ -380,29 +381,9 @@ fn surveyor_counts_and_totals() {
 // The strong check: parse the memorandum's tables out of its text
 // ---------------------------------------------------------------------------------------
 
-fn memo_path() -> PathBuf {
-    match std::env::var_os("BECO_SHARED_DIR") {
-        Some(dir) => Path::new(&dir).join("seed").join("TM-33-277.txt"),
-        None => manifest_dir()
-            .join("..")
-            .join("shared")
-            .join("seed")
-            .join("TM-33-277.txt"),
-    }
-}
-
 fn read_memo() -> Option<String> {
-    let path = memo_path();
-    match std::fs::read_to_string(&path) {
-        Ok(text) => Some(text),
-        Err(_) => {
-            eprintln!(
-                "skipping: memorandum not found at {} (set BECO_SHARED_DIR to the shared dir)",
-                path.display()
-            );
-            None
-        }
-    }
+    let path = crate::common::shared_file("seed/TM-33-277.txt")?;
+    Some(std::fs::read_to_string(&path).unwrap())
 }
 
 /// Parses a Fortran E-format number as printed in the appendix: `0.11955E 06`,

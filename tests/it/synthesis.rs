@@ -2,7 +2,7 @@
 //! ways of putting a component into a model shown equal, Table 3 from the initial
 //! model, the inverse solution, and bad component data.
 
-mod common;
+use crate::common;
 
 use beco::modal::{self, compare};
 use beco::model::{Form, LoadOptions, Model};

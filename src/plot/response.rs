@@ -1,8 +1,9 @@
 //! Plots of responses: time histories and FRFs (SVG or PNG by extension, atomic).
 
-use super::Response;
+use super::figures::{draw_panels, plot_time_panels};
+use super::{PlotError, TimePanel, Trace};
 use crate::model::Model;
-use crate::plot::{draw_panels, plot_time_panels, PlotError, TimePanel, Trace};
+use crate::response::Response;
 use faer::c64;
 use plotters::prelude::*;
 use std::path::Path;

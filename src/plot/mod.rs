@@ -1,0 +1,221 @@
+//! Plots (SVG or PNG, by the file's extension), drawn with `plotters`, text through a
+//! pure-Rust rasterizer (`ab_glyph`) with DejaVu Sans embedded in the binary (no system
+//! fonts or libraries), written atomically.
+//!
+//! Plotting is the cargo feature `plot` (on by default). Without it every function here
+//! returns [`PlotError::Disabled`], and the crate does not depend on `plotters`.
+
+#[cfg(feature = "plot")]
+mod figures;
+#[cfg(feature = "plot")]
+mod response;
+#[cfg(feature = "plot")]
+mod shock;
+
+#[cfg(feature = "plot")]
+pub use figures::{mode_shapes, plot_time_panels};
+#[cfg(feature = "plot")]
+pub use response::{plot_frf, plot_time_histories};
+#[cfg(feature = "plot")]
+pub use shock::{plot_spec, plot_srs};
+
+#[cfg(not(feature = "plot"))]
+pub use disabled::{
+    mode_shapes, plot_frf, plot_spec, plot_srs, plot_time_histories, plot_time_panels,
+};
+
+use crate::model::Model;
+use std::collections::VecDeque;
+
+/// Errors of plotting.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    #[error("{path}: plots are written as .svg or .png, not `{extension}`")]
+    Format { path: String, extension: String },
+    #[error("{path}: cannot draw the plot: {message}")]
+    Draw { path: String, message: String },
+    #[error("{path}: cannot write the plot")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: beco was built without the `plot` feature")]
+    Disabled { path: String },
+}
+
+impl From<std::io::Error> for PlotError {
+    fn from(source: std::io::Error) -> Self {
+        PlotError::Io {
+            path: String::new(),
+            source,
+        }
+    }
+}
+
+/// Which figures a run draws: SVG, PNG, or none (headless runs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PlotFormat {
+    #[default]
+    Svg,
+    Png,
+    None,
+}
+
+impl PlotFormat {
+    /// The file extension of the figures, `None` when none are drawn.
+    pub fn extension(self) -> Option<&'static str> {
+        match self {
+            PlotFormat::Svg => Some("svg"),
+            PlotFormat::Png => Some("png"),
+            PlotFormat::None => None,
+        }
+    }
+}
+
+impl std::str::FromStr for PlotFormat {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "svg" => Ok(PlotFormat::Svg),
+            "png" => Ok(PlotFormat::Png),
+            "none" => Ok(PlotFormat::None),
+            other => Err(format!("`{other}`: plots are svg, png or none")),
+        }
+    }
+}
+
+impl std::fmt::Display for PlotFormat {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.extension().unwrap_or("none"))
+    }
+}
+
+/// One line of a [`TimePanel`]: values against times, with an optional ±band drawn as a
+/// shaded area around it.
+pub struct Trace<'a> {
+    pub label: String,
+    pub times_s: &'a [f64],
+    pub values: &'a [f64],
+    /// Half-width of the band at each sample (a 1σ band, say).
+    pub band: Option<&'a [f64]>,
+}
+
+impl<'a> Trace<'a> {
+    /// A trace without a band, of the samples that both slices have.
+    pub fn new(label: &str, times_s: &'a [f64], values: &'a [f64]) -> Trace<'a> {
+        let n = times_s.len().min(values.len());
+        Trace {
+            label: label.to_string(),
+            times_s: &times_s[..n],
+            values: &values[..n],
+            band: None,
+        }
+    }
+}
+
+/// A panel of traces against time, with a legend.
+pub struct TimePanel<'a> {
+    pub title: String,
+    pub y_label: String,
+    pub traces: Vec<Trace<'a>>,
+}
+
+/// What a specification plot shows besides the spec: the flights' SRS, the tolerance
+/// band about the spec line, and optionally the synthesized transient's SRS (at the
+/// spec's frequencies).
+#[derive(Debug, Clone, Copy)]
+pub struct SpecPlot<'a> {
+    /// Name and maximax SRS of each flight, at the spec's frequencies.
+    pub flights: &'a [(String, Vec<f64>)],
+    /// Tolerance band about the spec line, dB: (low, high), e.g. (−1.5, 3).
+    pub band_db: (f64, f64),
+    pub synthesized: Option<&'a [f64]>,
+    /// Axis label with the unit.
+    pub y_label: &'a str,
+}
+
+/// The springs of the model's main line: the longest chain of joints (a diameter of
+/// the spring graph); every other spring belongs to a branch drawn off it.
+pub fn main_line(model: &Model) -> Vec<bool> {
+    let n = model.len();
+    let mut neighbours = vec![Vec::new(); n];
+    for (s, spring) in model.springs.iter().enumerate() {
+        neighbours[spring.a].push((spring.b, s));
+        neighbours[spring.b].push((spring.a, s));
+    }
+    let farthest = |start: usize| {
+        let mut previous = vec![None; n];
+        let mut seen = vec![false; n];
+        let mut queue = VecDeque::from([start]);
+        seen[start] = true;
+        let mut last = start;
+        while let Some(i) = queue.pop_front() {
+            last = i;
+            for &(j, s) in &neighbours[i] {
+                if !seen[j] {
+                    seen[j] = true;
+                    previous[j] = Some((i, s));
+                    queue.push_back(j);
+                }
+            }
+        }
+        (last, previous)
+    };
+    let (end, _) = farthest(0);
+    let (other_end, previous) = farthest(end);
+    let mut on_line = vec![false; model.springs.len()];
+    let mut at = other_end;
+    while let Some((from, s)) = previous[at] {
+        on_line[s] = true;
+        at = from;
+    }
+    on_line
+}
+
+#[cfg(not(feature = "plot"))]
+mod disabled {
+    //! The plot functions of a build without the `plot` feature: each says so.
+    use super::{PlotError, SpecPlot, TimePanel};
+    use crate::modal::Modes;
+    use crate::model::Model;
+    use crate::response::Response;
+    use crate::shock::Specification;
+    use faer::c64;
+    use std::path::Path;
+
+    fn disabled(path: &Path) -> Result<(), PlotError> {
+        Err(PlotError::Disabled {
+            path: path.display().to_string(),
+        })
+    }
+
+    pub fn mode_shapes(_: &Model, _: &Modes, _: &[usize], path: &Path) -> Result<(), PlotError> {
+        disabled(path)
+    }
+    pub fn plot_time_panels(path: &Path, _: &[TimePanel<'_>]) -> Result<(), PlotError> {
+        disabled(path)
+    }
+    pub fn plot_time_histories(
+        _: &Model,
+        _: &Response,
+        _: &str,
+        path: &Path,
+    ) -> Result<(), PlotError> {
+        disabled(path)
+    }
+    pub fn plot_frf(_: &[f64], _: &[c64], _: &str, _: &str, path: &Path) -> Result<(), PlotError> {
+        disabled(path)
+    }
+    pub fn plot_srs(
+        _: &[f64],
+        _: &[(String, Vec<f64>)],
+        _: &str,
+        path: &Path,
+    ) -> Result<(), PlotError> {
+        disabled(path)
+    }
+    pub fn plot_spec(_: &Specification, _: &SpecPlot, path: &Path) -> Result<(), PlotError> {
+        disabled(path)
+    }
+}

@@ -1,0 +1,23 @@
+//! The integration tests, one binary (as ripgrep lays them out): one module per area,
+//! shared helpers in [`common`]. Run one area with `cargo test --release --test it batch::`.
+
+mod common;
+
+mod batch;
+mod cli_spec;
+mod cli_synthesis;
+mod deconvolve;
+mod deconvolve_cli;
+mod flight_records;
+mod mcap_fixtures;
+mod modes_memorandum;
+mod modes_oracles;
+mod qualify;
+mod replay_cli;
+mod response_cli;
+mod shock;
+mod shock_cli;
+mod shock_spec;
+mod synth;
+mod synthesis;
+mod transcription;
