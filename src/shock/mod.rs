@@ -43,8 +43,8 @@
 //! [`Specification::new`] envelopes the maximax SRS of several flights at the same
 //! frequencies ([`envelope`]: the maximum, or the P95/50 normal tolerance limit on the
 //! log of the SRS), adds a margin (+3 dB by default) and smooths the result into the
-//! straight lines on log-log axes a test spec is written as ([`smooth`], at or above the
-//! envelope everywhere, breakpoints listed). [`synthesize`] builds a sum of wavelets whose
+//! straight lines on log-log axes a test spec is written as ([`smooth()`], at or above the
+//! envelope everywhere, breakpoints listed). [`synthesize()`] builds a sum of wavelets whose
 //! SRS meets the spec within a tolerance band (−1.5/+3 dB by default), at rest at both
 //! ends, and reports its peaks, which [`Synthesis::check_limits`] compares with a
 //! shaker's. `beco::plot::plot_spec` draws it all. Levels are in the unit of the signals the SRS

@@ -23,7 +23,7 @@ pub fn eigen(k: &Mat<f64>, m: &Mat<f64>) -> Result<Eigen, SynthesisError> {
 }
 
 /// A one-parameter family of systems: `build(p)` gives `(K, M, ∂K/∂p)` of a grounded
-/// system, or [`ModelParameter`] for a model.
+/// system, or [`tune_model`] for a model.
 pub struct Parameter<'a> {
     pub what: String,
     pub build: &'a dyn Fn(f64) -> (Mat<f64>, Mat<f64>, Mat<f64>),
@@ -120,9 +120,9 @@ pub(crate) fn newton(
 /// What an inverse solution on a model varies.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Vary {
-    /// The stiffness of the spring with this index in [`Model::springs`].
+    /// The stiffness of the spring with this index in [`Model::springs`](crate::model::Model::springs).
     Spring(usize),
-    /// The inertia of the joint with this index in [`Model::joints`].
+    /// The inertia of the joint with this index in [`Model::joints`](crate::model::Model::joints).
     Inertia(usize),
 }
 
