@@ -103,6 +103,15 @@ pub struct Sensor {
 }
 
 /// A validated torsional spring-mass model.
+///
+/// A `Model` is made by validation ([`Model::from_spec_str`], [`Model::load`]) and
+/// changed through methods that check the new value and keep the derived fields
+/// consistent ([`Model::set_stiffness`], [`Model::set_mass_inertia`],
+/// [`Model::set_inertia`], [`Model::set_damping`] and their `with_` forms, which return
+/// a changed copy). None re-parses the spec: a change costs a check and, for the
+/// `with_` forms, a clone. Read it through the accessors ([`Model::joints`],
+/// [`Model::springs`], ...): the fields are public only until every caller uses them,
+/// and will then become private.
 #[derive(Debug, Clone)]
 pub struct Model {
     pub name: String,
@@ -278,6 +287,9 @@ pub enum ModelError {
         name: String,
         hint: String,
     },
+    /// A change to a validated model that would make it invalid (it is left as it was).
+    #[error("{model}: {problem}")]
+    Change { model: String, problem: String },
 }
 
 /// Options for turning a spec into a model.
@@ -317,6 +329,200 @@ impl Model {
         let raw: spec::SpecFile = toml::from_str(text)
             .map_err(|e| located(e.span().unwrap_or(0..0), problem_from_toml(e.message())))?;
         build(raw, text, origin, options).map_err(|(span, problem)| located(span, problem))
+    }
+
+    /// The spec's `name`.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The spec's `source` (where its data come from), if given.
+    pub fn source(&self) -> Option<&str> {
+        self.source.as_deref()
+    }
+
+    /// The spec's `description`, if given.
+    pub fn description(&self) -> Option<&str> {
+        self.description.as_deref()
+    }
+
+    /// The joints, sorted by id; a joint's index here is its row in every matrix.
+    pub fn joints(&self) -> &[Joint] {
+        &self.joints
+    }
+
+    /// The springs (their ends are joint indices).
+    pub fn springs(&self) -> &[Spring] {
+        &self.springs
+    }
+
+    /// The spec's units.
+    pub fn units(&self) -> &Units {
+        &self.units
+    }
+
+    /// Modal damping: the spec's default and per-mode values.
+    pub fn damping(&self) -> &Damping {
+        &self.damping
+    }
+
+    /// Named points: name → joint id.
+    pub fn points(&self) -> &BTreeMap<String, JointId> {
+        &self.points
+    }
+
+    /// The accelerometers of the spec's `[[sensors]]`.
+    pub fn sensors(&self) -> &[Sensor] {
+        &self.sensors
+    }
+
+    /// Components attached in modal coordinates (those attached as branches are
+    /// already joints and springs).
+    pub fn attached(&self) -> &[crate::synthesis::AttachedComponent] {
+        &self.components
+    }
+
+    /// The spec's `[reference]` table, if any.
+    pub fn reference(&self) -> Option<&ReferenceTable> {
+        self.reference.as_ref()
+    }
+
+    /// The spec's text, so that results can carry what produced them.
+    pub fn spec_text(&self) -> &str {
+        &self.spec_text
+    }
+
+    /// Where the spec came from (a path, or a name for in-memory specs).
+    pub fn origin(&self) -> &str {
+        &self.origin
+    }
+
+    /// Sets the stiffness of spring `spring` (an index into [`Model::springs`]) to `k`
+    /// in the consistent system (in·lb/rad or N·m/rad). Refused unless finite and
+    /// positive, as in a spec.
+    pub fn set_stiffness(&mut self, spring: usize, k: f64) -> Result<(), ModelError> {
+        let Some(s) = self.springs.get(spring) else {
+            return Err(self.change_error(format!(
+                "no spring {spring} (the model has {})",
+                self.springs.len()
+            )));
+        };
+        if !k.is_finite() || k <= 0.0 {
+            let (a, b) = (self.joints[s.a].id, self.joints[s.b].id);
+            return Err(self.change_error(Problem::BadStiffness { a, b, value: k }.to_string()));
+        }
+        self.springs[spring].k = k;
+        Ok(())
+    }
+
+    /// A copy with spring `spring`'s stiffness set to `k` ([`Model::set_stiffness`]).
+    pub fn with_stiffness(&self, spring: usize, k: f64) -> Result<Model, ModelError> {
+        let mut model = self.clone();
+        model.set_stiffness(spring, k)?;
+        Ok(model)
+    }
+
+    /// Sets the mass moment of inertia of joint `joint` (an index into
+    /// [`Model::joints`]) in the consistent system (lb·in·s² or kg·m²), and its inertia
+    /// in the spec's unit with it. Refused unless finite and non-negative, or if the
+    /// joint's connected part would be left without inertia.
+    pub fn set_mass_inertia(&mut self, joint: usize, mass_inertia: f64) -> Result<(), ModelError> {
+        let Some(j) = self.joints.get(joint) else {
+            return Err(self.change_error(format!(
+                "no joint index {joint} (the model has {})",
+                self.joints.len()
+            )));
+        };
+        if !mass_inertia.is_finite() || mass_inertia < 0.0 {
+            let problem = Problem::BadInertia {
+                id: j.id,
+                value: mass_inertia,
+            };
+            return Err(self.change_error(problem.to_string()));
+        }
+        let factor = self.inertia_factor();
+        let previous = self.joints[joint].clone();
+        self.joints[joint].mass_inertia = mass_inertia;
+        self.joints[joint].inertia = mass_inertia / factor;
+        let massless = self.components().into_iter().find(|part| {
+            part.contains(&joint) && part.iter().all(|&i| self.joints[i].mass_inertia == 0.0)
+        });
+        if let Some(part) = massless {
+            self.joints[joint] = previous;
+            let ids = part.iter().map(|&i| self.joints[i].id).collect();
+            return Err(self.change_error(Problem::MasslessComponent(ids).to_string()));
+        }
+        Ok(())
+    }
+
+    /// A copy with joint `joint`'s mass moment of inertia set
+    /// ([`Model::set_mass_inertia`]).
+    pub fn with_mass_inertia(&self, joint: usize, mass_inertia: f64) -> Result<Model, ModelError> {
+        let mut model = self.clone();
+        model.set_mass_inertia(joint, mass_inertia)?;
+        Ok(model)
+    }
+
+    /// Sets the inertia of joint `id` in the spec's unit (lb·in² weight units for the
+    /// memorandum's), its mass moment of inertia with it ([`Model::set_mass_inertia`]).
+    pub fn set_inertia(&mut self, id: JointId, inertia: f64) -> Result<(), ModelError> {
+        let Some(index) = self.joint_index(id) else {
+            return Err(self.change_error(format!("no joint {id}")));
+        };
+        self.set_mass_inertia(index, inertia * self.inertia_factor())
+    }
+
+    /// A copy with the inertia of joint `id` replaced (in the spec's unit).
+    pub fn with_inertia(&self, id: JointId, inertia: f64) -> Result<Model, ModelError> {
+        let mut model = self.clone();
+        model.set_inertia(id, inertia)?;
+        Ok(model)
+    }
+
+    /// Sets the modal damping; every ratio must be finite and non-negative.
+    pub fn set_damping(&mut self, damping: Damping) -> Result<(), ModelError> {
+        let zetas = std::iter::once(damping.default_zeta).chain(damping.per_mode.values().copied());
+        if let Some(bad) = zetas.into_iter().find(|z| !z.is_finite() || *z < 0.0) {
+            return Err(self.change_error(format!(
+                "damping ratio {bad}: must be finite and non-negative"
+            )));
+        }
+        self.damping = damping;
+        Ok(())
+    }
+
+    /// A copy with the modal damping replaced ([`Model::set_damping`]).
+    pub fn with_damping(&self, damping: Damping) -> Result<Model, ModelError> {
+        let mut model = self.clone();
+        model.set_damping(damping)?;
+        Ok(model)
+    }
+
+    /// A copy with these sensors instead of the spec's (each on a joint of the model).
+    pub fn with_sensors(&self, sensors: Vec<Sensor>) -> Result<Model, ModelError> {
+        if let Some(s) = sensors.iter().find(|s| self.joint_index(s.joint).is_none()) {
+            return Err(self.change_error(format!(
+                "sensor `{}` is on joint {}, which the model lacks",
+                s.name, s.joint
+            )));
+        }
+        let mut model = self.clone();
+        model.sensors = sensors;
+        Ok(model)
+    }
+
+    /// Spec inertia unit → consistent mass moment of inertia.
+    fn inertia_factor(&self) -> f64 {
+        self.units
+            .inertia
+            .to_mass_inertia(self.units.system, self.g_in_s2())
+    }
+
+    fn change_error(&self, problem: String) -> ModelError {
+        ModelError::Change {
+            model: self.origin.clone(),
+            problem,
+        }
     }
 
     /// Number of joints.
@@ -369,19 +575,6 @@ impl Model {
     /// smallest index.
     pub fn components(&self) -> Vec<Vec<usize>> {
         components(self.joints.len(), self.springs.iter().map(|s| (s.a, s.b)))
-    }
-
-    /// Returns a copy with the inertia of joint `id` replaced (in the spec's unit).
-    pub fn with_inertia(&self, id: JointId, inertia: f64) -> Option<Model> {
-        let index = self.joint_index(id)?;
-        let mut model = self.clone();
-        let factor = self
-            .units
-            .inertia
-            .to_mass_inertia(self.units.system, self.g_in_s2());
-        model.joints[index].inertia = inertia;
-        model.joints[index].mass_inertia = inertia * factor;
-        Some(model)
     }
 
     /// Gravitational acceleration in in/s² (what weight inertias are divided by).
@@ -868,6 +1061,60 @@ fn build_sensors(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    const CHAIN: &str = "name = \"chain\"\n\
+        joints = [{ id = 1, station = 0, inertia = 2e6 }, { id = 2, station = 1, inertia = 1e6 },\n\
+                  { id = 3, station = 2, inertia = 0 }]\n\
+        springs = [{ between = [1, 2], k = 3e9 }, { between = [2, 3], k = 2e9 }]\n";
+
+    fn chain(text: &str) -> Model {
+        Model::from_spec_str(text, "chain.toml", LoadOptions::default()).unwrap()
+    }
+
+    #[test]
+    fn a_changed_stiffness_is_the_model_of_the_changed_spec() {
+        let changed = chain(CHAIN).with_stiffness(1, 5e9).unwrap();
+        let parsed = chain(&CHAIN.replace("k = 2e9", "k = 5e9"));
+        assert_eq!(changed.springs(), parsed.springs());
+        assert_eq!(changed.joints(), parsed.joints());
+    }
+
+    #[test]
+    fn a_changed_inertia_keeps_both_units_consistent() {
+        let model = chain(CHAIN);
+        // The spec's unit (lb·in², weight) from the consistent one, and back.
+        let by_mass = model.with_mass_inertia(1, 4e6 / 386.0).unwrap();
+        let by_spec = model.with_inertia(2, 4e6).unwrap();
+        let parsed = chain(&CHAIN.replace("inertia = 1e6", "inertia = 4e6"));
+        for changed in [&by_mass, &by_spec] {
+            let (j, p) = (&changed.joints()[1], &parsed.joints()[1]);
+            assert!((j.inertia - p.inertia).abs() <= 1e-9 * p.inertia, "{j:?}");
+            assert!((j.mass_inertia - p.mass_inertia).abs() <= 1e-12 * p.mass_inertia);
+        }
+    }
+
+    #[test]
+    fn a_change_that_would_invalidate_the_model_is_refused_and_leaves_it_as_it_was() {
+        let mut model = chain(CHAIN);
+        let before = model.clone();
+        for k in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(model.set_stiffness(0, k).is_err(), "k = {k}");
+        }
+        assert!(model.set_stiffness(7, 1.0).is_err(), "no spring 7");
+        assert!(model.set_mass_inertia(0, -1.0).is_err());
+        assert!(model.set_inertia(9, 1.0).is_err(), "no joint 9");
+        // Joints 1 and 3 massless with 2: the model would have no inertia at all.
+        let mut part = chain(&CHAIN.replace("inertia = 2e6", "inertia = 0"));
+        let error = part.set_mass_inertia(1, 0.0).unwrap_err().to_string();
+        assert!(error.contains("chain.toml"), "{error}");
+        assert_eq!(part.joints()[1].inertia, 1e6);
+        let mut damping = model.damping().clone();
+        damping.default_zeta = -0.1;
+        assert!(model.set_damping(damping).is_err());
+        assert_eq!(model.springs(), before.springs());
+        assert_eq!(model.joints(), before.joints());
+        assert_eq!(model.damping(), before.damping());
+    }
 
     #[test]
     fn line_column_counts_from_one() {

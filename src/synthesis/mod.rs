@@ -46,6 +46,9 @@ pub struct AttachedComponent {
 pub enum SynthesisError {
     #[error("mismatched lengths: {0}")]
     Lengths(String),
+    /// A change the model refused (see [`crate::Model::set_stiffness`]), its message.
+    #[error("{0}")]
+    Model(String),
     #[error("mode {mode} has generalized mass {value}; a generalized mass must be positive")]
     GeneralizedMass { mode: usize, value: f64 },
     #[error(

@@ -134,22 +134,23 @@ pub fn tune_model(
     elastic_mode: usize,
     target_hz: f64,
 ) -> Result<(Solved, crate::model::Model), SynthesisError> {
+    // Through the model's own setters: the joint's inertia in the spec's unit follows
+    // its mass moment of inertia (it was left stale when the field was set directly).
     let with = |p: f64| {
-        let mut updated = model.clone();
         match vary {
-            Vary::Spring(s) => updated.springs[s].k = p,
-            Vary::Inertia(j) => updated.joints[j].mass_inertia = p,
+            Vary::Spring(s) => model.with_stiffness(s, p),
+            Vary::Inertia(j) => model.with_mass_inertia(j, p),
         }
-        updated
+        .map_err(|e| SynthesisError::Model(e.to_string()))
     };
     let initial = match vary {
-        Vary::Spring(s) => model.springs[s].k,
-        Vary::Inertia(j) => model.joints[j].mass_inertia,
+        Vary::Spring(s) => model.springs()[s].k,
+        Vary::Inertia(j) => model.joints()[j].mass_inertia,
     };
     let rigid = model.components().len();
     let mode = rigid + elastic_mode - 1;
     let evaluate = |p: f64| -> Result<(f64, f64), SynthesisError> {
-        let modes = modal::solve(&with(p)).map_err(|e| SynthesisError::Eigen(e.to_string()))?;
+        let modes = modal::solve(&with(p)?).map_err(|e| SynthesisError::Eigen(e.to_string()))?;
         if mode >= modes.len() {
             return Err(SynthesisError::Lengths(format!(
                 "the model has {} elastic modes, not {elastic_mode}",
@@ -172,5 +173,35 @@ pub fn tune_model(
     };
     let bounds = (initial * 1e-3, initial * 1e3);
     let solved = newton(&what, mode, target_hz, initial, bounds, evaluate)?;
-    Ok((solved.clone(), with(solved.value)))
+    let tuned = with(solved.value)?;
+    Ok((solved, tuned))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{LoadOptions, Model};
+
+    #[test]
+    fn a_tuned_inertia_leaves_no_stale_field() {
+        let text = "name = \"pair\"\njoints = [{ id = 1, station = 0, inertia = 2e6 }, \
+                    { id = 2, station = 1, inertia = 1e6 }]\nsprings = [{ between = [1, 2], k = 3e9 }]\n";
+        let model = Model::from_spec_str(text, "pair.toml", LoadOptions::default()).unwrap();
+        let (solved, tuned) = tune_model(&model, Vary::Inertia(1), 1, 200.0).unwrap();
+        let joint = &tuned.joints()[1];
+        assert_eq!(joint.mass_inertia, solved.value);
+        // Two inertias on one spring: ω² = k (1/I₁ + 1/I₂) with I in lb·in·s².
+        let i1 = 2e6 / 386.0;
+        let omega2 = (2.0 * std::f64::consts::PI * 200.0).powi(2);
+        let i2 = 1.0 / (omega2 / 3e9 - 1.0 / i1);
+        assert!(
+            (solved.value - i2).abs() < 1e-6 * i2,
+            "{} vs {i2}",
+            solved.value
+        );
+        assert!(
+            (joint.inertia - i2 * 386.0).abs() < 1e-6 * i2 * 386.0,
+            "inertia follows"
+        );
+    }
 }

@@ -1,0 +1,261 @@
+//! The layers the imports show (see ARCHITECTURE.md), checked on the source text:
+//!
+//! 1. core — `units`, `model`, `modal`, `response`, `signal`, `shock`, `synthesis`:
+//!    imports only the core, reads no file, draws no plot, knows no flag, prints nothing;
+//! 2. loading and output — `flight`, `io`, `plot`, `synth`: the core and each other;
+//! 3. pipeline — everything below it;
+//! 4. the CLI (`src/cli`, in the binary) on top; no library module names clap.
+//!
+//! Known exceptions are listed with their reason, and the list must be exact: a new
+//! violation fails, and so does a fixed one left on the list.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+const CORE: &[&str] = &[
+    "units",
+    "model",
+    "modal",
+    "response",
+    "signal",
+    "shock",
+    "synthesis",
+];
+const LOADING: &[&str] = &["flight", "io", "plot", "synth"];
+const PIPELINE: &[&str] = &["pipeline"];
+
+/// Core files that still read a file, to be moved to the loading layer: (file, what).
+const CORE_FILE_READS: &[(&str, &str)] = &[
+    (
+        "model/mod.rs",
+        "Model::load reads the spec; [[components]] files are read while parsing",
+    ),
+    (
+        "response/forcing.rs",
+        "TimeHistory::load reads a torque CSV",
+    ),
+    (
+        "synthesis/component.rs",
+        "Component::load reads a component file",
+    ),
+];
+
+/// The core in import order: each module imports only those before it (no circle).
+const CORE_ORDER: &[&str] = &[
+    "units",
+    "signal",
+    "model",
+    "modal",
+    "response",
+    "shock",
+    "synthesis",
+];
+
+/// Known arrows against that order: (from, to, why), to be removed.
+const CORE_BACK_ARROWS: &[(&str, &str, &str)] = &[(
+    "model",
+    "synthesis",
+    "spec parsing attaches [[components]] (model → synthesis → modal → model)",
+)];
+
+fn src() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("src")
+}
+
+/// The `.rs` files of a top-level module (`name.rs` or the folder `name/`).
+fn files_of(module: &str) -> Vec<PathBuf> {
+    let file = src().join(format!("{module}.rs"));
+    if file.is_file() {
+        return vec![file];
+    }
+    let mut files = Vec::new();
+    let mut stack = vec![src().join(module)];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap().flatten() {
+            let path = entry.path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if path.extension().is_some_and(|e| e == "rs") {
+                files.push(path);
+            }
+        }
+    }
+    files.sort();
+    assert!(!files.is_empty(), "module {module} has no source");
+    files
+}
+
+/// The code of a file without comments (doc examples may print; comments may name
+/// anything) and without its `#[cfg(test)]` module (tests may read files).
+fn code(path: &Path) -> String {
+    let text = std::fs::read_to_string(path).unwrap();
+    let text = match text.find("#[cfg(test)]\nmod tests") {
+        Some(at) => &text[..at],
+        None => &text[..],
+    };
+    text.lines()
+        .map(|line| match line.find("//") {
+            Some(at) => &line[..at],
+            None => line,
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// The top-level modules a file names through `crate::`.
+fn crate_modules(code: &str) -> BTreeSet<String> {
+    code.match_indices("crate::")
+        .map(|(at, _)| {
+            code[at + 7..]
+                .chars()
+                .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                .collect::<String>()
+        })
+        .filter(|m| !m.is_empty() && m.chars().next().is_some_and(|c| c.is_ascii_lowercase()))
+        .collect()
+}
+
+fn relative(path: &Path) -> String {
+    path.strip_prefix(src())
+        .unwrap()
+        .to_string_lossy()
+        .replace('\\', "/")
+}
+
+fn check_layer(layer: &[&str], allowed: &[&[&str]]) -> Vec<String> {
+    let allowed: BTreeSet<&str> = allowed.iter().flat_map(|l| l.iter().copied()).collect();
+    let mut wrong = Vec::new();
+    for module in layer {
+        for file in files_of(module) {
+            for used in crate_modules(&code(&file)) {
+                if !allowed.contains(used.as_str()) {
+                    wrong.push(format!("{} uses crate::{used}", relative(&file)));
+                }
+            }
+        }
+    }
+    wrong
+}
+
+#[test]
+fn core_imports_only_the_core() {
+    let wrong = check_layer(CORE, &[CORE]);
+    assert!(wrong.is_empty(), "the core runs up a layer: {wrong:#?}");
+}
+
+#[test]
+fn the_core_has_no_circle() {
+    let mut back = BTreeSet::new();
+    for (rank, module) in CORE_ORDER.iter().enumerate() {
+        for file in files_of(module) {
+            for used in crate_modules(&code(&file)) {
+                let later = CORE_ORDER[rank..].iter().skip(1).any(|m| *m == used);
+                if later {
+                    back.insert((module.to_string(), used, relative(&file)));
+                }
+            }
+        }
+    }
+    let arrows: BTreeSet<(String, String)> = back
+        .iter()
+        .map(|(a, b, _)| (a.clone(), b.clone()))
+        .collect();
+    let known: BTreeSet<(String, String)> = CORE_BACK_ARROWS
+        .iter()
+        .map(|(a, b, _)| (a.to_string(), b.to_string()))
+        .collect();
+    assert_eq!(arrows, known, "arrows against the core's order: {back:#?}");
+    assert_eq!(CORE_ORDER.len(), CORE.len());
+}
+
+#[test]
+fn loading_and_output_import_no_pipeline() {
+    let wrong = check_layer(LOADING, &[CORE, LOADING]);
+    assert!(wrong.is_empty(), "{wrong:#?}");
+}
+
+#[test]
+fn pipeline_imports_nothing_above_it() {
+    let wrong = check_layer(PIPELINE, &[CORE, LOADING, PIPELINE]);
+    assert!(wrong.is_empty(), "{wrong:#?}");
+}
+
+#[test]
+fn every_library_module_has_a_layer() {
+    let lib = std::fs::read_to_string(src().join("lib.rs")).unwrap();
+    for line in lib.lines() {
+        if let Some(module) = line
+            .strip_prefix("pub mod ")
+            .and_then(|m| m.strip_suffix(';'))
+        {
+            assert!(
+                [CORE, LOADING, PIPELINE]
+                    .iter()
+                    .any(|l| l.contains(&module)),
+                "module {module} has no layer in this test"
+            );
+        }
+    }
+}
+
+#[test]
+fn the_core_reads_no_file_draws_nothing_and_knows_no_flag() {
+    let forbidden = [
+        "std::fs",
+        "File::open",
+        "read_to_string(",
+        "plotters",
+        "clap",
+        "println!",
+        "eprintln!",
+        "std::process",
+    ];
+    let mut reads = BTreeSet::new();
+    let mut wrong = Vec::new();
+    for module in CORE {
+        for file in files_of(module) {
+            let code = code(&file);
+            for word in forbidden {
+                if code.contains(word) {
+                    let name = relative(&file);
+                    let is_read = matches!(word, "std::fs" | "File::open" | "read_to_string(");
+                    if is_read && CORE_FILE_READS.iter().any(|(f, _)| *f == name) {
+                        reads.insert(name);
+                    } else {
+                        wrong.push(format!("{name}: {word}"));
+                    }
+                }
+            }
+        }
+    }
+    assert!(wrong.is_empty(), "{wrong:#?}");
+    let listed: BTreeSet<String> = CORE_FILE_READS.iter().map(|(f, _)| f.to_string()).collect();
+    assert_eq!(
+        reads, listed,
+        "the list of known file reads in the core is not exact"
+    );
+}
+
+#[test]
+fn no_library_code_names_clap_or_catches_panics_but_the_batch_boundary() {
+    let modules: Vec<&str> = CORE
+        .iter()
+        .chain(LOADING)
+        .chain(PIPELINE)
+        .copied()
+        .collect();
+    let mut wrong = Vec::new();
+    for module in modules {
+        for file in files_of(module) {
+            let code = code(&file);
+            let name = relative(&file);
+            if code.contains("clap") {
+                wrong.push(format!("{name}: clap"));
+            }
+            if code.contains("catch_unwind") && name != "pipeline/batch.rs" {
+                wrong.push(format!("{name}: catch_unwind"));
+            }
+        }
+    }
+    assert!(wrong.is_empty(), "{wrong:#?}");
+}
