@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Flight record: .mcap, .wav or .csv.
+    /// Flight record: .mcap, .wav, .csv, or a universal file (.uff/.unv, dataset 58/58b).
     record: PathBuf,
     /// Model spec whose [[sensors]] convert the channels to joint angular acceleration.
     #[arg(long)]
@@ -23,16 +23,22 @@ pub struct Args {
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
     /// Write the result: FILE.csv (time_s, then θ̈ of each joint; without a spec, the
-    /// channels) or FILE.mcap (the channels as beco.Sample, and θ̈ on /derived/thetaN_ddot).
+    /// channels), FILE.mcap (the channels as beco.Sample, and θ̈ on /derived/thetaN_ddot)
+    /// or FILE.uff (universal file dataset 58: θ̈ of each joint, or the channels).
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
-    /// WAV channel names in file order (default: the spec's sensor names, in order).
+    /// WAV channel names in file order (default: the spec's sensor names, in order); for a
+    /// universal file, the names of its time histories in file order (default: each
+    /// one's ID line 1, or NODE:DIR).
     #[arg(long, value_delimiter = ',')]
     channels: Option<Vec<String>>,
     /// Full scale in g: WAV integer PCM is scaled to it, and samples at or beyond it are
     /// reported as saturated.
     #[arg(long, value_name = "G")]
     full_scale: Option<f64>,
+    /// Write universal files as binary 58b (little endian, IEEE 754) rather than ASCII 58.
+    #[arg(long)]
+    binary_uff: bool,
     /// Time of the first WAV sample, in seconds.
     #[arg(
         long,
@@ -61,7 +67,7 @@ pub fn run(args: Args) -> Result<()> {
         None => Vec::new(),
     };
     if let Some(out) = &args.out {
-        write_output(out, &record, model.as_ref(), &series)?;
+        write_output(out, &record, model.as_ref(), &series, args.binary_uff)?;
     }
     let text = match args.format {
         Format::Json => serde_json::to_string_pretty(&to_json(&record, &series))? + "\n",
@@ -102,6 +108,7 @@ fn read_options(args: &Args, model: Option<&Model>) -> Result<ReadOptions> {
         channel_names,
         full_scale_g: args.full_scale,
         start_time_ns,
+        dataset_names: args.channels.clone().unwrap_or_default(),
     })
 }
 
@@ -110,6 +117,7 @@ fn write_output(
     record: &FlightRecord,
     model: Option<&Model>,
     series: &[JointSeries],
+    binary_uff: bool,
 ) -> Result<()> {
     match RecordFormat::from_path(out) {
         Some(RecordFormat::Csv) if series.is_empty() => {
@@ -117,14 +125,82 @@ fn write_output(
         }
         Some(RecordFormat::Csv) => csv::write_csv(out, &series_table(record, series)?)?,
         Some(RecordFormat::Mcap) => write_mcap(out, record, model, series)?,
+        Some(RecordFormat::Uff) => write_uff(out, record, series, binary_uff)?,
         _ => {
             return Err(UsageError(format!(
-                "--out {}: expected FILE.csv or FILE.mcap",
+                "--out {}: expected FILE.csv, FILE.mcap or FILE.uff",
                 out.display()
             ))
             .into())
         }
     }
+    Ok(())
+}
+
+/// θ̈ of each joint (rad/s², at the joint about the roll axis), or without a spec the
+/// channels (in their units), as dataset 58 time responses from the record's first
+/// sample; a channel must be evenly sampled.
+fn write_uff(
+    out: &Path,
+    record: &FlightRecord,
+    series: &[JointSeries],
+    binary: bool,
+) -> Result<()> {
+    use beco::flight::uff::{self, Axis, Function, DATA_ACCELERATION, DIRECTION_ROLL};
+    let origin_ns = record.start_ns().unwrap_or(0);
+    let flight = record.flight.flight.clone().unwrap_or_default();
+    let even = |name: &str, times_ns: &[i64]| -> Result<(f64, f64)> {
+        let dt_ns = flight::median_interval_ns(times_ns)
+            .ok_or_else(|| anyhow::anyhow!("{name}: fewer than two samples"))?;
+        let uniform = times_ns
+            .windows(2)
+            .all(|w| ((w[1] - w[0]) - dt_ns).abs() <= 1);
+        anyhow::ensure!(
+            uniform,
+            "{}: {name} is not evenly sampled; a universal file needs even spacing (write MCAP)",
+            record.source
+        );
+        Ok(((times_ns[0] - origin_ns) as f64 * 1e-9, dt_ns as f64 * 1e-9))
+    };
+    let mut functions = Vec::new();
+    if series.is_empty() {
+        for c in &record.channels {
+            let (start_s, dt_s) = even(&c.name, &c.times_ns)?;
+            let units = c.unit.as_deref().unwrap_or("g");
+            let axis = Axis::new(DATA_ACCELERATION, &c.name, units);
+            functions.push(Function::time_response(
+                &c.name,
+                axis,
+                start_s,
+                dt_s,
+                c.values.clone(),
+            ));
+        }
+    } else {
+        for s in series {
+            let name = s.column_name();
+            let (start_s, dt_s) = even(&name, &s.times_ns)?;
+            let axis = Axis::new(
+                DATA_ACCELERATION,
+                &format!("theta{}_ddot", s.joint),
+                "rad/s^2",
+            );
+            functions.push(
+                Function::time_response(&name, axis, start_s, dt_s, s.accel_rad_s2.clone())
+                    .at(i64::from(s.joint), DIRECTION_ROLL),
+            );
+        }
+    }
+    let functions: Vec<Function> = functions
+        .into_iter()
+        .map(|f| f.with_load_case_name(&flight))
+        .collect();
+    let encoding = if binary {
+        uff::Encoding::Binary
+    } else {
+        uff::Encoding::Ascii
+    };
+    uff::write_uff(out, &functions, encoding)?;
     Ok(())
 }
 

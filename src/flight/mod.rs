@@ -1,4 +1,5 @@
-//! Flight records: MCAP logs, WAV tape tracks and CSV tables of accelerometer channels,
+//! Flight records: MCAP logs, WAV tape tracks, CSV tables and universal files (UFF
+//! dataset 58, [`uff`]) of accelerometer channels,
 //! their problems, and their conversion to joint angular acceleration.
 //!
 //! A [`FlightRecord`] is what a file holds once decoded: channels of samples (in g for
@@ -18,6 +19,7 @@ pub mod csv;
 mod json;
 pub mod mcap_read;
 pub mod mcap_write;
+pub mod uff;
 pub mod wav;
 
 use std::collections::BTreeMap;
@@ -173,16 +175,19 @@ pub enum RecordFormat {
     Csv,
     /// Arrays given by a caller ([`FlightRecord::from_channels`]), not a file.
     Memory,
+    /// Universal File Format dataset 58 / 58b (`.uff`, `.unv`).
+    Uff,
 }
 
 impl RecordFormat {
-    /// From a file name's extension (`.mcap`, `.wav`, `.csv`, any case).
+    /// From a file name's extension (`.mcap`, `.wav`, `.csv`, `.uff` or `.unv`, any case).
     pub fn from_path(path: &Path) -> Option<Self> {
         let ext = path.extension()?.to_string_lossy().to_ascii_lowercase();
         match ext.as_str() {
             "mcap" => Some(RecordFormat::Mcap),
             "wav" => Some(RecordFormat::Wav),
             "csv" => Some(RecordFormat::Csv),
+            "uff" | "unv" => Some(RecordFormat::Uff),
             _ => None,
         }
     }
@@ -193,6 +198,7 @@ impl RecordFormat {
             RecordFormat::Wav => "wav",
             RecordFormat::Csv => "csv",
             RecordFormat::Memory => "memory",
+            RecordFormat::Uff => "uff",
         }
     }
 }
@@ -460,20 +466,25 @@ pub struct ReadOptions {
     pub full_scale_g: Option<f64>,
     /// WAV start time, in ns.
     pub start_time_ns: i64,
+    /// Names of a universal file's time histories, in file order, in place of their ID
+    /// line 1 (see [`uff`]).
+    pub dataset_names: Vec<String>,
 }
 
-/// Reads a record by its extension (`.mcap`, `.wav`, `.csv`) and checks its channels.
+/// Reads a record by its extension (`.mcap`, `.wav`, `.csv`, `.uff`/`.unv`) and checks
+/// its channels.
 pub fn read_record(path: &Path, options: &ReadOptions) -> Result<FlightRecord, FlightError> {
     let mut record = match RecordFormat::from_path(path) {
         Some(RecordFormat::Mcap) => mcap_read::read_mcap(path)?,
         Some(RecordFormat::Wav) => wav::read_wav(path, options)?,
         Some(RecordFormat::Csv) => csv::read_csv(path)?,
+        Some(RecordFormat::Uff) => uff::read_uff_record(path, options)?,
         // No file name says "memory".
         Some(RecordFormat::Memory) | None => {
             return Err(FlightError::malformed(
                 path,
                 "file name",
-                "unknown record format: expected .mcap, .wav or .csv",
+                "unknown record format: expected .mcap, .wav, .csv, .uff or .unv",
             ))
         }
     };

@@ -446,6 +446,7 @@ impl Batch {
             },
             full_scale_g: input.options.full_scale_g,
             start_time_ns: input.options.start_time_ns,
+            dataset_names: input.options.channels.clone(),
         };
         let mut record = read_record(&input.path, &read_options).map_err(|e| message(&e))?;
         record.source = key.clone();

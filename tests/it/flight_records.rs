@@ -143,6 +143,7 @@ fn wav_to_mcap_round_trip_is_exact() {
         channel_names: vec!["ch12".into(), "ch11".into()],
         full_scale_g: None,
         start_time_ns: 2 * T0_NS,
+        ..ReadOptions::default()
     };
     let record = flight::read_record(&path, &options).unwrap();
     assert!(record.problems.is_empty(), "{:?}", record.problems);
@@ -172,6 +173,7 @@ fn integer_wav_is_scaled_by_full_scale_and_rails_are_saturation() {
         channel_names: vec!["ch12".into()],
         full_scale_g: None,
         start_time_ns: 0,
+        ..ReadOptions::default()
     };
     let error = flight::read_record(&path, &options)
         .unwrap_err()
@@ -804,6 +806,7 @@ fn damaged_wav_and_csv_never_panic() {
         channel_names: vec!["ch12".into(), "ch11".into()],
         full_scale_g: Some(5.0),
         start_time_ns: 0,
+        ..ReadOptions::default()
     };
     for i in 0..bytes.len() {
         for (cut, flip) in [(i, None), (bytes.len(), Some(i))] {
