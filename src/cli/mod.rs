@@ -12,6 +12,7 @@ mod replay;
 mod simulate;
 mod slurm;
 mod srs;
+mod stages;
 mod synth;
 mod tune;
 
@@ -66,6 +67,15 @@ enum Command {
     /// Many records in parallel: recovered torque, SRS and target response per record,
     /// a summary; resumable, shardable (`--shard K/N`, `--merge`).
     Batch(batch::Args),
+    /// Stage 1 of a test spec: the envelope over flights of SRS tables (max, P95/50 or any
+    /// normal tolerance limit on log₁₀ SRS) plus a margin.
+    Envelope(stages::EnvelopeCommand),
+    /// Stage 2: the straight-line log-log specification over an envelope (breakpoints
+    /// and slopes), across the whole band asked for.
+    Spec(stages::SpecCommand),
+    /// Stage 3: a test transient (wavelets or damped sines) whose SRS meets a spec given
+    /// as breakpoints, at rest at both ends, checked against shaker limits.
+    Transient(stages::TransientCommand),
 }
 
 /// Output formats of the reporting commands.
@@ -80,6 +90,11 @@ pub enum Format {
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
 pub struct PartialFailure(pub String);
+
+/// A result that cannot be accepted as it is (a shaker limit exceeded): a data error.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct DataError(pub String);
 
 /// A usage error found after flag parsing (for example an unknown point name).
 #[derive(Debug, thiserror::Error)]
@@ -100,6 +115,9 @@ pub fn main() -> ExitCode {
         Command::Srs(args) => srs::run(args),
         Command::Qualify(args) => qualify::run(args),
         Command::Batch(args) => batch::run(args),
+        Command::Envelope(args) => stages::envelope(args),
+        Command::Spec(args) => stages::spec(args),
+        Command::Transient(args) => stages::transient(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -126,6 +144,9 @@ fn exit_code(error: &anyhow::Error) -> u8 {
         }
         if cause.is::<PartialFailure>() {
             return EXIT_PARTIAL;
+        }
+        if cause.is::<DataError>() {
+            return EXIT_DATA;
         }
         if let Some(model_error) = cause.downcast_ref::<ModelError>() {
             return match model_error {

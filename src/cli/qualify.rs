@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use beco::pipeline::batch::record_files;
 use beco::pipeline::qualify::{self, DerivationOptions, FlightChain, SpectrumOptions};
 use beco::pipeline::report::{self, RunInputs};
-use beco::shock::{EnvelopeKind, ShakerLimits, SpecOptions, SynthesisOptions};
+use beco::shock::SpecOptions;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
@@ -49,33 +49,16 @@ pub struct Args {
     /// Highest SRS frequency, Hz.
     #[arg(long, default_value_t = 200.0)]
     fmax: f64,
-    /// Envelope over flights: p95-50 (normal tolerance limit) or max.
-    #[arg(long, default_value = "p95-50")]
-    envelope: String,
-    /// Margin over the envelope, dB.
-    #[arg(long, default_value_t = 3.0, allow_hyphen_values = true)]
-    margin_db: f64,
+    #[command(flatten)]
+    envelope: super::stages::EnvelopeArgs,
     /// Most straight-line segments of the specification.
     #[arg(long, default_value_t = 6)]
     segments: usize,
-    /// Tolerance band of the test transient's SRS about the specification, LO:HI dB.
-    #[arg(long, default_value = "-1.5:3", allow_hyphen_values = true)]
-    tolerance: String,
-    /// Seed of the test transient's wavelet delays and signs.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    #[command(flatten)]
+    transient: super::stages::TransientArgs,
     /// Figures: svg, png, or none (a headless run draws nothing).
     #[arg(long, default_value = "svg")]
     plots: beco::plot::PlotFormat,
-    /// Shaker limit on the test transient's angular acceleration, rad/s².
-    #[arg(long)]
-    shaker_accel: Option<f64>,
-    /// Shaker limit on angular velocity, rad/s.
-    #[arg(long)]
-    shaker_velocity: Option<f64>,
-    /// Shaker limit on angle, rad.
-    #[arg(long)]
-    shaker_displacement: Option<f64>,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -116,6 +99,7 @@ pub fn run(args: Args) -> Result<()> {
             Err(e) => failures.push((path.clone(), format!("{e}"))),
         }
     }
+    flights.sort_by_key(|f| beco::pipeline::stages::flight_order_key(&f.name));
     if flights.is_empty() {
         anyhow::bail!(beco::pipeline::PipelineError::Record {
             record: display_list(&args.records),
@@ -148,6 +132,8 @@ pub fn run(args: Args) -> Result<()> {
         started.elapsed().as_secs_f64(),
         args.out.join("report.md").display()
     );
+    args.transient
+        .verdict(&qualification.transient, &qualification.limits)?;
     if !failures.is_empty() {
         return Err(super::PartialFailure(format!(
             "{} of {} records could not be used; the specification is from the others",
@@ -205,59 +191,25 @@ fn plan(args: &Args) -> Result<(FlightChain, DerivationOptions)> {
         &args.field_joint,
         spectrum,
     )?;
-    let envelope = match args.envelope.as_str() {
-        "p95-50" | "p95/50" => EnvelopeKind::P95_50,
-        "max" | "maximum" => EnvelopeKind::Maximum,
-        other => return Err(UsageError(format!("--envelope `{other}`: p95-50 or max")).into()),
-    };
     let mut spec = SpecOptions {
-        envelope,
-        margin_db: args.margin_db,
+        envelope: args.envelope.kind()?,
+        margin_db: args.envelope.margin_db,
         ..SpecOptions::default()
     };
     spec.smoothing.max_segments = args.segments;
-    let (low, high) = parse_tolerance(&args.tolerance)?;
-    let synthesis = SynthesisOptions {
-        q: args.q,
-        tolerance_low_db: low,
-        tolerance_high_db: high,
-        seed: args.seed,
-        ..SynthesisOptions::default()
-    };
-    let shaker = ShakerLimits {
-        accel: args.shaker_accel,
-        velocity: args.shaker_velocity,
-        displacement: args.shaker_displacement,
-    };
     Ok((
         chain,
         DerivationOptions {
             spec,
-            synthesis,
-            shaker,
+            synthesis: args.transient.synthesis(args.q)?,
+            shaker: args.transient.shaker()?,
+            transient_octave: args.octave,
         },
     ))
 }
 
-fn parse_tolerance(text: &str) -> Result<(f64, f64)> {
-    let parsed = text.split_once(':').and_then(|(lo, hi)| {
-        Some((
-            lo.trim().parse::<f64>().ok()?,
-            hi.trim().parse::<f64>().ok()?,
-        ))
-    });
-    match parsed {
-        Some((lo, hi)) if lo < 0.0 && hi > 0.0 => Ok((lo, hi)),
-        _ => Err(UsageError(format!(
-            "--tolerance `{text}`: give LO:HI in dB with LO < 0 < HI, e.g. -1.5:3"
-        ))
-        .into()),
-    }
-}
-
 fn options_table(args: &Args) -> Vec<(String, String)> {
-    let optional = |v: Option<f64>| v.map_or("none".to_string(), |v| v.to_string());
-    [
+    let mut rows: Vec<(String, String)> = [
         ("records", display_list(&args.records)),
         ("spec", args.spec.display().to_string()),
         ("target", args.target.display().to_string()),
@@ -271,21 +223,18 @@ fn options_table(args: &Args) -> Vec<(String, String)> {
         ("octave", format!("1/{}", args.octave)),
         ("fmin_hz", args.fmin.to_string()),
         ("fmax_hz", args.fmax.to_string()),
-        ("envelope", args.envelope.clone()),
-        ("margin_db", args.margin_db.to_string()),
+        ("envelope", args.envelope.method.clone()),
+        ("margin_db", args.envelope.margin_db.to_string()),
         ("segments", args.segments.to_string()),
-        ("tolerance_db", args.tolerance.clone()),
-        ("seed", args.seed.to_string()),
-        ("shaker_accel_rad_s2", optional(args.shaker_accel)),
-        ("shaker_velocity_rad_s", optional(args.shaker_velocity)),
-        (
-            "shaker_displacement_rad",
-            optional(args.shaker_displacement),
-        ),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
-    .collect()
+    .collect();
+    rows.extend(
+        args.transient
+            .options_table(&beco::pipeline::stages::LevelUnit::rad_s2()),
+    );
+    rows
 }
 
 fn display_list(paths: &[PathBuf]) -> String {

@@ -52,8 +52,9 @@ impl Kind {
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Base-acceleration record (CSV: `time_s`, then one column per signal), or a flight
-    /// record (.mcap, or .wav with channels in the spec's sensor order) with --spec.
+    /// Base-acceleration record (CSV: `time_s`, then one column per signal; or a universal
+    /// file's time histories, .uff/.unv), or a flight record (.mcap, .uff, or .wav with
+    /// channels in the spec's sensor order) with --spec.
     file: PathBuf,
     /// Model spec whose sensors convert a flight record into a joint's angular acceleration.
     #[arg(long)]
@@ -142,7 +143,13 @@ pub fn run(args: Args) -> Result<()> {
 /// (as recorded: no bias removal, no taper).
 fn load(args: &Args) -> Result<TimeHistory> {
     let format = RecordFormat::from_path(&args.file);
-    if !matches!(format, Some(RecordFormat::Mcap | RecordFormat::Wav)) {
+    if format == Some(RecordFormat::Uff) && args.spec.is_none() {
+        return uff_histories(args);
+    }
+    if !matches!(
+        format,
+        Some(RecordFormat::Mcap | RecordFormat::Wav | RecordFormat::Uff)
+    ) {
         return Ok(TimeHistory::load(&args.file)?);
     }
     let spec = args.spec.as_ref().ok_or_else(|| {
@@ -174,6 +181,47 @@ fn load(args: &Args) -> Result<TimeHistory> {
         dt_s,
         names: vec![series.column_name()],
         columns: vec![series.accel_rad_s2],
+    })
+}
+
+/// The time histories of a universal file, as signals (each in its own unit); they
+/// must share their time base.
+fn uff_histories(args: &Args) -> Result<TimeHistory> {
+    let record = read_record(&args.file, &ReadOptions::default())?;
+    let Some(first) = record.channels.first() else {
+        return Err(UsageError(format!(
+            "{}: no time history (dataset 58 of function type 1) in the file",
+            args.file.display()
+        ))
+        .into());
+    };
+    if let Some(other) = record
+        .channels
+        .iter()
+        .find(|c| c.times_ns != first.times_ns)
+    {
+        return Err(UsageError(format!(
+            "{}: `{}` and `{}` have different time bases; give one time base per file",
+            args.file.display(),
+            first.name,
+            other.name
+        ))
+        .into());
+    }
+    let times = &first.times_ns;
+    if times.len() < 2 {
+        return Err(UsageError(format!(
+            "{}: {} sample(s); a spectrum needs at least 2",
+            args.file.display(),
+            times.len()
+        ))
+        .into());
+    }
+    Ok(TimeHistory {
+        start_s: times[0] as f64 * 1e-9,
+        dt_s: (times[times.len() - 1] - times[0]) as f64 / (times.len() - 1) as f64 * 1e-9,
+        names: record.channels.iter().map(|c| c.name.clone()).collect(),
+        columns: record.channels.iter().map(|c| c.values.clone()).collect(),
     })
 }
 

@@ -11,6 +11,7 @@ pub mod carry;
 pub mod qualify;
 pub mod recover;
 pub mod report;
+pub mod stages;
 
 pub use cache::PlanCache;
 pub use carry::{Carried, Carrier};

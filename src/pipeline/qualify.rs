@@ -11,7 +11,7 @@ use super::{Carried, Carrier, PipelineError, PlanCache, Recoverer, Recovery, Rec
 use crate::flight::{read_record, FlightRecord, ReadOptions};
 use crate::model::Model;
 use crate::shock::{
-    octave_frequencies, synthesize, LimitCheck, ShakerLimits, ShockError, SpecOptions,
+    band_frequencies, smooth, Envelope, LimitCheck, ShakerLimits, ShockError, SpecOptions,
     Specification, SrsOptions, SrsPlan, Synthesis, SynthesisOptions,
 };
 use rayon::prelude::*;
@@ -22,7 +22,8 @@ pub const TRUTH_TORQUE_TOPIC: &str = "/truth/torque";
 /// Its column in synthetic CSV records.
 pub const TRUTH_TORQUE_COLUMN: &str = "truth_torque_in_lb";
 
-/// Spectra settings: natural frequencies `fmin·2^(k/octave)` up to `fmax`, Q.
+/// Spectra settings: natural frequencies `fmin·2^(k/octave)` up to `fmax`, and `fmax`
+/// itself ([`band_frequencies`]), Q.
 #[derive(Debug, Clone)]
 pub struct SpectrumOptions {
     pub q: f64,
@@ -47,7 +48,7 @@ impl Default for SpectrumOptions {
 
 impl SpectrumOptions {
     pub fn frequencies_hz(&self) -> Result<Vec<f64>, ShockError> {
-        octave_frequencies(self.fmin_hz, self.fmax_hz, self.octave)
+        band_frequencies(self.fmin_hz, self.fmax_hz, self.octave)
     }
 
     fn plan(&self, dt_s: f64) -> Result<SrsPlan, ShockError> {
@@ -191,11 +192,25 @@ pub fn relative_error(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// How the specification and the test transient are made from the flights' spectra.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct DerivationOptions {
     pub spec: SpecOptions,
     pub synthesis: SynthesisOptions,
     pub shaker: ShakerLimits,
+    /// Frequencies per octave of the test transient's synthesis across the spec's band.
+    pub transient_octave: u32,
+}
+
+impl Default for DerivationOptions {
+    /// The default spec, synthesis at 1/12 octave, no shaker limits.
+    fn default() -> Self {
+        DerivationOptions {
+            spec: SpecOptions::default(),
+            synthesis: SynthesisOptions::default(),
+            shaker: ShakerLimits::default(),
+            transient_octave: 12,
+        }
+    }
 }
 
 /// The test derived from the flights.
@@ -229,15 +244,27 @@ impl TruthComparison {
     }
 }
 
-/// The specification over `flights` and a test transient that meets it.
+/// The specification over `flights` and a test transient that meets it: the stages of
+/// `beco envelope`, `beco spec` and `beco transient` ([`super::stages`]) chained.
 pub fn derive(
     freq_hz: &[f64],
     flights: &[FlightAnalysis],
     options: &DerivationOptions,
 ) -> Result<Qualification, PipelineError> {
     let spectra: Vec<Vec<f64>> = flights.iter().map(|f| f.srs_rad_s2.clone()).collect();
-    let specification = Specification::new(freq_hz, &spectra, &options.spec)?;
-    let transient = synthesize(freq_hz, &specification.line_levels(), &options.synthesis)?;
+    let envelope = Envelope::new(
+        freq_hz,
+        &spectra,
+        options.spec.envelope,
+        options.spec.margin_db,
+    )?;
+    let line = smooth(freq_hz, &envelope.level, &options.spec.smoothing)?;
+    let specification = Specification::from_envelope(envelope, line);
+    let transient = super::stages::test_transient(
+        &specification.line,
+        options.transient_octave,
+        &options.synthesis,
+    )?;
     let truths: Option<Vec<Vec<f64>>> = flights
         .iter()
         .map(|f| f.truth.as_ref().map(|t| t.srs_rad_s2.clone()))

@@ -7,7 +7,7 @@ use super::{PipelineError, Recovery};
 use crate::flight::csv::{write_csv, Table};
 use crate::flight::{FlightError, McapWriter, SampleTimes};
 use crate::plot::{plot_spec, plot_time_panels, PlotError, PlotFormat, SpecPlot, TimePanel, Trace};
-use crate::shock::{fourier_amplitude, Synthesis};
+use crate::shock::fourier_amplitude;
 use serde_json::json;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -232,11 +232,23 @@ pub fn write_run(
             inputs.plots,
         )?);
     }
-    written.extend(write_spec(dir, flights, qualification, inputs.plots)?);
-    written.extend(write_transient(
+    written.extend(write_spec(
+        dir,
+        flights,
+        qualification,
+        inputs.plots,
+        target_field_joint,
+    )?);
+    written.extend(super::stages::write_transient_files(
         dir,
         &qualification.transient,
-        inputs.plots,
+        &super::stages::TransientFiles {
+            unit: super::stages::LevelUnit::rad_s2(),
+            plots: inputs.plots,
+            binary_uff: false,
+            node: i64::from(target_field_joint),
+            name: "qualification test transient",
+        },
     )?);
     let summary = dir.join("summary.json");
     let json = summary_json(flights, qualification, inputs);
@@ -297,7 +309,7 @@ fn write_flight(
 
 /// Fourier amplitude spectra (rectangular window over the whole history, no padding,
 /// `2|X_k|/N`) of equally long histories, one column each.
-fn write_fourier(
+pub(super) fn write_fourier(
     path: &Path,
     dt_s: f64,
     signals: &[(String, &Vec<f64>)],
@@ -327,6 +339,7 @@ fn write_spec(
     flights: &[FlightAnalysis],
     qualification: &Qualification,
     plots: PlotFormat,
+    field_joint: u32,
 ) -> Result<Vec<PathBuf>, PipelineError> {
     let spec = &qualification.specification;
     let transient = &qualification.transient;
@@ -389,8 +402,16 @@ fn write_spec(
     }
     let csv = dir.join("spec.csv");
     crate::io::write_bytes(&csv, text.as_bytes()).map_err(|e| PipelineError::io(&csv, e))?;
+    let mut written = vec![csv];
+    written.extend(write_stage_tables(
+        dir,
+        flights,
+        qualification,
+        &columns,
+        field_joint,
+    )?);
     let Some(extension) = plots.extension() else {
-        return Ok(vec![csv]);
+        return Ok(written);
     };
     let figure = dir.join(format!("spec.{extension}"));
     let named: Vec<(String, Vec<f64>)> = flights
@@ -404,90 +425,53 @@ fn write_spec(
         y_label: "SRS of field-joint angular acceleration, rad/s² (Q = 10)",
     };
     plot_spec(spec, &plot, &figure)?;
-    Ok(vec![csv, figure])
-}
-
-/// `transient.csv`, `transient.mcap` and `transient.svg`: the synthesized test transient.
-fn write_transient(
-    dir: &Path,
-    transient: &Synthesis,
-    plots: PlotFormat,
-) -> Result<Vec<PathBuf>, PipelineError> {
-    let n = transient.accel.len();
-    let times_ns: Vec<i64> = (0..n)
-        .map(|k| (k as f64 * transient.dt_s * 1e9).round() as i64)
-        .collect();
-    let column = |csv_name: &str, topic: &str, unit, values: &[f64]| Column {
-        csv_name: csv_name.into(),
-        topic: topic.into(),
-        unit,
-        values: values.to_vec(),
-    };
-    let columns = [
-        column(
-            "accel_rad_s2",
-            "/test/theta_ddot",
-            "rad/s^2",
-            &transient.accel,
-        ),
-        column(
-            "velocity_rad_s",
-            "/test/theta_dot",
-            "rad/s",
-            &transient.velocity,
-        ),
-        column(
-            "displacement_rad",
-            "/test/theta",
-            "rad",
-            &transient.displacement,
-        ),
-    ];
-    let (csv, mcap) = (dir.join("transient.csv"), dir.join("transient.mcap"));
-    write_columns_csv(&csv, &times_ns, &columns)?;
-    let metadata = crate::flight::FlightMetadata {
-        event: Some("synthesized qualification test transient".into()),
-        ..Default::default()
-    };
-    write_columns_mcap(&mcap, &times_ns, &columns, None, &metadata)?;
-    let mut written = vec![csv, mcap];
-    if let Some(extension) = plots.extension() {
-        let figure = dir.join(format!("transient.{extension}"));
-        plot_transient(&figure, transient)?;
-        written.push(figure);
-    }
-    let fourier = dir.join("transient.fourier.csv");
-    write_fourier(
-        &fourier,
-        transient.dt_s,
-        &[("accel_rad_s2".into(), &transient.accel)],
-    )?;
-    written.push(fourier);
+    written.push(figure);
     Ok(written)
 }
 
-/// Angular acceleration, velocity and angle of the test transient, one panel each.
-fn plot_transient(path: &Path, transient: &Synthesis) -> Result<(), PlotError> {
-    let n = transient.accel.len();
-    let times: Vec<f64> = (0..n).map(|k| k as f64 * transient.dt_s).collect();
-    fn panel<'a>(title: &str, y_label: &str, times: &'a [f64], values: &'a [f64]) -> TimePanel<'a> {
-        TimePanel {
-            title: title.into(),
-            y_label: y_label.into(),
-            traces: vec![Trace::new(title, times, values)],
-        }
-    }
-    let panels = [
-        panel(
-            "test transient: angular acceleration",
-            "rad/s²",
-            &times,
-            &transient.accel,
-        ),
-        panel("angular velocity", "rad/s", &times, &transient.velocity),
-        panel("angle", "rad", &times, &transient.displacement),
-    ];
-    plot_time_panels(path, &panels)
+/// The stages' own tables, so that `beco envelope`, `beco spec` and `beco transient` run
+/// on them reproduce this run: `srs.csv`, `envelope.csv`, `breakpoints.csv`, and every
+/// spectrum of `spec.csv` as `spec.uff`.
+fn write_stage_tables(
+    dir: &Path,
+    flights: &[FlightAnalysis],
+    qualification: &Qualification,
+    columns: &[(String, Vec<f64>)],
+    field_joint: u32,
+) -> Result<Vec<PathBuf>, PipelineError> {
+    use super::stages::{self, LevelUnit, SpectrumTable};
+    let spec = &qualification.specification;
+    let unit = LevelUnit::rad_s2();
+    let table = SpectrumTable {
+        freq_hz: qualification.freq_hz.clone(),
+        names: flights.iter().map(flight_stem).collect(),
+        spectra: flights.iter().map(|f| f.srs_rad_s2.clone()).collect(),
+        unit: unit.clone(),
+    };
+    let envelope = crate::shock::Envelope {
+        freq_hz: spec.freq_hz.clone(),
+        flights: spec.flights,
+        maximum: spec.maximum.clone(),
+        kind: spec.kind,
+        tolerance_factor: spec.tolerance_factor,
+        envelope: spec.envelope.clone(),
+        margin_db: spec.margin_db,
+        level: spec.level.clone(),
+    };
+    let [srs, envelope_csv, breakpoints, uff] =
+        ["srs.csv", "envelope.csv", "breakpoints.csv", "spec.uff"].map(|n| dir.join(n));
+    stages::write_spectrum_table(&srs, &table)?;
+    stages::write_envelope_table(&envelope_csv, &table, &envelope)?;
+    stages::write_breakpoints(&breakpoints, &spec.line, &unit)?;
+    let named: Vec<(String, &[f64])> = columns
+        .iter()
+        .map(|(n, v)| (n.clone(), v.as_slice()))
+        .collect();
+    let node = i64::from(field_joint);
+    let q = qualification.transient.q;
+    let functions = stages::spectrum_functions(&qualification.freq_hz, &named, &unit, node, q);
+    crate::flight::uff::write_uff(&uff, &functions, crate::flight::uff::Encoding::Ascii)?;
+    Ok(vec![srs, envelope_csv, breakpoints, uff])
 }
 
 fn peak(values: &[f64]) -> f64 {

@@ -36,6 +36,39 @@ impl EnvelopeKind {
         confidence: 0.50,
     };
 
+    /// From its name on a command line: `max` (`maximum`), `p95-50`, `p99-90`, or any
+    /// `pβ/γ` or `pβ-γ` with β and γ in percent (`p97.5/50`).
+    pub fn parse(text: &str) -> Option<EnvelopeKind> {
+        let t = text.trim().to_ascii_lowercase();
+        if t == "max" || t == "maximum" {
+            return Some(EnvelopeKind::Maximum);
+        }
+        let (coverage, confidence) = t.strip_prefix('p')?.split_once(['/', '-'])?;
+        let percent = |v: &str| {
+            v.trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|p| *p > 0.0 && *p < 100.0)
+                .map(|p| p / 100.0)
+        };
+        Some(EnvelopeKind::Tolerance {
+            coverage: percent(coverage)?,
+            confidence: percent(confidence)?,
+        })
+    }
+
+    /// What the envelope is, in words: `maximum over flights`, or `P95/50 normal
+    /// tolerance limit of log₁₀ SRS (lognormal)`.
+    pub fn describe(&self) -> String {
+        match self {
+            EnvelopeKind::Maximum => "maximum over flights".into(),
+            EnvelopeKind::Tolerance { .. } => format!(
+                "{} normal tolerance limit of log₁₀ SRS (lognormal)",
+                self.name()
+            ),
+        }
+    }
+
     /// A short name: `maximum`, or `P95/50`.
     pub fn name(&self) -> String {
         match self {
@@ -91,22 +124,40 @@ pub struct Specification {
     pub line: LogLogLine,
 }
 
-impl Specification {
-    /// Envelopes the maximax SRS of each flight (`flights[i][j]` at `freq_hz[j]`), adds
-    /// the margin and smooths the result into straight lines.
+/// The envelope of several flights' SRS at the same frequencies, with its margin: the
+/// first stage of a specification (`beco envelope`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Envelope {
+    pub freq_hz: Vec<f64>,
+    /// Number of flights enveloped.
+    pub flights: usize,
+    /// The largest flight value at each frequency.
+    pub maximum: Vec<f64>,
+    pub kind: EnvelopeKind,
+    /// Tolerance factor k (for [`EnvelopeKind::Tolerance`]).
+    pub tolerance_factor: Option<f64>,
+    /// The chosen envelope at each frequency.
+    pub envelope: Vec<f64>,
+    pub margin_db: f64,
+    /// Envelope × margin at each frequency.
+    pub level: Vec<f64>,
+}
+
+impl Envelope {
+    /// Envelopes the maximax SRS of each flight (`flights[i][j]` at `freq_hz[j]`) and
+    /// adds the margin.
     pub fn new(
         freq_hz: &[f64],
         flights: &[Vec<f64>],
-        options: &SpecOptions,
-    ) -> Result<Specification, ShockError> {
-        if !options.margin_db.is_finite() {
-            return Err(ShockError::BadMargin {
-                margin_db: options.margin_db,
-            });
+        kind: EnvelopeKind,
+        margin_db: f64,
+    ) -> Result<Envelope, ShockError> {
+        if !margin_db.is_finite() {
+            return Err(ShockError::BadMargin { margin_db });
         }
         check_flights(freq_hz, flights)?;
         let maximum = maximum_envelope(flights)?;
-        let (envelope, tolerance_factor) = match options.envelope {
+        let (envelope, tolerance_factor) = match kind {
             EnvelopeKind::Maximum => (maximum.clone(), None),
             EnvelopeKind::Tolerance {
                 coverage,
@@ -116,20 +167,47 @@ impl Specification {
                 (tolerance_limit_with(flights, k), Some(k))
             }
         };
-        let gain = 10f64.powf(options.margin_db / 20.0);
+        let gain = 10f64.powf(margin_db / 20.0);
         let level: Vec<f64> = envelope.iter().map(|v| v * gain).collect();
-        let line = smooth(freq_hz, &level, &options.smoothing)?;
-        Ok(Specification {
+        Ok(Envelope {
             freq_hz: freq_hz.to_vec(),
             flights: flights.len(),
             maximum,
-            kind: options.envelope,
+            kind,
             tolerance_factor,
             envelope,
-            margin_db: options.margin_db,
+            margin_db,
             level,
-            line,
         })
+    }
+}
+
+impl Specification {
+    /// Envelopes the maximax SRS of each flight (`flights[i][j]` at `freq_hz[j]`), adds
+    /// the margin and smooths the result into straight lines.
+    pub fn new(
+        freq_hz: &[f64],
+        flights: &[Vec<f64>],
+        options: &SpecOptions,
+    ) -> Result<Specification, ShockError> {
+        let envelope = Envelope::new(freq_hz, flights, options.envelope, options.margin_db)?;
+        let line = smooth(freq_hz, &envelope.level, &options.smoothing)?;
+        Ok(Specification::from_envelope(envelope, line))
+    }
+
+    /// An envelope and the straight-line spec drawn over it.
+    pub fn from_envelope(envelope: Envelope, line: LogLogLine) -> Specification {
+        Specification {
+            freq_hz: envelope.freq_hz,
+            flights: envelope.flights,
+            maximum: envelope.maximum,
+            kind: envelope.kind,
+            tolerance_factor: envelope.tolerance_factor,
+            envelope: envelope.envelope,
+            margin_db: envelope.margin_db,
+            level: envelope.level,
+            line,
+        }
     }
 
     /// The straight-line spec at each of the spec's frequencies.

@@ -86,12 +86,15 @@ pub mod synthesize;
 mod upsample;
 
 pub use envelope::{
-    maximum_envelope, normal_tolerance_factor, tolerance_limit, EnvelopeKind, SpecOptions,
-    Specification,
+    maximum_envelope, normal_tolerance_factor, tolerance_limit, Envelope, EnvelopeKind,
+    SpecOptions, Specification,
 };
 pub use fourier::{fourier_amplitude, FourierSpectrum};
-pub use smooth::{smooth, Breakpoint, LogLogLine, SmoothingOptions};
-pub use synthesize::{synthesize, LimitCheck, ShakerLimits, Synthesis, SynthesisOptions, Wavelet};
+pub use smooth::{band_of, smooth, smooth_through, Breakpoint, LogLogLine, SmoothingOptions};
+pub use synthesize::{
+    round_rate_hz, synthesize, Basis, LimitCheck, ShakerLimits, Synthesis, SynthesisOptions,
+    Wavelet,
+};
 pub use upsample::upsample;
 
 use crate::response::MAX_SAMPLES;
@@ -176,6 +179,13 @@ pub enum ShockError {
     )]
     SmoothingInfeasible { segments: usize, max_lift_db: f64 },
     #[error(
+        "transient duration {duration_s} s: it must be finite and at least the lowest \
+         frequency's wavelet, {shortest_s} s"
+    )]
+    BadDuration { duration_s: f64, shortest_s: f64 },
+    #[error("breakpoint {freq_hz} Hz: {problem}")]
+    BadBreakpoint { freq_hz: f64, problem: String },
+    #[error(
         "tolerance band {low_db}/+{high_db} dB with guard {guard_db} dB: it needs low < 0 < high, \
          both finite, and a guard ≥ 0 narrower than half the band"
     )]
@@ -248,6 +258,29 @@ pub fn octave_frequencies(
     Ok((0..count as usize)
         .map(|k| fmin_hz * (k as f64 / per_octave as f64).exp2())
         .collect())
+}
+
+/// The natural frequencies of a band: [`octave_frequencies`] from `fmin_hz`, and
+/// `fmax_hz` itself when the octave steps end below it (so that a specification derived
+/// on them covers the whole band asked for: 5 to 200 Hz at 1/12 octave ends on 200 Hz,
+/// not 190.27 Hz).
+pub fn band_frequencies(
+    fmin_hz: f64,
+    fmax_hz: f64,
+    per_octave: u32,
+) -> Result<Vec<f64>, ShockError> {
+    let mut freq_hz = octave_frequencies(fmin_hz, fmax_hz, per_octave)?;
+    let last = freq_hz[freq_hz.len() - 1];
+    if fmax_hz > last * (1.0 + 1e-9) {
+        if freq_hz.len() >= MAX_FREQUENCIES {
+            return Err(ShockError::TooManyFrequencies {
+                count: freq_hz.len() + 1,
+                limit: MAX_FREQUENCIES,
+            });
+        }
+        freq_hz.push(fmax_hz);
+    }
+    Ok(freq_hz)
 }
 
 /// Options of an SRS plan.

@@ -79,6 +79,51 @@ impl LogLogLine {
         p.level * (q.level / p.level).powf(u)
     }
 
+    /// A line through breakpoints given by hand: at least two, at increasing positive
+    /// frequencies, positive finite levels.
+    pub fn from_breakpoints(breakpoints: Vec<Breakpoint>) -> Result<LogLogLine, ShockError> {
+        let freq: Vec<f64> = breakpoints.iter().map(|b| b.freq_hz).collect();
+        let level: Vec<f64> = breakpoints.iter().map(|b| b.level).collect();
+        check_spectrum(&freq, &level)?;
+        if breakpoints.len() < 2 {
+            return Err(ShockError::BadBreakpoint {
+                freq_hz: freq[0],
+                problem: "a spec needs at least two breakpoints".into(),
+            });
+        }
+        Ok(LogLogLine {
+            breakpoints,
+            excess_db_decade: 0.0,
+        })
+    }
+
+    /// The same line with its end breakpoints moved out to `fmin_hz` and `fmax_hz` along
+    /// its end segments (the line is unchanged; only where it is said to end).
+    pub fn extended_to(&self, fmin_hz: f64, fmax_hz: f64) -> LogLogLine {
+        let mut line = self.clone();
+        let (first, last) = self.band_hz();
+        let end = line.breakpoints.len() - 1;
+        if fmin_hz < first {
+            line.breakpoints[0] = Breakpoint {
+                freq_hz: fmin_hz,
+                level: self.eval(fmin_hz),
+            };
+        }
+        if fmax_hz > last {
+            line.breakpoints[end] = Breakpoint {
+                freq_hz: fmax_hz,
+                level: self.eval(fmax_hz),
+            };
+        }
+        line
+    }
+
+    /// The first and last breakpoint frequencies.
+    pub fn band_hz(&self) -> (f64, f64) {
+        let b = &self.breakpoints;
+        (b[0].freq_hz, b[b.len() - 1].freq_hz)
+    }
+
     /// Slope of each segment, dB per octave.
     pub fn slopes_db_per_octave(&self) -> Vec<f64> {
         self.breakpoints
@@ -134,6 +179,175 @@ pub fn smooth(
             .collect(),
         excess_db_decade: excess,
     })
+}
+
+/// The least-excess straight-line spec at or above `level` (at `freq_hz`, increasing,
+/// the envelope taken as linear in log-log between its points) with its breakpoints at
+/// the frequencies `knots_hz` (increasing, at least two, within the envelope's span;
+/// the first and last are the spec's ends). The levels are found as in [`smooth`], by
+/// dynamic programming over candidate levels `envelope(f_k) + l·step` at each knot.
+pub fn smooth_through(
+    freq_hz: &[f64],
+    level: &[f64],
+    knots_hz: &[f64],
+    options: &SmoothingOptions,
+) -> Result<LogLogLine, ShockError> {
+    check(freq_hz, level, options)?;
+    check_knots(freq_hz, knots_hz)?;
+    let x: Vec<f64> = freq_hz.iter().map(|f| f.log10()).collect();
+    let y: Vec<f64> = level.iter().map(|v| 20.0 * v.log10()).collect();
+    let kx: Vec<f64> = knots_hz.iter().map(|f| f.log10()).collect();
+    let base: Vec<f64> = kx.iter().map(|&k| interpolate(&x, &y, k)).collect();
+    let levels = (options.max_lift_db / options.step_db).floor() as usize + 1;
+    let value = |k: usize, l: usize| base[k] + l as f64 * options.step_db;
+    let m = kx.len();
+    let mut cost = vec![vec![f64::INFINITY; levels]; m];
+    let mut parent = vec![vec![0usize; levels]; m];
+    cost[0].fill(0.0);
+    for k in 0..m - 1 {
+        let dx = kx[k + 1] - kx[k];
+        let inside: Vec<(f64, f64)> = x
+            .iter()
+            .zip(&y)
+            .filter(|(xj, _)| **xj > kx[k] && **xj < kx[k + 1])
+            .map(|(xj, yj)| ((xj - kx[k]) / dx, *yj))
+            .collect();
+        for la in 0..levels {
+            if cost[k][la].is_infinite() {
+                continue;
+            }
+            let va = value(k, la);
+            // The end level the segment needs to stay above the points between.
+            let need = inside
+                .iter()
+                .map(|(t, yj)| (yj - va * (1.0 - t)) / t)
+                .fold(f64::NEG_INFINITY, f64::max);
+            for lb in 0..levels {
+                let vb = value(k + 1, lb);
+                if vb < need - 1e-9 {
+                    continue;
+                }
+                let c = cost[k][la] + 0.5 * (va + vb) * dx;
+                if c < cost[k + 1][lb] {
+                    cost[k + 1][lb] = c;
+                    parent[k + 1][lb] = la;
+                }
+            }
+        }
+    }
+    let (end, area) = cost[m - 1]
+        .iter()
+        .copied()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .filter(|(_, c)| c.is_finite())
+        .ok_or(ShockError::SmoothingInfeasible {
+            segments: m - 1,
+            max_lift_db: options.max_lift_db,
+        })?;
+    let mut chosen = vec![end; m];
+    for k in (1..m).rev() {
+        chosen[k - 1] = parent[k][chosen[k]];
+    }
+    Ok(LogLogLine {
+        breakpoints: (0..m)
+            .map(|k| Breakpoint {
+                freq_hz: knots_hz[k],
+                level: 10f64.powf(value(k, chosen[k]) / 20.0),
+            })
+            .collect(),
+        excess_db_decade: (area - integral_between(&x, &y, kx[0], kx[m - 1])).max(0.0),
+    })
+}
+
+fn check_knots(freq_hz: &[f64], knots_hz: &[f64]) -> Result<(), ShockError> {
+    let (lo, hi) = (freq_hz[0], freq_hz[freq_hz.len() - 1]);
+    let bad = |freq_hz: f64, problem: &str| ShockError::BadBreakpoint {
+        freq_hz,
+        problem: problem.into(),
+    };
+    if knots_hz.len() < 2 {
+        return Err(bad(
+            knots_hz.first().copied().unwrap_or(f64::NAN),
+            "a spec needs at least two breakpoints",
+        ));
+    }
+    for (i, &f) in knots_hz.iter().enumerate() {
+        if !(f.is_finite() && f >= lo * (1.0 - 1e-9) && f <= hi * (1.0 + 1e-9)) {
+            return Err(bad(
+                f,
+                &format!("outside the envelope's frequencies, {lo} to {hi} Hz"),
+            ));
+        }
+        if i > 0 && f <= knots_hz[i - 1] {
+            return Err(bad(f, "breakpoints must increase"));
+        }
+    }
+    Ok(())
+}
+
+/// `y` at `x0`, linear between the points (and along the end segments beyond them).
+fn interpolate(x: &[f64], y: &[f64], x0: f64) -> f64 {
+    if x.len() == 1 {
+        return y[0];
+    }
+    let i = x.windows(2).position(|w| x0 <= w[1]).unwrap_or(x.len() - 2);
+    y[i] + (y[i + 1] - y[i]) * (x0 - x[i]) / (x[i + 1] - x[i])
+}
+
+/// `∫ y dx` from `a` to `b` (within the points), `y` linear between them.
+fn integral_between(x: &[f64], y: &[f64], a: f64, b: f64) -> f64 {
+    let mut points: Vec<(f64, f64)> = vec![(a, interpolate(x, y, a))];
+    points.extend(
+        x.iter()
+            .zip(y)
+            .filter(|(xj, _)| **xj > a && **xj < b)
+            .map(|(xj, yj)| (*xj, *yj)),
+    );
+    points.push((b, interpolate(x, y, b)));
+    points
+        .windows(2)
+        .map(|w| 0.5 * (w[0].1 + w[1].1) * (w[1].0 - w[0].0))
+        .sum()
+}
+
+/// The spectrum's points within `[fmin_hz, fmax_hz]`, with points at `fmin_hz` and
+/// `fmax_hz` themselves (log-log interpolated) where they fall between points; `None`
+/// when the band does not overlap the spectrum.
+pub fn band_of(
+    freq_hz: &[f64],
+    level: &[f64],
+    fmin_hz: f64,
+    fmax_hz: f64,
+) -> Option<(Vec<f64>, Vec<f64>)> {
+    let (lo, hi) = (
+        fmin_hz.max(freq_hz[0]),
+        fmax_hz.min(freq_hz[freq_hz.len() - 1]),
+    );
+    if !(lo < hi || (lo == hi && freq_hz.len() == 1)) {
+        return None;
+    }
+    let x: Vec<f64> = freq_hz.iter().map(|f| f.log10()).collect();
+    let y: Vec<f64> = level.iter().map(|v| v.log10()).collect();
+    let at = |f: f64| 10f64.powf(interpolate(&x, &y, f.log10()));
+    let close = |a: f64, b: f64| (a / b - 1.0).abs() <= 1e-9;
+    let mut f_out = Vec::new();
+    let mut l_out = Vec::new();
+    if !freq_hz.iter().any(|&f| close(f, lo)) {
+        f_out.push(lo);
+        l_out.push(at(lo));
+    }
+    for (&f, &l) in freq_hz.iter().zip(level) {
+        if f >= lo * (1.0 - 1e-9) && f <= hi * (1.0 + 1e-9) {
+            f_out.push(f);
+            l_out.push(l);
+        }
+    }
+    if !freq_hz.iter().any(|&f| close(f, hi)) {
+        f_out.push(hi);
+        l_out.push(at(hi));
+    }
+    Some((f_out, l_out))
 }
 
 /// A spectrum to smooth or synthesize: increasing positive frequencies, one finite

@@ -63,11 +63,44 @@ pub struct SynthesisOptions {
     pub max_half_sines: u32,
     /// Seed of the delays and signs.
     pub seed: u64,
+    /// Sample rate of the transient, Hz; `None`: the roundest rate of at least
+    /// `points_per_cycle` samples per cycle of the highest frequency ([`round_rate_hz`]).
+    pub sample_rate_hz: Option<f64>,
+    /// Length of the transient, s; `None`: the lowest frequency's wavelet (or, for damped
+    /// sines, the time its component takes to decay to 10⁻³).
+    pub duration_s: Option<f64>,
+    /// What the transient is a sum of.
+    pub basis: Basis,
+}
+
+/// The components of a test transient.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Basis {
+    /// Smallwood's wavelets: zero net velocity and displacement each.
+    Wavelets,
+    /// Damped sines `a e^{−ζωu} sin(ωu)`, with damping ratio at least `zeta` (raised
+    /// where needed so each decays to 10⁻³ of its peak by the end).
+    DampedSines { zeta: f64 },
+}
+
+/// Decay of a damped sine by the end of the transient: 10⁻³, `ln(1000)` time constants.
+const DECAY_LOG: f64 = 6.907755278982137;
+
+/// The roundest sample rate of at least `minimum_hz`: the smallest `m·10^k` with `m` in
+/// 1, 2, 2.5, 4, 5, 8.
+pub fn round_rate_hz(minimum_hz: f64) -> f64 {
+    let decade = 10f64.powf(minimum_hz.log10().floor());
+    [1.0, 2.0, 2.5, 4.0, 5.0, 8.0, 10.0]
+        .iter()
+        .map(|m| m * decade)
+        .find(|rate| *rate >= minimum_hz * (1.0 - 1e-12))
+        .unwrap_or(10.0 * decade)
 }
 
 impl Default for SynthesisOptions {
     /// Q = 10, band −1.5/+3 dB with 0.25 dB guard, 10 attempts of 100 iterations,
-    /// γ = 1, 20 points per cycle, 3 to 21 half-sines, seed 0.
+    /// γ = 1, 20 points per cycle (at a round rate), 3 to 21 half-sines, seed 0, wavelets.
     fn default() -> Self {
         SynthesisOptions {
             q: 10.0,
@@ -81,6 +114,9 @@ impl Default for SynthesisOptions {
             min_half_sines: 3,
             max_half_sines: 21,
             seed: 0,
+            sample_rate_hz: None,
+            duration_s: None,
+            basis: Basis::Wavelets,
         }
     }
 }
@@ -88,20 +124,26 @@ impl Default for SynthesisOptions {
 /// Most samples of a synthesized transient.
 pub const MAX_SYNTHESIS_SAMPLES: usize = 10_000_000;
 
-/// One wavelet of the transient.
+/// One component of the transient: a wavelet, or a damped sine (`zeta` given).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Wavelet {
     pub freq_hz: f64,
-    /// Odd number of half-sines, `N`.
+    /// Odd number of half-sines, `N` (0 for a damped sine).
     pub half_sines: u32,
     pub delay_s: f64,
     /// Signed, in the spec's unit.
     pub amplitude: f64,
+    /// Damping ratio of a damped sine.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub zeta: Option<f64>,
 }
 
 impl Wavelet {
     fn duration_s(&self) -> f64 {
-        self.half_sines as f64 / (2.0 * self.freq_hz)
+        match self.zeta {
+            Some(zeta) => DECAY_LOG / (zeta * 2.0 * PI * self.freq_hz),
+            None => self.half_sines as f64 / (2.0 * self.freq_hz),
+        }
     }
 
     /// Adds the wavelet, scaled by `scale`, to `signal` sampled every `dt_s`.
@@ -114,7 +156,11 @@ impl Wavelet {
             if k as f64 * dt_s > end {
                 break;
             }
-            *value += scale * (w * u / self.half_sines as f64).sin() * (w * u).sin();
+            let envelope = match self.zeta {
+                Some(zeta) => (-zeta * w * u).exp(),
+                None => (w * u / self.half_sines as f64).sin(),
+            };
+            *value += scale * envelope * (w * u).sin();
         }
     }
 }
@@ -122,6 +168,8 @@ impl Wavelet {
 /// A synthesized test transient and how its SRS meets the spec.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Synthesis {
+    /// Quality factor of the SRS it was synthesized to.
+    pub q: f64,
     pub dt_s: f64,
     /// The transient, in the spec's unit.
     pub accel: Vec<f64>,
@@ -208,8 +256,8 @@ pub fn synthesize(
     options: &SynthesisOptions,
 ) -> Result<Synthesis, ShockError> {
     check(freq_hz, spec, options)?;
-    let dt_s = 1.0 / (options.points_per_cycle * freq_hz[freq_hz.len() - 1]);
-    let samples = (lowest_duration_s(freq_hz, options) / dt_s).ceil() + 2.0;
+    let dt_s = 1.0 / sample_rate_hz(freq_hz, options)?;
+    let samples = (duration_s(freq_hz, options)? / dt_s).ceil() + 2.0;
     if samples > MAX_SYNTHESIS_SAMPLES as f64 {
         return Err(ShockError::TooManySamples {
             factor: 1,
@@ -224,7 +272,7 @@ pub fn synthesize(
     let plan = SrsPlan::new(freq_hz, dt_s, &srs_options)?;
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
     let run = |rng: &mut ChaCha8Rng| {
-        let wavelets = plan_wavelets(freq_hz, spec, options, rng);
+        let wavelets = plan_wavelets(freq_hz, spec, options, samples as usize, dt_s, rng);
         iterate(&plan, wavelets, samples as usize, spec, options)
     };
     let mut best = run(&mut rng)?;
@@ -241,9 +289,41 @@ pub fn synthesize(
     Ok(best)
 }
 
-/// Length of the lowest frequency's wavelet, which sets the transient's duration, s.
+/// Length of the lowest frequency's wavelet, s.
 fn lowest_duration_s(freq_hz: &[f64], options: &SynthesisOptions) -> f64 {
     options.min_half_sines as f64 / (2.0 * freq_hz[0])
+}
+
+/// The transient's sample rate: as asked (at least 10 points per cycle of the highest
+/// frequency), or the round default.
+fn sample_rate_hz(freq_hz: &[f64], options: &SynthesisOptions) -> Result<f64, ShockError> {
+    let fmax = freq_hz[freq_hz.len() - 1];
+    match options.sample_rate_hz {
+        None => Ok(round_rate_hz(options.points_per_cycle * fmax)),
+        Some(rate) if rate.is_finite() && rate >= 10.0 * fmax => Ok(rate),
+        Some(rate) => Err(ShockError::TooFewPointsPerCycle {
+            freq_hz: fmax,
+            points_per_cycle: rate / fmax,
+            minimum: 10.0,
+        }),
+    }
+}
+
+/// The transient's length: as asked (long enough for the lowest frequency's wavelet),
+/// or the default of the basis.
+fn duration_s(freq_hz: &[f64], options: &SynthesisOptions) -> Result<f64, ShockError> {
+    let shortest = lowest_duration_s(freq_hz, options);
+    match (options.duration_s, options.basis) {
+        (Some(d), _) if d.is_finite() && d >= shortest * (1.0 - 1e-12) => Ok(d),
+        (Some(d), _) => Err(ShockError::BadDuration {
+            duration_s: d,
+            shortest_s: shortest,
+        }),
+        (None, Basis::Wavelets) => Ok(shortest),
+        (None, Basis::DampedSines { zeta }) => {
+            Ok(shortest.max(DECAY_LOG / (zeta * 2.0 * PI * freq_hz[0])))
+        }
+    }
 }
 
 /// The amplitude iteration from the first amplitudes of `wavelets`: the best iterate.
@@ -295,6 +375,14 @@ fn check(freq_hz: &[f64], spec: &[f64], options: &SynthesisOptions) -> Result<()
         && o.attempts >= 1;
     let waves_ok =
         odd(o.min_half_sines) && odd(o.max_half_sines) && o.max_half_sines >= o.min_half_sines;
+    if let Basis::DampedSines { zeta } = o.basis {
+        if !(zeta > 0.0 && zeta < 1.0) {
+            return Err(ShockError::BadProbability {
+                name: "damped-sine damping ratio",
+                value: zeta,
+            });
+        }
+    }
     if !(iteration_ok && waves_ok && o.points_per_cycle.is_finite()) {
         return Err(ShockError::BadSynthesis {
             gain_exponent: o.gain_exponent,
@@ -307,33 +395,55 @@ fn check(freq_hz: &[f64], spec: &[f64], options: &SynthesisOptions) -> Result<()
     Ok(())
 }
 
-/// Half-sines, delays, signs and first amplitudes (the spec level) of the wavelets.
+/// Half-sines (or damping), delays, signs and first amplitudes (the spec level) of the
+/// components, each fitting in the transient's `samples` at `dt_s`.
 fn plan_wavelets(
     freq_hz: &[f64],
     spec: &[f64],
     options: &SynthesisOptions,
+    samples: usize,
+    dt_s: f64,
     rng: &mut ChaCha8Rng,
 ) -> Vec<Wavelet> {
-    let duration_s = lowest_duration_s(freq_hz, options);
+    let duration_s = match options.duration_s {
+        Some(_) => (samples - 2) as f64 * dt_s,
+        None => lowest_duration_s(freq_hz, options),
+    };
+    let span_s = (samples - 1) as f64 * dt_s;
     freq_hz
         .iter()
         .zip(spec)
-        .map(|(&f, &level)| {
-            let fit = (2.0 * f * duration_s).floor() as u32;
-            let odd = if fit % 2 == 1 {
-                fit
-            } else {
-                fit.saturating_sub(1)
-            };
-            let half_sines = odd.clamp(options.min_half_sines, options.max_half_sines);
-            let length_s = half_sines as f64 / (2.0 * f);
-            let delay_s = rng.random::<f64>() * (duration_s - length_s).max(0.0);
-            let sign = if rng.random::<bool>() { 1.0 } else { -1.0 };
-            Wavelet {
-                freq_hz: f,
-                half_sines,
-                delay_s,
-                amplitude: sign * level,
+        .map(|(&f, &level)| match options.basis {
+            Basis::Wavelets => {
+                let fit = (2.0 * f * duration_s).floor() as u32;
+                let odd = if fit % 2 == 1 {
+                    fit
+                } else {
+                    fit.saturating_sub(1)
+                };
+                let half_sines = odd.clamp(options.min_half_sines, options.max_half_sines);
+                let length_s = half_sines as f64 / (2.0 * f);
+                let delay_s = rng.random::<f64>() * (duration_s - length_s).max(0.0);
+                let sign = if rng.random::<bool>() { 1.0 } else { -1.0 };
+                Wavelet {
+                    freq_hz: f,
+                    half_sines,
+                    delay_s,
+                    amplitude: sign * level,
+                    zeta: None,
+                }
+            }
+            Basis::DampedSines { zeta } => {
+                let delay_s = rng.random::<f64>() * 0.1 * span_s;
+                let zeta = zeta.max(DECAY_LOG / (2.0 * PI * f * (span_s - delay_s)));
+                let sign = if rng.random::<bool>() { 1.0 } else { -1.0 };
+                Wavelet {
+                    freq_hz: f,
+                    half_sines: 0,
+                    delay_s,
+                    amplitude: sign * level,
+                    zeta: Some(zeta),
+                }
             }
         })
         .collect()
@@ -363,6 +473,7 @@ fn evaluate(
     let (velocity, displacement) = integrate(&accel, dt_s);
     let peak = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
     Ok(Synthesis {
+        q: options.q,
         dt_s,
         within_band: inside(&error_db, options, 0.0),
         peak_accel: peak(&accel),
@@ -455,6 +566,7 @@ mod tests {
             half_sines: 5,
             delay_s: 0.00123,
             amplitude: 1.0,
+            zeta: None,
         };
         let mut x = vec![0.0; 700];
         w.add_to(&mut x, dt, 1.0);

@@ -19,6 +19,8 @@ mod response_cli;
 mod shock;
 mod shock_cli;
 mod shock_spec;
+mod stages;
 mod synth;
 mod synthesis;
 mod transcription;
+mod uff;
