@@ -625,6 +625,7 @@ fn read_record(
         channel_names: channels.unwrap_or_default(),
         full_scale_g: full_scale,
         start_time_ns: (start_time * 1e9).round() as i64,
+        ..ReadOptions::default()
     };
     let record = py
         .detach(move || flight::read_record(&path, &options))
