@@ -5,24 +5,52 @@
 
 use super::{format_seconds, Channel, FlightError, FlightRecord, RecordFormat, NS_PER_S};
 use std::fmt::Write as _;
-use std::io::BufRead;
+use std::io::BufRead as _;
 use std::path::Path;
 
-/// Reads a CSV record, streaming it line by line.
+/// Reads a CSV record, streaming it line by line (one reused buffer, no allocation per
+/// row; values parsed by `fast-float2`, correctly rounded like `str::parse`).
 pub fn read_csv(path: &Path) -> Result<FlightRecord, FlightError> {
     let file = std::fs::File::open(path).map_err(|e| FlightError::io(path, e))?;
-    let mut lines = std::io::BufReader::new(file)
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| l.as_ref().map_or(true, |l| !l.trim().is_empty()));
-    let (_, header) = lines.next().ok_or_else(|| {
-        FlightError::malformed(path, "line 1", "empty file: expected a header `time_s,...`")
-    })?;
-    let header = header.map_err(|e| FlightError::io(path, e))?;
+    let mut reader = std::io::BufReader::with_capacity(1 << 16, file);
+    let mut line = Vec::new();
+    let mut number = 0usize;
+    // The next non-blank line, without its line break; `false` at the end of the file.
+    let mut next_line = |line: &mut Vec<u8>, number: &mut usize| -> Result<bool, FlightError> {
+        loop {
+            line.clear();
+            if reader
+                .read_until(b'\n', line)
+                .map_err(|e| FlightError::io(path, e))?
+                == 0
+            {
+                return Ok(false);
+            }
+            *number += 1;
+            while let Some(b'\n' | b'\r') = line.last() {
+                line.pop();
+            }
+            if !line.trim_ascii().is_empty() {
+                return Ok(true);
+            }
+        }
+    };
+    if !next_line(&mut line, &mut number)? {
+        return Err(FlightError::malformed(
+            path,
+            "line 1",
+            "empty file: expected a header `time_s,...`",
+        ));
+    }
+    let header = String::from_utf8_lossy(&line).into_owned();
     let names: Vec<&str> = header.split(',').map(str::trim).collect();
     if names[0] != "time_s" || names.len() < 2 {
         let problem = format!("header `{header}`: expected `time_s` then one column per channel");
-        return Err(FlightError::malformed(path, "line 1", problem));
+        return Err(FlightError::malformed(
+            path,
+            format!("line {number}"),
+            problem,
+        ));
     }
     let mut record = FlightRecord::new(path, RecordFormat::Csv);
     record.read_mode = "streamed";
@@ -30,36 +58,50 @@ pub fn read_csv(path: &Path) -> Result<FlightRecord, FlightError> {
         .iter()
         .map(|name| Channel::new(*name, "csv"))
         .collect();
-    for (number, line) in lines {
-        let place = format!("line {}", number + 1);
-        let line = line.map_err(|e| FlightError::io(path, e))?;
-        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
-        if cells.len() != names.len() {
-            let problem = format!("{} cells, the header has {}", cells.len(), names.len());
-            return Err(FlightError::malformed(path, place, problem));
-        }
-        let time_ns = parse_seconds_ns(cells[0]).ok_or_else(|| {
-            FlightError::malformed(path, &place, format!("time_s `{}` is not a time", cells[0]))
-        })?;
-        for (channel, cell) in record.channels.iter_mut().zip(&cells[1..]) {
+    let columns = names.len();
+    while next_line(&mut line, &mut number)? {
+        let place = || format!("line {number}");
+        let mut cells = line.split(|&b| b == b',').map(<[u8]>::trim_ascii);
+        let time_cell = cells.next().unwrap_or_default();
+        let time_ns = std::str::from_utf8(time_cell)
+            .ok()
+            .and_then(parse_seconds_ns)
+            .ok_or_else(|| {
+                let cell = String::from_utf8_lossy(time_cell);
+                FlightError::malformed(path, place(), format!("time_s `{cell}` is not a time"))
+            })?;
+        let mut count = 1;
+        for (channel, cell) in record.channels.iter_mut().zip(cells.by_ref()) {
+            count += 1;
             let value = parse_value(cell).ok_or_else(|| FlightError::Channel {
                 file: path.display().to_string(),
                 channel: channel.name.clone(),
                 time_ns: Some(time_ns),
-                problem: format!("{place}: `{cell}` is not a number"),
+                problem: format!(
+                    "{}: `{}` is not a number",
+                    place(),
+                    String::from_utf8_lossy(cell)
+                ),
             })?;
             channel.times_ns.push(time_ns);
             channel.values.push(value);
+        }
+        count += cells.count();
+        if count != columns {
+            let problem = format!("{count} cells, the header has {columns}");
+            return Err(FlightError::malformed(path, place(), problem));
         }
     }
     Ok(record)
 }
 
-fn parse_value(cell: &str) -> Option<f64> {
+/// A cell's value: a number as `str::parse` reads it (`NaN`, `inf` included), NaN for
+/// an empty cell.
+fn parse_value(cell: &[u8]) -> Option<f64> {
     if cell.is_empty() {
         return Some(f64::NAN);
     }
-    cell.parse().ok()
+    fast_float2::parse(cell).ok()
 }
 
 /// Seconds to integer ns: exact for plain decimals (up to 9 fraction digits, more are

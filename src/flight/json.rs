@@ -23,12 +23,11 @@ struct BlockIn {
     values: Vec<Option<f64>>,
 }
 
-/// A decoded `beco.Block`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Block {
+/// The scalar fields of a `beco.Block`; its values go straight to the caller's buffer.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BlockHeader {
     pub start_time_ns: i64,
     pub sample_rate_hz: f64,
-    pub values: Vec<f64>,
 }
 
 #[derive(Serialize)]
@@ -75,94 +74,190 @@ pub fn sample_value(data: &[u8]) -> Result<f64, String> {
     }
 }
 
-/// The fast path for the common shape `{"value": NUMBER}` (any spacing): the number is
-/// parsed by `str::parse`, correctly rounded like serde_json's `float_roundtrip`. Anything
-/// else (other fields, `null`, `NaN`) goes to serde.
+/// The fast path for the common shape `{"value": NUMBER}` (any spacing, `null`, `NaN`,
+/// `Infinity` too), in one pass over the bytes. Anything else (other fields, escapes)
+/// goes to serde.
 fn plain_sample_value(data: &[u8]) -> Option<f64> {
-    let text = std::str::from_utf8(data).ok()?.trim();
-    let inner = text.strip_prefix('{')?.strip_suffix('}')?.trim_start();
-    let number = inner
-        .strip_prefix("\"value\"")?
-        .trim_start()
-        .strip_prefix(':')?
-        .trim();
-    json_number(number)
-}
-
-/// A number token in JSON's form (leading `-` or digit; digits, `.`, exponent), parsed by
-/// `str::parse`; `None` for anything else.
-fn json_number(token: &str) -> Option<f64> {
-    let starts_well = token
-        .bytes()
-        .next()
-        .is_some_and(|b| b == b'-' || b.is_ascii_digit());
-    let chars_ok = token
-        .bytes()
-        .all(|b| b.is_ascii_digit() || b"+-.eE".contains(&b));
-    if starts_well && chars_ok {
-        token.parse().ok()
-    } else {
-        None
+    let mut c = Cursor::new(data);
+    c.eat(b'{')?;
+    if c.key()? != b"value" {
+        return None;
     }
+    let value = c.sample()?;
+    c.eat(b'}')?;
+    c.at_end().then_some(value)
 }
 
-/// A `beco.Block` message, checked: a positive, finite rate.
-pub fn block(data: &[u8]) -> Result<Block, String> {
-    let block: BlockIn = match plain_block(data) {
-        Some(block) => block,
-        None => parse(data)?,
+/// A `beco.Block` message, checked (a positive, finite rate), its values appended to
+/// `values` (NaN for `null` and the non-standard tokens). On an error nothing is appended.
+pub fn block_into(data: &[u8], values: &mut Vec<f64>) -> Result<BlockHeader, String> {
+    let before = values.len();
+    let header = match plain_block_into(data, values) {
+        Some(header) => header,
+        None => {
+            values.truncate(before);
+            let block: BlockIn = parse(data)?;
+            values.extend(block.values.iter().map(|v| v.unwrap_or(f64::NAN)));
+            BlockHeader {
+                start_time_ns: block.start_time_ns,
+                sample_rate_hz: block.sample_rate_hz,
+            }
+        }
     };
-    if !(block.sample_rate_hz.is_finite() && block.sample_rate_hz > 0.0) {
+    let rate = header.sample_rate_hz;
+    if !(rate.is_finite() && rate > 0.0) {
+        values.truncate(before);
         return Err(format!(
-            "sample_rate_hz = {} (must be positive and finite)",
-            block.sample_rate_hz
+            "sample_rate_hz = {rate} (must be positive and finite)"
         ));
     }
-    Ok(Block {
-        start_time_ns: block.start_time_ns,
-        sample_rate_hz: block.sample_rate_hz,
-        values: block
-            .values
-            .into_iter()
-            .map(|v| v.unwrap_or(f64::NAN))
-            .collect(),
+    Ok(header)
+}
+
+/// The fast path for a block with exactly the three fields, in any order, plain
+/// numbers (or `null`, `NaN`, `Infinity`) in `values`: one pass over the bytes, the
+/// numbers parsed by `fast-float2` (correctly rounded, like serde_json's
+/// `float_roundtrip`). `None` for anything else (other or repeated fields, escapes, an
+/// integer time written as a float), which serde then judges; the caller discards what
+/// was appended.
+fn plain_block_into(data: &[u8], values: &mut Vec<f64>) -> Option<BlockHeader> {
+    let mut c = Cursor::new(data);
+    let (mut start, mut rate, mut seen_values) = (None, None, false);
+    c.eat(b'{')?;
+    loop {
+        match c.key()? {
+            b"start_time_ns" if start.is_none() => start = Some(c.integer()?),
+            b"sample_rate_hz" if rate.is_none() => rate = Some(c.number()?),
+            b"values" if !seen_values => {
+                c.values_into(values)?;
+                seen_values = true;
+            }
+            _ => return None,
+        }
+        match c.next_non_space()? {
+            b',' => continue,
+            b'}' => break,
+            _ => return None,
+        }
+    }
+    (seen_values && c.at_end()).then_some(BlockHeader {
+        start_time_ns: start?,
+        sample_rate_hz: rate?,
     })
 }
 
-/// The fast path for a block whose one `"values"` array holds plain numbers (or `null`,
-/// `NaN`, `Infinity`): the numbers are parsed by `str::parse` (correctly rounded), the
-/// rest of the object by serde with the array emptied. Anything unusual goes to serde.
-fn plain_block(data: &[u8]) -> Option<BlockIn> {
-    let text = std::str::from_utf8(data).ok()?;
-    const KEY: &str = "\"values\"";
-    if text.matches(KEY).count() != 1 {
-        return None;
+/// A forward reader over a JSON message's bytes, for the fast paths.
+struct Cursor<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Cursor<'a> {
+    fn new(bytes: &'a [u8]) -> Self {
+        Cursor { bytes, at: 0 }
     }
-    let after_key = text.find(KEY)? + KEY.len();
-    let open = after_key + text[after_key..].find('[')?;
-    if !text[after_key..open]
-        .trim()
-        .strip_prefix(':')?
-        .trim()
-        .is_empty()
-    {
-        return None;
-    }
-    let close = open + text[open..].find(']')?;
-    let inner = text[open + 1..close].trim();
-    let mut values = Vec::with_capacity(inner.len() / 8 + 1);
-    if !inner.is_empty() {
-        for token in inner.split(',') {
-            values.push(match token.trim() {
-                "null" | "NaN" | "Infinity" | "-Infinity" => None,
-                number => Some(json_number(number)?),
-            });
+
+    fn skip_space(&mut self) {
+        while let Some(b' ' | b'\n' | b'\r' | b'\t') = self.bytes.get(self.at) {
+            self.at += 1;
         }
     }
-    let rest = format!("{}[]{}", &text[..open], &text[close + 1..]);
-    let mut block: BlockIn = serde_json::from_str(&rest).ok()?;
-    block.values = values;
-    Some(block)
+
+    /// The next byte that is not white space, consumed.
+    fn next_non_space(&mut self) -> Option<u8> {
+        self.skip_space();
+        let b = *self.bytes.get(self.at)?;
+        self.at += 1;
+        Some(b)
+    }
+
+    fn eat(&mut self, expected: u8) -> Option<()> {
+        (self.next_non_space()? == expected).then_some(())
+    }
+
+    fn at_end(&mut self) -> bool {
+        self.skip_space();
+        self.at == self.bytes.len()
+    }
+
+    /// An object key without escapes, and the `:` after it.
+    fn key(&mut self) -> Option<&'a [u8]> {
+        self.eat(b'"')?;
+        let length = self.bytes[self.at..]
+            .iter()
+            .position(|&b| b == b'"' || b == b'\\')?;
+        let key = &self.bytes[self.at..self.at + length];
+        if self.bytes[self.at + length] != b'"' {
+            return None;
+        }
+        self.at += length + 1;
+        self.eat(b':')?;
+        Some(key)
+    }
+
+    /// A JSON number (a leading `-` or digit: no `inf`, `nan`, `+` or `.5`).
+    fn number(&mut self) -> Option<f64> {
+        self.skip_space();
+        let rest = &self.bytes[self.at..];
+        let digit_at = usize::from(rest.first() == Some(&b'-'));
+        if !rest.get(digit_at)?.is_ascii_digit() {
+            return None;
+        }
+        let (value, length) = fast_float2::parse_partial::<f64, _>(rest).ok()?;
+        self.at += length;
+        Some(value)
+    }
+
+    /// An integer in `i64` range, as serde reads `start_time_ns`.
+    fn integer(&mut self) -> Option<i64> {
+        self.skip_space();
+        let rest = &self.bytes[self.at..];
+        let negative = rest.first() == Some(&b'-');
+        let digits = rest[usize::from(negative)..]
+            .iter()
+            .take_while(|b| b.is_ascii_digit())
+            .count();
+        let end = usize::from(negative) + digits;
+        if digits == 0 || matches!(rest.get(end), Some(b'.' | b'e' | b'E')) {
+            return None;
+        }
+        let value = std::str::from_utf8(&rest[..end]).ok()?.parse().ok()?;
+        self.at += end;
+        Some(value)
+    }
+
+    /// A sample: a number, or `null` / `NaN` / `Infinity` / `-Infinity` (NaN).
+    fn sample(&mut self) -> Option<f64> {
+        self.skip_space();
+        let rest = &self.bytes[self.at..];
+        for token in [&b"null"[..], b"NaN", b"Infinity", b"-Infinity"] {
+            if rest.starts_with(token) {
+                self.at += token.len();
+                return Some(f64::NAN);
+            }
+        }
+        self.number()
+    }
+
+    /// `[sample, ...]`, appended to `values`.
+    fn values_into(&mut self, values: &mut Vec<f64>) -> Option<()> {
+        self.eat(b'[')?;
+        self.skip_space();
+        if self.bytes.get(self.at) == Some(&b']') {
+            self.at += 1;
+            return Some(());
+        }
+        // A lower bound of the count: every sample takes two bytes with its comma.
+        values.reserve((self.bytes.len() - self.at) / 24);
+        loop {
+            values.push(self.sample()?);
+            match self.next_non_space()? {
+                b',' => continue,
+                b']' => return Some(()),
+                _ => return None,
+            }
+        }
+    }
 }
 
 /// Which of the two schemas a schemaless JSON message looks like.
@@ -183,9 +278,38 @@ pub fn block_sample_time_ns(start_time_ns: i64, sample_rate_hz: f64, index: usiz
     start_time_ns.saturating_add((index as f64 * 1e9 / sample_rate_hz).round() as i64)
 }
 
+/// Appends the times of samples `0..count` of a block to `times_ns`, each exactly
+/// [`block_sample_time_ns`], without the per-sample library call of `f64::round`.
+pub fn extend_block_times_ns(
+    times_ns: &mut Vec<i64>,
+    start_time_ns: i64,
+    sample_rate_hz: f64,
+    count: usize,
+) {
+    // Below 2⁵², `x − trunc(x)` is exact, so `trunc(x) + (fraction ≥ ½)` is `round(x)`.
+    const EXACT: f64 = 4_503_599_627_370_496.0;
+    if count as f64 * 1e9 / sample_rate_hz >= EXACT {
+        times_ns.extend((0..count).map(|i| block_sample_time_ns(start_time_ns, sample_rate_hz, i)));
+        return;
+    }
+    times_ns.extend((0..count).map(|i| {
+        let x = i as f64 * 1e9 / sample_rate_hz;
+        let whole = x as i64;
+        let rounded = whole + i64::from(x - whole as f64 >= 0.5);
+        start_time_ns.saturating_add(rounded)
+    }));
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn block(data: &[u8]) -> Result<(BlockHeader, Vec<f64>), String> {
+        let mut values = vec![-7.0];
+        let header = block_into(data, &mut values)?;
+        assert_eq!(values.remove(0), -7.0, "appends, keeps what was there");
+        Ok((header, values))
+    }
 
     #[test]
     fn liberal_numbers() {
@@ -197,24 +321,60 @@ mod tests {
         assert!(sample_value(br#"{"value": NaN}"#).unwrap().is_nan());
         assert!(sample_value(br#"{"value": null}"#).unwrap().is_nan());
         assert!(sample_value(br#"{"v": 1}"#).is_err());
-        let b = block(
+        assert!(sample_value(br#"{"value": inf}"#).is_err());
+        assert!(sample_value(br#"{"value": 1} x"#).is_err());
+        let (_, values) = block(
             br#"{"start_time_ns": 5, "sample_rate_hz": 1000, "values": [1, NaN, -Infinity]}"#,
         )
         .unwrap();
-        assert_eq!(b.values[0], 1.0);
-        assert!(b.values[1].is_nan() && b.values[2].is_nan());
+        assert_eq!(values[0], 1.0);
+        assert!(values[1].is_nan() && values[2].is_nan());
         assert!(block(br#"{"start_time_ns": 5, "sample_rate_hz": 0, "values": []}"#).is_err());
-        let b = block(br#"{"values" : [ 0.30000000000000004,-2e-3 , 7 ],"sample_rate_hz":1e3,"start_time_ns":-4}"#)
+        let (header, values) = block(br#"{"values" : [ 0.30000000000000004,-2e-3 , 7 ],"sample_rate_hz":1e3,"start_time_ns":-4}"#)
             .unwrap();
         assert_eq!(
-            (b.values.as_slice(), b.start_time_ns),
+            (values.as_slice(), header.start_time_ns),
             ([0.1 + 0.2, -2e-3, 7.0].as_slice(), -4)
         );
         assert!(
             block(br#"{"start_time_ns": 5, "sample_rate_hz": 1, "values": [1, "x"]}"#).is_err()
         );
         assert!(block(br#"{"start_time_ns": 5, "sample_rate_hz": 1, "values": [1, .5]}"#).is_err());
-        let empty = block(br#"{"start_time_ns": 5, "sample_rate_hz": 1, "values": []}"#).unwrap();
-        assert!(empty.values.is_empty());
+        assert!(block(br#"{"start_time_ns": 5.5, "sample_rate_hz": 1, "values": [1]}"#).is_err());
+        let (_, empty) =
+            block(br#"{"start_time_ns": 5, "sample_rate_hz": 1, "values": []}"#).unwrap();
+        assert!(empty.is_empty());
+        // Other fields and escapes take serde's path, with the same result.
+        let (header, values) = block(
+            br#"{"start_time_ns": 5, "note": "a\"b", "sample_rate_hz": 2, "values": [1, null]}"#,
+        )
+        .unwrap();
+        assert_eq!((header.start_time_ns, header.sample_rate_hz), (5, 2.0));
+        assert!(values[0] == 1.0 && values[1].is_nan());
+    }
+
+    proptest::proptest! {
+        /// Oracle: serde_json (`float_roundtrip`) on the same text.
+        #[test]
+        fn fast_path_reads_as_serde(
+            values in proptest::collection::vec(proptest::num::f64::NORMAL | proptest::num::f64::SUBNORMAL | proptest::num::f64::ZERO, 0..40),
+            start in proptest::num::i64::ANY,
+            rate in 1e-3f64..1e9,
+        ) {
+            let text = serde_json::json!({"start_time_ns": start, "sample_rate_hz": rate, "values": values}).to_string();
+            let mut out = Vec::new();
+            let header = plain_block_into(text.as_bytes(), &mut out).unwrap();
+            proptest::prop_assert_eq!(header, BlockHeader { start_time_ns: start, sample_rate_hz: rate });
+            proptest::prop_assert_eq!(out, values);
+        }
+
+        /// Oracle: `block_sample_time_ns`, sample by sample.
+        #[test]
+        fn block_times_are_exact(start in -1_000_000_000_000i64..1_000_000_000_000, rate in 1e-3f64..1e9, count in 0usize..3000) {
+            let mut fast = Vec::new();
+            extend_block_times_ns(&mut fast, start, rate, count);
+            let slow: Vec<i64> = (0..count).map(|i| block_sample_time_ns(start, rate, i)).collect();
+            proptest::prop_assert_eq!(fast, slow);
+        }
     }
 }

@@ -317,7 +317,8 @@ enum Slot {
 struct Decoder {
     path: std::path::PathBuf,
     schemas: HashMap<u16, (String, String)>,
-    slots: HashMap<u16, Slot>,
+    /// By channel id (a direct index: no hash per message).
+    slots: Vec<Option<Slot>>,
     /// Per sample channel: the messages came out of log-time order; the first bad message.
     reordered: Vec<bool>,
     bad_message: Vec<Option<(i64, String, usize)>>,
@@ -329,7 +330,7 @@ impl Decoder {
         Decoder {
             path: path.to_path_buf(),
             schemas: HashMap::new(),
-            slots: HashMap::new(),
+            slots: Vec::new(),
             reordered: Vec::new(),
             bad_message: Vec::new(),
             record: FlightRecord::new(path, RecordFormat::Mcap),
@@ -337,7 +338,7 @@ impl Decoder {
     }
 
     fn add_channel(&mut self, channel: &mcap::records::Channel) {
-        if self.slots.contains_key(&channel.id) {
+        if self.slot(channel.id).is_some() {
             return; // repeated in the summary, or in another chunk
         }
         let schema = self.schemas.get(&channel.schema_id).cloned();
@@ -374,12 +375,24 @@ impl Decoder {
                 }
             }
         };
-        self.slots.insert(channel.id, slot);
+        self.set_slot(channel.id, slot);
+    }
+
+    fn slot(&self, channel_id: u16) -> Option<Slot> {
+        self.slots.get(usize::from(channel_id)).copied().flatten()
+    }
+
+    fn set_slot(&mut self, channel_id: u16, slot: Slot) {
+        let at = usize::from(channel_id);
+        if self.slots.len() <= at {
+            self.slots.resize(at + 1, None);
+        }
+        self.slots[at] = Some(slot);
     }
 
     fn message(&mut self, channel_id: u16, log_time: u64, data: &[u8]) -> Result<(), FlightError> {
         let log_time_ns = i64::try_from(log_time).unwrap_or(i64::MAX);
-        let slot = self.slots.get(&channel_id).copied().ok_or_else(|| {
+        let slot = self.slot(channel_id).ok_or_else(|| {
             let place = format!("message at log time {}", format_time_ns(log_time_ns));
             FlightError::malformed(
                 &self.path,
@@ -398,7 +411,7 @@ impl Decoder {
             } => (index, kind),
             Slot::Samples { index, kind: None } => match json::guess_schema(data) {
                 Some(kind) => {
-                    self.slots.insert(
+                    self.set_slot(
                         channel_id,
                         Slot::Samples {
                             index,
@@ -421,7 +434,7 @@ impl Decoder {
         let decoded = if kind == SAMPLE_SCHEMA {
             json::sample_value(data).map(|v| self.push(index, log_time_ns, v))
         } else {
-            json::block(data).map(|b| self.push_block(index, &b))
+            self.push_block(index, data)
         };
         if let Err(problem) = decoded {
             self.note_bad(index, log_time_ns, problem);
@@ -438,12 +451,30 @@ impl Decoder {
         channel.values.push(value);
     }
 
-    fn push_block(&mut self, index: usize, block: &json::Block) {
-        self.record.channels[index].declared_rate_hz = Some(block.sample_rate_hz);
-        for (i, &value) in block.values.iter().enumerate() {
-            let t = json::block_sample_time_ns(block.start_time_ns, block.sample_rate_hz, i);
-            self.push(index, t, value);
+    /// Decodes a block straight into the channel: values in one pass over the message,
+    /// times from its start and rate (non-decreasing within a block, so only its first
+    /// time is compared with the channel's last).
+    fn push_block(&mut self, index: usize, data: &[u8]) -> Result<(), String> {
+        let channel = &mut self.record.channels[index];
+        let before = channel.values.len();
+        let block = json::block_into(data, &mut channel.values)?;
+        let count = channel.values.len() - before;
+        channel.declared_rate_hz = Some(block.sample_rate_hz);
+        if count > 0
+            && channel
+                .times_ns
+                .last()
+                .is_some_and(|&last| block.start_time_ns < last)
+        {
+            self.reordered[index] = true;
         }
+        json::extend_block_times_ns(
+            &mut channel.times_ns,
+            block.start_time_ns,
+            block.sample_rate_hz,
+            count,
+        );
+        Ok(())
     }
 
     fn note_bad(&mut self, index: usize, time_ns: i64, problem: String) {
@@ -543,9 +574,9 @@ impl RecordVisitor for Decoder {
     }
 
     fn channel_name(&self, id: u16) -> String {
-        match self.slots.get(&id) {
-            Some(Slot::Samples { index, .. }) => self.record.channels[*index].name.clone(),
-            Some(Slot::Other { index }) => self.record.other_channels[*index].topic.clone(),
+        match self.slot(id) {
+            Some(Slot::Samples { index, .. }) => self.record.channels[index].name.clone(),
+            Some(Slot::Other { index }) => self.record.other_channels[index].topic.clone(),
             None => format!("id {id}"),
         }
     }
@@ -650,9 +681,9 @@ fn reserve_from_statistics(decoder: &mut Decoder, summary: &mcap::Summary) {
         if let Some(Slot::Samples {
             index,
             kind: Some(SAMPLE_SCHEMA),
-        }) = decoder.slots.get(id)
+        }) = decoder.slot(*id)
         {
-            let channel = &mut decoder.record.channels[*index];
+            let channel = &mut decoder.record.channels[index];
             let count = usize::try_from(count).unwrap_or(0).min(1 << 28);
             channel.times_ns.reserve_exact(count);
             channel.values.reserve_exact(count);

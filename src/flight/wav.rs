@@ -6,7 +6,7 @@
 //! `start_time_ns + round(i · 10⁹ / rate)`. The file is streamed (hound's buffered reader);
 //! a file that ends inside its data keeps the complete frames before and is partial.
 
-use super::json::block_sample_time_ns;
+use super::json::extend_block_times_ns;
 use super::{
     format_time_ns, Channel, FlightError, FlightRecord, Problem, ProblemKind, ReadOptions,
     RecordFormat,
@@ -171,9 +171,8 @@ fn finish(
 ) {
     let rate_hz = f64::from(spec.sample_rate);
     let frames = record.channels[0].values.len();
-    let times: Vec<i64> = (0..frames)
-        .map(|i| block_sample_time_ns(start_time_ns, rate_hz, i))
-        .collect();
+    let mut times = Vec::with_capacity(frames);
+    extend_block_times_ns(&mut times, start_time_ns, rate_hz, frames);
     for channel in &mut record.channels {
         channel.times_ns.clone_from(&times);
     }

@@ -372,7 +372,7 @@ impl Recoverer {
         let mut end_level = f64::NAN;
         for (i, output) in outputs.iter().enumerate() {
             let bias = bias_of(&output.samples);
-            let (samples, level, fit) = prepare(
+            let (samples, fit) = prepare(
                 &output.samples,
                 bias,
                 quiet,
@@ -383,8 +383,9 @@ impl Recoverer {
                 &fit_modes,
             );
             if i == 0 {
-                end_level = level;
-                if let Some(misfit) = fit {
+                end_level = fit.level;
+                warnings.extend(fit.warnings);
+                if let Some(misfit) = fit.misfit {
                     let sigma = robust_sigma(&output.samples[..reference.min(m)]);
                     if sigma > 0.0 && misfit > 3.0 * sigma {
                         warnings.push(format!(
@@ -405,10 +406,12 @@ impl Recoverer {
                 .map(|p| p + bias_rad_s2)
                 .collect()
         } else {
+            // Once, not per sample (D2: per sample it was quadratic in the length).
+            let first_bias = bias_of(&outputs[0].samples);
             deconvolution
                 .predicted
                 .iter()
-                .map(|p| p + bias_of(&outputs[0].samples))
+                .map(|p| p + first_bias)
                 .collect()
         };
         let (measured_rad_s2, bias_rad_s2) = match self.outputs {
@@ -490,16 +493,15 @@ impl Recoverer {
             .collect()
     }
 
-    /// (ζω, ω_d) of the elastic modes inside the band: the free response the end
-    /// of a record is fitted with.
-    fn fit_modes(&self) -> Vec<(f64, f64)> {
+    /// The elastic modes inside the band: the free response the end of a record is
+    /// fitted with.
+    fn fit_modes(&self) -> Vec<FreeMode> {
         let high = self.options.band_hz.1;
         (self.modes.rigid_count..self.modes.len())
             .filter(|&r| self.modes.frequency_hz[r] <= high)
-            .map(|r| {
-                let zeta = self.model.damping.zeta(r - self.modes.rigid_count + 1);
-                let w = self.modes.omega2[r].sqrt();
-                (zeta * w, w * (1.0 - zeta * zeta).max(0.0).sqrt())
+            .map(|r| FreeMode {
+                zeta: self.model.damping.zeta(r - self.modes.rigid_count + 1),
+                omega_rad_s: self.modes.omega2[r].sqrt(),
             })
             .collect()
     }
@@ -625,7 +627,7 @@ pub fn detect_onset(samples: &[f64], reference: usize, k_sigma: f64) -> Option<u
 
 /// Bias removal and the end treatment: returns the samples to deconvolve (the record
 /// continued into `padded` samples, or tapered), the end level (bias removed) and, for
-/// the free-decay fit, its RMS misfit.
+/// the free-decay fit, its RMS misfit and warnings.
 #[allow(clippy::too_many_arguments)]
 fn prepare(
     samples: &[f64],
@@ -635,38 +637,48 @@ fn prepare(
     padded: usize,
     dt_s: f64,
     end: EndTreatment,
-    modes: &[(f64, f64)],
-) -> (Vec<f64>, f64, Option<f64>) {
+    modes: &[FreeMode],
+) -> (Vec<f64>, EndFit) {
     let m = samples.len();
     let mut x: Vec<f64> = samples.iter().map(|v| v - bias).collect();
     if end == EndTreatment::Taper {
         let window = tukey(m, 0.1);
         x.iter_mut().zip(&window).for_each(|(v, w)| *v *= w);
-        return (x, 0.0, None);
+        let fit = EndFit {
+            level: 0.0,
+            continuation: Vec::new(),
+            misfit: None,
+            warnings: Vec::new(),
+        };
+        return (x, fit);
     }
     // A raised-cosine start over the quiet part's first half (it is noise about 0).
     let ramp = (quiet / 2).min(m / 20);
     for (n, v) in x.iter_mut().enumerate().take(ramp) {
         *v *= 0.5 * (1.0 - (std::f64::consts::PI * n as f64 / ramp as f64).cos());
     }
-    // The fitted end: the last third after the onset, at least 32 samples and at most
-    // 8192.
+    // The fitted end: the last third after the onset, at least 32 samples, fitted on
+    // at most 8192 of them (every `stride`-th, ending at the last).
     let after = m - onset.min(m - 1);
-    let segment = (after / 3).clamp(32, 8192).min(m);
-    let tail = &x[m - segment..];
+    let segment = (after / 3).max(32).min(m);
+    let stride = segment.div_ceil(MAX_FIT_SAMPLES);
+    let tail: Vec<f64> = x[m - segment..]
+        .iter()
+        .rev()
+        .step_by(stride)
+        .rev()
+        .copied()
+        .collect();
     let extension = padded.saturating_sub(m);
-    let (level, continuation, misfit) = match end {
-        EndTreatment::FreeDecay if !modes.is_empty() && segment > 2 + 4 * modes.len() => {
-            fit_free_decay(tail, dt_s, modes, extension)
+    let fit = match end {
+        EndTreatment::FreeDecay if !modes.is_empty() && tail.len() > 2 + 4 * modes.len() => {
+            fit_free_decay(&tail, dt_s, stride, modes, extension)
         }
-        _ => {
-            let level = tail.iter().sum::<f64>() / segment as f64;
-            (level, vec![level; extension], None)
-        }
+        _ => EndFit::level(&tail, extension, Vec::new()),
     };
     // Roll off from 40 % to 90 % of the extension; zeros after.
     let (from, to) = (extension * 2 / 5, extension * 9 / 10);
-    x.extend(continuation.iter().enumerate().map(|(j, v)| {
+    x.extend(fit.continuation.iter().enumerate().map(|(j, v)| {
         if j < from {
             *v
         } else if j >= to {
@@ -676,50 +688,269 @@ fn prepare(
             v * 0.5 * (1.0 + (std::f64::consts::PI * u).cos())
         }
     }));
-    (x, level, misfit)
+    (x, fit)
 }
 
-/// Least-squares fit of `c + Σ e^{−ζω τ}(a cos ω_d τ + b sin ω_d τ)` (τ from the last
-/// sample) to `tail`; returns the level c, the fitted response continued over
-/// `extension` samples past the end, and the RMS misfit.
+/// A mode of the free response the end of a record is fitted with: damping ratio and
+/// undamped circular frequency, rad/s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct FreeMode {
+    pub zeta: f64,
+    pub omega_rad_s: f64,
+}
+
+/// Largest decay, in e-folds over the fitted segment, of a basis function the fit keeps:
+/// one that decays faster has died out before the end (after the onset the response has
+/// decayed three times as long), and growing it back over the segment would overflow.
+const MAX_DECAY_OVER_SEGMENT: f64 = 20.0;
+/// Columns whose pivot falls below this fraction of the largest (unit-norm columns) are
+/// dependent on the others and left out, as a truncated SVD would.
+const RANK_TOLERANCE: f64 = 1e-10;
+/// A continuation that leaves the fitted segment's range by more than this factor is
+/// not trusted.
+const MAX_CONTINUATION_GROWTH: f64 = 10.0;
+/// Samples of the record's end the free-decay fit is made on, at most.
+const MAX_FIT_SAMPLES: usize = 8192;
+/// A basis function below this magnitude is taken as zero in the continuation (no
+/// subnormal arithmetic on a long padding).
+const NEGLIGIBLE: f64 = 1e-30;
+
+/// One basis function of a mode's free response: `e^{−rate·τ}` times `cos, sin(ω_d τ)`
+/// as two columns (an oscillating mode), or alone as one column (each exponential of an
+/// overdamped mode, `wd_rad_s = 0`). Computed by its recurrence, `z = e^{(−rate + iω_d)Δt}`
+/// per step.
+#[derive(Debug, Clone, Copy)]
+struct Basis {
+    rate: f64,
+    wd_rad_s: f64,
+}
+
+impl Basis {
+    fn columns(self) -> usize {
+        if self.wd_rad_s > 0.0 {
+            2
+        } else {
+            1
+        }
+    }
+
+    /// `z` for a step of `dt_s`, as (re, im).
+    fn step(self, dt_s: f64) -> (f64, f64) {
+        let r = (-self.rate * dt_s).exp();
+        (
+            r * (self.wd_rad_s * dt_s).cos(),
+            r * (self.wd_rad_s * dt_s).sin(),
+        )
+    }
+}
+
+/// The end fit: level, continuation over the padding, RMS misfit (`None` when no mode was
+/// fitted) and warnings (with numbers) about what could not be fitted.
+#[derive(Debug, Clone)]
+struct EndFit {
+    level: f64,
+    continuation: Vec<f64>,
+    misfit: Option<f64>,
+    warnings: Vec<String>,
+}
+
+impl EndFit {
+    fn level(tail: &[f64], extension: usize, warnings: Vec<String>) -> EndFit {
+        let level = tail.iter().sum::<f64>() / tail.len() as f64;
+        EndFit {
+            level,
+            continuation: vec![level; extension],
+            misfit: None,
+            warnings,
+        }
+    }
+}
+
+/// The basis functions of the modes that a tail sampled every `dt_s` over `span_s` can
+/// resolve (below its Nyquist frequency, not died out within it), and a warning for the
+/// modes above the Nyquist frequency.
+fn free_basis(modes: &[FreeMode], dt_s: f64, span_s: f64) -> (Vec<Basis>, Option<String>) {
+    let mut basis = Vec::new();
+    let mut aliased: Vec<f64> = Vec::new();
+    let alive = |rate: f64| rate * span_s <= MAX_DECAY_OVER_SEGMENT;
+    for mode in modes {
+        let (zeta, w) = (mode.zeta, mode.omega_rad_s);
+        if zeta < 1.0 {
+            let (rate, wd) = (zeta * w, w * (1.0 - zeta * zeta).sqrt());
+            if wd * dt_s >= std::f64::consts::PI {
+                aliased.push(w / (2.0 * std::f64::consts::PI));
+            } else if alive(rate) {
+                basis.push(Basis { rate, wd_rad_s: wd });
+            }
+        } else {
+            // Overdamped: e^{−s τ} for s = ω(ζ ∓ √(ζ² − 1)); a critically damped pair
+            // merges into one.
+            let root = (zeta * zeta - 1.0).sqrt();
+            let rates = [w * (zeta - root), w * (zeta + root)];
+            let count = if root < 1e-6 { 1 } else { 2 };
+            for &rate in rates.iter().take(count).filter(|&&s| alive(s)) {
+                basis.push(Basis {
+                    rate,
+                    wd_rad_s: 0.0,
+                });
+            }
+        }
+    }
+    let warning = (!aliased.is_empty()).then(|| {
+        format!(
+            "{} mode(s) of the band, from {:.2} Hz, lie above the record's Nyquist frequency {:.2} Hz and are left out of the end fit",
+            aliased.len(),
+            aliased.iter().copied().fold(f64::INFINITY, f64::min),
+            0.5 / dt_s
+        )
+    });
+    (basis, warning)
+}
+
+/// Least-squares fit of `c + Σ` the modes' free responses (each as in [`Basis`], unit at
+/// the last sample) to `tail` (every `stride`-th sample of the record up to its last,
+/// samples `dt_s` apart), continued over `extension` samples past the end.
+///
+/// The basis is built by recurrence (a complex rotation per step, backwards from the
+/// end), the fit is a column-pivoted thin QR on unit-norm columns (dependent columns
+/// dropped). Bounded: a mode that died out within the tail, or lies above the tail's
+/// Nyquist frequency, is not fitted, and a fit whose continuation leaves the tail's
+/// range falls back to the tail's mean level, with a warning.
 fn fit_free_decay(
     tail: &[f64],
     dt_s: f64,
-    modes: &[(f64, f64)],
+    stride: usize,
+    modes: &[FreeMode],
     extension: usize,
-) -> (f64, Vec<f64>, Option<f64>) {
+) -> EndFit {
     let rows = tail.len();
-    let columns = 1 + 2 * modes.len();
-    let basis = |tau: f64, c: usize| -> f64 {
-        if c == 0 {
-            return 1.0;
+    let dt_fit_s = dt_s * stride as f64;
+    let (basis, aliased) = free_basis(modes, dt_fit_s, (rows - 1) as f64 * dt_fit_s);
+    let mut warnings: Vec<String> = aliased.into_iter().collect();
+    let columns = 1 + basis.iter().map(|b| b.columns()).sum::<usize>();
+    if basis.is_empty() || rows <= columns {
+        return EndFit::level(tail, extension, warnings);
+    }
+    let mut a = faer::Mat::<f64>::zeros(rows, columns);
+    a.col_mut(0).fill(1.0);
+    let mut c = 1;
+    for b in &basis {
+        // z⁻¹ per step backwards.
+        let (back_re, back_im) = b.step(-dt_fit_s);
+        let (mut w_re, mut w_im) = (1.0, 0.0);
+        for n in (0..rows).rev() {
+            a[(n, c)] = w_re;
+            if b.columns() == 2 {
+                a[(n, c + 1)] = w_im;
+            }
+            (w_re, w_im) = (
+                w_re * back_re - w_im * back_im,
+                w_re * back_im + w_im * back_re,
+            );
         }
-        let (decay, wd) = modes[(c - 1) / 2];
-        let envelope = (-decay * tau).exp();
-        if c % 2 == 1 {
-            envelope * (wd * tau).cos()
+        c += b.columns();
+    }
+    let Some(coefficients) = least_squares(&a, tail) else {
+        warnings.push("the free-decay fit of the record's end failed (non-finite); continued at its final mean level".into());
+        return EndFit::level(tail, extension, warnings);
+    };
+    let fitted = &a * faer::ColRef::from_slice(&coefficients);
+    let misfit = (tail
+        .iter()
+        .zip(fitted.iter())
+        .map(|(y, f)| (y - f).powi(2))
+        .sum::<f64>()
+        / rows as f64)
+        .sqrt();
+    let continuation = continue_free_decay(&basis, &coefficients, dt_s, extension);
+    let (low, high) = tail
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| {
+            (l.min(v), h.max(v))
+        });
+    let mid = 0.5 * (low + high);
+    let allowed = MAX_CONTINUATION_GROWTH * (0.5 * (high - low)).max(f64::MIN_POSITIVE);
+    let worst = continuation
+        .iter()
+        .fold(0.0f64, |m, v| m.max((v - mid).abs()));
+    if !(worst <= allowed && misfit.is_finite()) {
+        warnings.push(format!(
+            "the free-decay fit of the record's end cannot be trusted (its continuation reaches {worst:.3e} from the tail's mid-level, {:.0}× the tail's half-range {:.3e}); continued at its final mean level instead",
+            worst / (0.5 * (high - low)),
+            0.5 * (high - low)
+        ));
+        return EndFit::level(tail, extension, warnings);
+    }
+    EndFit {
+        level: coefficients[0],
+        continuation,
+        misfit: Some(misfit),
+        warnings,
+    }
+}
+
+/// The basic least-squares solution of `a x ≈ b` by a column-pivoted QR of `a` with
+/// unit-norm columns; columns dependent on the others (pivot below
+/// [`RANK_TOLERANCE`]) get zero. `None` when it is not finite.
+fn least_squares(a: &faer::Mat<f64>, b: &[f64]) -> Option<Vec<f64>> {
+    let columns = a.ncols();
+    let scale: Vec<f64> = (0..columns).map(|j| a.col(j).norm_l2()).collect();
+    if scale.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+        return None;
+    }
+    let scaled = faer::Mat::from_fn(a.nrows(), columns, |i, j| a[(i, j)] / scale[j]);
+    let qr = scaled.col_piv_qr();
+    let q = qr.compute_thin_Q();
+    let r = qr.thin_R();
+    let qtb = q.transpose() * faer::ColRef::from_slice(b);
+    let largest = r[(0, 0)].abs();
+    let rank = (0..columns)
+        .take_while(|&k| r[(k, k)].abs() > RANK_TOLERANCE * largest)
+        .count();
+    // Back substitution on the leading rank × rank block.
+    let mut y = vec![0.0; columns];
+    for k in (0..rank).rev() {
+        let sum: f64 = (k + 1..rank).map(|j| r[(k, j)] * y[j]).sum();
+        y[k] = (qtb[k] - sum) / r[(k, k)];
+    }
+    // `a P = Q R`: the k-th pivoted column is column `forward[k]` of `a`.
+    let (forward, _) = qr.P().arrays();
+    let mut x = vec![0.0; columns];
+    for (k, &j) in forward.iter().enumerate() {
+        x[j] = y[k] / scale[j];
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+/// The fitted response past the end: `c + Σ` coefficient × basis, each basis function
+/// advanced by its recurrence until it is negligible.
+fn continue_free_decay(
+    basis: &[Basis],
+    coefficients: &[f64],
+    dt_s: f64,
+    extension: usize,
+) -> Vec<f64> {
+    let mut continuation = vec![coefficients[0]; extension];
+    let mut c = 1;
+    for b in basis {
+        let (re, im) = b.step(dt_s);
+        let ca = coefficients[c];
+        let cb = if b.columns() == 2 {
+            coefficients[c + 1]
         } else {
-            envelope * (wd * tau).sin()
+            0.0
+        };
+        let (mut w_re, mut w_im) = (re, im);
+        for v in continuation.iter_mut() {
+            *v += ca * w_re + cb * w_im;
+            (w_re, w_im) = (w_re * re - w_im * im, w_re * im + w_im * re);
+            if w_re.abs() + w_im.abs() < NEGLIGIBLE {
+                break;
+            }
         }
-    };
-    let tau_of = |n: usize| (n as f64 - (rows - 1) as f64) * dt_s;
-    let a = nalgebra::DMatrix::from_fn(rows, columns, |n, c| basis(tau_of(n), c));
-    let b = nalgebra::DVector::from_column_slice(tail);
-    let svd = a.clone().svd(true, true);
-    let largest = svd.singular_values.max();
-    let Ok(coefficients) = svd.solve(&b, 1e-10 * largest) else {
-        let level = tail.iter().sum::<f64>() / rows as f64;
-        return (level, vec![level; extension], None);
-    };
-    let fitted = &a * &coefficients;
-    let misfit = ((fitted - &b).norm_squared() / rows as f64).sqrt();
-    let continuation = (1..=extension)
-        .map(|j| {
-            let tau = j as f64 * dt_s;
-            (0..columns).map(|c| coefficients[c] * basis(tau, c)).sum()
-        })
-        .collect();
-    (coefficients[0], continuation, Some(misfit))
+        c += b.columns();
+    }
+    continuation
 }
 
 /// Measured against re-predicted θ̈ (bias included), and the recovered torque with its
@@ -761,4 +992,131 @@ fn plot_recovery(
         },
     ];
     plot_time_panels(path, &panels)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Oracle: a free decay of known level, amplitudes and phases (closed form, direct
+    /// `exp`/`cos`), sampled past the record's end for the continuation.
+    fn known_decay(modes: &[FreeMode], dt_s: f64, n: usize, extension: usize) -> Vec<f64> {
+        (0..n + extension)
+            .map(|k| {
+                let t = k as f64 * dt_s;
+                modes.iter().enumerate().fold(0.37, |sum, (i, m)| {
+                    let amplitude = 0.2 / (i + 1) as f64;
+                    let phase = 0.3 + i as f64;
+                    if m.zeta < 1.0 {
+                        let wd = m.omega_rad_s * (1.0 - m.zeta * m.zeta).sqrt();
+                        sum + amplitude
+                            * (-m.zeta * m.omega_rad_s * t).exp()
+                            * (wd * t + phase).cos()
+                    } else {
+                        let root = (m.zeta * m.zeta - 1.0).sqrt();
+                        let slow = m.omega_rad_s * (m.zeta - root);
+                        sum + amplitude * (-slow * t).exp()
+                    }
+                })
+            })
+            .collect()
+    }
+
+    fn ranger_like(zeta: f64) -> Vec<FreeMode> {
+        [12.57, 34.56, 55.27, 67.54]
+            .iter()
+            .map(|f| FreeMode {
+                zeta,
+                omega_rad_s: 2.0 * std::f64::consts::PI * f,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn recurrence_fit_recovers_a_known_free_decay() {
+        let modes = ranger_like(0.02);
+        let (dt, n, extension) = (1.0 / 4000.0, 1500, 3000);
+        let truth = known_decay(&modes, dt, n, extension);
+        for stride in [1, 3] {
+            let tail: Vec<f64> = truth[..n]
+                .iter()
+                .rev()
+                .step_by(stride)
+                .rev()
+                .copied()
+                .collect();
+            let fit = fit_free_decay(&tail, dt, stride, &modes, extension);
+            assert!(
+                (fit.level - 0.37).abs() < 1e-9,
+                "stride {stride}: {}",
+                fit.level
+            );
+            assert!(fit.misfit.unwrap() < 1e-10, "{:?}", fit.misfit);
+            let worst = fit
+                .continuation
+                .iter()
+                .zip(&truth[n..])
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(
+                worst < 1e-9,
+                "stride {stride}: continuation off by {worst:e}"
+            );
+            assert!(fit.warnings.is_empty(), "{:?}", fit.warnings);
+        }
+    }
+
+    #[test]
+    fn overdamped_modes_are_fitted_by_their_exponentials() {
+        let modes = ranger_like(3.0);
+        // The tail is the last third after the onset, as `prepare` takes it.
+        let (dt, n, extension) = (1.0 / 4000.0, 3600, 500);
+        let truth = known_decay(&modes, dt, n, extension);
+        let fit = fit_free_decay(&truth[2 * n / 3..n], dt, 1, &modes, extension);
+        assert!(fit.misfit.unwrap() < 1e-9, "{:?}", fit.misfit);
+        let worst = fit
+            .continuation
+            .iter()
+            .zip(&truth[n..])
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-8, "{worst:e}");
+    }
+
+    #[test]
+    fn modes_that_died_out_or_alias_are_left_out_and_nothing_overflows() {
+        // 8192 samples at 100 Hz: ζω·T ≈ 1000 for the fastest mode, whose basis grown back
+        // over the tail from its end overflowed.
+        let modes = ranger_like(0.05);
+        let tail: Vec<f64> = (0..8192)
+            .map(|k| 0.5 + 1e-3 * ((k * 7919) % 13) as f64)
+            .collect();
+        let fit = fit_free_decay(&tail, 0.01, 1, &modes, 20_000);
+        assert!(fit.level.is_finite() && fit.continuation.iter().all(|v| v.is_finite()));
+        assert!(
+            fit.warnings.iter().any(|w| w.contains("Nyquist")),
+            "{:?}",
+            fit.warnings
+        );
+        // At 1 Hz every mode aliases: the level alone.
+        let fit = fit_free_decay(&tail[..200], 1.0, 1, &modes, 100);
+        assert!(fit.misfit.is_none());
+        let mean = tail[..200].iter().sum::<f64>() / 200.0;
+        assert!((fit.level - mean).abs() < 1e-12);
+    }
+
+    #[test]
+    fn an_untrustworthy_fit_falls_back_to_the_level_with_numbers() {
+        // Too short a tail for the modes: near-dependent columns, a wild continuation.
+        let modes = ranger_like(0.001);
+        let tail: Vec<f64> = (0..40).map(|k| ((k * 31) % 7) as f64 - 3.0).collect();
+        let fit = fit_free_decay(&tail, 1e-6, 1, &modes, 200_000);
+        let mean = tail.iter().sum::<f64>() / 40.0;
+        assert!((fit.level - mean).abs() < 1e-12, "{}", fit.level);
+        assert!(
+            fit.warnings.iter().any(|w| w.contains("cannot be trusted")),
+            "{:?}",
+            fit.warnings
+        );
+    }
 }
