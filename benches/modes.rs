@@ -1,11 +1,15 @@
-//! Free-free modal solve: the two shipped models and random trees of growing size.
+//! Free-free modal solve: the two shipped models (one-off solve and a reused
+//! `ModalPlan`), random trees of 500 to 2000 joints (all modes, dense) and the lowest
+//! 13 modes by sparse Lanczos up to 10⁵ joints.
 //!
-//! `cargo bench --bench modes` (add `-- tree_5000` etc. to pick one).
+//! `cargo bench --bench modes` (add `-- tree/solve/2000` etc. to pick one). The random
+//! trees' specs are written to `target/bench-specs/` for `benches/peers.py eigen`
+//! (LAPACK dsyevd on the same matrices).
 
 #[path = "../tests/it/common.rs"]
 mod common;
 
-use beco::modal;
+use beco::modal::{self, ModalPlan};
 use beco::model::{LoadOptions, Model};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use std::hint::black_box;
@@ -20,6 +24,12 @@ fn shipped(c: &mut Criterion) {
         group.bench_function(BenchmarkId::new("solve", model.len()), |b| {
             b.iter(|| modal::solve(black_box(&model)).unwrap())
         });
+        let mut plan = ModalPlan::new(&model).unwrap();
+        let k: Vec<f64> = model.springs.iter().map(|s| s.k).collect();
+        let mass: Vec<f64> = model.joints.iter().map(|j| j.mass_inertia).collect();
+        group.bench_function(BenchmarkId::new("plan_solve", model.len()), |b| {
+            b.iter(|| plan.solve(black_box(&k), black_box(&mass)).unwrap().omega2[1])
+        });
         group.bench_function(BenchmarkId::new("parse_and_validate", model.len()), |b| {
             b.iter(|| Model::from_spec_str(black_box(&text), name, LoadOptions::default()).unwrap())
         });
@@ -27,14 +37,23 @@ fn shipped(c: &mut Criterion) {
     group.finish();
 }
 
+/// A random tree of `n` joints (10 % massless), its spec also written for the peers.
+fn tree(n: usize) -> Model {
+    let text = common::random_tree_spec(n, n as u64, 0.1);
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/bench-specs");
+    if n <= 5000 && std::fs::create_dir_all(&dir).is_ok() {
+        let _ = std::fs::write(dir.join(format!("tree_{n}.toml")), &text);
+    }
+    Model::from_spec_str(&text, "tree", LoadOptions::default()).unwrap()
+}
+
 fn random_trees(c: &mut Criterion) {
     let mut group = c.benchmark_group("tree");
-    for n in [100usize, 1000, 5000] {
-        let text = common::random_tree_spec(n, n as u64, 0.1);
-        let model = Model::from_spec_str(&text, "tree", LoadOptions::default()).unwrap();
+    for n in [100usize, 500, 1000, 2000] {
+        let model = tree(n);
         if n >= 1000 {
             group.sample_size(10);
-            group.measurement_time(Duration::from_secs(if n >= 5000 { 120 } else { 20 }));
+            group.measurement_time(Duration::from_secs(if n >= 2000 { 40 } else { 10 }));
         }
         group.bench_function(BenchmarkId::new("solve", n), |b| {
             b.iter(|| modal::solve(black_box(&model)).unwrap())
@@ -43,5 +62,17 @@ fn random_trees(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, shipped, random_trees);
+fn lowest_modes(c: &mut Criterion) {
+    let mut group = c.benchmark_group("lowest13");
+    group.sample_size(10);
+    for n in [1000usize, 2000, 100_000] {
+        let model = tree(n);
+        group.bench_function(BenchmarkId::new("lanczos", n), |b| {
+            b.iter(|| modal::solve_lowest(black_box(&model), 13).unwrap())
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, shipped, random_trees, lowest_modes);
 criterion_main!(benches);

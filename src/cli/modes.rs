@@ -35,9 +35,12 @@ pub struct Args {
     /// Accept a model that falls apart into several parts.
     #[arg(long)]
     allow_disconnected: bool,
-    /// Solution method: the direct eigen-solution, or Craig-Bampton component mode
-    /// synthesis (`--split`, `--keep`), shown against the direct solution.
-    #[arg(long, value_enum, default_value_t = Method::Direct)]
+    /// Solution method: `auto` (dense for all modes and for models under 1000 degrees of
+    /// freedom, sparse Lanczos for the lowest `--count` modes of larger ones), `dense`
+    /// (all modes; `direct` is the same), `lanczos` (the lowest `--count` modes by
+    /// shift-invert Lanczos on the sparse stiffness), or `cms`: Craig-Bampton component
+    /// mode synthesis (`--split`, `--keep`), shown against the dense solution.
+    #[arg(long, value_enum, default_value_t = Method::Auto)]
     method: Method,
     /// Joint (name or id) at which `--method cms` splits the model into substructures.
     #[arg(long, value_name = "POINT")]
@@ -49,7 +52,10 @@ pub struct Args {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum Method {
-    Direct,
+    Auto,
+    #[value(alias = "direct")]
+    Dense,
+    Lanczos,
     Cms,
 }
 
@@ -63,8 +69,15 @@ struct Synthesis {
 
 pub fn run(args: Args) -> Result<()> {
     let model = load_model(&args.spec, args.allow_disconnected)?;
+    // The modes asked for: what the format lists by default, unless `--count` says.
+    let wanted = args
+        .count
+        .or((args.format == Format::Table).then_some(TABLE_DEFAULT_COUNT));
+    let solve = |method| modal::solve_with(&model, wanted, method);
     let (modes, synthesis) = match args.method {
-        Method::Direct => (modal::solve(&model)?, None),
+        Method::Auto => (solve(modal::Method::Auto)?, None),
+        Method::Dense => (solve(modal::Method::Dense)?, None),
+        Method::Lanczos => (solve(modal::Method::Lanczos)?, None),
         Method::Cms => {
             let split = args
                 .split

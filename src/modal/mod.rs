@@ -14,8 +14,12 @@
 //!   within 1e-9, the one at the lowest joint id).
 
 mod compare;
+mod lanczos;
+mod plan;
 
 pub use compare::{compare, ComparedMode, Comparison};
+pub use lanczos::solve_lowest;
+pub use plan::ModalPlan;
 
 use crate::model::{JointId, Model};
 use crate::units::System;
@@ -28,6 +32,13 @@ use faer::linalg::triangular_solve::{
 use faer::prelude::*;
 use faer::{Mat, Par, Side};
 use std::f64::consts::PI;
+
+/// Degrees of freedom beyond which the dense solve is refused: it holds about four
+/// `n × n` matrices of `f64` (32·n² bytes, 2 GB at this limit).
+pub const DENSE_MAX_DOFS: usize = 8000;
+/// Degrees of freedom from which [`Method::Auto`] computes a requested number of lowest
+/// modes by sparse Lanczos rather than all of them densely.
+pub const LANCZOS_FROM_DOFS: usize = 1000;
 
 /// An eigenvalue of the mass-scaled matrix is resolved only to about `n·ε·λ_max`;
 /// below this many multiples of `n·λ_max` it counts as zero (rigid-body).
@@ -62,6 +73,87 @@ pub enum ModalError {
         "{model}: the mass matrix is not positive definite (check the components' M_rr, M_re, M_ee)"
     )]
     MassNotPositive { model: String },
+    #[error("{model}: {problem}")]
+    Unsupported { model: String, problem: String },
+    #[error("{model}: not of the modal plan's structure: {problem}")]
+    PlanMismatch { model: String, problem: String },
+    #[error(
+        "{model}: all {dofs} modes by the dense solver would need about {gigabytes:.1} GB \
+         (the limit is {limit} degrees of freedom); ask for the lowest modes instead \
+         (`beco modes --count K`, `modal::solve_lowest`), which the sparse Lanczos solver computes"
+    )]
+    TooLarge {
+        model: String,
+        dofs: usize,
+        gigabytes: f64,
+        limit: usize,
+    },
+    #[error(
+        "{model}: Lanczos did not converge to the lowest {count} modes within a basis of {basis} vectors"
+    )]
+    LanczosNoConvergence {
+        model: String,
+        count: usize,
+        basis: usize,
+    },
+}
+
+/// How modes are computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Method {
+    /// Dense for all modes and small models; sparse Lanczos for a requested number of
+    /// lowest modes from [`LANCZOS_FROM_DOFS`] degrees of freedom on.
+    #[default]
+    Auto,
+    /// The dense eigen-solution (every mode).
+    Dense,
+    /// Shift-invert Lanczos on the sparse stiffness (the lowest modes only).
+    Lanczos,
+}
+
+/// The modes of `model`: all of them (`count = None`) or the rigid-body modes and the
+/// lowest `count` elastic modes, by `method`. The dense solution of all modes is then
+/// cut to `count`.
+pub fn solve_with(
+    model: &Model,
+    count: Option<usize>,
+    method: Method,
+) -> Result<Modes, ModalError> {
+    let dofs = model.len()
+        + model
+            .components
+            .iter()
+            .map(|c| c.modal.omega2.len())
+            .sum::<usize>();
+    let sparse = match (method, count) {
+        (Method::Lanczos, _) => true,
+        (Method::Dense, _) | (Method::Auto, None) => false,
+        (Method::Auto, Some(count)) => {
+            dofs >= LANCZOS_FROM_DOFS && model.components.is_empty() && 4 * count < dofs
+        }
+    };
+    if sparse {
+        let wanted = count.unwrap_or(dofs);
+        return solve_lowest(model, wanted);
+    }
+    let mut modes = solve(model)?;
+    if let Some(count) = count {
+        modes.truncate(modes.rigid_count + count);
+    }
+    Ok(modes)
+}
+
+/// Refuses a dense solve of `dofs` degrees of freedom beyond [`DENSE_MAX_DOFS`].
+pub(crate) fn check_dense_size(dofs: usize, origin: &str) -> Result<(), ModalError> {
+    if dofs > DENSE_MAX_DOFS {
+        return Err(ModalError::TooLarge {
+            model: origin.to_string(),
+            dofs,
+            gigabytes: 32.0 * (dofs as f64).powi(2) / 1e9,
+            limit: DENSE_MAX_DOFS,
+        });
+    }
+    Ok(())
 }
 
 /// Free-free normal modes of a model (see the module docs for conventions).
@@ -111,10 +203,31 @@ impl Modes {
     pub fn component(&self, r: usize, joint: usize) -> f64 {
         self.shapes[(joint, r)]
     }
+
+    /// Keeps the first `count` modes.
+    pub fn truncate(&mut self, count: usize) {
+        let count = count.min(self.len());
+        self.omega2.truncate(count);
+        self.frequency_hz.truncate(count);
+        self.generalized_mass.truncate(count);
+        self.rigid_count = self.rigid_count.min(count);
+        self.shapes = self.shapes.subcols(0, count).to_owned();
+    }
 }
 
-/// Computes the free-free modes of `model`.
+/// Computes all the free-free modes of `model` densely (through a [`ModalPlan`] when its
+/// mass is diagonal). Refused beyond [`DENSE_MAX_DOFS`]: see [`solve_lowest`].
 pub fn solve(model: &Model) -> Result<Modes, ModalError> {
+    if model.components.is_empty() {
+        return ModalPlan::new(model)?.solve_model(model).cloned();
+    }
+    let dofs = model.len()
+        + model
+            .components
+            .iter()
+            .map(|c| c.modal.omega2.len())
+            .sum::<usize>();
+    check_dense_size(dofs, &model.origin)?;
     let assembly = Assembly::of(model);
     let eigen = solve_assembly(&assembly, &model.origin)?;
     Ok(Modes::new(model, eigen, assembly.dof_names))
@@ -244,18 +357,7 @@ pub fn solve_assembly(assembly: &Assembly, origin: &str) -> Result<Eigen, ModalE
         })?;
 
     let rigid_count = assembly.rigid.ncols();
-    let largest = omega2.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
-    let threshold =
-        ZERO_EIGENVALUE_PER_JOINT * massive.len() as f64 * largest.max(f64::MIN_POSITIVE);
-    let near_zero = omega2.iter().filter(|w| w.abs() <= threshold).count();
-    if near_zero != rigid_count {
-        return Err(ModalError::RigidCount {
-            model: origin.to_string(),
-            expected: rigid_count,
-            found: near_zero,
-            first_elastic: omega2.get(rigid_count).copied().unwrap_or(f64::NAN),
-        });
-    }
+    check_rigid_count(&omega2, rigid_count, origin)?;
     let rigid_massive = Mat::from_fn(massive.len(), rigid_count, |i, p| {
         assembly.rigid[(massive[i], p)]
     });
@@ -285,6 +387,27 @@ pub fn solve_assembly(assembly: &Assembly, origin: &str) -> Result<Eigen, ModalE
         generalized_mass,
         rigid_count,
     })
+}
+
+/// Checks that exactly `rigid_count` eigenvalues (ascending) are zero to round-off.
+pub(crate) fn check_rigid_count(
+    omega2: &[f64],
+    rigid_count: usize,
+    origin: &str,
+) -> Result<(), ModalError> {
+    let largest = omega2.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
+    let threshold =
+        ZERO_EIGENVALUE_PER_JOINT * omega2.len() as f64 * largest.max(f64::MIN_POSITIVE);
+    let near_zero = omega2.iter().filter(|w| w.abs() <= threshold).count();
+    if near_zero != rigid_count {
+        return Err(ModalError::RigidCount {
+            model: origin.to_string(),
+            expected: rigid_count,
+            found: near_zero,
+            first_elastic: omega2.get(rigid_count).copied().unwrap_or(f64::NAN),
+        });
+    }
+    Ok(())
 }
 
 /// The change of variables `u = Lᵀ x` that turns `K x = ω² M x` into `A u = ω² u`,
@@ -359,34 +482,194 @@ impl Reduction {
 }
 
 /// Eigenvalues (ascending) and orthonormal eigenvectors of a symmetric matrix.
-///
-/// faer's tridiagonal divide-and-conquer (its default above 128 rows) leaves residuals
-/// `‖Au − λu‖/‖A‖` of 1e-9 to 1e-8 on the graded matrices of mass-scaled spring
-/// models (300 to 1,000 joints); the implicit QR iteration keeps them near 1e-15 at
-/// about twice the cost, so it is used at every size.
 fn symmetric_eigen(a: &Mat<f64>) -> Option<(Vec<f64>, Mat<f64>)> {
+    let mut work = EigenWork::new(a.nrows());
+    symmetric_eigen_into(a, &mut work)?;
+    Some((work.values, work.vectors))
+}
+
+/// From this size on, the eigen-solution is faer's divide-and-conquer plus one
+/// refinement step; below it, the implicit QR iteration.
+const DIVIDE_AND_CONQUER_FROM: usize = 200;
+/// Largest eigen-residual `‖Au − λu‖ / ‖A‖_∞` a refined solution may keep; beyond it
+/// the QR iteration is run instead.
+const REFINED_RESIDUAL: f64 = 1e-13;
+
+/// The buffers of a symmetric eigen-solution of one size, reused across solves.
+pub(crate) struct EigenWork {
+    pub values: Vec<f64>,
+    pub vectors: Mat<f64>,
+    diagonal: Diag<f64>,
+    scratch: MemBuffer,
+    qr: SelfAdjointEvdParams,
+    divide_and_conquer: SelfAdjointEvdParams,
+    par: Par,
+    /// The static condensation of the last solve, when it had massless joints.
+    pub(crate) recovery: Option<Condensation>,
+    /// One vector of the size, for the rigid-body vectors.
+    pub(crate) exact: Vec<f64>,
+}
+
+impl EigenWork {
+    pub(crate) fn new(n: usize) -> EigenWork {
+        let mut qr: SelfAdjointEvdParams = faer::auto!(f64);
+        qr.recursion_threshold = usize::MAX;
+        let mut divide_and_conquer: SelfAdjointEvdParams = faer::auto!(f64);
+        divide_and_conquer.recursion_threshold = DIVIDE_AND_CONQUER_FROM.min(128);
+        let par = if n >= 256 { Par::rayon(0) } else { Par::Seq };
+        let scratch = |params: SelfAdjointEvdParams| {
+            evd::self_adjoint_evd_scratch::<f64>(n, ComputeEigenvectors::Yes, par, params.into())
+        };
+        EigenWork {
+            values: vec![0.0; n],
+            vectors: Mat::zeros(n, n),
+            diagonal: Diag::zeros(n),
+            scratch: MemBuffer::new(scratch(qr).or(scratch(divide_and_conquer))),
+            qr,
+            divide_and_conquer,
+            par,
+            recovery: None,
+            exact: Vec::with_capacity(n),
+        }
+    }
+
+    fn run(&mut self, a: &Mat<f64>, params: SelfAdjointEvdParams) -> Option<()> {
+        evd::self_adjoint_evd(
+            a.as_ref(),
+            self.diagonal.as_mut(),
+            Some(self.vectors.as_mut()),
+            self.par,
+            MemStack::new(&mut self.scratch),
+            params.into(),
+        )
+        .ok()?;
+        for (i, v) in self.values.iter_mut().enumerate() {
+            *v = self.diagonal[i];
+        }
+        Some(())
+    }
+}
+
+/// [`symmetric_eigen`] into reused buffers.
+///
+/// faer's tridiagonal divide-and-conquer returns vectors orthonormal to 1e-14 but mixed
+/// with one another by 1e-10 to 1e-8 (residuals `‖Au − λu‖/‖A‖` of that size on these
+/// models, with or without mass grading), while the QR iteration reaches 1e-15 at two
+/// to four times the cost. From [`DIVIDE_AND_CONQUER_FROM`] rows on, the
+/// divide-and-conquer result is refined by one first-order Rayleigh–Ritz step
+/// ([`refine`]), which restores residuals of 1e-15 to 1e-13; should a residual stay
+/// above [`REFINED_RESIDUAL`], the QR iteration is run instead.
+pub(crate) fn symmetric_eigen_into(a: &Mat<f64>, work: &mut EigenWork) -> Option<()> {
+    if a.nrows() < DIVIDE_AND_CONQUER_FROM {
+        return work.run(a, work.qr);
+    }
+    work.run(a, work.divide_and_conquer)?;
+    if refine(a, &mut work.values, &mut work.vectors) <= REFINED_RESIDUAL {
+        return Some(());
+    }
+    work.run(a, work.qr)
+}
+
+/// The nonzeros of a matrix by rows (a tree's mass-scaled stiffness has about 3 per row).
+struct SparseRows {
+    starts: Vec<usize>,
+    columns: Vec<usize>,
+    values: Vec<f64>,
+}
+
+impl SparseRows {
+    fn of(a: &Mat<f64>) -> SparseRows {
+        let n = a.nrows();
+        let (mut starts, mut columns, mut values) = (vec![0], Vec::new(), Vec::new());
+        for i in 0..n {
+            for j in 0..n {
+                let v = a[(i, j)];
+                if v != 0.0 {
+                    columns.push(j);
+                    values.push(v);
+                }
+            }
+            starts.push(columns.len());
+        }
+        SparseRows {
+            starts,
+            columns,
+            values,
+        }
+    }
+
+    /// `A X`.
+    fn times(&self, x: &Mat<f64>) -> Mat<f64> {
+        let n = self.starts.len() - 1;
+        let mut y = Mat::<f64>::zeros(n, x.ncols());
+        for c in 0..x.ncols() {
+            let xc = x.col(c);
+            for i in 0..n {
+                let range = self.starts[i]..self.starts[i + 1];
+                y[(i, c)] = self.columns[range.clone()]
+                    .iter()
+                    .zip(&self.values[range])
+                    .map(|(&j, v)| v * xc[j])
+                    .sum();
+            }
+        }
+        y
+    }
+
+    /// `‖A‖_∞`, an upper bound of `‖A‖₂`.
+    fn norm_inf(&self) -> f64 {
+        (0..self.starts.len() - 1)
+            .map(|i| {
+                self.values[self.starts[i]..self.starts[i + 1]]
+                    .iter()
+                    .map(|v| v.abs())
+                    .sum::<f64>()
+            })
+            .fold(0.0, f64::max)
+    }
+}
+
+/// One first-order Rayleigh–Ritz step on nearly exact eigenvectors `U`: with
+/// `S = Uᵀ A U`, the eigenvalues become `diag S` and `U ← U (I + E)`,
+/// `E_ij = S_ij / (S_jj − S_ii)` (zero within a pair too close to separate, where any
+/// mixture is an eigenvector to the same accuracy), columns renormalized. `A U` uses
+/// the sparsity of `A`. Returns the largest residual `‖Au − λu‖ / ‖A‖_∞` after it.
+fn refine(a: &Mat<f64>, values: &mut [f64], vectors: &mut Mat<f64>) -> f64 {
     let n = a.nrows();
-    let mut params: SelfAdjointEvdParams = faer::auto!(f64);
-    params.recursion_threshold = usize::MAX;
-    let par = if n >= 256 { Par::rayon(0) } else { Par::Seq };
-    let mut vectors = Mat::<f64>::zeros(n, n);
-    let mut values = Diag::<f64>::zeros(n);
-    let mut scratch = MemBuffer::new(evd::self_adjoint_evd_scratch::<f64>(
-        n,
-        ComputeEigenvectors::Yes,
-        par,
-        params.into(),
-    ));
-    evd::self_adjoint_evd(
-        a.as_ref(),
-        values.as_mut(),
-        Some(vectors.as_mut()),
-        par,
-        MemStack::new(&mut scratch),
-        params.into(),
-    )
-    .ok()?;
-    Some(((0..n).map(|i| values[i]).collect(), vectors))
+    let sparse = SparseRows::of(a);
+    let s = vectors.transpose() * sparse.times(vectors);
+    for (i, v) in values.iter_mut().enumerate() {
+        *v = s[(i, i)];
+    }
+    let e = Mat::from_fn(n, n, |i, j| {
+        let gap = values[j] - values[i];
+        if i == j || gap.abs() <= 1e3 * s[(i, j)].abs() {
+            0.0
+        } else {
+            s[(i, j)] / gap
+        }
+    });
+    let correction = &*vectors * &e;
+    *vectors += &correction;
+    for j in 0..n {
+        let norm = vectors.col(j).norm_l2();
+        vectors.col_mut(j).iter_mut().for_each(|x| *x /= norm);
+    }
+    if values.windows(2).any(|w| w[0] > w[1]) {
+        return f64::INFINITY; // reordered: let the QR iteration decide
+    }
+    let norm = sparse.norm_inf().max(f64::MIN_POSITIVE);
+    let av = sparse.times(vectors);
+    (0..n)
+        .map(|j| {
+            let lambda = values[j];
+            (0..n)
+                .map(|i| (av[(i, j)] - lambda * vectors[(i, j)]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+                / norm
+        })
+        .fold(0.0, f64::max)
 }
 
 /// The stiffness matrix `K` of the model (n × n, dense).
@@ -403,17 +686,17 @@ pub fn assemble_stiffness(model: &Model) -> Mat<f64> {
 }
 
 /// Static condensation of the massless joints.
-struct Condensation {
+pub(crate) struct Condensation {
     massive: Vec<usize>,
     massless: Vec<usize>,
     /// Condensed stiffness on the massive joints.
-    kc: Mat<f64>,
+    pub(crate) kc: Mat<f64>,
     /// `K_00⁻¹ K_0m`: massless rotations per unit massive rotation (negated).
     recovery: Mat<f64>,
 }
 
 impl Condensation {
-    fn new(k: &Mat<f64>, massive: &[usize], massless: &[usize]) -> Option<Self> {
+    pub(crate) fn new(k: &Mat<f64>, massive: &[usize], massless: &[usize]) -> Option<Self> {
         let pick = |rows: &[usize], cols: &[usize]| {
             Mat::from_fn(rows.len(), cols.len(), |i, j| k[(rows[i], cols[j])])
         };
@@ -439,7 +722,7 @@ impl Condensation {
     }
 
     /// Full-length shapes from shapes on the massive joints.
-    fn expand(&self, phi_massive: &Mat<f64>, n: usize) -> Mat<f64> {
+    pub(crate) fn expand(&self, phi_massive: &Mat<f64>, n: usize) -> Mat<f64> {
         let modes = phi_massive.ncols();
         let mut full = Mat::<f64>::zeros(n, modes);
         for (row, &i) in self.massive.iter().enumerate() {
