@@ -16,8 +16,9 @@ use faer::sparse::{SparseColMat, Triplet};
 use faer::{Mat, Side};
 use rand::{Rng, SeedableRng};
 
-/// Relative residual bound `|β s| / θ` at which a Ritz pair counts as converged.
-const RITZ_TOLERANCE: f64 = 1e-13;
+/// Relative residual bound `|β s| / θ` at which a Ritz pair counts as converged (the
+/// Ritz value's error is about its square).
+const RITZ_TOLERANCE: f64 = 1e-11;
 /// Memory the Lanczos basis may take, bytes.
 const BASIS_BYTES: usize = 1 << 29;
 /// The shift, relative to the mean `K_ii / M_ii`, is `−SHIFT_FRACTION / n²`: well below
@@ -116,7 +117,7 @@ fn rigid_vectors(
     let mut rigid = Mat::<f64>::zeros(n, parts.len());
     for (p, part) in parts.iter().enumerate() {
         let total: f64 = part.iter().map(|&i| mass[i]).sum();
-        if !(total > 0.0) {
+        if total.is_nan() || total <= 0.0 {
             return Err(ModalError::MassNotPositive {
                 model: origin.to_string(),
             });
@@ -169,13 +170,26 @@ fn factorize(
     b.sp_cholesky(Side::Lower).ok()
 }
 
-/// `x ← x − R Rᵀ M x` for `M`-orthonormal columns `R`.
-fn project_out(x: &mut [f64], basis: &[f64], columns: usize, mass: &[f64]) {
+/// `x ← x − V Vᵀ M x` for the `M`-orthonormal columns of `basis` (column-major, `n`
+/// rows), by classical Gram–Schmidt as two matrix–vector products, repeated once when
+/// the first pass cancelled much of `x` (the DGKS criterion).
+fn project_out(x: &mut [f64], basis: &[f64], mass: &[f64], mx: &mut [f64]) {
     let n = x.len();
-    for c in 0..columns {
-        let v = &basis[c * n..(c + 1) * n];
-        let dot: f64 = (0..n).map(|i| v[i] * mass[i] * x[i]).sum();
-        x.iter_mut().zip(v).for_each(|(xi, vi)| *xi -= dot * vi);
+    if basis.is_empty() {
+        return;
+    }
+    let v = faer::MatRef::from_column_major_slice(basis, n, basis.len() / n);
+    for _ in 0..2 {
+        let before = m_norm(x, mass);
+        mx.iter_mut()
+            .zip(x.iter().zip(mass))
+            .for_each(|(y, (xi, mi))| *y = xi * mi);
+        let h = v.transpose() * faer::ColRef::from_slice(mx);
+        let vh = v * &h;
+        x.iter_mut().zip(vh.iter()).for_each(|(xi, p)| *xi -= p);
+        if m_norm(x, mass) > std::f64::consts::FRAC_1_SQRT_2 * before {
+            break;
+        }
     }
 }
 
@@ -199,19 +213,23 @@ fn lanczos(
 ) -> Result<(Vec<f64>, Mat<f64>), ModalError> {
     use faer::linalg::solvers::Solve as _;
     let n = mass.len();
-    let rigid_flat: Vec<f64> = (0..rigid.ncols())
-        .flat_map(|p| rigid.col(p).iter().copied().collect::<Vec<_>>())
-        .collect();
     let cap = (BASIS_BYTES / (8 * n).max(1)).max(2 * count + 8);
     let max_basis = available.min(cap);
-    let mut basis: Vec<f64> = Vec::with_capacity(n * (max_basis + 1).min(available + 1));
+    // The rigid-body vectors first, then the Lanczos vectors: one column-major matrix.
+    let rigid_count = rigid.ncols();
+    let mut basis: Vec<f64> =
+        Vec::with_capacity(n * (rigid_count + (max_basis + 1).min(available + 1)).min(1 << 26));
+    for p in 0..rigid_count {
+        basis.extend(rigid.col(p).iter());
+    }
     let (mut alpha, mut beta) = (Vec::<f64>::new(), Vec::<f64>::new());
+    let mut mx = vec![0.0; n];
 
     // A seeded random start: no mode is missed by symmetry.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x5eed);
     let mut v: Vec<f64> = (0..n).map(|_| rng.random::<f64>() - 0.5).collect();
     let mut w = vec![0.0; n];
-    project_out(&mut v, &rigid_flat, rigid.ncols(), mass);
+    project_out(&mut v, &basis, mass, &mut mx);
     let norm = m_norm(&v, mass);
     v.iter_mut().for_each(|x| *x /= norm);
     basis.extend_from_slice(&v);
@@ -219,7 +237,8 @@ fn lanczos(
     let mut column = faer::Mat::<f64>::zeros(n, 1);
     loop {
         let j = alpha.len();
-        let vj = &basis[j * n..(j + 1) * n];
+        let offset = (rigid_count + j) * n;
+        let vj = &basis[offset..offset + n];
         for i in 0..n {
             column[(i, 0)] = mass[i] * vj[i];
         }
@@ -229,11 +248,9 @@ fn lanczos(
             .for_each(|(i, x)| *x = column[(i, 0)]);
         let a: f64 = (0..n).map(|i| vj[i] * mass[i] * w[i]).sum();
         alpha.push(a);
-        // Full reorthogonalization, twice, against the basis and the rigid vectors.
-        for _ in 0..2 {
-            project_out(&mut w, &basis, j + 1, mass);
-            project_out(&mut w, &rigid_flat, rigid.ncols(), mass);
-        }
+        // Full reorthogonalization against the rigid vectors and the basis (which
+        // removes α v_j and β v_{j−1} as well).
+        project_out(&mut w, &basis, mass, &mut mx);
         let b = m_norm(&w, mass);
         let steps = j + 1;
         let check = steps >= count && (steps % 5 == 0 || steps == max_basis || b == 0.0);
@@ -257,15 +274,13 @@ fn lanczos(
                 for r in 0..count {
                     let k = steps - 1 - r;
                     values.push(theta[k]);
-                    for c in 0..steps {
-                        let coefficient = s[(c, k)];
-                        let vc = &basis[c * n..(c + 1) * n];
-                        for i in 0..n {
-                            vectors[(i, r)] += coefficient * vc[i];
-                        }
-                    }
-                    let mut x: Vec<f64> = vectors.col(r).iter().copied().collect();
-                    project_out(&mut x, &rigid_flat, rigid.ncols(), mass);
+                    let lanczos = faer::MatRef::from_column_major_slice(
+                        &basis[rigid_count * n..(rigid_count + steps) * n],
+                        n,
+                        steps,
+                    );
+                    let mut x: Vec<f64> = (lanczos * s.col(k)).iter().copied().collect();
+                    project_out(&mut x, &basis[..rigid_count * n], mass, &mut mx);
                     let norm = m_norm(&x, mass);
                     for i in 0..n {
                         vectors[(i, r)] = x[i] / norm;

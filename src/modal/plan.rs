@@ -182,11 +182,10 @@ impl ModalPlan {
             }
             match (&mut full, self.row[a], self.row[b]) {
                 (None, Some(ra), Some(rb)) => {
-                    let (sa, sb) = (self.sqrt_mass[ra], self.sqrt_mass[rb]);
-                    self.standard[(ra, ra)] += k / (sa * sa);
-                    self.standard[(rb, rb)] += k / (sb * sb);
-                    self.standard[(ra, rb)] -= k / (sa * sb);
-                    self.standard[(rb, ra)] -= k / (sa * sb);
+                    self.standard[(ra, ra)] += k;
+                    self.standard[(rb, rb)] += k;
+                    self.standard[(ra, rb)] -= k;
+                    self.standard[(rb, ra)] -= k;
                 }
                 (Some(full), _, _) => {
                     full[(a, a)] += k;
@@ -211,6 +210,17 @@ impl ModalPlan {
             }
             self.work.recovery = Some(condensed);
         } else {
+            // Scaled once assembled, as `K_ij / (√m_i √m_j)`: the same rounding as the
+            // general path, so that both give the same bits.
+            let nm = self.massive.len();
+            for j in 0..nm {
+                for i in 0..nm {
+                    let kij = self.standard[(i, j)];
+                    if kij != 0.0 {
+                        self.standard[(i, j)] = kij / (self.sqrt_mass[i] * self.sqrt_mass[j]);
+                    }
+                }
+            }
             self.work.recovery = None;
         }
         Ok(())
@@ -237,14 +247,12 @@ impl ModalPlan {
             for (p, part) in self.parts.iter().enumerate() {
                 exact.clear();
                 exact.resize(nm, 0.0);
-                let mut norm2 = 0.0;
                 for &i in part {
                     if let Some(r) = self.row[i] {
                         exact[r] = self.sqrt_mass[r];
-                        norm2 += exact[r] * exact[r];
                     }
                 }
-                let norm = norm2.sqrt();
+                let norm = faer::ColRef::from_slice(exact).norm_l2();
                 exact.iter_mut().for_each(|x| *x /= norm);
                 if replace {
                     for (r, &x) in exact.iter().enumerate() {
@@ -273,8 +281,8 @@ impl ModalPlan {
             });
         }
         let modes = &mut self.modes;
-        for r in 0..nm {
-            let w = if r < rigid_count { 0.0 } else { values[r] };
+        for (r, &value) in values.iter().enumerate() {
+            let w = if r < rigid_count { 0.0 } else { value };
             modes.omega2[r] = w;
             modes.frequency_hz[r] = w.max(0.0).sqrt() / (2.0 * PI);
         }
