@@ -2,8 +2,7 @@
 //! solve and closed forms; the modal plan against the general dense path; the dense
 //! size guard.
 
-#[path = "common/mod.rs"]
-mod common;
+use crate::common;
 
 use beco::modal::{self, Assembly, Method, ModalError, ModalPlan};
 use beco::model::{LoadOptions, Model};

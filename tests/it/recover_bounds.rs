@@ -6,8 +6,7 @@
 //! The records are made by a model other than the one that interprets them where the
 //! case allows (other damping), as a real flight would be.
 
-#[path = "common/mod.rs"]
-mod common;
+use crate::common;
 
 use beco::flight::{read_record, ReadOptions};
 use beco::model::{LoadOptions, Model};
