@@ -7,6 +7,7 @@
 //! at `k/(N·dt)` Hz.
 
 pub mod deconvolve;
+pub mod identify;
 
 use faer::c64;
 use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};

@@ -72,3 +72,30 @@ pub fn random_tree_spec(n: usize, seed: u64, massless: f64) -> String {
     }
     text
 }
+
+/// The "true" vehicle of the no-inverse-crime tests (issue #12): the Ranger final spec
+/// with the payload spring 44–45 15 % softer, the adapter spring 43–44 8 % stiffer, the
+/// engine branch 41–46 10 % softer and 2 % damping instead of 1 %.
+pub fn perturbed_ranger_text() -> String {
+    let nominal = std::fs::read_to_string(spec_path("ranger_final.toml")).expect("shipped spec");
+    let replace = |text: String, from: &str, to: &str| {
+        assert!(text.contains(from), "the shipped spec has no `{from}`");
+        text.replacen(from, to, 1)
+    };
+    let text = replace(
+        nominal,
+        "{ between = [44, 45], k = 0.9520e8 }",
+        "{ between = [44, 45], k = 0.8092e8 }",
+    );
+    let text = replace(
+        text,
+        "{ between = [43, 44], k = 0.1970e9 }",
+        "{ between = [43, 44], k = 0.21276e9 }",
+    );
+    let text = replace(
+        text,
+        "{ between = [41, 46], k = 0.5980e8 }",
+        "{ between = [41, 46], k = 0.5382e8 }",
+    );
+    replace(text, "default_zeta = 0.01", "default_zeta = 0.02")
+}

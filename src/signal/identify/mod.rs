@@ -1,0 +1,567 @@
+//! Modal identification of a free decay: the frequencies, damping ratios and
+//! amplitudes of the modes a record shows, each with its standard deviation, from the
+//! samples of one or several outputs after the forcing has ended.
+//!
+//! **Method.** (1) The record is low-pass filtered and decimated to about three times
+//! the band's upper edge ([`Decimator`]: a linear-phase FIR whose valid outputs keep
+//! every pole exactly). (2) The Eigensystem Realization Algorithm (Juang & Pappa,
+//! 1985) on the multi-output block Hankel matrix gives the poles and amplitudes at
+//! every model order from 2 to [`IdentifyOptions::max_order`] from one decomposition.
+//! (3) A stabilization check over the orders keeps the poles whose frequency, damping
+//! and amplitudes (and, with several outputs, shape) repeat from order to order
+//! ([`StabilityCriteria`]); clusters of stable poles present at enough orders are the
+//! candidate modes. (4) The candidates are refined jointly by maximum likelihood
+//! (nonlinear least squares on the decimated samples, every parameter free, from the
+//! realization's poles), whose inverse Fisher information gives each mode's
+//! covariance. (5) A candidate whose amplitudes are not significantly non-zero (Wald
+//! statistic below [`IdentifyOptions::min_significance`]) is noise that happened to
+//! stabilize: it is dropped and the rest refitted. What is left inside the band is
+//! reported; candidates outside it stay in the fit (so they do not bias the others)
+//! but are not reported.
+//!
+//! **Conventions.** Time runs from the first sample given. A mode contributes
+//! `A_a e^{−ζω(t)} cos(ω_d t + φ_a)` to output `a` (ω = 2πf the natural angular
+//! frequency, `ω_d = ω√(1−ζ²)`), so `A_a` is its amplitude at the first sample, in the
+//! output's unit, and `φ_a` its phase there. Frequencies are natural frequencies
+//! `|s|/2π` and damping ratios `−Re s/|s|` of the continuous pole `s`, the quantities a
+//! model with modal damping has. Each output also carries a constant (a rigid-body
+//! acceleration, a bias), fitted and not reported. Standard deviations are first-order
+//! (asymptotically exact for white noise); [`IdentifiedMode::order_spread_hz`] says
+//! how much the realization itself moved over the stable orders.
+
+mod decimate;
+mod era;
+mod refine;
+mod stabilization;
+
+pub use decimate::Decimator;
+pub use stabilization::{PoleStatus, StabilityCriteria, StabilizationPole};
+
+use super::SignalError;
+use era::Realization;
+use faer::c64;
+use refine::{Data, Fit, Pole};
+use stabilization::{Cluster, PhysicalPole};
+
+/// How to identify.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct IdentifyOptions {
+    /// Modes are reported inside this band, Hz; its upper edge also sets the
+    /// decimation. `(0, ∞)` reports everything up to 0.35 of the sample rate.
+    pub band_hz: (f64, f64),
+    /// Largest model order of the realization (states; two per mode).
+    pub max_order: usize,
+    /// Block rows of the Hankel matrix; `None`: a third of the decimated samples, at
+    /// most 240 rows over all outputs.
+    pub hankel_rows: Option<usize>,
+    pub stability: StabilityCriteria,
+    /// Poles with a damping ratio at or above this are not structural modes.
+    pub max_damping: f64,
+    /// Smallest Wald statistic (amplitude over its standard deviation, jointly over the
+    /// outputs) of a reported mode.
+    pub min_significance: f64,
+    /// Fewest cycles of a mode inside the window.
+    pub min_cycles: f64,
+}
+
+impl Default for IdentifyOptions {
+    fn default() -> Self {
+        IdentifyOptions {
+            band_hz: (0.0, f64::INFINITY),
+            max_order: 80,
+            hankel_rows: None,
+            stability: StabilityCriteria::default(),
+            max_damping: 0.2,
+            min_significance: 5.0,
+            min_cycles: 1.5,
+        }
+    }
+}
+
+/// A mode's amplitude and phase at one output, at the window's first sample.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct ModeAmplitude {
+    /// In the output's unit.
+    pub amplitude: f64,
+    pub amplitude_std: f64,
+    pub phase_rad: f64,
+    pub phase_std_rad: f64,
+}
+
+/// An identified mode.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct IdentifiedMode {
+    pub frequency_hz: f64,
+    pub frequency_std_hz: f64,
+    pub damping_ratio: f64,
+    pub damping_ratio_std: f64,
+    /// One per output, in the order given.
+    pub amplitudes: Vec<ModeAmplitude>,
+    /// How many standard deviations the mode's amplitudes are from zero, jointly.
+    pub significance: f64,
+    /// Orders at which the realization had the mode stable.
+    pub stable_orders: usize,
+    /// Standard deviation of the realization's frequency and damping ratio over those
+    /// orders (a diagnostic; the standard deviations above are the refined estimate's).
+    pub order_spread_hz: f64,
+    pub order_spread_damping: f64,
+}
+
+/// A candidate mode that was not reported, and why.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RejectedMode {
+    pub frequency_hz: f64,
+    pub damping_ratio: f64,
+    pub significance: f64,
+    pub reason: String,
+}
+
+/// What a free decay shows.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Identification {
+    /// The modes inside the band, by frequency.
+    pub modes: Vec<IdentifiedMode>,
+    /// Stable candidates inside the band that were not reported.
+    pub rejected: Vec<RejectedMode>,
+    /// Every pole of every order (the stabilization diagram), up to the decimated
+    /// Nyquist frequency.
+    pub diagram: Vec<StabilizationPole>,
+    /// The orders computed.
+    pub orders: Vec<usize>,
+    /// The band used, Hz (the upper edge limited by the sample rate).
+    pub band_hz: (f64, f64),
+    /// Samples given and their step, s.
+    pub samples: usize,
+    pub dt_s: f64,
+    /// Decimation factor and the Hankel matrix's block rows.
+    pub decimation: usize,
+    pub hankel_rows: usize,
+    /// RMS of each output's residual after the fit, in the output's unit.
+    pub residual_rms: Vec<f64>,
+    /// Singular values of the Hankel matrix relative to the largest, up to the largest
+    /// order computed (the gap after the signal's part tells its order).
+    pub singular_values: Vec<f64>,
+}
+
+impl Identification {
+    /// Length of the window, s.
+    pub fn duration_s(&self) -> f64 {
+        self.samples.saturating_sub(1) as f64 * self.dt_s
+    }
+}
+
+/// One quantity estimated from several records: their inverse-variance weighted mean,
+/// its standard deviation (inflated by the Birge ratio `√(χ²/dof)` when the records
+/// disagree by more than their uncertainties, so that a real spread between flights is
+/// not hidden), and the plain spread between the records.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct PooledEstimate {
+    pub value: f64,
+    pub std: f64,
+    /// Sample standard deviation of the records' values (0 for one record).
+    pub spread: f64,
+    /// `χ²/dof` of the records about the mean (0 for one record).
+    pub chi2_per_dof: f64,
+    pub count: usize,
+}
+
+impl PooledEstimate {
+    /// Pools `(value, standard deviation)` pairs; an empty slice gives NaN.
+    pub fn of(estimates: &[(f64, f64)]) -> PooledEstimate {
+        let count = estimates.len();
+        let n = count as f64;
+        let exact = estimates.iter().any(|(_, s)| !(*s > 0.0));
+        let weight = |s: f64| if exact { 1.0 } else { 1.0 / (s * s) };
+        let total: f64 = estimates.iter().map(|(_, s)| weight(*s)).sum();
+        let value = estimates.iter().map(|(v, s)| weight(*s) * v).sum::<f64>() / total;
+        let spread = if count > 1 {
+            (estimates
+                .iter()
+                .map(|(v, _)| (v - value).powi(2))
+                .sum::<f64>()
+                / (n - 1.0))
+                .sqrt()
+        } else {
+            0.0
+        };
+        let chi2_per_dof = if count > 1 && !exact {
+            estimates
+                .iter()
+                .map(|(v, s)| ((v - value) / s).powi(2))
+                .sum::<f64>()
+                / (n - 1.0)
+        } else {
+            0.0
+        };
+        let std = if exact {
+            spread / n.sqrt()
+        } else {
+            total.sqrt().recip() * chi2_per_dof.sqrt().max(1.0)
+        };
+        PooledEstimate {
+            value,
+            std,
+            spread,
+            chi2_per_dof,
+            count,
+        }
+    }
+}
+
+/// Identifies the modes of the free decay `outputs` (one slice per output, equal
+/// lengths, sampled every `dt_s`). See the module docs for the method.
+pub fn identify(
+    outputs: &[&[f64]],
+    dt_s: f64,
+    options: &IdentifyOptions,
+) -> Result<Identification, SignalError> {
+    let (band_hz, samples) = check(outputs, dt_s, options)?;
+    let decimator = Decimator::new(1.0 / dt_s, band_hz.1);
+    let decimated: Vec<Vec<f64>> = outputs.iter().map(|y| decimator.apply(y)).collect();
+    let n = decimated[0].len();
+    let q = outputs.len();
+    let step_s = dt_s * decimator.factor() as f64;
+    let rows = options
+        .hankel_rows
+        .unwrap_or((n / 3).min(240 / q))
+        .min(n / 2);
+    let max_order = options.max_order.min(q * (rows - 1)).min(n / 3);
+    if rows < 4 || max_order < 2 {
+        return Err(SignalError::Lengths(format!(
+            "{samples} samples ({n} after decimation by {}) are too few to identify modes up to {:.1} Hz; give a longer window",
+            decimator.factor(),
+            band_hz.1
+        )));
+    }
+    let realization = Realization::new(&decimated, rows)?;
+    let orders: Vec<usize> = (1..=max_order / 2).map(|k| 2 * k).collect();
+    let nyquist_hz = 0.5 / step_s;
+    let poles: Vec<(usize, Vec<PhysicalPole>)> = orders
+        .iter()
+        .map(|&order| {
+            let poles = realization
+                .poles(order)
+                .iter()
+                .map(|p| PhysicalPole::of(p, order, step_s))
+                .filter(|p| p.frequency_hz.is_finite() && p.frequency_hz < nyquist_hz)
+                .collect();
+            (order, poles)
+        })
+        .collect();
+    let (diagram, clusters) =
+        stabilization::stabilize(&poles, &options.stability, options.max_damping);
+
+    let times_s: Vec<f64> = (0..n)
+        .map(|k| (k * decimator.factor() + decimator.delay()) as f64 * dt_s)
+        .collect();
+    let data = Data {
+        times_s: &times_s,
+        outputs: &decimated,
+    };
+    let window_s = (samples - 1) as f64 * dt_s;
+    let (fit, kept, mut rejected) = fit_significant(&data, clusters, options, window_s);
+    let mut modes = Vec::new();
+    let mut residual_rms = vec![f64::NAN; q];
+    if let Some(fit) = fit {
+        residual_rms = fit.residual_rms.clone();
+        for (m, cluster) in kept.iter().enumerate() {
+            let (f, f_std, zeta, zeta_std) = fit.frequency_and_damping(m);
+            if f < band_hz.0 || f > band_hz.1 {
+                continue;
+            }
+            let (order_spread_hz, order_spread_damping) = cluster.spread();
+            let pole = fit.poles[m];
+            let z = c64::from_polar((-pole.alpha * dt_s).exp(), pole.omega * dt_s);
+            let gain = decimator.gain(z).norm();
+            modes.push(IdentifiedMode {
+                frequency_hz: f,
+                frequency_std_hz: f_std,
+                damping_ratio: zeta,
+                damping_ratio_std: zeta_std,
+                amplitudes: (0..q)
+                    .map(|a| {
+                        let (amplitude, amplitude_std, phase_rad, phase_std_rad) =
+                            fit.amplitude(m, a);
+                        let phase = decimator.gain(z).arg();
+                        ModeAmplitude {
+                            amplitude: amplitude / gain,
+                            amplitude_std: amplitude_std / gain,
+                            phase_rad: wrap(phase_rad - phase),
+                            phase_std_rad,
+                        }
+                    })
+                    .collect(),
+                significance: fit.significance(m),
+                stable_orders: cluster.poles.len(),
+                order_spread_hz,
+                order_spread_damping,
+            });
+        }
+    }
+    rejected.retain(|r| r.frequency_hz >= band_hz.0 && r.frequency_hz <= band_hz.1);
+    modes.sort_by(|a, b| a.frequency_hz.total_cmp(&b.frequency_hz));
+    Ok(Identification {
+        modes,
+        rejected,
+        diagram,
+        orders,
+        band_hz,
+        samples,
+        dt_s,
+        decimation: decimator.factor(),
+        hankel_rows: rows,
+        residual_rms,
+        singular_values: relative_singular_values(&realization.singular_values, max_order),
+    })
+}
+
+fn relative_singular_values(values: &[f64], count: usize) -> Vec<f64> {
+    let largest = values.first().copied().unwrap_or(0.0);
+    values
+        .iter()
+        .take(count)
+        .map(|v| if largest > 0.0 { v / largest } else { 0.0 })
+        .collect()
+}
+
+/// The phase in (−π, π].
+fn wrap(phase: f64) -> f64 {
+    let tau = std::f64::consts::TAU;
+    let wrapped = phase - tau * (phase / tau).round();
+    if wrapped <= -std::f64::consts::PI {
+        wrapped + tau
+    } else {
+        wrapped
+    }
+}
+
+/// The band actually used and the number of samples, or what is wrong with the input.
+fn check(
+    outputs: &[&[f64]],
+    dt_s: f64,
+    options: &IdentifyOptions,
+) -> Result<((f64, f64), usize), SignalError> {
+    let value = |what: &str, value: f64, requirement: &'static str| SignalError::Value {
+        what: what.to_string(),
+        value,
+        requirement,
+    };
+    if !(dt_s.is_finite() && dt_s > 0.0) {
+        return Err(value("the sampling step", dt_s, "positive and finite"));
+    }
+    let Some(first) = outputs.first() else {
+        return Err(SignalError::Lengths("no output to identify".into()));
+    };
+    if outputs.iter().any(|y| y.len() != first.len()) {
+        return Err(SignalError::Lengths(
+            "the outputs to identify have different lengths".into(),
+        ));
+    }
+    for y in outputs {
+        if let Some(index) = y.iter().position(|v| !v.is_finite()) {
+            return Err(SignalError::NonFinite { index });
+        }
+    }
+    let (lo, hi) = options.band_hz;
+    if !(lo.is_finite() && lo >= 0.0) {
+        return Err(value(
+            "the band's lower edge",
+            lo,
+            "finite and not negative",
+        ));
+    }
+    let top = 0.35 / dt_s;
+    let hi = hi.min(top);
+    if hi.is_nan() || hi <= lo {
+        return Err(value(
+            "the band's upper edge",
+            options.band_hz.1,
+            "above the lower edge and below 0.35 of the sample rate",
+        ));
+    }
+    if !(options.min_significance.is_finite() && options.min_significance >= 0.0) {
+        return Err(value(
+            "the significance threshold",
+            options.min_significance,
+            "finite and not negative",
+        ));
+    }
+    Ok(((lo, hi), first.len()))
+}
+
+/// Refines the clusters' poles jointly, dropping those that are not significant (or
+/// not physical) until all are; returns the fit, the clusters it kept (in the fit's
+/// order) and the rejected ones.
+fn fit_significant(
+    data: &Data<'_>,
+    mut clusters: Vec<Cluster>,
+    options: &IdentifyOptions,
+    window_s: f64,
+) -> (Option<Fit>, Vec<Cluster>, Vec<RejectedMode>) {
+    let mut rejected = Vec::new();
+    let reject = |rejected: &mut Vec<RejectedMode>, c: &Cluster, significance: f64, why: &str| {
+        rejected.push(RejectedMode {
+            frequency_hz: c.median_frequency_hz(),
+            damping_ratio: c.median_damping_ratio(),
+            significance,
+            reason: why.to_string(),
+        })
+    };
+    loop {
+        if clusters.is_empty() {
+            return (None, clusters, rejected);
+        }
+        let initial: Vec<Pole> = clusters
+            .iter()
+            .map(|c| {
+                let omega = std::f64::consts::TAU * c.median_frequency_hz();
+                let zeta = c.median_damping_ratio();
+                Pole {
+                    alpha: zeta * omega,
+                    omega: omega * (1.0 - zeta * zeta).max(0.0).sqrt(),
+                }
+            })
+            .collect();
+        let Some(fit) = refine::refine(data, &initial) else {
+            // Singular: the weakest-looking candidate (fewest stable orders) goes.
+            let weakest = (0..clusters.len())
+                .min_by_key(|&i| clusters[i].poles.len())
+                .unwrap_or(0);
+            let cluster = clusters.remove(weakest);
+            reject(
+                &mut rejected,
+                &cluster,
+                0.0,
+                "its fit with the others is singular",
+            );
+            continue;
+        };
+        // The worst offender goes first, then the fit is redone.
+        let verdicts: Vec<(usize, f64, Option<&str>)> = (0..clusters.len())
+            .map(|m| {
+                let (f, _, zeta, _) = fit.frequency_and_damping(m);
+                let significance = fit.significance(m);
+                let why = if !(zeta > 0.0 && zeta < options.max_damping) {
+                    Some("its refined damping ratio is not that of a structural mode")
+                } else if f * window_s < options.min_cycles {
+                    Some("too few cycles inside the window")
+                } else if significance < options.min_significance {
+                    Some("its amplitude is not significantly above the noise")
+                } else {
+                    None
+                };
+                (m, significance, why)
+            })
+            .collect();
+        let worst = verdicts
+            .iter()
+            .filter(|(_, _, why)| why.is_some())
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        match worst {
+            None => return (Some(fit), clusters, rejected),
+            Some(&(m, significance, why)) => {
+                let cluster = clusters.remove(m);
+                reject(
+                    &mut rejected,
+                    &cluster,
+                    significance,
+                    why.unwrap_or_default(),
+                );
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn decay(f_hz: f64, zeta: f64, amplitude: f64, phase: f64, t: f64) -> f64 {
+        let w = std::f64::consts::TAU * f_hz;
+        amplitude * (-zeta * w * t).exp() * (w * (1.0 - zeta * zeta).sqrt() * t + phase).cos()
+    }
+
+    #[test]
+    fn exact_free_decay_at_two_outputs() {
+        let dt = 1.0 / 2000.0;
+        let modes = [
+            (12.3, 0.015, 1.0, 0.3),
+            (47.0, 0.02, 0.4, -1.0),
+            (81.5, 0.01, 0.2, 2.0),
+        ];
+        let shapes = [[1.0, -0.5], [0.7, 0.9], [1.0, 0.2]];
+        let outputs: Vec<Vec<f64>> = (0..2)
+            .map(|a| {
+                (0..4000)
+                    .map(|k| {
+                        let t = k as f64 * dt;
+                        0.05 + modes
+                            .iter()
+                            .zip(&shapes)
+                            .map(|(&(f, z, amp, ph), s)| decay(f, z, amp * s[a], ph, t))
+                            .sum::<f64>()
+                    })
+                    .collect()
+            })
+            .collect();
+        let views: Vec<&[f64]> = outputs.iter().map(|v| v.as_slice()).collect();
+        let options = IdentifyOptions {
+            band_hz: (1.0, 150.0),
+            ..IdentifyOptions::default()
+        };
+        let id = identify(&views, dt, &options).unwrap();
+        assert_eq!(id.modes.len(), 3, "{:#?}", id.modes);
+        for (mode, (&(f, z, amp, ph), s)) in id.modes.iter().zip(modes.iter().zip(&shapes)) {
+            assert!((mode.frequency_hz / f - 1.0).abs() < 1e-9, "{mode:?}");
+            assert!((mode.damping_ratio / z - 1.0).abs() < 1e-7, "{mode:?}");
+            for (got, shape) in mode.amplitudes.iter().zip(s) {
+                let expected = amp * shape;
+                let (expected_amp, expected_phase) = if expected < 0.0 {
+                    (-expected, wrap(ph + std::f64::consts::PI))
+                } else {
+                    (expected, ph)
+                };
+                assert!((got.amplitude / expected_amp - 1.0).abs() < 1e-7, "{got:?}");
+                assert!(
+                    (wrap(got.phase_rad - expected_phase)).abs() < 1e-7,
+                    "{got:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn bad_input_is_refused() {
+        let y = vec![0.0; 100];
+        let o = IdentifyOptions::default();
+        assert!(identify(&[], 1e-3, &o).is_err());
+        assert!(identify(&[&y], 0.0, &o).is_err());
+        assert!(identify(&[&y, &y[..50]], 1e-3, &o).is_err());
+        let mut bad = y.clone();
+        bad[7] = f64::NAN;
+        assert_eq!(
+            identify(&[&bad], 1e-3, &o).unwrap_err(),
+            SignalError::NonFinite { index: 7 }
+        );
+        assert!(identify(&[&y[..10]], 1e-3, &o).is_err());
+    }
+
+    #[test]
+    fn pooling_weights_by_variance_and_inflates_for_disagreement() {
+        let p = PooledEstimate::of(&[(10.0, 1.0), (12.0, 2.0)]);
+        // Weights 1 and 1/4: (10 + 3)/1.25 = 10.4; χ² = 0.16 + 0.64 = 0.8 on 1 dof.
+        assert!((p.value - 10.4).abs() < 1e-12);
+        assert!((p.std - 1.25f64.sqrt().recip()).abs() < 1e-12);
+        assert!((p.chi2_per_dof - 0.8).abs() < 1e-12);
+        let apart = PooledEstimate::of(&[(10.0, 0.1), (12.0, 0.1)]);
+        // χ²/dof = 200: the σ of the mean, 0.0707, grows by √200.
+        assert!((apart.std - 0.1 / 2f64.sqrt() * 200f64.sqrt()).abs() < 1e-9);
+        assert!((apart.spread - 2f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn phase_wraps_into_the_half_open_interval() {
+        assert!((wrap(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
+        assert!((wrap(-0.5) + 0.5).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,468 @@
+//! Maximum-likelihood refinement of the candidate modes and their covariance.
+//!
+//! The decimated free decay of `q` outputs is fitted, in weighted least squares
+//! (weights `1/σ_a²`, σ_a each output's residual RMS), by
+//!
+//! `y_a(τ) = c_a + Σ_m e^{−α_m τ} (B_am cos ω_m τ + C_am sin ω_m τ)`
+//!
+//! with every parameter free (Levenberg–Marquardt from the realization's poles, with
+//! Marquardt's diagonal scaling). For white Gaussian noise this is the maximum
+//! likelihood estimate, and `s² (JᵀWJ)⁻¹` at the optimum (`s²` the weighted residual
+//! variance) its first-order covariance, attained asymptotically (the Cramér–Rao
+//! bound). Frequencies, damping ratios and amplitudes get their standard deviations
+//! from it by first-order propagation.
+
+use faer::linalg::solvers::DenseSolveCore;
+use faer::prelude::*;
+use faer::{Mat, Side};
+
+/// A mode in the fit's parameters: decay rate α (1/s) and damped angular frequency ω
+/// (rad/s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Pole {
+    pub alpha: f64,
+    pub omega: f64,
+}
+
+/// The fitted model and its covariance.
+#[derive(Debug, Clone)]
+pub(crate) struct Fit {
+    pub poles: Vec<Pole>,
+    /// `(B, C)` of each mode at each output: `[mode][output]`.
+    pub amplitudes: Vec<Vec<(f64, f64)>>,
+    /// Residual RMS of each output.
+    pub residual_rms: Vec<f64>,
+    covariance: Mat<f64>,
+    outputs: usize,
+}
+
+const MAX_ITERATIONS: usize = 100;
+/// Relative level below which a residual is round-off, not noise: the noise floor of
+/// an exact record (so that round-off fitted by a spurious pole is not significant).
+const ROUND_OFF: f64 = 1e-12;
+
+/// RMS deviation of the samples from their mean.
+fn spread(y: &[f64]) -> f64 {
+    let n = y.len() as f64;
+    let mean = y.iter().sum::<f64>() / n;
+    (y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt()
+}
+
+impl Fit {
+    fn modes(&self) -> usize {
+        self.poles.len()
+    }
+
+    /// Index of `B_am` in the parameter vector (`C_am` follows it).
+    fn amplitude_index(&self, mode: usize, output: usize) -> usize {
+        self.outputs + 2 * (mode * self.outputs + output)
+    }
+
+    /// Index of `α_m` (`ω_m` follows it).
+    fn pole_index(&self, mode: usize) -> usize {
+        self.outputs + 2 * self.modes() * self.outputs + 2 * mode
+    }
+
+    fn cov(&self, i: usize, j: usize) -> f64 {
+        self.covariance[(i, j)]
+    }
+
+    /// Natural frequency (Hz) and damping ratio of a mode, with their standard
+    /// deviations: `(f, σ_f, ζ, σ_ζ)`.
+    pub fn frequency_and_damping(&self, mode: usize) -> (f64, f64, f64, f64) {
+        let Pole { alpha, omega } = self.poles[mode];
+        let wn = alpha.hypot(omega);
+        let tau = std::f64::consts::TAU;
+        let grad_f = [alpha / wn / tau, omega / wn / tau];
+        let grad_z = [omega * omega / wn.powi(3), -alpha * omega / wn.powi(3)];
+        let p = self.pole_index(mode);
+        let quad = |g: [f64; 2]| {
+            let mut v = 0.0;
+            for (i, gi) in g.iter().enumerate() {
+                for (j, gj) in g.iter().enumerate() {
+                    v += gi * gj * self.cov(p + i, p + j);
+                }
+            }
+            v.max(0.0).sqrt()
+        };
+        (wn / tau, quad(grad_f), alpha / wn, quad(grad_z))
+    }
+
+    /// Amplitude and phase of a mode at an output (`y = A e^{−ατ} cos(ωτ + φ)`), with
+    /// their standard deviations: `(A, σ_A, φ, σ_φ)`.
+    pub fn amplitude(&self, mode: usize, output: usize) -> (f64, f64, f64, f64) {
+        let (b, c) = self.amplitudes[mode][output];
+        let a = b.hypot(c);
+        let i = self.amplitude_index(mode, output);
+        let (vbb, vbc, vcc) = (self.cov(i, i), self.cov(i, i + 1), self.cov(i + 1, i + 1));
+        if a == 0.0 {
+            return (0.0, (vbb + vcc).max(0.0).sqrt(), 0.0, std::f64::consts::PI);
+        }
+        let (gb, gc) = (b / a, c / a);
+        let var_a = gb * gb * vbb + 2.0 * gb * gc * vbc + gc * gc * vcc;
+        // φ = atan2(−C, B).
+        let (pb, pc) = (c / (a * a), -b / (a * a));
+        let var_phi = pb * pb * vbb + 2.0 * pb * pc * vbc + pc * pc * vcc;
+        (
+            a,
+            var_a.max(0.0).sqrt(),
+            (-c).atan2(b),
+            var_phi.max(0.0).sqrt(),
+        )
+    }
+
+    /// Wald statistic of a mode's amplitudes at every output: `√(θᵀ Σ_θ⁻¹ θ)`, the
+    /// number of standard deviations by which the mode is not zero.
+    pub fn significance(&self, mode: usize) -> f64 {
+        let q = self.outputs;
+        let first = self.amplitude_index(mode, 0);
+        let n = 2 * q;
+        let block = Mat::from_fn(n, n, |i, j| self.cov(first + i, first + j));
+        let theta = Mat::from_fn(n, 1, |i, _| {
+            let (b, c) = self.amplitudes[mode][i / 2];
+            if i % 2 == 0 {
+                b
+            } else {
+                c
+            }
+        });
+        let Ok(llt) = block.llt(Side::Lower) else {
+            return 0.0;
+        };
+        let solved = llt.solve(&theta);
+        let chi2: f64 = (0..n).map(|i| theta[(i, 0)] * solved[(i, 0)]).sum();
+        chi2.max(0.0).sqrt()
+    }
+}
+
+/// The samples' times (s from the window's start) and values of each output.
+pub(crate) struct Data<'a> {
+    pub times_s: &'a [f64],
+    pub outputs: &'a [Vec<f64>],
+}
+
+/// Fits the modes starting from `initial`; `None` when the normal equations are
+/// singular (two candidates that are one mode, say).
+pub(crate) fn refine(data: &Data<'_>, initial: &[Pole]) -> Option<Fit> {
+    let q = data.outputs.len();
+    let m = initial.len();
+    let n = data.times_s.len();
+    let parameters = q + 2 * m * q + 2 * m;
+    if n * q <= parameters + 2 {
+        return None;
+    }
+    // Amplitudes by linear least squares for the initial poles, then the weights.
+    let mut theta = vec![0.0; parameters];
+    let poles_at = |theta: &[f64]| -> Vec<Pole> {
+        (0..m)
+            .map(|k| Pole {
+                alpha: theta[q + 2 * m * q + 2 * k],
+                omega: theta[q + 2 * m * q + 2 * k + 1],
+            })
+            .collect()
+    };
+    for (k, p) in initial.iter().enumerate() {
+        theta[q + 2 * m * q + 2 * k] = p.alpha;
+        theta[q + 2 * m * q + 2 * k + 1] = p.omega;
+    }
+    linear_amplitudes(data, &poles_at(&theta), &mut theta)?;
+    let rms = residual_rms(data, &theta, m);
+    let weights: Vec<f64> = rms
+        .iter()
+        .map(|&r| if r > 0.0 { 1.0 / (r * r) } else { 1.0 })
+        .collect();
+
+    let mut cost = weighted_cost(data, &theta, m, &weights);
+    let mut mu = 1e-3;
+    for _ in 0..MAX_ITERATIONS {
+        let (jtj, jtr) = normal_equations(data, &theta, m, &weights);
+        let scale: Vec<f64> = (0..parameters)
+            .map(|i| jtj[(i, i)].max(1e-300).sqrt())
+            .collect();
+        let mut improved = false;
+        while mu < 1e12 {
+            let a = Mat::from_fn(parameters, parameters, |i, j| {
+                let damping = if i == j { mu } else { 0.0 };
+                jtj[(i, j)] / (scale[i] * scale[j]) + damping
+            });
+            let b = Mat::from_fn(parameters, 1, |i, _| jtr[i] / scale[i]);
+            let Ok(llt) = a.llt(Side::Lower) else {
+                mu *= 10.0;
+                continue;
+            };
+            let step = llt.solve(&b);
+            let trial: Vec<f64> = (0..parameters)
+                .map(|i| theta[i] + step[(i, 0)] / scale[i])
+                .collect();
+            let trial_cost = weighted_cost(data, &trial, m, &weights);
+            if trial_cost.is_finite() && trial_cost < cost {
+                let gain = (cost - trial_cost) / cost;
+                theta = trial;
+                cost = trial_cost;
+                mu = (mu / 10.0).max(1e-12);
+                improved = gain > 1e-12;
+                break;
+            }
+            mu *= 10.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    // The covariance with each output's noise variance from the final residual (on
+    // its degrees of freedom), never below the samples' round-off.
+    let rms = residual_rms(data, &theta, m);
+    let per_output = (parameters - 2 * m) / q + (2 * m).div_ceil(q);
+    let noise: Vec<f64> = (0..q)
+        .map(|a| {
+            let floor = ROUND_OFF * spread(&data.outputs[a]);
+            (rms[a] * (n as f64 / (n - per_output.min(n - 1)) as f64).sqrt()).max(floor)
+        })
+        .collect();
+    let weights: Vec<f64> = noise
+        .iter()
+        .map(|&s| if s > 0.0 { 1.0 / (s * s) } else { 1.0 })
+        .collect();
+    let (jtj, _) = normal_equations(data, &theta, m, &weights);
+    let covariance = invert_spd(&jtj)?;
+    let poles = poles_at(&theta);
+    let amplitudes = (0..m)
+        .map(|k| {
+            (0..q)
+                .map(|a| {
+                    let i = q + 2 * (k * q + a);
+                    (theta[i], theta[i + 1])
+                })
+                .collect()
+        })
+        .collect();
+    Some(Fit {
+        poles,
+        amplitudes,
+        residual_rms: rms,
+        covariance,
+        outputs: q,
+    })
+}
+
+/// `(JᵀWJ)⁻¹` of a symmetric positive definite matrix, by Cholesky after Jacobi
+/// scaling (the parameters differ in scale by many decades).
+fn invert_spd(a: &Mat<f64>) -> Option<Mat<f64>> {
+    let n = a.nrows();
+    let scale: Vec<f64> = (0..n).map(|i| a[(i, i)].max(1e-300).sqrt()).collect();
+    let scaled = Mat::from_fn(n, n, |i, j| a[(i, j)] / (scale[i] * scale[j]));
+    let llt = scaled.llt(Side::Lower).ok()?;
+    let inverse = llt.inverse();
+    let result = Mat::from_fn(n, n, |i, j| inverse[(i, j)] / (scale[i] * scale[j]));
+    let finite = (0..n).all(|j| (0..n).all(|i| result[(i, j)].is_finite()));
+    finite.then_some(result)
+}
+
+/// The modal basis at one time: `e^{−ατ} cos ωτ`, `e^{−ατ} sin ωτ`.
+fn basis(pole: Pole, tau: f64) -> (f64, f64) {
+    let envelope = (-pole.alpha * tau).exp();
+    let (s, c) = (pole.omega * tau).sin_cos();
+    (envelope * c, envelope * s)
+}
+
+/// The model's value at one output and time.
+fn model_value(theta: &[f64], m: usize, q: usize, output: usize, tau: f64) -> f64 {
+    let mut v = theta[output];
+    for k in 0..m {
+        let pole = Pole {
+            alpha: theta[q + 2 * m * q + 2 * k],
+            omega: theta[q + 2 * m * q + 2 * k + 1],
+        };
+        let (c, s) = basis(pole, tau);
+        let i = q + 2 * (k * q + output);
+        v += theta[i] * c + theta[i + 1] * s;
+    }
+    v
+}
+
+fn weighted_cost(data: &Data<'_>, theta: &[f64], m: usize, weights: &[f64]) -> f64 {
+    let q = data.outputs.len();
+    (0..q)
+        .map(|a| {
+            let sum: f64 = data
+                .times_s
+                .iter()
+                .zip(&data.outputs[a])
+                .map(|(&t, &y)| (y - model_value(theta, m, q, a, t)).powi(2))
+                .sum();
+            weights[a] * sum
+        })
+        .sum()
+}
+
+fn residual_rms(data: &Data<'_>, theta: &[f64], m: usize) -> Vec<f64> {
+    let q = data.outputs.len();
+    let n = data.times_s.len() as f64;
+    (0..q)
+        .map(|a| {
+            let sum: f64 = data
+                .times_s
+                .iter()
+                .zip(&data.outputs[a])
+                .map(|(&t, &y)| (y - model_value(theta, m, q, a, t)).powi(2))
+                .sum();
+            (sum / n).sqrt()
+        })
+        .collect()
+}
+
+/// `JᵀWJ` and `JᵀW r` of the model at `theta` (J the model's Jacobian, r the residual).
+fn normal_equations(
+    data: &Data<'_>,
+    theta: &[f64],
+    m: usize,
+    weights: &[f64],
+) -> (Mat<f64>, Vec<f64>) {
+    let q = data.outputs.len();
+    let n = data.times_s.len();
+    let parameters = theta.len();
+    let mut jtj = Mat::<f64>::zeros(parameters, parameters);
+    let mut jtr = vec![0.0; parameters];
+    // One output at a time: its Jacobian rows touch its constant, its amplitudes and
+    // the shared poles only.
+    for a in 0..q {
+        let columns: Vec<usize> = std::iter::once(a)
+            .chain((0..m).flat_map(|k| {
+                let i = q + 2 * (k * q + a);
+                [i, i + 1]
+            }))
+            .chain(q + 2 * m * q..parameters)
+            .collect();
+        let width = columns.len();
+        let mut j = Mat::<f64>::zeros(n, width);
+        let mut r = Mat::<f64>::zeros(n, 1);
+        let sqrt_w = weights[a].sqrt();
+        for (row, &tau) in data.times_s.iter().enumerate() {
+            j[(row, 0)] = sqrt_w;
+            let mut value = theta[a];
+            for k in 0..m {
+                let pole = Pole {
+                    alpha: theta[q + 2 * m * q + 2 * k],
+                    omega: theta[q + 2 * m * q + 2 * k + 1],
+                };
+                let (c, s) = basis(pole, tau);
+                let i = q + 2 * (k * q + a);
+                let (b, cc) = (theta[i], theta[i + 1]);
+                value += b * c + cc * s;
+                j[(row, 1 + 2 * k)] = sqrt_w * c;
+                j[(row, 2 + 2 * k)] = sqrt_w * s;
+                j[(row, 1 + 2 * m + 2 * k)] = sqrt_w * (-tau) * (b * c + cc * s);
+                j[(row, 2 + 2 * m + 2 * k)] = sqrt_w * tau * (-b * s + cc * c);
+            }
+            r[(row, 0)] = sqrt_w * (data.outputs[a][row] - value);
+        }
+        let local = j.transpose() * &j;
+        let local_r = j.transpose() * &r;
+        for (x, &cx) in columns.iter().enumerate() {
+            jtr[cx] += local_r[(x, 0)];
+            for (y, &cy) in columns.iter().enumerate() {
+                jtj[(cx, cy)] += local[(x, y)];
+            }
+        }
+    }
+    (jtj, jtr)
+}
+
+/// Sets the constants and amplitudes of `theta` to their least-squares values for the
+/// given poles (each output separately).
+fn linear_amplitudes(data: &Data<'_>, poles: &[Pole], theta: &mut [f64]) -> Option<()> {
+    let q = data.outputs.len();
+    let m = poles.len();
+    let n = data.times_s.len();
+    let width = 1 + 2 * m;
+    let x = Mat::from_fn(n, width, |row, col| {
+        if col == 0 {
+            return 1.0;
+        }
+        let (c, s) = basis(poles[(col - 1) / 2], data.times_s[row]);
+        if col % 2 == 1 {
+            c
+        } else {
+            s
+        }
+    });
+    let qr = x.qr();
+    for a in 0..q {
+        let y = Mat::from_fn(n, 1, |row, _| data.outputs[a][row]);
+        let coefficients: Mat<f64> = qr.solve_lstsq(&y);
+        if !coefficients.col(0).iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        theta[a] = coefficients[(0, 0)];
+        for k in 0..m {
+            let i = q + 2 * (k * q + a);
+            theta[i] = coefficients[(1 + 2 * k, 0)];
+            theta[i + 1] = coefficients[(2 + 2 * k, 0)];
+        }
+    }
+    Some(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn converges_to_the_exact_modes_from_a_rough_start() {
+        let times: Vec<f64> = (0..600).map(|k| k as f64 * 2e-3).collect();
+        let truth = [
+            (
+                Pole {
+                    alpha: 1.5,
+                    omega: 75.0,
+                },
+                (0.8, -0.3),
+            ),
+            (
+                Pole {
+                    alpha: 4.0,
+                    omega: 210.0,
+                },
+                (0.2, 0.5),
+            ),
+        ];
+        let y: Vec<f64> = times
+            .iter()
+            .map(|&t| {
+                0.1 + truth
+                    .iter()
+                    .map(|(p, (b, c))| {
+                        let (bc, bs) = basis(*p, t);
+                        b * bc + c * bs
+                    })
+                    .sum::<f64>()
+            })
+            .collect();
+        let outputs = vec![y];
+        let data = Data {
+            times_s: &times,
+            outputs: &outputs,
+        };
+        let start = [
+            Pole {
+                alpha: 1.0,
+                omega: 75.5,
+            },
+            Pole {
+                alpha: 5.0,
+                omega: 209.0,
+            },
+        ];
+        let fit = refine(&data, &start).expect("fit");
+        for (k, (p, (b, c))) in truth.iter().enumerate() {
+            assert!(
+                (fit.poles[k].alpha - p.alpha).abs() < 1e-8,
+                "{:?}",
+                fit.poles[k]
+            );
+            assert!((fit.poles[k].omega - p.omega).abs() < 1e-8);
+            assert!((fit.amplitudes[k][0].0 - b).abs() < 1e-8);
+            assert!((fit.amplitudes[k][0].1 - c).abs() < 1e-8);
+        }
+    }
+}
