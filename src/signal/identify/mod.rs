@@ -170,7 +170,7 @@ impl PooledEstimate {
     pub fn of(estimates: &[(f64, f64)]) -> PooledEstimate {
         let count = estimates.len();
         let n = count as f64;
-        let exact = estimates.iter().any(|(_, s)| !(*s > 0.0));
+        let exact = estimates.iter().any(|(_, s)| s.is_nan() || *s <= 0.0);
         let weight = |s: f64| if exact { 1.0 } else { 1.0 / (s * s) };
         let total: f64 = estimates.iter().map(|(_, s)| weight(*s)).sum();
         let value = estimates.iter().map(|(v, s)| weight(*s) * v).sum::<f64>() / total;
