@@ -2,7 +2,7 @@
 //! inverse crime): the "true" spec of `common::perturbed_ranger_text`, checked
 //! against that spec's exact modes.
 
-mod common;
+use crate::common;
 
 use beco::flight::convert;
 use beco::modal;
