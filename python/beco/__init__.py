@@ -464,9 +464,11 @@ def _toml_string(text: str) -> str:
 
 def read_record(path, *, channels: Optional[Sequence[str]] = None,
                 full_scale: Optional[float] = None, start_time: float = 0.0) -> Record:
-    """Reads a flight record (.mcap, .wav, .csv) and checks its channels.
+    """Reads a flight record (.mcap, .wav, .csv, universal file .uff/.unv) and checks
+    its channels.
 
-    ``channels`` names WAV channels in file order; ``full_scale`` (g) scales integer
+    ``channels`` names WAV channels, or a universal file's time histories (in place of
+    their ID line 1), in file order, as ``beco replay --channels`` does; ``full_scale`` (g) scales integer
     PCM and marks saturation; ``start_time`` (s) is the WAV start. The record's
     problems (gaps, NaN, duplicates, truncation) are in ``record.problems``; a
     truncated MCAP keeps what came before and has ``record.partial``. Use

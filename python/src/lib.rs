@@ -611,7 +611,7 @@ impl Record {
     }
 }
 
-/// Reads a record (.mcap, .wav, .csv) and checks its channels.
+/// Reads a record (.mcap, .wav, .csv, .uff/.unv) and checks its channels.
 #[pyfunction]
 #[pyo3(signature = (path, channels = None, full_scale = None, start_time = 0.0))]
 fn read_record(
@@ -621,8 +621,10 @@ fn read_record(
     full_scale: Option<f64>,
     start_time: f64,
 ) -> PyResult<Record> {
+    let names = channels.unwrap_or_default();
     let options = ReadOptions {
-        channel_names: channels.unwrap_or_default(),
+        dataset_names: names.clone(),
+        channel_names: names,
         full_scale_g: full_scale,
         start_time_ns: (start_time * 1e9).round() as i64,
         ..ReadOptions::default()

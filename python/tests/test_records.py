@@ -3,6 +3,7 @@ files' own contents, the torque recovered from the shipped records against the t
 torque the synthetic records carry, arrays as records, errors naming file and place,
 and the GIL released in long calls."""
 
+import json
 import threading
 import time
 
@@ -13,6 +14,7 @@ import beco
 from conftest import ROOT
 
 RECORD = ROOT / "flight_data" / "ranger_vi.mcap"
+UFF_FIXTURES = ROOT / "tests" / "fixtures" / "uff"
 SPEC = ROOT / "specs" / "ranger_final.toml"
 
 
@@ -31,6 +33,25 @@ def test_csv_channels_are_the_file_columns(tmp_path):
     assert ch["times_ns"][0] == 3_000_000_000
     assert abs(ch["sample_rate_hz"] - 2000.0) < 1e-6
     assert record.problems == []
+
+
+@pytest.mark.parametrize("name", ["time_ascii.uff", "time_binary.uff", "time_ascii_single.uff"])
+def test_universal_file_channels_are_what_pyuff_reads(name):
+    # The fixtures were written by pyuff; pyuff_read.json holds what pyuff reads back.
+    oracle = json.loads((UFF_FIXTURES / "pyuff_read.json").read_text())["files"][name]
+    record = beco.read_record(UFF_FIXTURES / name)
+    assert record.format == "uff"
+    assert record.channel_names == [d["id1"] for d in oracle]
+    rtol = 1e-7 if "single" in name else 1e-15
+    for dataset in oracle:
+        ch = record.channel(dataset["id1"])
+        np.testing.assert_allclose(ch["values"], dataset["data"], rtol=rtol, atol=0)
+        np.testing.assert_allclose(ch["time_s"], dataset["x"], rtol=0, atol=1e-9)
+
+
+def test_universal_file_channels_renamed_in_file_order():
+    record = beco.read_record(UFF_FIXTURES / "time_ascii.uff", channels=["a", "b"])
+    assert record.channel_names == ["a", "b"]
 
 
 def test_shipped_record_and_its_recovered_torque():
