@@ -47,7 +47,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let measured: Vec<f64> = theta
         .accel_rad_s2
         .iter()
-        .map(|v| v - recovery.bias_rad_s2)
+        .map(|v| v - recovery.primary().bias)
         .collect();
     let modes = modal::solve(&model)?;
     let frf = Frf::new(

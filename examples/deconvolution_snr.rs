@@ -9,16 +9,14 @@
 //!    of earlier versions, the final level, and the fitted free decay (the default).
 //!
 //! The error is over the whole record, against the true torque restricted to the same
-//! band. The truth is a step (the torque falls and stays), so it is band-limited after
-//! extending it by its final value (rolled off far outside the record): band-limiting
-//! a zero-padded step would put Gibbs ringing at the record's end that is not in the
-//! torque.
+//! band (`beco::signal::relative_band_error`: the truth is a step, so it is
+//! band-limited after extending it by its final value).
 
 use beco::flight::{read_record, FlightRecord, ReadOptions};
 use beco::model::{LoadOptions, Model};
 use beco::pipeline::recover::{EndTreatment, Outputs, Preprocessing};
 use beco::pipeline::{Recoverer, RecoveryOptions};
-use beco::signal::{fast_len, RealFft};
+use beco::signal::relative_band_error;
 use beco::synth::{self, SynthOptions};
 use std::path::Path;
 
@@ -112,18 +110,8 @@ fn record_error(
         .channel("/truth/torque")
         .ok_or("the record has no /truth/torque")?
         .values;
-    let truth = band_limited_step(truth, band, recovery.dt_s);
-    let error: f64 = recovery
-        .torque_in_lb
-        .iter()
-        .zip(&truth)
-        .map(|(a, b)| (a - b).powi(2))
-        .sum();
-    let norm: f64 = truth.iter().map(|b| b * b).sum();
-    Ok((
-        (error / norm).sqrt(),
-        recovery.deconvolution.lambda_relative,
-    ))
+    let error = relative_band_error(&recovery.torque_in_lb, truth, band, recovery.dt_s);
+    Ok((error, recovery.deconvolution.lambda_relative))
 }
 
 fn onset(recoverer: &Recoverer, record: &FlightRecord) -> String {
@@ -139,34 +127,4 @@ fn onset(recoverer: &Recoverer, record: &FlightRecord) -> String {
         ),
         Err(e) => e.to_string(),
     }
-}
-
-/// `x` extended by its final value over 8 record lengths (rolled off by a raised
-/// cosine over the last half of the extension), with its content above the band
-/// removed; the record's part.
-fn band_limited_step(x: &[f64], band: (f64, f64), dt_s: f64) -> Vec<f64> {
-    let m = x.len();
-    let padded = fast_len(9 * m);
-    let last = x[m - 1];
-    let extension = padded - m;
-    let mut extended = x.to_vec();
-    extended.extend((0..extension).map(|j| {
-        let start = extension / 2;
-        if j < start {
-            last
-        } else {
-            let u = (j - start) as f64 / (extension - start) as f64;
-            last * 0.5 * (1.0 + (std::f64::consts::PI * u).cos())
-        }
-    }));
-    let fft = RealFft::new(padded);
-    let mut spectrum = fft.forward(&extended);
-    for (bin, f) in spectrum.iter_mut().zip(fft.frequencies_hz(dt_s)) {
-        if f < band.0 || f > band.1 {
-            *bin = Default::default();
-        }
-    }
-    let mut y = fft.inverse(&spectrum);
-    y.truncate(m);
-    y
 }

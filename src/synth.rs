@@ -1,8 +1,9 @@
 //! Synthetic BECO flight records (`beco synth`): a documented torque applied at the
 //! gimbal block of a spec, pushed through the exact modal transient to the spec's
-//! accelerometers, with what real channels carry besides: a lateral-bending motion
-//! that the weighted channel sum cancels, white sensor noise at a chosen SNR, and
-//! quantization to a converter's word length.
+//! accelerometers and strain gauges, with what real channels carry besides: a
+//! lateral-bending motion that the weighted accelerometer sum cancels (a torsion bridge
+//! does not see it), white sensor noise at a chosen SNR against each channel's own RMS,
+//! and quantization to a converter's word length.
 //!
 //! Everything is a function of the options and the seed (ChaCha8), so the same command
 //! regenerates the same file byte for byte on the same machine.
@@ -11,6 +12,7 @@ use crate::flight::mcap_write::{McapWriter, SampleTimes};
 use crate::flight::{convert, FlightError, FlightMetadata};
 use crate::modal;
 use crate::model::{JointId, Model, Sensor};
+use crate::response::SpringRef;
 use crate::response::{BecoTorque, Output, ResponseError, TransientPlan, Truncation};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -51,8 +53,12 @@ pub struct SynthOptions {
     pub lateral_hz: f64,
     /// Converter word length, bits (0: no quantization).
     pub bits: u32,
-    /// Converter full scale, g.
+    /// Converter full scale of the accelerometer channels, g.
     pub full_scale_g: f64,
+    /// Converter full scale of the strain-gauge channels, in each gauge's unit; `None`:
+    /// twice the channel's peak, rounded up to 1, 2 or 5 × 10ᵏ.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub strain_full_scale: Option<f64>,
     /// Write `beco.Block` messages (else one `beco.Sample` per sample).
     pub block: bool,
 }
@@ -70,6 +76,7 @@ impl Default for SynthOptions {
             lateral_hz: 9.0,
             bits: 12,
             full_scale_g: 0.25,
+            strain_full_scale: None,
             block: true,
         }
     }
@@ -81,14 +88,17 @@ pub struct Synthetic {
     pub torque: BecoTorque,
     pub dt_s: f64,
     pub times_ns: Vec<i64>,
-    /// Each sensor and its samples, g.
+    /// Each sensor and its samples, in the sensor's unit (g, or the gauge's torque unit).
     pub channels: Vec<(Sensor, Vec<f64>)>,
     /// The torque at the gimbal block, in·lb.
     pub truth_torque: Vec<f64>,
-    /// The noise-free angular acceleration of each sensor joint, rad/s².
+    /// The noise-free angular acceleration of each accelerometer joint, rad/s².
     pub truth_accelerations: Vec<(JointId, Vec<f64>)>,
-    /// Noise standard deviation per channel, g.
-    pub noise_g: Vec<f64>,
+    /// The noise-free torque `k·(θa − θb)` of each strain-gauged spring, in the spec's
+    /// torque unit.
+    pub truth_spring_torques: Vec<([JointId; 2], Vec<f64>)>,
+    /// Noise standard deviation per channel, in the channel's unit.
+    pub noise_std: Vec<f64>,
 }
 
 /// The BECO torque of a flight, varied by its seed around [`BecoTorque::default`]:
@@ -121,10 +131,15 @@ pub fn synthesize(model: &Model, options: &SynthOptions) -> Result<Synthetic, Sy
         .resolve_point("gimbal_block")
         .map_err(|e| SynthError::Options(e.to_string()))?;
     let joints = convert::sensor_joints(model);
-    let outputs: Vec<Output> = joints
+    let springs = convert::sensor_springs(model);
+    let index = |id: JointId| model.joint_index(id).unwrap_or_default();
+    let mut outputs: Vec<Output> = joints
         .iter()
-        .map(|&id| Output::Acceleration(model.joint_index(id).unwrap_or_default()))
+        .map(|&id| Output::Acceleration(index(id)))
         .collect();
+    for &[a, b] in &springs {
+        outputs.push(Output::Torque(SpringRef::find(model, index(a), index(b))?));
+    }
     let modes = modal::solve(model)?;
     let plan = TransientPlan::new(
         model,
@@ -135,9 +150,12 @@ pub fn synthesize(model: &Model, options: &SynthOptions) -> Result<Synthetic, Sy
         &outputs,
         Truncation::none(),
     )?;
-    let response = plan.run(&[&truth_torque])?;
+    let mut response = plan.run(&[&truth_torque])?.values;
+    let torques = response.split_off(joints.len());
     let truth_accelerations: Vec<(JointId, Vec<f64>)> =
-        joints.iter().copied().zip(response.values).collect();
+        joints.iter().copied().zip(response).collect();
+    let truth_spring_torques: Vec<([JointId; 2], Vec<f64>)> =
+        springs.iter().copied().zip(torques).collect();
 
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ 0x5eed_5eed);
     let lateral_phase = rng.random_range(0.0..std::f64::consts::TAU);
@@ -149,9 +167,14 @@ pub fn synthesize(model: &Model, options: &SynthOptions) -> Result<Synthetic, Sy
         })
         .collect();
     let mut channels = Vec::new();
-    let mut noise_g = Vec::new();
+    let mut noise_std = Vec::new();
+    let snr = 10f64.powf(options.snr_db / 20.0);
     for (joint, acceleration) in &truth_accelerations {
-        let sensors: Vec<&Sensor> = model.sensors.iter().filter(|s| s.joint == *joint).collect();
+        let sensors: Vec<&Sensor> = model
+            .sensors
+            .iter()
+            .filter(|s| s.joint() == Some(*joint))
+            .collect();
         let first_gain = convert::sensor_gain(model, sensors[0]);
         for (i, sensor) in sensors.iter().enumerate() {
             let gain = convert::sensor_gain(model, sensor);
@@ -161,22 +184,38 @@ pub fn synthesize(model: &Model, options: &SynthOptions) -> Result<Synthetic, Sy
                 (0, _) => 1.0,
                 _ => -1.0,
             };
-            let torsion_rms = (acceleration.iter().map(|a| (a / gain).powi(2)).sum::<f64>()
-                / samples as f64)
-                .sqrt();
+            let torsion_rms = rms(acceleration.iter().map(|a| a / gain));
             let clean: Vec<f64> = acceleration
                 .iter()
                 .zip(&lateral)
                 .map(|(a, l)| a / gain + sign * l * first_gain / gain)
                 .collect();
-            let sigma = torsion_rms / 10f64.powf(options.snr_db / 20.0);
-            let normal = Normal::new(0.0, sigma).map_err(|e| SynthError::Options(e.to_string()))?;
-            let noisy: Vec<f64> = clean
-                .iter()
-                .map(|v| quantize(v + normal.sample(&mut rng), options))
-                .collect();
+            let sigma = torsion_rms / snr;
+            let noisy = add_noise(&clean, sigma, options.full_scale_g, options, &mut rng)?;
             channels.push(((*sensor).clone(), noisy));
-            noise_g.push(sigma);
+            noise_std.push(sigma);
+        }
+    }
+    for (spring, torque) in &truth_spring_torques {
+        for sensor in model
+            .sensors
+            .iter()
+            .filter(|s| s.spring() == Some(*spring) || s.spring() == Some([spring[1], spring[0]]))
+        {
+            let sign = if sensor.spring() == Some(*spring) {
+                1.0
+            } else {
+                -1.0
+            };
+            let gain = sign * convert::sensor_gain(model, sensor);
+            let clean: Vec<f64> = torque.iter().map(|t| t / gain).collect();
+            let sigma = rms(clean.iter().copied()) / snr;
+            let full_scale = options
+                .strain_full_scale
+                .unwrap_or_else(|| round_up_125(2.0 * peak(&clean)));
+            let noisy = add_noise(&clean, sigma, full_scale, options, &mut rng)?;
+            channels.push((sensor.clone(), noisy));
+            noise_std.push(sigma);
         }
     }
     Ok(Synthetic {
@@ -188,8 +227,46 @@ pub fn synthesize(model: &Model, options: &SynthOptions) -> Result<Synthetic, Sy
         channels,
         truth_torque,
         truth_accelerations,
-        noise_g,
+        truth_spring_torques,
+        noise_std,
     })
+}
+
+fn rms(values: impl ExactSizeIterator<Item = f64>) -> f64 {
+    let n = values.len().max(1) as f64;
+    (values.map(|v| v * v).sum::<f64>() / n).sqrt()
+}
+
+fn peak(values: &[f64]) -> f64 {
+    values.iter().fold(0.0, |a, v| a.max(v.abs()))
+}
+
+/// The smallest 1, 2 or 5 × 10ᵏ at least `value` (1 for a zero or non-finite value).
+fn round_up_125(value: f64) -> f64 {
+    if !(value.is_finite() && value > 0.0) {
+        return 1.0;
+    }
+    let decade = 10f64.powf(value.log10().floor());
+    [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .map(|m| m * decade)
+        .find(|v| *v >= value * (1.0 - 1e-12))
+        .unwrap_or(10.0 * decade)
+}
+
+/// White noise of `sigma` added, then quantized to the converter of `full_scale`.
+fn add_noise(
+    clean: &[f64],
+    sigma: f64,
+    full_scale: f64,
+    options: &SynthOptions,
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<f64>, SynthError> {
+    let normal = Normal::new(0.0, sigma).map_err(|e| SynthError::Options(e.to_string()))?;
+    Ok(clean
+        .iter()
+        .map(|v| quantize(v + normal.sample(rng), full_scale, options.bits))
+        .collect())
 }
 
 fn check(model: &Model, options: &SynthOptions) -> Result<(), SynthError> {
@@ -203,6 +280,10 @@ fn check(model: &Model, options: &SynthOptions) -> Result<(), SynthError> {
         ("--rate", options.sample_rate_hz),
         ("--duration", options.duration_s),
         ("--full-scale", options.full_scale_g),
+        (
+            "--strain-full-scale",
+            options.strain_full_scale.unwrap_or(1.0),
+        ),
     ];
     if let Some((name, value)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
         return Err(SynthError::Options(format!(
@@ -224,12 +305,12 @@ fn check(model: &Model, options: &SynthOptions) -> Result<(), SynthError> {
 }
 
 /// Rounds to the converter's step and clips at its full scale.
-fn quantize(value_g: f64, options: &SynthOptions) -> f64 {
-    let clipped = value_g.clamp(-options.full_scale_g, options.full_scale_g);
-    if options.bits == 0 {
+fn quantize(value: f64, full_scale: f64, bits: u32) -> f64 {
+    let clipped = value.clamp(-full_scale, full_scale);
+    if bits == 0 {
         return clipped;
     }
-    let step = options.full_scale_g / f64::from(1u32 << (options.bits - 1).min(31));
+    let step = full_scale / f64::from(1u32 << (bits - 1).min(31));
     (clipped / step).round() * step
 }
 
@@ -258,8 +339,9 @@ pub fn metadata(options: &SynthOptions, synthetic: &Synthetic, command: &str) ->
     flight
 }
 
-/// Writes the record as MCAP: the sensors on their topics (g), the truth on
-/// `/truth/torque` (in·lb) and `/truth/thetaN_ddot` (rad/s²), the spec attached.
+/// Writes the record as MCAP: the sensors on their topics (`unit` metadata: g, or the
+/// gauge's torque unit), the truth on `/truth/torque` (in·lb), `/truth/thetaN_ddot`
+/// (rad/s²) and `/truth/torque_A_B` (the spec's torque unit), the spec attached.
 pub fn write_mcap(
     path: &Path,
     model: &Model,
@@ -272,11 +354,15 @@ pub fn write_mcap(
     let mut series: Vec<(String, &str, &[f64])> = synthetic
         .channels
         .iter()
-        .map(|(s, v)| (s.topic.clone(), "g", v.as_slice()))
+        .map(|(s, v)| (s.topic.clone(), s.unit_label(), v.as_slice()))
         .collect();
     series.push(("/truth/torque".into(), "in*lb", &synthetic.truth_torque));
     for (joint, values) in &synthetic.truth_accelerations {
         series.push((format!("/truth/theta{joint}_ddot"), "rad/s^2", values));
+    }
+    let torque_unit = model.units.system.torque_label();
+    for ([a, b], values) in &synthetic.truth_spring_torques {
+        series.push((format!("/truth/torque_{a}_{b}"), torque_unit, values));
     }
     for (topic, unit, values) in series {
         if block {
@@ -293,8 +379,16 @@ pub fn write_mcap(
     Ok(writer.finish()?)
 }
 
-/// Writes the record as CSV: `time_s`, one column per sensor (g), then the truth.
-pub fn write_csv(path: &Path, synthetic: &Synthetic) -> Result<(), SynthError> {
+/// Writes the record as CSV: `time_s`, one column per sensor (named by the sensor, in
+/// its unit), then the truth (`truth_torque_in_lb`, `truth_thetaN_ddot_rad_s2`,
+/// `truth_torque_A_B_in_lb`).
+pub fn write_csv(path: &Path, model: &Model, synthetic: &Synthetic) -> Result<(), SynthError> {
+    let suffix = convert::torque_suffix(model);
+    let spring_names: Vec<String> = synthetic
+        .truth_spring_torques
+        .iter()
+        .map(|([a, b], _)| format!("truth_torque_{a}_{b}_{suffix}"))
+        .collect();
     let names: Vec<String> = synthetic
         .truth_accelerations
         .iter()
@@ -309,6 +403,9 @@ pub fn write_csv(path: &Path, synthetic: &Synthetic) -> Result<(), SynthError> {
     for (name, (_, values)) in names.iter().zip(&synthetic.truth_accelerations) {
         columns.push((name.clone(), values));
     }
+    for (name, (_, values)) in spring_names.iter().zip(&synthetic.truth_spring_torques) {
+        columns.push((name.clone(), values));
+    }
     let table = crate::flight::csv::Table {
         times_ns: &synthetic.times_ns,
         origin_ns: 0,
@@ -317,8 +414,9 @@ pub fn write_csv(path: &Path, synthetic: &Synthetic) -> Result<(), SynthError> {
     Ok(crate::flight::csv::write_csv(path, &table)?)
 }
 
-/// Writes the sensors as a 32-bit float WAV in g, in the spec's sensor order (the truth
-/// is not in a WAV; use MCAP or CSV for it).
+/// Writes the sensors as a 32-bit float WAV (accelerometers in g, strain gauges in their
+/// unit), accelerometers by joint then strain gauges by spring (the truth is not in a
+/// WAV; use MCAP or CSV for it).
 pub fn write_wav(path: &Path, synthetic: &Synthetic) -> Result<(), SynthError> {
     let spec = hound::WavSpec {
         channels: synthetic.channels.len() as u16,

@@ -175,6 +175,59 @@ impl InertiaUnit {
     }
 }
 
+/// A torque unit a strain-gauge channel may be in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TorqueUnit {
+    InLb,
+    FtLb,
+    NM,
+}
+
+impl TorqueUnit {
+    pub const NAMES: &'static [&'static str] = &["in*lb", "ft*lb", "N*m"];
+
+    pub fn parse(text: &str) -> Option<Self> {
+        match normalize(text).as_str() {
+            "in*lb" | "lb*in" | "inlb" | "lbin" | "in*lbf" | "lbf*in" | "in*lbs" | "lbs*in"
+            | "inch*pound" | "inch*pounds" | "pound*inch" => Some(Self::InLb),
+            "ft*lb" | "lb*ft" | "ftlb" | "lbft" | "ft*lbf" | "lbf*ft" | "ft*lbs" | "lbs*ft"
+            | "foot*pound" | "foot*pounds" | "pound*foot" => Some(Self::FtLb),
+            "n*m" | "m*n" | "nm" | "newton*metre" | "newton*meter" | "newton*metres"
+            | "newton*meters" => Some(Self::NM),
+            _ => None,
+        }
+    }
+
+    /// The torque unit of a system.
+    pub fn of(system: System) -> Self {
+        match system {
+            System::InchPound => Self::InLb,
+            System::Si => Self::NM,
+        }
+    }
+
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::InLb => "in*lb",
+            Self::FtLb => "ft*lb",
+            Self::NM => "N*m",
+        }
+    }
+
+    /// Factor from this unit to the torque unit of `system`.
+    pub fn to_system(self, system: System) -> f64 {
+        let in_lb = match self {
+            Self::InLb => 1.0,
+            Self::FtLb => 12.0,
+            Self::NM => IN_LB_PER_N_M,
+        };
+        match system {
+            System::InchPound => in_lb,
+            System::Si => in_lb / IN_LB_PER_N_M,
+        }
+    }
+}
+
 /// A length unit for stations and sensor radii.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LengthUnit {
@@ -254,6 +307,21 @@ mod tests {
         assert_eq!(InertiaUnit::parse("kg*m^2"), Some(InertiaUnit::KgM2));
         assert_eq!(InertiaUnit::parse("furlong"), None);
         assert_eq!(LengthUnit::parse("m"), Some(LengthUnit::Metre));
+    }
+
+    #[test]
+    fn torque_units() {
+        for text in ["in*lb", "in·lb", "lb-in", "in lb", "inlb"] {
+            assert_eq!(TorqueUnit::parse(text), Some(TorqueUnit::InLb), "{text}");
+        }
+        assert_eq!(TorqueUnit::parse("N*m"), Some(TorqueUnit::NM));
+        assert_eq!(TorqueUnit::parse("ft-lb"), Some(TorqueUnit::FtLb));
+        assert_eq!(TorqueUnit::parse("g"), None);
+        assert_eq!(TorqueUnit::FtLb.to_system(System::InchPound), 12.0);
+        // 1 N·m = 8.8507 in·lb.
+        assert!((TorqueUnit::NM.to_system(System::InchPound) - 8.850_745_8).abs() < 1e-6);
+        assert!((TorqueUnit::InLb.to_system(System::Si) * IN_LB_PER_N_M - 1.0).abs() < 1e-15);
+        assert_eq!(TorqueUnit::of(System::Si).label(), "N*m");
     }
 
     #[test]

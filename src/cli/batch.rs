@@ -66,7 +66,8 @@ pub struct Args {
     full_scale: Option<f64>,
     #[command(flatten)]
     deconvolution: super::DeconvolutionArgs,
-    /// The joint whose angular acceleration the records give (name or id).
+    /// What the records give, comma-separated (as `deconvolve --output`): joints
+    /// (their accelerometers), springs `A-B` (their strain gauges), sensor names, `all`.
     #[arg(long, default_value = "adapter_accelerometers")]
     output: String,
     /// SRS quality factor.

@@ -22,12 +22,15 @@ pub struct Args {
     spec: PathBuf,
     #[command(flatten)]
     deconvolution: super::DeconvolutionArgs,
-    /// The joint(s) whose angular acceleration the record gives (name or id); several,
-    /// comma-separated, are deconvolved together by least squares.
+    /// What the record gives, comma-separated, deconvolved together by noise-weighted
+    /// least squares: a point name or joint id (its angular acceleration, from its
+    /// accelerometers), a spring `A-B` (the torque k·(θA − θB) it carries, from its
+    /// strain gauges), a sensor's name (that channel alone), or `all` (every sensor
+    /// group of the spec).
     #[arg(long, default_value = "adapter_accelerometers")]
     output: String,
-    /// Deconvolve each sensor of the output joint separately (through its own gain),
-    /// by noise-weighted least squares, instead of their combination.
+    /// Deconvolve each sensor of the output separately (through its own gain), by
+    /// noise-weighted least squares, instead of their combination.
     #[arg(long)]
     per_channel: bool,
     /// How the record's end is continued into the padding: free-decay (the model's
@@ -70,23 +73,24 @@ pub fn run(args: Args) -> Result<()> {
             },
         )?;
     }
-    let joints: Vec<String> = args
+    let outputs: Vec<&str> = args
         .output
         .split(',')
-        .map(|s| s.trim().to_string())
+        .map(str::trim)
         .filter(|s| !s.is_empty())
         .collect();
-    if joints.is_empty() {
-        return Err(UsageError("--output: give a point name or joint id".into()).into());
+    if outputs.is_empty() {
+        return Err(UsageError(
+            "--output: give a point name, a joint id, a spring A-B or a sensor name".into(),
+        )
+        .into());
     }
-    if args.per_channel && joints.len() > 1 {
-        return Err(UsageError("--per-channel takes one --output joint".into()).into());
+    if args.per_channel && outputs.len() > 1 {
+        return Err(UsageError("--per-channel takes one --output".into()).into());
     }
-    let options = args.deconvolution.options(&joints[0])?;
+    let options = args.deconvolution.options(&args.output)?;
     let outputs = if args.per_channel {
         Outputs::PerChannel
-    } else if joints.len() > 1 {
-        Outputs::Joints(joints)
     } else {
         Outputs::Joint
     };
@@ -159,18 +163,54 @@ fn recover_one(
     Ok(summary_row(path, &recovery))
 }
 
+/// Each output: its name, quantity, unit, channels, weight, noise, residual, bias and
+/// end level, in its own unit.
+fn output_details(recovery: &Recovery) -> Value {
+    let d = &recovery.deconvolution;
+    Value::Array(
+        recovery
+            .outputs
+            .iter()
+            .enumerate()
+            .map(|(i, o)| {
+                json!({
+                    "name": o.name,
+                    "quantity": o.quantity,
+                    "unit": o.unit,
+                    "sensors": o.sensors,
+                    "weight": d.output_weights[i],
+                    "noise_rms": d.noise_rms_outputs[i],
+                    "residual_rms": d.residual_rms_outputs[i],
+                    "bias": o.bias,
+                    "end_level": o.end_level,
+                })
+            })
+            .collect(),
+    )
+}
+
 fn summary_row(path: &Path, recovery: &Recovery) -> Value {
     let result = &recovery.deconvolution;
     let onset = |t: Option<i64>| t.map(|t| (t - recovery.times_ns[0]) as f64 * 1e-9);
+    // The combined residual and noise are in rad/s² when every output is an angular
+    // acceleration; with strain gauges among them, see `output_details`.
+    let accelerations = recovery
+        .outputs
+        .iter()
+        .all(|o| o.quantity == "acceleration");
+    let primary = recovery.primary();
+    let in_rad_s2 = |v: f64| accelerations.then_some(v);
     json!({
         "record": path.display().to_string(),
         "criterion": result.criterion,
         "lambda_relative": result.lambda_relative,
-        "residual_rms_rad_s2": result.residual_rms,
-        "noise_rms_rad_s2": result.noise_rms,
-        "noise_rms_outputs_rad_s2": result.noise_rms_outputs,
+        "residual_rms_rad_s2": in_rad_s2(result.residual_rms),
+        "noise_rms_rad_s2": in_rad_s2(result.noise_rms),
+        "noise_rms_outputs_rad_s2": accelerations.then_some(&result.noise_rms_outputs),
+        "residual_to_noise": result.residual_rms / result.noise_rms,
         "output_weights": result.output_weights,
-        "outputs": recovery.outputs,
+        "outputs": recovery.output_names(),
+        "output_details": output_details(recovery),
         "torque_std_in_lb": result.forcing_std,
         "torque_peak_in_lb": recovery.torque_peak_in_lb(),
         "padded_length": recovery.padded_len,
@@ -179,9 +219,9 @@ fn summary_row(path: &Path, recovery: &Recovery) -> Value {
         "onset_source": recovery.onset_source.name(),
         "detected_onset_s": onset(recovery.detected_onset_ns),
         "metadata_onset_s": onset(recovery.metadata_onset_ns),
-        "bias_rad_s2": recovery.bias_rad_s2,
+        "bias_rad_s2": (primary.quantity == "acceleration").then_some(primary.bias),
         "end_treatment": recovery.end_treatment.name(),
-        "end_level_rad_s2": recovery.end_level_rad_s2,
+        "end_level_rad_s2": (primary.quantity == "acceleration").then_some(primary.end_level),
         "warnings": recovery.warnings,
     })
 }
@@ -203,7 +243,8 @@ fn print_summary(args: &Args, rows: &[Value], band: (f64, f64)) -> Result<()> {
         }
         _ => {
             println!(
-                "band {}–{} Hz; λ relative to max|H|²; θ̈ in rad/s², torque in in*lb",
+                "band {}–{} Hz; λ relative to max|H|²; θ̈ in rad/s², torque in in*lb \
+                 (with strain gauges among the outputs, residual is relative to the noise)",
                 band.0, band.1
             );
             println!(
@@ -227,12 +268,21 @@ fn print_summary(args: &Args, rows: &[Value], band: (f64, f64)) -> Result<()> {
                         _ => "start",
                     }
                 );
+                let (residual, noise) = if row["residual_rms_rad_s2"].is_null() {
+                    (
+                        format!("{:.3}", number("residual_to_noise")),
+                        "-".to_string(),
+                    )
+                } else {
+                    (
+                        format!("{:.3e}", number("residual_rms_rad_s2")),
+                        format!("{:.3e}", number("noise_rms_rad_s2")),
+                    )
+                };
                 println!(
-                    "{record:<28} {onset:>16} {:>10.3e} {:>12} {:>10.3e} {:>10.3e} {:>10.1} {:>9.1}  {}",
+                    "{record:<28} {onset:>16} {:>10.3e} {:>12} {residual:>10} {noise:>10} {:>10.1} {:>9.1}  {}",
                     number("lambda_relative"),
                     row["criterion"].as_str().unwrap_or(""),
-                    number("residual_rms_rad_s2"),
-                    number("noise_rms_rad_s2"),
                     number("torque_peak_in_lb"),
                     number("torque_std_in_lb"),
                     if warnings > 0 {
@@ -280,11 +330,10 @@ fn write_mcap(
         serde_json::to_string(&json!({
             "criterion": recovery.deconvolution.criterion,
             "lambda_relative": recovery.deconvolution.lambda_relative,
-            "noise_rms_rad_s2": recovery.deconvolution.noise_rms,
             "torque_std_in_lb": recovery.deconvolution.forcing_std,
             "onset_ns": recovery.onset_ns,
             "onset_source": recovery.onset_source.name(),
-            "outputs": recovery.outputs,
+            "outputs": output_details(recovery),
         }))?,
     );
     let columns = report::recovery_columns(recovery);

@@ -28,7 +28,8 @@ pub struct Args {
     out: PathBuf,
     #[command(flatten)]
     deconvolution: super::DeconvolutionArgs,
-    /// The flown vehicle's instrumented joint.
+    /// What the records give, comma-separated (as `deconvolve --output`): joints
+    /// (their accelerometers), springs `A-B` (their strain gauges), sensor names, `all`.
     #[arg(long, default_value = "adapter_accelerometers")]
     output: String,
     /// Where the torque is applied on the target.

@@ -36,9 +36,13 @@ pub struct Args {
     /// Converter word length, bits (0: none).
     #[arg(long, default_value_t = 12)]
     bits: u32,
-    /// Converter full scale, g.
+    /// Converter full scale of the accelerometer channels, g.
     #[arg(long, default_value_t = 0.25)]
     full_scale: f64,
+    /// Converter full scale of the strain-gauge channels, in each gauge's unit
+    /// (default: twice the channel's peak, rounded up to 1, 2 or 5 × 10ᵏ).
+    #[arg(long)]
+    strain_full_scale: Option<f64>,
     /// MCAP message schema: block (beco.Block) or sample (beco.Sample).
     #[arg(long, default_value = "block")]
     schema: String,
@@ -63,6 +67,7 @@ pub fn run(args: Args) -> Result<()> {
         lateral_g: args.lateral_g,
         bits: args.bits,
         full_scale_g: args.full_scale,
+        strain_full_scale: args.strain_full_scale,
         block,
         ..SynthOptions::default()
     };
@@ -70,8 +75,12 @@ pub fn run(args: Args) -> Result<()> {
         synth::SynthError::Options(m) => anyhow::Error::new(UsageError(m)),
         other => other.into(),
     })?;
+    let strain_full_scale = args
+        .strain_full_scale
+        .map(|v| format!(" --strain-full-scale {v}"))
+        .unwrap_or_default();
     let command = format!(
-        "beco synth {} --flight \"{}\" --seed {} --rate {} --duration {} --onset {} --snr-db {} --lateral-g {} --bits {} --full-scale {} --schema {} --out FILE",
+        "beco synth {} --flight \"{}\" --seed {} --rate {} --duration {} --onset {} --snr-db {} --lateral-g {} --bits {} --full-scale {}{strain_full_scale} --schema {} --out FILE",
         args.spec.display(), args.flight, args.seed, args.rate, args.duration, args.onset,
         args.snr_db, args.lateral_g, args.bits, args.full_scale, args.schema
     );
@@ -85,7 +94,7 @@ pub fn run(args: Args) -> Result<()> {
             let flight = synth::metadata(&options, &synthetic, &command);
             synth::write_mcap(&args.out, &model, &synthetic, &flight, block)?
         }
-        "csv" => synth::write_csv(&args.out, &synthetic)?,
+        "csv" => synth::write_csv(&args.out, &model, &synthetic)?,
         "wav" => synth::write_wav(&args.out, &synthetic)?,
         _ => {
             return Err(
@@ -93,14 +102,20 @@ pub fn run(args: Args) -> Result<()> {
             )
         }
     }
+    let noise: Vec<String> = synthetic
+        .channels
+        .iter()
+        .zip(&synthetic.noise_std)
+        .map(|((sensor, _), sigma)| format!("{} {sigma:.2e} {}", sensor.name, sensor.unit_label()))
+        .collect();
     eprintln!(
-        "beco: wrote {} ({} samples per channel at {} Hz; torque {:.0} in*lb, pulsation {:.1} Hz; noise {:.2e} g)",
+        "beco: wrote {} ({} samples per channel at {} Hz; torque {:.0} in*lb, pulsation {:.1} Hz; noise {})",
         args.out.display(),
         synthetic.times_ns.len(),
         args.rate,
         synthetic.torque.level_in_lb,
         synthetic.torque.pulsation_hz,
-        synthetic.noise_g.first().copied().unwrap_or(0.0)
+        noise.join(", ")
     );
     Ok(())
 }

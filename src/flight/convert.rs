@@ -1,7 +1,11 @@
 //! Channel conversion (TM 33-277 Section II-A-4): the angular acceleration of a joint is
-//! the mean over its sensors of `polarity · ratio · g · a / radius` (a in g, g and radius
-//! in the spec's units), which for the Ranger spec's ch12 and ch11 at joint 43 is
-//! `(g/d)(a12 + (3.5/4.4)·a11) ≈ 6.4·a12 + 5.1·a11` rad/s².
+//! the mean over its accelerometers of `polarity · ratio · g · a / radius` (a in g, g and
+//! radius in the spec's units), which for the Ranger spec's ch12 and ch11 at joint 43 is
+//! `(g/d)(a12 + (3.5/4.4)·a11) ≈ 6.4·a12 + 5.1·a11` rad/s². The torque carried by a
+//! spring is the mean over its strain gauges of `polarity · gain · r` (r in the channel's
+//! torque unit: the record's `unit` metadata where it has one, else the sensor's
+//! `unit`), converted to the spec's torque unit; a gauge declared on the spring `[b, a]`
+//! counts with the opposite sign in the torque `k·(θa − θb)`.
 //!
 //! **Time base.** Sensors of a joint that share their time stamps are combined sample by
 //! sample. Otherwise (offset clocks, a slightly different rate) every sensor is brought
@@ -15,7 +19,8 @@
 //! gap), and when the channels do not overlap in time.
 
 use super::{format_time_ns, median_interval_ns, Channel, FlightError, FlightRecord};
-use crate::model::{JointId, Model, Sensor};
+use crate::model::{JointId, Model, Sensor, SensorKind};
+use crate::units::TorqueUnit;
 
 /// Largest relative difference of sample rates that interpolation may bridge.
 pub const MAX_RATE_MISMATCH: f64 = 0.01;
@@ -46,20 +51,171 @@ impl JointSeries {
     }
 }
 
-/// `polarity · ratio · g / radius`: angular acceleration per g of the sensor.
-pub fn sensor_gain(model: &Model, sensor: &Sensor) -> f64 {
-    sensor.polarity * sensor.ratio * model.units.g / sensor.radius
+/// A spring's torque derived from its strain gauges.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SpringSeries {
+    /// The spring, oriented as its first gauge is declared: the torque is `k·(θa − θb)`.
+    pub spring: [JointId; 2],
+    /// Column and topic stem: `torque_43_44`.
+    pub name: String,
+    /// Names of the channels it was made from, in the spec's sensor order.
+    pub sensors: Vec<String>,
+    /// Whether some gauge had to be interpolated onto the common time base.
+    pub resampled: bool,
+    pub times_ns: Vec<i64>,
+    /// In the spec's torque unit.
+    pub torque: Vec<f64>,
 }
 
-/// The joints the spec's sensors stand for, in order of first appearance.
+impl SpringSeries {
+    /// The CSV column name, with the spec's torque unit: `torque_43_44_in_lb`.
+    pub fn column_name(&self, model: &Model) -> String {
+        format!("{}_{}", self.name, torque_suffix(model))
+    }
+
+    /// The MCAP topic: `/derived/torque_43_44`.
+    pub fn topic(&self) -> String {
+        format!("/derived/{}", self.name)
+    }
+}
+
+/// `in_lb` or `n_m`: the spec's torque unit as a column-name suffix.
+pub fn torque_suffix(model: &Model) -> &'static str {
+    match model.units.system {
+        crate::units::System::InchPound => "in_lb",
+        crate::units::System::Si => "n_m",
+    }
+}
+
+/// The model quantity per unit of the sensor's reading (in the unit the sensor states):
+/// `polarity · ratio · g / radius` (rad/s² per g) for an accelerometer,
+/// `polarity · gain · (unit → spec torque unit)` for a strain gauge.
+pub fn sensor_gain(model: &Model, sensor: &Sensor) -> f64 {
+    match sensor.kind {
+        SensorKind::Accelerometer { radius, ratio, .. } => {
+            sensor.polarity * ratio * model.units.g / radius
+        }
+        SensorKind::Strain { gain, unit, .. } => {
+            sensor.polarity * gain * unit.to_system(model.units.system)
+        }
+    }
+}
+
+/// The joints the spec's accelerometers stand for, in order of first appearance.
 pub fn sensor_joints(model: &Model) -> Vec<JointId> {
     let mut joints: Vec<JointId> = Vec::new();
-    for sensor in &model.sensors {
-        if !joints.contains(&sensor.joint) {
-            joints.push(sensor.joint);
+    for joint in model.sensors.iter().filter_map(Sensor::joint) {
+        if !joints.contains(&joint) {
+            joints.push(joint);
         }
     }
     joints
+}
+
+/// The springs the spec's strain gauges are on, oriented as first declared, in order of
+/// first appearance.
+pub fn sensor_springs(model: &Model) -> Vec<[JointId; 2]> {
+    let mut springs: Vec<[JointId; 2]> = Vec::new();
+    for [a, b] in model.sensors.iter().filter_map(Sensor::spring) {
+        if !springs.contains(&[a, b]) && !springs.contains(&[b, a]) {
+            springs.push([a, b]);
+        }
+    }
+    springs
+}
+
+/// The strain gauges on `spring` (either orientation), each with its sign in the
+/// torque `k·(θa − θb)` of the spring as given.
+fn gauges_on(model: &Model, [a, b]: [JointId; 2]) -> Vec<(&Sensor, f64)> {
+    model
+        .sensors
+        .iter()
+        .filter_map(|s| match s.spring() {
+            Some(on) if on == [a, b] => Some((s, 1.0)),
+            Some(on) if on == [b, a] => Some((s, -1.0)),
+            _ => None,
+        })
+        .collect()
+}
+
+/// The torque carried by `spring` (`[a, b]`: `k·(θa − θb)`), from its strain gauges.
+pub fn spring_torque(
+    record: &FlightRecord,
+    model: &Model,
+    spring: [JointId; 2],
+) -> Result<SpringSeries, FlightError> {
+    let gauges = gauges_on(model, spring);
+    if gauges.is_empty() {
+        return Err(FlightError::NoSensors {
+            spec: model.origin.clone(),
+            problem: format!(
+                "no strain gauge is on the spring {}-{}, so its torque cannot be read",
+                spring[0], spring[1]
+            ),
+        });
+    }
+    let (sensors, signs): (Vec<&Sensor>, Vec<f64>) = gauges.into_iter().unzip();
+    let combined = combine(record, model, &sensors, &signs)?;
+    Ok(SpringSeries {
+        spring,
+        name: format!("torque_{}_{}", spring[0], spring[1]),
+        sensors: combined.names,
+        resampled: combined.resampled,
+        times_ns: combined.times_ns,
+        torque: combined.values,
+    })
+}
+
+/// The mean over `sensors` of `sign · gain · reading`, on a common time base.
+struct Combined {
+    names: Vec<String>,
+    resampled: bool,
+    times_ns: Vec<i64>,
+    values: Vec<f64>,
+}
+
+fn combine(
+    record: &FlightRecord,
+    model: &Model,
+    sensors: &[&Sensor],
+    signs: &[f64],
+) -> Result<Combined, FlightError> {
+    let (channels, gains): (Vec<&Channel>, Vec<f64>) = sensors
+        .iter()
+        .zip(signs)
+        .map(|(sensor, sign)| {
+            usable_channel(record, model, sensor).map(|(channel, gain)| (channel, sign * gain))
+        })
+        .collect::<Result<Vec<_>, FlightError>>()?
+        .into_iter()
+        .unzip();
+    let reference = channels[0];
+    let resampled = channels.iter().any(|c| c.times_ns != reference.times_ns);
+    let (times_ns, columns) = if resampled {
+        common_time_base(record, &channels)?
+    } else {
+        (
+            reference.times_ns.clone(),
+            channels.iter().map(|c| c.values.clone()).collect(),
+        )
+    };
+    let count = gains.len() as f64;
+    let values = (0..times_ns.len())
+        .map(|i| {
+            gains
+                .iter()
+                .zip(&columns)
+                .map(|(g, c)| g * c[i])
+                .sum::<f64>()
+                / count
+        })
+        .collect();
+    Ok(Combined {
+        names: channels.iter().map(|c| c.name.clone()).collect(),
+        resampled,
+        times_ns,
+        values,
+    })
 }
 
 /// Converts the record's channels into the angular acceleration of every joint the spec's
@@ -86,55 +242,38 @@ pub fn joint_acceleration(
     model: &Model,
     joint: JointId,
 ) -> Result<JointSeries, FlightError> {
-    let sensors: Vec<&Sensor> = model.sensors.iter().filter(|s| s.joint == joint).collect();
+    let sensors: Vec<&Sensor> = model
+        .sensors
+        .iter()
+        .filter(|s| s.joint() == Some(joint))
+        .collect();
     if sensors.is_empty() {
         return Err(FlightError::NoSensors {
             spec: model.origin.clone(),
-            problem: format!("no sensor stands for joint {joint}, so it cannot be converted"),
+            problem: format!(
+                "no accelerometer stands for joint {joint}, so it cannot be converted"
+            ),
         });
     }
-    let channels = sensors
-        .iter()
-        .map(|sensor| usable_channel(record, sensor))
-        .collect::<Result<Vec<&Channel>, FlightError>>()?;
-    let reference = channels[0];
-    let resampled = channels.iter().any(|c| c.times_ns != reference.times_ns);
-    let (times_ns, columns) = if resampled {
-        common_time_base(record, &channels)?
-    } else {
-        (
-            reference.times_ns.clone(),
-            channels.iter().map(|c| c.values.clone()).collect(),
-        )
-    };
-    let gains: Vec<f64> = sensors.iter().map(|s| sensor_gain(model, s)).collect();
-    let count = gains.len() as f64;
-    let accel_rad_s2 = (0..times_ns.len())
-        .map(|i| {
-            gains
-                .iter()
-                .zip(&columns)
-                .map(|(g, c)| g * c[i])
-                .sum::<f64>()
-                / count
-        })
-        .collect();
+    let combined = combine(record, model, &sensors, &vec![1.0; sensors.len()])?;
     Ok(JointSeries {
         joint,
         name: format!("theta{joint}_ddot"),
-        sensors: channels.iter().map(|c| c.name.clone()).collect(),
-        resampled,
-        times_ns,
-        accel_rad_s2,
+        sensors: combined.names,
+        resampled: combined.resampled,
+        times_ns: combined.times_ns,
+        accel_rad_s2: combined.values,
     })
 }
 
-/// The channel for a sensor, refused when missing, not in g, empty, or with a problem
-/// that would make the result silently wrong.
+/// The channel for a sensor and its gain (model quantity per reading, in the channel's
+/// unit), refused when missing, in a unit that is not the sensor's quantity, empty, or
+/// with a problem that would make the result silently wrong.
 fn usable_channel<'a>(
     record: &'a FlightRecord,
+    model: &Model,
     sensor: &Sensor,
-) -> Result<&'a Channel, FlightError> {
+) -> Result<(&'a Channel, f64), FlightError> {
     let channel = record
         .channels
         .iter()
@@ -158,12 +297,27 @@ fn usable_channel<'a>(
         time_ns,
         problem,
     };
-    if let Some(unit) = channel.unit.as_deref().filter(|u| *u != "g") {
-        return Err(refuse(
-            None,
-            format!("unit is {unit}; accelerometer channels must be in g"),
-        ));
-    }
+    let gain = match (&sensor.kind, channel.unit.as_deref()) {
+        (SensorKind::Accelerometer { .. }, Some(unit)) if unit != "g" => {
+            return Err(refuse(
+                None,
+                format!("unit is {unit}; accelerometer channels must be in g"),
+            ))
+        }
+        (SensorKind::Strain { gain, .. }, Some(unit)) => match TorqueUnit::parse(unit) {
+            Some(unit) => sensor.polarity * gain * unit.to_system(model.units.system),
+            None => {
+                return Err(refuse(
+                    None,
+                    format!(
+                        "unit is {unit}; strain-gauge channels must be in a torque unit ({})",
+                        TorqueUnit::NAMES.join(", ")
+                    ),
+                ))
+            }
+        },
+        _ => sensor_gain(model, sensor),
+    };
     if channel.len() < 2 {
         return Err(refuse(
             None,
@@ -179,7 +333,7 @@ fn usable_channel<'a>(
             format!("{}: {} (not converted)", p.kind.name(), p.message),
         ));
     }
-    Ok(channel)
+    Ok((channel, gain))
 }
 
 /// The reference channel's time stamps within the overlap of all channels, and every

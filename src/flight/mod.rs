@@ -26,7 +26,7 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::path::Path;
 
-pub use convert::{joint_accelerations, JointSeries};
+pub use convert::{joint_accelerations, spring_torque, JointSeries, SpringSeries};
 pub use mcap_write::{ChannelId, McapWriter, SampleTimes};
 
 /// Schema name of one-sample-per-message channels: `{"value": x}`, time = `log_time`.

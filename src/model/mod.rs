@@ -8,7 +8,7 @@
 
 mod spec;
 
-use crate::units::{InertiaUnit, LengthUnit, StiffnessUnit, System};
+use crate::units::{InertiaUnit, LengthUnit, StiffnessUnit, System, TorqueUnit};
 use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 use std::ops::Range;
@@ -89,17 +89,75 @@ impl Damping {
     }
 }
 
-/// An accelerometer that stands for the rotation of a joint (DESIGN.md, "Conventions").
+/// A flight sensor declared in the spec (`[[sensors]]`): what its channel measures, and
+/// how its readings convert to the model's quantities.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sensor {
     pub name: String,
+    /// MCAP topic (CSV columns and WAV channels go by `name`).
     pub topic: String,
-    pub joint: JointId,
-    /// Distance from the roll axis, in the system's length unit.
-    pub radius: f64,
-    /// Joint rotation per rotation at the sensor's station.
-    pub ratio: f64,
     pub polarity: f64,
+    pub kind: SensorKind,
+}
+
+/// What a sensor measures (DESIGN.md, "Model spec").
+#[derive(Debug, Clone, PartialEq)]
+pub enum SensorKind {
+    /// An accelerometer that stands for the rotation of a joint (DESIGN.md,
+    /// "Conventions"): its reading `a` (g) gives `θ̈ = polarity · ratio · g · a / radius`.
+    Accelerometer {
+        joint: JointId,
+        /// Distance from the roll axis, in the system's length unit.
+        radius: f64,
+        /// Joint rotation per rotation at the sensor's station.
+        ratio: f64,
+    },
+    /// A strain-gauge bridge measuring the torque carried by a spring: its reading `r`
+    /// (in `unit`) gives `k·(θa − θb) = polarity · gain · r`, converted to the system's
+    /// torque unit.
+    Strain {
+        /// The spring, oriented: `[a, b]` measures `k·(θa − θb)`.
+        spring: [JointId; 2],
+        /// Spring torque per unit of reading (a calibration factor, 1 for a bridge
+        /// calibrated in `unit`).
+        gain: f64,
+        /// The unit of the channel's readings.
+        unit: TorqueUnit,
+    },
+}
+
+impl Sensor {
+    /// The joint an accelerometer stands for (`None` for a strain gauge).
+    pub fn joint(&self) -> Option<JointId> {
+        match self.kind {
+            SensorKind::Accelerometer { joint, .. } => Some(joint),
+            SensorKind::Strain { .. } => None,
+        }
+    }
+
+    /// The spring a strain gauge is on, oriented (`None` for an accelerometer).
+    pub fn spring(&self) -> Option<[JointId; 2]> {
+        match self.kind {
+            SensorKind::Strain { spring, .. } => Some(spring),
+            SensorKind::Accelerometer { .. } => None,
+        }
+    }
+
+    /// The unit of the sensor's readings: `g`, or the strain gauge's torque unit.
+    pub fn unit_label(&self) -> &'static str {
+        match self.kind {
+            SensorKind::Accelerometer { .. } => "g",
+            SensorKind::Strain { unit, .. } => unit.label(),
+        }
+    }
+
+    /// `accelerometer` or `strain`.
+    pub fn kind_name(&self) -> &'static str {
+        match self.kind {
+            SensorKind::Accelerometer { .. } => "accelerometer",
+            SensorKind::Strain { .. } => "strain",
+        }
+    }
 }
 
 /// A validated torsional spring-mass model.
@@ -178,6 +236,10 @@ pub enum Problem {
     MasslessComponent(Vec<JointId>),
     BadReference(String),
     BadComponent(String),
+    BadSensor {
+        name: String,
+        message: String,
+    },
 }
 
 impl fmt::Display for Problem {
@@ -252,6 +314,7 @@ impl fmt::Display for Problem {
             ),
             Problem::BadReference(message) => write!(f, "reference table: {message}"),
             Problem::BadComponent(message) => write!(f, "component: {message}"),
+            Problem::BadSensor { name, message } => write!(f, "sensor `{name}`: {message}"),
         }
     }
 }
@@ -804,7 +867,13 @@ fn build(
         }
         points.insert(name.clone(), *id.get_ref());
     }
-    let sensors = build_sensors(&raw.sensors, &model.joints, station_factor)?;
+    let sensors = build_sensors(
+        &raw.sensors,
+        &model.joints,
+        &model.springs,
+        &model.units,
+        station_factor,
+    )?;
     let reference = match raw.reference {
         Some(r) => Some(reference::build(r, &|id| index_of(id).is_some())?),
         None => None,
@@ -995,67 +1064,235 @@ fn build_damping(raw: Option<&spec::DampingSpec>) -> Result<Damping, Located> {
 fn build_sensors(
     raw: &[Spanned<spec::SensorSpec>],
     joints: &[Joint],
+    springs: &[Spring],
+    units: &Units,
     station_factor: f64,
 ) -> Result<Vec<Sensor>, Located> {
-    let mut sensors = Vec::with_capacity(raw.len());
+    let mut sensors: Vec<Sensor> = Vec::with_capacity(raw.len());
     for s in raw {
         let spec = s.get_ref();
-        let joint = *spec.joint.get_ref();
-        if joints.binary_search_by_key(&joint, |j| j.id).is_err() {
+        if sensors.iter().any(|other| other.name == spec.name) {
             return Err((
-                spec.joint.span(),
-                Problem::UnknownJoint {
-                    what: format!("sensor `{}`", spec.name),
-                    id: joint,
+                s.span(),
+                Problem::BadSensor {
+                    name: spec.name.clone(),
+                    message: "another sensor has the same name (channels are found by name)".into(),
                 },
             ));
         }
-        let positive = |v: &Spanned<f64>, what: &str| {
-            let value = *v.get_ref();
-            if value.is_finite() && value > 0.0 {
-                Ok(value)
-            } else {
-                Err((
-                    v.span(),
-                    Problem::BadValue {
-                        what: format!("the {what} of sensor `{}`", spec.name),
-                        value,
-                        requirement: "finite and positive",
-                    },
-                ))
-            }
-        };
-        let radius = positive(&spec.radius, "radius")?;
-        let ratio = *spec.ratio.get_ref();
         let polarity = *spec.polarity.get_ref();
-        for (value, what, span) in [
-            (ratio, "ratio", spec.ratio.span()),
-            (polarity, "polarity", spec.polarity.span()),
-        ] {
-            if !value.is_finite() || value == 0.0 {
-                return Err((
-                    span,
-                    Problem::BadValue {
-                        what: format!("the {what} of sensor `{}`", spec.name),
-                        value,
-                        requirement: "finite and not zero",
-                    },
-                ));
-            }
-        }
+        nonzero(&spec.name, "polarity", &spec.polarity)?;
+        let strain = match &spec.kind {
+            None => false,
+            Some(kind) => match kind.get_ref().trim().to_ascii_lowercase().as_str() {
+                "accelerometer" | "accel" => false,
+                "strain" | "strain_gauge" | "strain-gauge" => true,
+                other => {
+                    return Err((
+                        kind.span(),
+                        Problem::BadSensor {
+                            name: spec.name.clone(),
+                            message: format!(
+                                "kind `{other}`: a sensor is an `accelerometer` (the default) or `strain`"
+                            ),
+                        },
+                    ))
+                }
+            },
+        };
+        let (kind, default_topic) = if strain {
+            (
+                strain_kind(spec, s.span(), joints, springs, units)?,
+                format!("/strain/{}", spec.name),
+            )
+        } else {
+            (
+                accelerometer_kind(spec, s.span(), joints, station_factor)?,
+                format!("/accel/{}", spec.name),
+            )
+        };
         sensors.push(Sensor {
             name: spec.name.clone(),
-            topic: spec
-                .topic
-                .clone()
-                .unwrap_or_else(|| format!("/accel/{}", spec.name)),
-            joint,
-            radius: radius * station_factor,
-            ratio,
+            topic: spec.topic.clone().unwrap_or(default_topic),
             polarity,
+            kind,
         });
     }
     Ok(sensors)
+}
+
+/// The keys of the other kind are refused: a strain gauge with a `radius` is a mistake
+/// the user should hear about.
+fn refuse_keys(
+    spec: &spec::SensorSpec,
+    span: &Range<usize>,
+    keys: &[(&str, bool)],
+    kind: &str,
+) -> Result<(), Located> {
+    match keys.iter().find(|(_, given)| *given) {
+        Some((key, _)) => Err((
+            span.clone(),
+            Problem::BadSensor {
+                name: spec.name.clone(),
+                message: format!("`{key}` does not apply to {kind}"),
+            },
+        )),
+        None => Ok(()),
+    }
+}
+
+fn accelerometer_kind(
+    spec: &spec::SensorSpec,
+    span: Range<usize>,
+    joints: &[Joint],
+    station_factor: f64,
+) -> Result<SensorKind, Located> {
+    refuse_keys(
+        spec,
+        &span,
+        &[
+            ("spring", spec.spring.is_some()),
+            ("gain", spec.gain.is_some()),
+            ("unit", spec.unit.is_some()),
+        ],
+        "an accelerometer (it has `joint`, `radius` and `ratio`; set kind = \"strain\" for a strain gauge)",
+    )?;
+    let missing = |key: &str| {
+        (
+            span.clone(),
+            Problem::BadSensor {
+                name: spec.name.clone(),
+                message: format!("an accelerometer needs `{key}`"),
+            },
+        )
+    };
+    let joint_spec = spec.joint.as_ref().ok_or_else(|| missing("joint"))?;
+    let joint = *joint_spec.get_ref();
+    if joints.binary_search_by_key(&joint, |j| j.id).is_err() {
+        return Err((
+            joint_spec.span(),
+            Problem::UnknownJoint {
+                what: format!("sensor `{}`", spec.name),
+                id: joint,
+            },
+        ));
+    }
+    let radius_spec = spec.radius.as_ref().ok_or_else(|| missing("radius"))?;
+    let radius = *radius_spec.get_ref();
+    if !(radius.is_finite() && radius > 0.0) {
+        return Err((
+            radius_spec.span(),
+            Problem::BadValue {
+                what: format!("the radius of sensor `{}`", spec.name),
+                value: radius,
+                requirement: "finite and positive",
+            },
+        ));
+    }
+    let ratio = match &spec.ratio {
+        Some(ratio) => nonzero(&spec.name, "ratio", ratio)?,
+        None => 1.0,
+    };
+    Ok(SensorKind::Accelerometer {
+        joint,
+        radius: radius * station_factor,
+        ratio,
+    })
+}
+
+fn strain_kind(
+    spec: &spec::SensorSpec,
+    span: Range<usize>,
+    joints: &[Joint],
+    springs: &[Spring],
+    units: &Units,
+) -> Result<SensorKind, Located> {
+    refuse_keys(
+        spec,
+        &span,
+        &[
+            ("joint", spec.joint.is_some()),
+            ("radius", spec.radius.is_some()),
+            ("ratio", spec.ratio.is_some()),
+        ],
+        "a strain gauge (it has `spring`, `gain` and `unit`)",
+    )?;
+    let spring_spec = spec.spring.as_ref().ok_or_else(|| {
+        (
+            span.clone(),
+            Problem::BadSensor {
+                name: spec.name.clone(),
+                message:
+                    "a strain gauge needs `spring = [A, B]`, the joints of the spring it is on"
+                        .into(),
+            },
+        )
+    })?;
+    let [a, b] = *spring_spec.get_ref();
+    let index = |id: JointId| joints.binary_search_by_key(&id, |j| j.id).ok();
+    for id in [a, b] {
+        if index(id).is_none() {
+            return Err((
+                spring_spec.span(),
+                Problem::UnknownJoint {
+                    what: format!("strain gauge `{}`", spec.name),
+                    id,
+                },
+            ));
+        }
+    }
+    let (ia, ib) = (index(a), index(b));
+    let exists = springs
+        .iter()
+        .any(|s| (Some(s.a), Some(s.b)) == (ia, ib) || (Some(s.b), Some(s.a)) == (ia, ib));
+    if !exists {
+        return Err((
+            spring_spec.span(),
+            Problem::BadSensor {
+                name: spec.name.clone(),
+                message: format!("no spring joins joints {a} and {b}"),
+            },
+        ));
+    }
+    let gain = match &spec.gain {
+        Some(gain) => nonzero(&spec.name, "gain", gain)?,
+        None => 1.0,
+    };
+    let unit = match &spec.unit {
+        None => TorqueUnit::of(units.system),
+        Some(text) => TorqueUnit::parse(text.get_ref()).ok_or_else(|| {
+            (
+                text.span(),
+                Problem::UnknownUnit {
+                    quantity: "torque",
+                    given: text.get_ref().clone(),
+                    known: TorqueUnit::NAMES,
+                },
+            )
+        })?,
+    };
+    Ok(SensorKind::Strain {
+        spring: [a, b],
+        gain,
+        unit,
+    })
+}
+
+/// A finite, non-zero sensor value.
+fn nonzero(name: &str, what: &str, value: &Spanned<f64>) -> Result<f64, Located> {
+    let v = *value.get_ref();
+    if v.is_finite() && v != 0.0 {
+        Ok(v)
+    } else {
+        Err((
+            value.span(),
+            Problem::BadValue {
+                what: format!("the {what} of sensor `{name}`"),
+                value: v,
+                requirement: "finite and not zero",
+            },
+        ))
+    }
 }
 
 #[cfg(test)]

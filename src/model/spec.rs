@@ -105,12 +105,25 @@ pub(super) struct ModeDampingSpec {
 #[serde(deny_unknown_fields)]
 pub(super) struct SensorSpec {
     pub name: String,
+    /// `accelerometer` (the default) or `strain`.
+    #[serde(default)]
+    pub kind: Option<Spanned<String>>,
     #[serde(default)]
     pub topic: Option<String>,
-    pub joint: Spanned<u32>,
-    pub radius: Spanned<f64>,
-    #[serde(default = "one")]
-    pub ratio: Spanned<f64>,
+    /// Accelerometers: the joint, the radius and the ratio.
+    #[serde(default)]
+    pub joint: Option<Spanned<u32>>,
+    #[serde(default)]
+    pub radius: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub ratio: Option<Spanned<f64>>,
+    /// Strain gauges: the spring, the gain and the unit of the readings.
+    #[serde(default)]
+    pub spring: Option<Spanned<[u32; 2]>>,
+    #[serde(default)]
+    pub gain: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub unit: Option<Spanned<String>>,
     #[serde(default = "one")]
     pub polarity: Spanned<f64>,
 }

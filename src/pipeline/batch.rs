@@ -180,7 +180,7 @@ pub struct Batch {
     target: Option<SpecInfo>,
     options_json: serde_json::Value,
     fingerprint: String,
-    measured_joint: JointId,
+    measured_joint: Option<JointId>,
     target_joint: Option<JointId>,
     srs_plans: PlanCache<u64, SrsPlan>,
 }
@@ -223,10 +223,7 @@ impl Batch {
         let carrier = target
             .map(|t| Carrier::new(t, &options.target_input, &options.target_field))
             .transpose()?;
-        let measured_joint = model.joints[model
-            .resolve_point(&options.recovery.output)
-            .map_err(PipelineError::from)?]
-        .id;
+        let measured_joint = recoverer.measured_joint();
         let info = |m: &Model| SpecInfo {
             name: m.name.clone(),
             sha256: sha256_hex(m.spec_text.as_bytes()),
@@ -487,8 +484,20 @@ impl Batch {
             }
             text
         })?;
-        let bias = recovery.bias_rad_s2;
-        let measured: Vec<f64> = recovery.measured_rad_s2.iter().map(|v| v - bias).collect();
+        // The SRS and the peaks are of the first angular acceleration among the outputs
+        // (of the first output, a torque, when there is none).
+        let measured_output = recovery
+            .outputs
+            .iter()
+            .find(|o| o.quantity == "acceleration")
+            .unwrap_or(recovery.primary());
+        let is_acceleration = measured_output.quantity == "acceleration";
+        let all_accelerations = recovery
+            .outputs
+            .iter()
+            .all(|o| o.quantity == "acceleration");
+        let bias = measured_output.bias;
+        let measured: Vec<f64> = measured_output.measured.iter().map(|v| v - bias).collect();
         let plan = self.srs_plan(recovery.dt_s).map_err(|e| message(&e))?;
         let srs = plan.run(&measured).map_err(|e| message(&e))?;
         let carried = match &self.carrier {
@@ -513,22 +522,26 @@ impl Batch {
             flight: record.flight.flight.clone(),
             samples: Some(recovery.times_ns.len()),
             dt_s: Some(recovery.dt_s),
-            bias_rad_s2: Some(bias),
-            measured_peak_rad_s2: Some(peak(&measured)),
-            predicted_peak_rad_s2: Some(
-                recovery
-                    .predicted_rad_s2
+            bias_rad_s2: is_acceleration.then_some(bias),
+            measured_peak_rad_s2: is_acceleration.then(|| peak(&measured)),
+            predicted_peak_rad_s2: is_acceleration.then(|| {
+                measured_output
+                    .predicted
                     .iter()
-                    .fold(0.0_f64, |a, x| a.max((x - bias).abs())),
-            ),
+                    .fold(0.0_f64, |a, x| a.max((x - bias).abs()))
+            }),
             torque_peak_in_lb: Some(recovery.torque_peak_in_lb()),
             torque_std_in_lb: Some(d.forcing_std),
             lambda_relative: Some(d.lambda_relative),
             criterion: Some(d.criterion.to_string()),
-            residual_rms_rad_s2: Some(d.residual_rms),
-            noise_rms_rad_s2: Some(d.noise_rms),
+            residual_rms_rad_s2: all_accelerations.then_some(d.residual_rms),
+            noise_rms_rad_s2: all_accelerations.then_some(d.noise_rms),
             target_peak_rad_s2: carried.as_ref().map(|c| c.accel_peak_rad_s2()),
-            srs_rad_s2: srs.absacc.overall.maximax(),
+            srs_rad_s2: if is_acceleration {
+                srs.absacc.overall.maximax()
+            } else {
+                Vec::new()
+            },
             target_srs_rad_s2: target_srs
                 .as_ref()
                 .map(|s| s.absacc.overall.maximax())
@@ -545,7 +558,6 @@ impl Batch {
             }
             .to_csv()
         };
-        let j = recovery.output_joint;
         let std = d.forcing_std;
         let lo: Vec<f64> = recovery.torque_in_lb.iter().map(|t| t - std).collect();
         let hi: Vec<f64> = recovery.torque_in_lb.iter().map(|t| t + std).collect();
@@ -554,18 +566,17 @@ impl Batch {
             ("torque_lo_in_lb".into(), &lo),
             ("torque_hi_in_lb".into(), &hi),
         ]);
-        let accel = table(vec![
-            (
-                format!("theta{j}_measured_rad_s2"),
-                &recovery.measured_rad_s2,
-            ),
-            (
-                format!("theta{j}_predicted_rad_s2"),
-                &recovery.predicted_rad_s2,
-            ),
-        ]);
-        let mut srs_csv =
-            format!("freq_hz,theta{j}_pos_rad_s2,theta{j}_neg_rad_s2,theta{j}_maximax_rad_s2");
+        // `theta43_measured_rad_s2`, `torque_43_44_measured_in_lb`.
+        let stem = |o: &super::RecoveredOutput| o.name.replacen("_ddot", "", 1);
+        let mut columns = Vec::new();
+        for o in &recovery.outputs {
+            let (stem, unit) = (stem(o), o.unit_suffix());
+            columns.push((format!("{stem}_measured_{unit}"), o.measured.as_slice()));
+            columns.push((format!("{stem}_predicted_{unit}"), o.predicted.as_slice()));
+        }
+        let accel = table(columns);
+        let (j, unit) = (stem(measured_output), measured_output.unit_suffix());
+        let mut srs_csv = format!("freq_hz,{j}_pos_{unit},{j}_neg_{unit},{j}_maximax_{unit}");
         if let Some(f) = self.target_joint {
             let _ = write!(
                 srs_csv,

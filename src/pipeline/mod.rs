@@ -15,7 +15,7 @@ pub mod stages;
 
 pub use cache::PlanCache;
 pub use carry::{Carried, Carrier};
-pub use recover::{Recoverer, Recovery, RecoveryOptions};
+pub use recover::{RecoveredOutput, Recoverer, Recovery, RecoveryOptions};
 
 use crate::flight::FlightError;
 use crate::modal::ModalError;

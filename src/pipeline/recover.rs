@@ -108,14 +108,37 @@ impl Default for Preprocessing {
 /// What the deconvolution is given.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Outputs {
-    /// The output joint's angular acceleration, its sensors combined (the default).
+    /// The outputs that [`RecoveryOptions::output`] names (comma-separated, see
+    /// [`Outputs::Named`]): by default the adapter accelerometers' joint.
     Joint,
-    /// Each sensor of the output joint separately, through its own gain: the torque is
-    /// their noise-weighted least-squares solution.
+    /// Each sensor of the (first) output separately, through its own gain: the torque
+    /// is their noise-weighted least-squares solution.
     PerChannel,
-    /// Several instrumented joints (point names or ids), each converted from its own
-    /// sensors; the first is the one measured and re-predicted in the [`Recovery`].
-    Joints(Vec<String>),
+    /// Several outputs, deconvolved together by noise-weighted least squares; the first
+    /// is the one a single-output report shows. Each name is a point name or joint id
+    /// (the angular acceleration of the joint, from its accelerometers), a spring `A-B`
+    /// (the torque `k·(θA − θB)` it carries, from its strain gauges), a sensor's name
+    /// (that channel alone, through its gain), or `all` (every joint with
+    /// accelerometers and every spring with strain gauges in the spec).
+    Named(Vec<String>),
+}
+
+/// How one output of the deconvolution is read from the record.
+#[derive(Debug, Clone, PartialEq)]
+enum Read {
+    /// A joint's accelerometers, combined.
+    Joint(JointId),
+    /// A spring's strain gauges, combined, oriented as given.
+    Spring([JointId; 2]),
+    /// One sensor alone (index into the spec's sensors).
+    Channel(usize),
+}
+
+/// One output: how it is read, and its transfer function's output.
+#[derive(Debug, Clone)]
+struct OutputPlan {
+    read: Read,
+    output: Output,
 }
 
 /// Where the onset used came from.
@@ -140,6 +163,50 @@ impl OnsetSource {
     }
 }
 
+/// One output of a recovery: what was measured, and what the recovered torque
+/// re-predicts through the model.
+#[derive(Debug, Clone)]
+pub struct RecoveredOutput {
+    /// Column and topic stem: `theta43_ddot`, `torque_43_44`, or for one channel alone
+    /// `theta43_ddot_ch12`.
+    pub name: String,
+    /// `acceleration` (rad/s²) or `torque` (the spec's torque unit).
+    pub quantity: &'static str,
+    /// Unit label: `rad/s^2`, `in*lb` or `N*m`.
+    pub unit: &'static str,
+    /// The channels it was read from.
+    pub sensors: Vec<String>,
+    /// As converted from the record.
+    pub measured: Vec<f64>,
+    /// The bias removed before deconvolution (the mean of the quiet start).
+    pub bias: f64,
+    /// What the recovered torque produces through the model, bias added back.
+    pub predicted: Vec<f64>,
+    /// The level the record's end was continued at (bias removed).
+    pub end_level: f64,
+}
+
+impl RecoveredOutput {
+    /// The unit as a column-name suffix: `rad_s2`, `in_lb`, `n_m`.
+    pub fn unit_suffix(&self) -> &'static str {
+        match self.unit {
+            "rad/s^2" => "rad_s2",
+            "N*m" => "n_m",
+            _ => "in_lb",
+        }
+    }
+
+    /// The measured column: `theta43_ddot_rad_s2`, `torque_43_44_in_lb`.
+    pub fn column_name(&self) -> String {
+        format!("{}_{}", self.name, self.unit_suffix())
+    }
+
+    /// The re-predicted column: `theta43_ddot_predicted_rad_s2`.
+    pub fn predicted_column_name(&self) -> String {
+        format!("{}_predicted_{}", self.name, self.unit_suffix())
+    }
+}
+
 /// The torque recovered from one record, with what it was recovered from.
 #[derive(Debug, Clone)]
 pub struct Recovery {
@@ -147,17 +214,11 @@ pub struct Recovery {
     pub times_ns: Vec<i64>,
     pub dt_s: f64,
     pub input_joint: JointId,
-    pub output_joint: JointId,
-    /// The joint's angular acceleration as converted from the record, rad/s².
-    pub measured_rad_s2: Vec<f64>,
-    /// The bias removed from it before deconvolution, rad/s².
-    pub bias_rad_s2: f64,
+    /// Every output deconvolved, in order (the first is the one reports show).
+    pub outputs: Vec<RecoveredOutput>,
     /// Recovered torque at the input joint (change from the state at the record's
     /// start), in·lb, one sample per record sample.
     pub torque_in_lb: Vec<f64>,
-    /// The angular acceleration the recovered torque produces through the model
-    /// (bias added back), rad/s².
-    pub predicted_rad_s2: Vec<f64>,
     /// How the deconvolution went: λ, residual, noise, 1σ band.
     pub deconvolution: Deconvolution,
     /// Padded FFT length.
@@ -165,17 +226,12 @@ pub struct Recovery {
     /// The onset used for the bias (and the end fit), ns.
     pub onset_ns: i64,
     pub onset_source: OnsetSource,
-    /// The onset located in the data, where it was.
+    /// The onset located in the data (the earliest over the outputs), where it was.
     pub detected_onset_ns: Option<i64>,
     /// The event time of the record's metadata, where it has one.
     pub metadata_onset_ns: Option<i64>,
-    /// How the end was continued, and the level it was continued at (bias removed),
-    /// rad/s².
+    /// How the end was continued.
     pub end_treatment: EndTreatment,
-    pub end_level_rad_s2: f64,
-    /// The outputs deconvolved: `theta43_ddot`, or the channel names, or one name per
-    /// joint.
-    pub outputs: Vec<String>,
     /// What the user should know: the onsets disagree, the end is not a free decay.
     pub warnings: Vec<String>,
 }
@@ -184,6 +240,16 @@ impl Recovery {
     /// Seconds from the record's first sample.
     pub fn time_s(&self, n: usize) -> f64 {
         (self.times_ns[n] - self.times_ns[0]) as f64 * 1e-9
+    }
+
+    /// The first output (the one a single-output report shows).
+    pub fn primary(&self) -> &RecoveredOutput {
+        &self.outputs[0]
+    }
+
+    /// The output names, in order.
+    pub fn output_names(&self) -> Vec<&str> {
+        self.outputs.iter().map(|o| o.name.as_str()).collect()
     }
 
     /// Largest |recovered torque|, in·lb.
@@ -196,16 +262,20 @@ impl Recovery {
         (self.onset_ns - self.times_ns[0]) as f64 * 1e-9
     }
 
-    /// Writes measured against re-predicted θ̈ and the recovered torque with its ±1σ
-    /// band, as SVG or PNG by the extension.
+    /// Writes measured against re-predicted outputs and the recovered torque with its
+    /// ±1σ band, as SVG or PNG by the extension.
     pub fn plot(&self, title: &str, path: &std::path::Path) -> Result<(), crate::plot::PlotError> {
         plot_recovery(self, title, path)
     }
 }
 
-/// One output's samples, bias and name, ready for preparation.
+/// One output's samples and what it is, ready for preparation.
 struct Series {
     name: String,
+    quantity: &'static str,
+    unit: &'static str,
+    sensors: Vec<String>,
+    times_ns: Vec<i64>,
     samples: Vec<f64>,
 }
 
@@ -215,13 +285,11 @@ pub struct Recoverer {
     model: Model,
     modes: Modes,
     input: usize,
-    output: usize,
     options: RecoveryOptions,
     preprocessing: Preprocessing,
     outputs: Outputs,
-    /// Model indices of the joint of each transfer function (one per output joint; for
-    /// `PerChannel`, the output joint once per channel).
-    output_joints: Vec<usize>,
+    /// How each output is read and its transfer function's output.
+    plans_of_outputs: Vec<OutputPlan>,
     /// Time after which the slowest elastic mode's impulse response has decayed to
     /// 1e-3, s: the record is padded by this much so the response does not wrap.
     decay_s: f64,
@@ -231,7 +299,6 @@ pub struct Recoverer {
 impl Recoverer {
     pub fn new(model: &Model, options: RecoveryOptions) -> Result<Recoverer, PipelineError> {
         let input = model.resolve_point(&options.input)?;
-        let output = model.resolve_point(&options.output)?;
         let modes = modal::solve(model)?;
         let slowest = (modes.rigid_count..modes.len())
             .map(|r| {
@@ -239,15 +306,15 @@ impl Recoverer {
                 zeta * modes.omega2[r].sqrt()
             })
             .fold(f64::INFINITY, f64::min);
+        let plans_of_outputs = resolve_outputs(model, &split_names(&options.output))?;
         Ok(Recoverer {
             model: model.clone(),
             modes,
             input,
-            output,
             options,
             preprocessing: Preprocessing::default(),
             outputs: Outputs::Joint,
-            output_joints: vec![output],
+            plans_of_outputs,
             decay_s: 3.0 * 10f64.ln() / slowest,
             plans: PlanCache::default(),
         })
@@ -262,33 +329,14 @@ impl Recoverer {
     /// The same recoverer deconvolving other outputs (see [`Outputs`]); the plans are
     /// made again.
     pub fn with_outputs(mut self, outputs: Outputs) -> Result<Recoverer, PipelineError> {
-        self.output_joints = match &outputs {
-            Outputs::Joint => vec![self.output],
+        let named = split_names(&self.options.output);
+        self.plans_of_outputs = match &outputs {
+            Outputs::Joint => resolve_outputs(&self.model, &named)?,
             Outputs::PerChannel => {
-                let id = self.model.joints[self.output].id;
-                let count = self.model.sensors.iter().filter(|s| s.joint == id).count();
-                if count == 0 {
-                    return Err(PipelineError::Record {
-                        record: self.model.origin.clone(),
-                        problem: format!("no sensor stands for joint {id}"),
-                    });
-                }
-                vec![self.output; count]
+                let first = resolve_outputs(&self.model, &named)?.remove(0);
+                per_channel(&self.model, &first)?
             }
-            Outputs::Joints(names) => {
-                if names.is_empty() {
-                    return Err(PipelineError::Record {
-                        record: self.model.origin.clone(),
-                        problem: "no output joint given".into(),
-                    });
-                }
-                let joints = names
-                    .iter()
-                    .map(|n| self.model.resolve_point(n))
-                    .collect::<Result<Vec<usize>, _>>()?;
-                self.output = joints[0];
-                joints
-            }
+            Outputs::Named(names) => resolve_outputs(&self.model, names)?,
         };
         self.outputs = outputs;
         self.plans = PlanCache::default();
@@ -307,12 +355,19 @@ impl Recoverer {
         &self.preprocessing
     }
 
-    /// The record's angular acceleration at the output joint, deconvolved.
+    /// The joint of the first angular-acceleration output, if any.
+    pub fn measured_joint(&self) -> Option<JointId> {
+        self.plans_of_outputs.iter().find_map(|o| match o.output {
+            Output::Acceleration(j) => Some(self.model.joints[j].id),
+            _ => None,
+        })
+    }
+
+    /// The record's outputs, deconvolved.
     pub fn recover(&self, record: &FlightRecord) -> Result<Recovery, PipelineError> {
-        let output_joint = self.model.joints[self.output].id;
-        let series = convert::joint_acceleration(record, &self.model, output_joint)?;
-        let times_ns = series.times_ns;
         let name = record_name(record);
+        let outputs = self.output_series(record)?;
+        let times_ns = outputs[0].times_ns.clone();
         let m = times_ns.len();
         if m < 16 {
             return Err(PipelineError::Record {
@@ -321,10 +376,10 @@ impl Recoverer {
             });
         }
         let dt_s = (times_ns[m - 1] - times_ns[0]) as f64 / (m - 1) as f64 * 1e-9;
-        let outputs = self.output_series(record, &series.name, &series.accel_rad_s2, &times_ns)?;
         let mut warnings = Vec::new();
 
-        // The onset: metadata and data.
+        // The onset: metadata and data (the earliest over the outputs: an accelerometer
+        // sees the cutoff at once, a strain gauge's quasi-static torque rises later).
         let pre = self.preprocessing;
         let metadata_onset_ns = record.flight.event_time_ns;
         let event_index = metadata_onset_ns.map(|t| times_ns.partition_point(|&s| s < t));
@@ -332,7 +387,10 @@ impl Recoverer {
             Some(i) if i >= 32 => i,
             _ => (m / 10).max(16),
         };
-        let detected = detect_onset(&series.accel_rad_s2, reference, pre.onset_k_sigma);
+        let detected = outputs
+            .iter()
+            .filter_map(|o| detect_onset(&o.samples, reference, pre.onset_k_sigma))
+            .min();
         let detected_onset_ns = detected.map(|i| times_ns[i]);
         let (onset_ns, onset_source) = match (metadata_onset_ns, detected_onset_ns) {
             (Some(t), _) => (t, OnsetSource::Metadata),
@@ -364,13 +422,13 @@ impl Recoverer {
             .map_or(onset_index, |d| d.min(onset_index))
             .clamp(1, m);
         let bias_of = |x: &[f64]| x[..quiet].iter().sum::<f64>() / quiet as f64;
-        let bias_rad_s2 = bias_of(&series.accel_rad_s2);
 
         let plan = self.plan(m, dt_s)?;
         let fit_modes = self.fit_modes();
         let mut prepared = Vec::with_capacity(outputs.len());
-        let mut end_level = f64::NAN;
-        for (i, output) in outputs.iter().enumerate() {
+        let mut biases = Vec::with_capacity(outputs.len());
+        let mut end_levels = Vec::with_capacity(outputs.len());
+        for output in &outputs {
             let bias = bias_of(&output.samples);
             let (samples, fit) = prepare(
                 &output.samples,
@@ -382,50 +440,44 @@ impl Recoverer {
                 pre.end,
                 &fit_modes,
             );
-            if i == 0 {
-                end_level = fit.level;
-                warnings.extend(fit.warnings);
-                if let Some(misfit) = fit.misfit {
-                    let sigma = robust_sigma(&output.samples[..reference.min(m)]);
-                    if sigma > 0.0 && misfit > 3.0 * sigma {
-                        warnings.push(format!(
-                            "the record's end is not a free decay of the model (fit residual {misfit:.3e} against noise {sigma:.3e}): the end treatment may distort the last part"
-                        ));
-                    }
+            warnings.extend(fit.warnings.iter().map(|w| format!("{}: {w}", output.name)));
+            if let Some(misfit) = fit.misfit {
+                let sigma = robust_sigma(&output.samples[..reference.min(m)]);
+                if sigma > 0.0 && misfit > 3.0 * sigma {
+                    warnings.push(format!(
+                        "{}: the record's end is not a free decay of the model (fit residual {misfit:.3e} against noise {sigma:.3e}): the end treatment may distort the last part",
+                        output.name
+                    ));
                 }
             }
             prepared.push(samples);
+            biases.push(bias);
+            end_levels.push(fit.level);
         }
         let views: Vec<&[f64]> = prepared.iter().map(|v| v.as_slice()).collect();
         let deconvolution = plan.run_outputs(&views, m, self.options.lambda, None)?;
-        let predicted_rad_s2 = if matches!(self.outputs, Outputs::PerChannel) {
-            // Every channel has the joint's transfer function.
-            deconvolution
-                .predicted
-                .iter()
-                .map(|p| p + bias_rad_s2)
-                .collect()
-        } else {
-            // Once, not per sample (D2: per sample it was quadratic in the length).
-            let first_bias = bias_of(&outputs[0].samples);
-            deconvolution
-                .predicted
-                .iter()
-                .map(|p| p + first_bias)
-                .collect()
-        };
-        let (measured_rad_s2, bias_rad_s2) = match self.outputs {
-            Outputs::Joints(_) => (outputs[0].samples.clone(), bias_of(&outputs[0].samples)),
-            _ => (series.accel_rad_s2, bias_rad_s2),
-        };
+        let recovered = outputs
+            .into_iter()
+            .enumerate()
+            .map(|(i, o)| RecoveredOutput {
+                predicted: deconvolution.predicted_outputs[i]
+                    .iter()
+                    .map(|p| p + biases[i])
+                    .collect(),
+                name: o.name,
+                quantity: o.quantity,
+                unit: o.unit,
+                sensors: o.sensors,
+                measured: o.samples,
+                bias: biases[i],
+                end_level: end_levels[i],
+            })
+            .collect();
         Ok(Recovery {
             dt_s,
             input_joint: self.model.joints[self.input].id,
-            output_joint: self.model.joints[self.output].id,
-            bias_rad_s2,
+            outputs: recovered,
             torque_in_lb: deconvolution.forcing.clone(),
-            predicted_rad_s2,
-            measured_rad_s2,
             times_ns,
             padded_len: plan.len(),
             deconvolution,
@@ -434,63 +486,77 @@ impl Recoverer {
             detected_onset_ns,
             metadata_onset_ns,
             end_treatment: pre.end,
-            end_level_rad_s2: end_level,
-            outputs: outputs.into_iter().map(|o| o.name).collect(),
             warnings,
         })
     }
 
-    /// The series given to the deconvolution, one per output.
-    fn output_series(
-        &self,
-        record: &FlightRecord,
-        joint_name: &str,
-        joint: &[f64],
-        times_ns: &[i64],
-    ) -> Result<Vec<Series>, PipelineError> {
-        let mut result = Vec::new();
-        match &self.outputs {
-            Outputs::Joint => {
-                return Ok(vec![Series {
-                    name: joint_name.to_string(),
-                    samples: joint.to_vec(),
-                }])
-            }
-            Outputs::PerChannel => {
-                let id = self.model.joints[self.output].id;
-                for sensor in self.model.sensors.iter().filter(|s| s.joint == id) {
-                    // The channel alone, through its own gain.
-                    let mut alone = self.model.clone();
-                    alone.sensors = vec![sensor.clone()];
-                    let series = convert::joint_acceleration(record, &alone, id)?;
-                    result.push((sensor.name.clone(), series));
-                }
-            }
-            Outputs::Joints(_) => {
-                for &j in &self.output_joints {
-                    let id = self.model.joints[j].id;
-                    let series = convert::joint_acceleration(record, &self.model, id)?;
-                    result.push((series.name.clone(), series));
-                }
-            }
-        }
-        result
-            .into_iter()
-            .map(|(name, series)| {
-                if series.times_ns != times_ns {
-                    return Err(PipelineError::Record {
-                        record: record_name(record),
-                        problem: format!(
-                            "{name} is not sampled at the times of the output joint's series; several outputs need common time stamps"
-                        ),
-                    });
-                }
-                Ok(Series {
-                    name,
-                    samples: series.accel_rad_s2,
+    /// The series given to the deconvolution, one per output, on common time stamps.
+    fn output_series(&self, record: &FlightRecord) -> Result<Vec<Series>, PipelineError> {
+        let model = &self.model;
+        let acceleration = |series: convert::JointSeries, name: String| Series {
+            name,
+            quantity: "acceleration",
+            unit: "rad/s^2",
+            sensors: series.sensors,
+            times_ns: series.times_ns,
+            samples: series.accel_rad_s2,
+        };
+        let torque = |series: convert::SpringSeries, name: String| Series {
+            name,
+            quantity: "torque",
+            unit: model.units.system.torque_label(),
+            sensors: series.sensors,
+            times_ns: series.times_ns,
+            samples: series.torque,
+        };
+        let series = self
+            .plans_of_outputs
+            .iter()
+            .map(|plan| -> Result<Series, PipelineError> {
+                Ok(match &plan.read {
+                    Read::Joint(id) => {
+                        let s = convert::joint_acceleration(record, model, *id)?;
+                        let name = s.name.clone();
+                        acceleration(s, name)
+                    }
+                    Read::Spring(spring) => {
+                        let s = convert::spring_torque(record, model, *spring)?;
+                        let name = s.name.clone();
+                        torque(s, name)
+                    }
+                    Read::Channel(index) => {
+                        // The channel alone, through its own gain.
+                        let sensor = &model.sensors[*index];
+                        let mut alone = model.clone();
+                        alone.sensors = vec![sensor.clone()];
+                        match (sensor.joint(), sensor.spring()) {
+                            (Some(id), _) => {
+                                let s = convert::joint_acceleration(record, &alone, id)?;
+                                let name = format!("{}_{}", s.name, sensor.name);
+                                acceleration(s, name)
+                            }
+                            (_, Some(spring)) => {
+                                let s = convert::spring_torque(record, &alone, spring)?;
+                                let name = format!("{}_{}", s.name, sensor.name);
+                                torque(s, name)
+                            }
+                            (None, None) => unreachable!("a sensor is an accelerometer or a gauge"),
+                        }
+                    }
                 })
             })
-            .collect()
+            .collect::<Result<Vec<Series>, PipelineError>>()?;
+        let times_ns = &series[0].times_ns;
+        if let Some(other) = series[1..].iter().find(|s| s.times_ns != *times_ns) {
+            return Err(PipelineError::Record {
+                record: record_name(record),
+                problem: format!(
+                    "{} is not sampled at the times of {}; several outputs need common time stamps",
+                    other.name, series[0].name
+                ),
+            });
+        }
+        Ok(series)
     }
 
     /// The elastic modes inside the band: the free response the end of a record is
@@ -513,14 +579,14 @@ impl Recoverer {
         self.plans
             .get_or_make((padded, dt_s.to_bits()), || -> Result<_, PipelineError> {
                 let frfs = self
-                    .output_joints
+                    .plans_of_outputs
                     .iter()
-                    .map(|&j| {
+                    .map(|o| {
                         Frf::new(
                             &self.model,
                             &self.modes,
                             self.input,
-                            Output::Acceleration(j),
+                            o.output,
                             &self.model.damping,
                         )
                     })
@@ -539,6 +605,140 @@ impl Recoverer {
                 )?)
             })
     }
+}
+
+/// Splits a comma-separated list of output names.
+fn split_names(text: &str) -> Vec<String> {
+    text.split(',')
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .collect()
+}
+
+/// The outputs `names` stand for (see [`Outputs::Named`]).
+fn resolve_outputs(model: &Model, names: &[String]) -> Result<Vec<OutputPlan>, PipelineError> {
+    let problem = |problem: String| PipelineError::Record {
+        record: model.origin.clone(),
+        problem,
+    };
+    if names.is_empty() {
+        return Err(problem("no output given".into()));
+    }
+    let mut plans = Vec::new();
+    for name in names {
+        if name.eq_ignore_ascii_case("all") {
+            for joint in convert::sensor_joints(model) {
+                plans.push(joint_output(model, joint)?);
+            }
+            for spring in convert::sensor_springs(model) {
+                plans.push(spring_output(model, spring)?);
+            }
+            if model.sensors.is_empty() {
+                return Err(problem("`all`: the spec declares no [[sensors]]".into()));
+            }
+        } else if let Some(index) = model.sensors.iter().position(|s| s.name == *name) {
+            plans.push(sensor_output(model, index)?);
+        } else if let Ok(j) = model.resolve_point(name) {
+            plans.push(joint_output(model, model.joints[j].id)?);
+        } else if let Ok((a, b)) = crate::response::SpringRef::split_name(name) {
+            let id = |n: &str| model.resolve_point(n).map(|j| model.joints[j].id);
+            plans.push(spring_output(model, [id(a)?, id(b)?])?);
+        } else {
+            // The point's error, with its did-you-mean.
+            model.resolve_point(name)?;
+        }
+    }
+    Ok(plans)
+}
+
+fn joint_output(model: &Model, joint: JointId) -> Result<OutputPlan, PipelineError> {
+    if !model.sensors.iter().any(|s| s.joint() == Some(joint)) {
+        return Err(PipelineError::Record {
+            record: model.origin.clone(),
+            problem: format!(
+                "no accelerometer stands for joint {joint}{}",
+                sensors_hint(model)
+            ),
+        });
+    }
+    let index = model.joint_index(joint).unwrap_or_default();
+    Ok(OutputPlan {
+        read: Read::Joint(joint),
+        output: Output::Acceleration(index),
+    })
+}
+
+fn spring_output(model: &Model, [a, b]: [JointId; 2]) -> Result<OutputPlan, PipelineError> {
+    let on_spring =
+        |s: &crate::model::Sensor| s.spring() == Some([a, b]) || s.spring() == Some([b, a]);
+    if !model.sensors.iter().any(on_spring) {
+        return Err(PipelineError::Record {
+            record: model.origin.clone(),
+            problem: format!(
+                "no strain gauge is on the spring {a}-{b}{}",
+                sensors_hint(model)
+            ),
+        });
+    }
+    let index = |id: JointId| model.joint_index(id).unwrap_or_default();
+    let spring = crate::response::SpringRef::find(model, index(a), index(b))?;
+    Ok(OutputPlan {
+        read: Read::Spring([a, b]),
+        output: Output::Torque(spring),
+    })
+}
+
+/// `; the spec's sensors: ch12 (joint 43), sg (spring 43-44)`.
+fn sensors_hint(model: &Model) -> String {
+    if model.sensors.is_empty() {
+        return "; the spec declares no [[sensors]]".into();
+    }
+    let listed: Vec<String> = model
+        .sensors
+        .iter()
+        .map(|s| match (s.joint(), s.spring()) {
+            (Some(j), _) => format!("{} (accelerometer, joint {j})", s.name),
+            (_, Some([a, b])) => format!("{} (strain, spring {a}-{b})", s.name),
+            _ => s.name.clone(),
+        })
+        .collect();
+    format!("; the spec's sensors: {}", listed.join(", "))
+}
+
+/// One sensor alone, its output oriented as the sensor is declared.
+fn sensor_output(model: &Model, index: usize) -> Result<OutputPlan, PipelineError> {
+    let sensor = &model.sensors[index];
+    let mut plan = match (sensor.joint(), sensor.spring()) {
+        (Some(joint), _) => joint_output(model, joint)?,
+        (_, Some(spring)) => spring_output(model, spring)?,
+        (None, None) => unreachable!("a sensor is an accelerometer or a gauge"),
+    };
+    plan.read = Read::Channel(index);
+    Ok(plan)
+}
+
+/// Each sensor of `output` alone.
+fn per_channel(model: &Model, output: &OutputPlan) -> Result<Vec<OutputPlan>, PipelineError> {
+    let plans: Vec<OutputPlan> = (0..model.sensors.len())
+        .filter(|&i| {
+            let s = &model.sensors[i];
+            match &output.read {
+                Read::Joint(joint) => s.joint() == Some(*joint),
+                Read::Spring([a, b]) => {
+                    s.spring() == Some([*a, *b]) || s.spring() == Some([*b, *a])
+                }
+                Read::Channel(index) => i == *index,
+            }
+        })
+        .map(|i| sensor_output(model, i))
+        .collect::<Result<_, _>>()?;
+    if plans.is_empty() {
+        return Err(PipelineError::Record {
+            record: model.origin.clone(),
+            problem: "the output has no sensor".into(),
+        });
+    }
+    Ok(plans)
 }
 
 fn record_name(record: &FlightRecord) -> String {
@@ -953,8 +1153,8 @@ fn continue_free_decay(
     continuation
 }
 
-/// Measured against re-predicted θ̈ (bias included), and the recovered torque with its
-/// ±1σ band.
+/// Measured against re-predicted first output (bias included), and the recovered torque
+/// with its ±1σ band.
 fn plot_recovery(
     recovery: &Recovery,
     title: &str,
@@ -966,17 +1166,18 @@ fn plot_recovery(
     let std = recovery.deconvolution.forcing_std;
     let band = vec![std; n];
     let trace = |label: &str, values| Trace::new(label, &times, values);
+    let output = recovery.primary();
     let panels = [
         TimePanel {
             title: format!(
-                "{title}: θ̈{} measured and re-predicted (onset {:.4} s)",
-                recovery.output_joint,
+                "{title}: {} measured and re-predicted (onset {:.4} s)",
+                output.name,
                 recovery.onset_s()
             ),
-            y_label: "angular acceleration, rad/s²".into(),
+            y_label: format!("{}, {}", output.quantity, output.unit),
             traces: vec![
-                trace("measured", &recovery.measured_rad_s2),
-                trace("re-predicted", &recovery.predicted_rad_s2),
+                trace("measured", &output.measured),
+                trace("re-predicted", &output.predicted),
             ],
         },
         TimePanel {

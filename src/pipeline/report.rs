@@ -20,23 +20,27 @@ pub struct Column {
     pub values: Vec<f64>,
 }
 
-/// A recovery's time histories: θ̈ measured and re-predicted, the torque and its 1σ.
+/// A recovery's time histories: each output (θ̈ of a joint, torque of a spring)
+/// measured and re-predicted, the torque and its 1σ.
 pub fn recovery_columns(recovery: &Recovery) -> Vec<Column> {
-    let (out, input) = (recovery.output_joint, recovery.input_joint);
+    let input = recovery.input_joint;
     let band = vec![recovery.deconvolution.forcing_std; recovery.torque_in_lb.len()];
-    vec![
-        column(
-            format!("theta{out}_ddot_rad_s2"),
-            format!("/derived/theta{out}_ddot"),
-            "rad/s^2",
-            &recovery.measured_rad_s2,
-        ),
-        column(
-            format!("theta{out}_ddot_predicted_rad_s2"),
-            format!("/derived/theta{out}_ddot_predicted"),
-            "rad/s^2",
-            &recovery.predicted_rad_s2,
-        ),
+    let mut columns = Vec::new();
+    for output in &recovery.outputs {
+        columns.push(column(
+            output.column_name(),
+            format!("/derived/{}", output.name),
+            output.unit,
+            &output.measured,
+        ));
+        columns.push(column(
+            output.predicted_column_name(),
+            format!("/derived/{}_predicted", output.name),
+            output.unit,
+            &output.predicted,
+        ));
+    }
+    columns.extend([
         column(
             format!("torque_{input}_in_lb"),
             format!("/derived/torque_{input}_in_lb"),
@@ -49,7 +53,8 @@ pub fn recovery_columns(recovery: &Recovery) -> Vec<Column> {
             "in*lb",
             &band,
         ),
-    ]
+    ]);
+    columns
 }
 
 fn column(csv_name: String, topic: String, unit: &'static str, values: &[f64]) -> Column {
@@ -145,7 +150,7 @@ pub fn plot_flight(
         .collect();
     let band = vec![recovery.deconvolution.forcing_std; times.len()];
     let trace = Trace::new;
-    let out = recovery.output_joint;
+    let output = recovery.primary();
     let mut torque = vec![Trace {
         band: Some(&band),
         ..trace("recovered ±1σ", &times, &recovery.torque_in_lb)
@@ -165,11 +170,11 @@ pub fn plot_flight(
     }
     let panels = [
         TimePanel {
-            title: format!("{}: θ̈{out} at the adapter accelerometers", flight.name),
-            y_label: "rad/s²".into(),
+            title: format!("{}: {} measured and re-predicted", flight.name, output.name),
+            y_label: format!("{}, {}", output.quantity, output.unit),
             traces: vec![
-                trace("measured", &times, &recovery.measured_rad_s2),
-                trace("re-predicted", &times, &recovery.predicted_rad_s2),
+                trace("measured", &times, &output.measured),
+                trace("re-predicted", &times, &output.predicted),
             ],
         },
         TimePanel {
@@ -287,12 +292,12 @@ fn write_flight(
     }
     let fourier = dir.join(format!("{}.fourier.csv", flight_stem(flight)));
     let recovery = &flight.recovery;
-    let out = recovery.output_joint;
+    let output = recovery.primary();
     write_fourier(
         &fourier,
         recovery.dt_s,
         &[
-            (format!("theta{out}_ddot_rad_s2"), &recovery.measured_rad_s2),
+            (output.column_name(), &output.measured),
             (
                 format!("torque_{}_in_lb", recovery.input_joint),
                 &recovery.torque_in_lb,
@@ -496,7 +501,7 @@ fn flight_json(flight: &FlightAnalysis) -> serde_json::Value {
         "lambda_relative": deconvolution.lambda_relative,
         "residual_rms_rad_s2": deconvolution.residual_rms,
         "noise_rms_rad_s2": deconvolution.noise_rms,
-        "measured_peak_rad_s2": peak(&recovery.measured_rad_s2),
+        "measured_peak_rad_s2": peak(&recovery.primary().measured),
         "torque_peak_in_lb": recovery.torque_peak_in_lb(),
         "torque_std_in_lb": deconvolution.forcing_std,
         "target_accel_peak_rad_s2": flight.carried.accel_peak_rad_s2(),

@@ -156,6 +156,55 @@ pub fn tukey(len: usize, fraction: f64) -> Vec<f64> {
         .collect()
 }
 
+/// A step-like history (one that ends at a level and stays there, as the BECO torque
+/// does) restricted to a band: `x` extended by its final value over 8 record lengths
+/// (rolled off by a raised cosine over the last half of the extension), with its
+/// content outside `band_hz` removed; the record's part. Band-limiting a zero-padded
+/// step would put Gibbs ringing at the record's end that is not in the history.
+pub fn band_limited_step(x: &[f64], band_hz: (f64, f64), dt_s: f64) -> Vec<f64> {
+    let m = x.len();
+    if m == 0 {
+        return Vec::new();
+    }
+    let padded = fast_len(9 * m);
+    let last = x[m - 1];
+    let extension = padded - m;
+    let start = extension / 2;
+    let mut extended = x.to_vec();
+    extended.extend((0..extension).map(|j| {
+        if j < start {
+            last
+        } else {
+            let u = (j - start) as f64 / (extension - start) as f64;
+            last * 0.5 * (1.0 + (std::f64::consts::PI * u).cos())
+        }
+    }));
+    let fft = RealFft::new(padded);
+    let mut spectrum = fft.forward(&extended);
+    for (bin, f) in spectrum.iter_mut().zip(fft.frequencies_hz(dt_s)) {
+        if f < band_hz.0 || f > band_hz.1 {
+            *bin = c64::new(0.0, 0.0);
+        }
+    }
+    let mut y = fft.inverse(&spectrum);
+    y.truncate(m);
+    y
+}
+
+/// The relative L2 error in a band of a recovered step-like history against the truth:
+/// `‖x̂ − x_band‖ / ‖x_band‖` over the record, `x_band` from [`band_limited_step`]
+/// (the recovered history has no content outside the band).
+pub fn relative_band_error(estimate: &[f64], truth: &[f64], band_hz: (f64, f64), dt_s: f64) -> f64 {
+    let reference = band_limited_step(truth, band_hz, dt_s);
+    let error: f64 = estimate
+        .iter()
+        .zip(&reference)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum();
+    let norm: f64 = reference.iter().map(|b| b * b).sum();
+    (error / norm).sqrt()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -135,7 +135,7 @@ fn record_set(dir: &Path) {
     fs::create_dir_all(dir.join("sub")).unwrap();
     let model = model();
     let synthetic = synth::synthesize(&model, &options(3)).unwrap();
-    synth::write_csv(&dir.join("sub/good_c.csv"), &synthetic).unwrap();
+    synth::write_csv(&dir.join("sub/good_c.csv"), &model, &synthetic).unwrap();
     // Truncated: the first 60 % of a good file.
     good_mcap(&dir.join("full.tmp"), 4);
     let bytes = fs::read(dir.join("full.tmp")).unwrap();
@@ -311,11 +311,8 @@ fn bad_records_fail_alone_and_good_ones_equal_single_runs() {
     };
     let freq = beco::shock::octave_frequencies(5.0, 500.0, 6).unwrap();
     let plan = beco::shock::SrsPlan::new(&freq, recovery.dt_s, &Default::default()).unwrap();
-    let signal: Vec<f64> = recovery
-        .measured_rad_s2
-        .iter()
-        .map(|v| v - recovery.bias_rad_s2)
-        .collect();
+    let output = recovery.primary();
+    let signal: Vec<f64> = output.measured.iter().map(|v| v - output.bias).collect();
     let srs = plan.run(&signal).unwrap().absacc.overall.maximax();
     let ours: Vec<f64> = rows["good_a.mcap"]["srs_rad_s2"]
         .as_array()

@@ -84,7 +84,6 @@ mod recovery {
         detect_onset, EndTreatment, OnsetSource, Outputs, Preprocessing,
     };
     use beco::pipeline::{Recoverer, RecoveryOptions};
-    use beco::signal::{fast_len, RealFft};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
     use rand_distr::{Distribution, Normal};
@@ -105,48 +104,14 @@ mod recovery {
         read_record(Path::new(&path), &ReadOptions::default()).unwrap()
     }
 
-    /// The truth extended by its final value (the torque stays), band-limited.
-    fn band_limited_step(x: &[f64], high_hz: f64, dt_s: f64) -> Vec<f64> {
-        let m = x.len();
-        let padded = fast_len(9 * m);
-        let last = x[m - 1];
-        let extension = padded - m;
-        let mut extended = x.to_vec();
-        extended.extend((0..extension).map(|j| {
-            let start = extension / 2;
-            if j < start {
-                last
-            } else {
-                let u = (j - start) as f64 / (extension - start) as f64;
-                last * 0.5 * (1.0 + (std::f64::consts::PI * u).cos())
-            }
-        }));
-        let fft = RealFft::new(padded);
-        let mut spectrum = fft.forward(&extended);
-        for (bin, f) in spectrum.iter_mut().zip(fft.frequencies_hz(dt_s)) {
-            if f > high_hz {
-                *bin = Default::default();
-            }
-        }
-        let mut y = fft.inverse(&spectrum);
-        y.truncate(m);
-        y
-    }
-
     fn error(recoverer: &Recoverer, record: &FlightRecord) -> f64 {
         let recovery = recoverer.recover(record).unwrap();
-        let truth = band_limited_step(
+        beco::signal::relative_band_error(
+            &recovery.torque_in_lb,
             &record.channel("/truth/torque").unwrap().values,
-            recoverer.options().band_hz.1,
+            recoverer.options().band_hz,
             recovery.dt_s,
-        );
-        let e: f64 = recovery
-            .torque_in_lb
-            .iter()
-            .zip(&truth)
-            .map(|(a, b)| (a - b).powi(2))
-            .sum();
-        (e / truth.iter().map(|b| b * b).sum::<f64>()).sqrt()
+        )
     }
 
     fn with_end(end: EndTreatment) -> Recoverer {
@@ -201,7 +166,8 @@ mod recovery {
             // The noise estimate against the truth's (measured minus noise-free θ̈43).
             let truth = &record.channel("/truth/theta43_ddot").unwrap().values;
             let noise: f64 = (recovery
-                .measured_rad_s2
+                .primary()
+                .measured
                 .iter()
                 .zip(truth)
                 .map(|(m, t)| (m - t).powi(2))
@@ -266,7 +232,10 @@ mod recovery {
         let (a, b) = (error(&joint, &record), error(&channels, &record));
         assert!(b < 1.2 * a + 0.01, "per channel {b} against combined {a}");
         let recovery = channels.recover(&record).unwrap();
-        assert_eq!(recovery.outputs, ["ch12", "ch11"]);
+        assert_eq!(
+            recovery.output_names(),
+            ["theta43_ddot_ch12", "theta43_ddot_ch11"]
+        );
         assert_eq!(recovery.deconvolution.output_weights.len(), 2);
     }
 }

@@ -23,6 +23,7 @@ mod shock;
 mod shock_cli;
 mod shock_spec;
 mod stages;
+mod strain;
 mod synth;
 mod synthesis;
 mod transcription;

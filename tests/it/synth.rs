@@ -129,7 +129,7 @@ fn replayed_theta_matches_the_truth_within_the_noise() {
     let predicted = (synthetic
         .channels
         .iter()
-        .zip(&synthetic.noise_g)
+        .zip(&synthetic.noise_std)
         .map(|((s, _), sigma)| (convert::sensor_gain(&model, s) * sigma).powi(2))
         .sum::<f64>())
     .sqrt()
@@ -150,7 +150,7 @@ fn csv_and_wav_records_read_back() {
     };
     let synthetic = synth::synthesize(&model, &options).unwrap();
     let csv = scratch("r.csv");
-    synth::write_csv(&csv, &synthetic).unwrap();
+    synth::write_csv(&csv, &model, &synthetic).unwrap();
     let from_csv = read_record(&csv, &ReadOptions::default()).unwrap();
     assert_eq!(
         from_csv.channel("ch12").unwrap().values,

@@ -144,8 +144,10 @@ pub struct Summary {
     pub options: serde_json::Value,
     /// SHA-256 of program, specs and options: shards of one batch share it.
     pub fingerprint: String,
-    /// The joint whose angular acceleration the records give.
-    pub measured_joint: JointId,
+    /// The joint whose angular acceleration the records give (the first among the
+    /// outputs; none when they are all strain gauges).
+    #[serde(default)]
+    pub measured_joint: Option<JointId>,
     /// The target's field joint.
     pub target_joint: Option<JointId>,
     pub srs: SrsInfo,
@@ -180,7 +182,7 @@ impl Summary {
     /// One line per record; the SRS as one column per frequency
     /// (`srs_theta43_5.000hz_rad_s2`), notes joined by `; `.
     pub fn to_csv(&self) -> String {
-        let j = self.measured_joint;
+        let j = self.measured_joint.map_or(String::new(), |j| j.to_string());
         let mut header: Vec<String> = [
             "record",
             "status",
