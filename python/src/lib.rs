@@ -7,7 +7,7 @@
 //! option names and docs live in `beco/__init__.py`.
 
 use beco::flight::{self, Channel, FlightMetadata, FlightRecord, ReadOptions};
-use beco::model::{Damping, LoadOptions};
+use beco::model::{Damping, LoadOptions, SensorKind};
 use beco::pipeline::recover::{EndTreatment, Outputs, Preprocessing};
 use beco::pipeline::{PipelineError, Recoverer, RecoveryOptions};
 use beco::response::{Frf, Output, SpringRef, TransientPlan, Truncation};
@@ -311,7 +311,8 @@ impl Model {
         self.model.points.clone()
     }
 
-    /// Sensors: name, topic, joint, radius, ratio, polarity.
+    /// Sensors: name, kind, topic, polarity; accelerometers joint, radius, ratio; strain
+    /// gauges spring, gain, unit.
     #[getter]
     fn sensors<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
         self.model
@@ -320,10 +321,24 @@ impl Model {
             .map(|s| {
                 let d = PyDict::new(py);
                 d.set_item("name", &s.name)?;
+                d.set_item("kind", s.kind_name())?;
                 d.set_item("topic", &s.topic)?;
-                d.set_item("joint", s.joint)?;
-                d.set_item("radius", s.radius)?;
-                d.set_item("ratio", s.ratio)?;
+                match &s.kind {
+                    SensorKind::Accelerometer {
+                        joint,
+                        radius,
+                        ratio,
+                    } => {
+                        d.set_item("joint", joint)?;
+                        d.set_item("radius", radius)?;
+                        d.set_item("ratio", ratio)?;
+                    }
+                    SensorKind::Strain { spring, gain, unit } => {
+                        d.set_item("spring", spring.to_vec())?;
+                        d.set_item("gain", gain)?;
+                        d.set_item("unit", unit.label())?;
+                    }
+                }
                 d.set_item("polarity", s.polarity)?;
                 Ok(d)
             })
@@ -666,16 +681,16 @@ fn deconvolve<'py>(
     }
     let Some(first) = output.first() else {
         return Err(PyValueError::new_err(
-            "output: give a point name or joint id",
+            "output: give a point name, joint id, spring A-B or sensor name",
         ));
     };
     if per_channel && output.len() > 1 {
-        return Err(PyValueError::new_err("per_channel takes one output joint"));
+        return Err(PyValueError::new_err("per_channel takes one output"));
     }
     let outputs = if per_channel {
         Outputs::PerChannel
     } else if output.len() > 1 {
-        Outputs::Joints(output.clone())
+        Outputs::Named(output.clone())
     } else {
         Outputs::Joint
     };
@@ -706,18 +721,19 @@ fn deconvolve<'py>(
     d.set_item("torque", recovery.torque_in_lb.clone().into_pyarray(py))?;
     d.set_item("torque_std", deconvolution.forcing_std)?;
     d.set_item("band_hz", band)?;
-    d.set_item(
-        "measured",
-        recovery.measured_rad_s2.clone().into_pyarray(py),
-    )?;
-    d.set_item(
-        "predicted",
-        recovery.predicted_rad_s2.clone().into_pyarray(py),
-    )?;
-    d.set_item("bias", recovery.bias_rad_s2)?;
+    // The first output (an angular acceleration, or a spring's torque from strain
+    // gauges: see "output_units").
+    let primary = recovery.primary();
+    d.set_item("measured", primary.measured.clone().into_pyarray(py))?;
+    d.set_item("predicted", primary.predicted.clone().into_pyarray(py))?;
+    d.set_item("bias", primary.bias)?;
     d.set_item("input_joint", recovery.input_joint)?;
-    d.set_item("output_joint", recovery.output_joint)?;
-    d.set_item("outputs", recovery.outputs.clone())?;
+    d.set_item("output_joint", primary.joint)?;
+    d.set_item("outputs", recovery.output_names())?;
+    d.set_item(
+        "output_units",
+        recovery.outputs.iter().map(|o| o.unit).collect::<Vec<_>>(),
+    )?;
     d.set_item("criterion", deconvolution.criterion)?;
     d.set_item("lambda_relative", deconvolution.lambda_relative)?;
     d.set_item("residual_rms", deconvolution.residual_rms)?;

@@ -172,6 +172,10 @@ pub struct RecoveredOutput {
     pub name: String,
     /// `acceleration` (rad/s²) or `torque` (the spec's torque unit).
     pub quantity: &'static str,
+    /// The joint whose angular acceleration it is, or the spring (oriented, `[a, b]`:
+    /// `k·(θa − θb)`) whose torque it is.
+    pub joint: Option<JointId>,
+    pub spring: Option<[JointId; 2]>,
     /// Unit label: `rad/s^2`, `in*lb` or `N*m`.
     pub unit: &'static str,
     /// The channels it was read from.
@@ -273,6 +277,8 @@ impl Recovery {
 struct Series {
     name: String,
     quantity: &'static str,
+    joint: Option<JointId>,
+    spring: Option<[JointId; 2]>,
     unit: &'static str,
     sensors: Vec<String>,
     times_ns: Vec<i64>,
@@ -300,12 +306,7 @@ impl Recoverer {
     pub fn new(model: &Model, options: RecoveryOptions) -> Result<Recoverer, PipelineError> {
         let input = model.resolve_point(&options.input)?;
         let modes = modal::solve(model)?;
-        let slowest = (modes.rigid_count..modes.len())
-            .map(|r| {
-                let zeta = model.damping.zeta(r - modes.rigid_count + 1).max(1e-3);
-                zeta * modes.omega2[r].sqrt()
-            })
-            .fold(f64::INFINITY, f64::min);
+        let decay_s = decay_time_s(model, &modes);
         let plans_of_outputs = resolve_outputs(model, &split_names(&options.output))?;
         Ok(Recoverer {
             model: model.clone(),
@@ -315,7 +316,7 @@ impl Recoverer {
             preprocessing: Preprocessing::default(),
             outputs: Outputs::Joint,
             plans_of_outputs,
-            decay_s: 3.0 * 10f64.ln() / slowest,
+            decay_s,
             plans: PlanCache::default(),
         })
     }
@@ -466,6 +467,8 @@ impl Recoverer {
                     .collect(),
                 name: o.name,
                 quantity: o.quantity,
+                joint: o.joint,
+                spring: o.spring,
                 unit: o.unit,
                 sensors: o.sensors,
                 measured: o.samples,
@@ -496,6 +499,8 @@ impl Recoverer {
         let acceleration = |series: convert::JointSeries, name: String| Series {
             name,
             quantity: "acceleration",
+            joint: Some(series.joint),
+            spring: None,
             unit: "rad/s^2",
             sensors: series.sensors,
             times_ns: series.times_ns,
@@ -504,6 +509,8 @@ impl Recoverer {
         let torque = |series: convert::SpringSeries, name: String| Series {
             name,
             quantity: "torque",
+            joint: None,
+            spring: Some(series.spring),
             unit: model.units.system.torque_label(),
             sensors: series.sensors,
             times_ns: series.times_ns,
@@ -574,8 +581,7 @@ impl Recoverer {
 
     /// The plan for records of `len` samples every `dt_s`, made on first use.
     fn plan(&self, len: usize, dt_s: f64) -> Result<Arc<DeconvolutionPlan>, PipelineError> {
-        let padding = ((self.decay_s / dt_s).ceil() as usize).min(8 * len);
-        let padded = fast_len(len + padding);
+        let padded = padded_len(self.decay_s, len, dt_s);
         self.plans
             .get_or_make((padded, dt_s.to_bits()), || -> Result<_, PipelineError> {
                 let frfs = self
@@ -604,6 +610,39 @@ impl Recoverer {
                     self.options.band_hz,
                 )?)
             })
+    }
+}
+
+/// Time after which the impulse response of the slowest elastic mode (damping at least
+/// 0.1 %) has decayed to 10⁻³, s.
+pub fn decay_time_s(model: &Model, modes: &Modes) -> f64 {
+    let slowest = (modes.rigid_count..modes.len())
+        .map(|r| {
+            let zeta = model.damping.zeta(r - modes.rigid_count + 1).max(1e-3);
+            zeta * modes.omega2[r].sqrt()
+        })
+        .fold(f64::INFINITY, f64::min);
+    3.0 * 10f64.ln() / slowest
+}
+
+/// The padded FFT length of a record of `len` samples every `dt_s`: padding of
+/// `decay_s` (at most 8 record lengths), rounded up to a fast length.
+pub fn padded_len(decay_s: f64, len: usize, dt_s: f64) -> usize {
+    let padding = ((decay_s / dt_s).ceil() as usize).min(8 * len);
+    fast_len(len + padding)
+}
+
+/// The weight of the record's continuation at sample `j` of an `extension`: 1 up to
+/// 40 % of it, a raised cosine down to 0 at 90 %, 0 after.
+pub fn roll_off(j: usize, extension: usize) -> f64 {
+    let (from, to) = (extension * 2 / 5, extension * 9 / 10);
+    if j < from {
+        1.0
+    } else if j >= to {
+        0.0
+    } else {
+        let u = (j - from) as f64 / (to - from) as f64;
+        0.5 * (1.0 + (std::f64::consts::PI * u).cos())
     }
 }
 
@@ -877,17 +916,12 @@ fn prepare(
         _ => EndFit::level(&tail, extension, Vec::new()),
     };
     // Roll off from 40 % to 90 % of the extension; zeros after.
-    let (from, to) = (extension * 2 / 5, extension * 9 / 10);
-    x.extend(fit.continuation.iter().enumerate().map(|(j, v)| {
-        if j < from {
-            *v
-        } else if j >= to {
-            0.0
-        } else {
-            let u = (j - from) as f64 / (to - from) as f64;
-            v * 0.5 * (1.0 + (std::f64::consts::PI * u).cos())
-        }
-    }));
+    x.extend(
+        fit.continuation
+            .iter()
+            .enumerate()
+            .map(|(j, v)| v * roll_off(j, extension)),
+    );
     (x, fit)
 }
 
