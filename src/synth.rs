@@ -144,7 +144,7 @@ pub fn synthesize(model: &Model, options: &SynthOptions) -> Result<Synthetic, Sy
     let plan = TransientPlan::new(
         model,
         &modes,
-        &model.damping,
+        model.damping(),
         dt_s,
         &[gimbal],
         &outputs,
@@ -270,10 +270,10 @@ fn add_noise(
 }
 
 fn check(model: &Model, options: &SynthOptions) -> Result<(), SynthError> {
-    if model.sensors.is_empty() {
+    if model.sensors().is_empty() {
         return Err(SynthError::Options(format!(
             "{}: the spec declares no [[sensors]], so there is nothing to record",
-            model.origin
+            model.origin()
         )));
     }
     let positive = [
@@ -349,7 +349,7 @@ pub fn write_mcap(
     flight: &FlightMetadata,
     block: bool,
 ) -> Result<(), SynthError> {
-    let mut writer = McapWriter::create(path, Some(&model.spec_text), flight)?;
+    let mut writer = McapWriter::create(path, Some(model.spec_text()), flight)?;
     let rate = 1.0 / synthetic.dt_s;
     let mut series: Vec<(String, &str, &[f64])> = synthetic
         .channels
@@ -360,7 +360,7 @@ pub fn write_mcap(
     for (joint, values) in &synthetic.truth_accelerations {
         series.push((format!("/truth/theta{joint}_ddot"), "rad/s^2", values));
     }
-    let torque_unit = model.units.system.torque_label();
+    let torque_unit = model.units().system.torque_label();
     for ([a, b], values) in &synthetic.truth_spring_torques {
         series.push((format!("/truth/torque_{a}_{b}"), torque_unit, values));
     }

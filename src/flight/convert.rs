@@ -81,7 +81,7 @@ impl SpringSeries {
 
 /// `in_lb` or `n_m`: the spec's torque unit as a column-name suffix.
 pub fn torque_suffix(model: &Model) -> &'static str {
-    match model.units.system {
+    match model.units().system {
         crate::units::System::InchPound => "in_lb",
         crate::units::System::Si => "n_m",
     }
@@ -93,10 +93,10 @@ pub fn torque_suffix(model: &Model) -> &'static str {
 pub fn sensor_gain(model: &Model, sensor: &Sensor) -> f64 {
     match sensor.kind {
         SensorKind::Accelerometer { radius, ratio, .. } => {
-            sensor.polarity * ratio * model.units.g / radius
+            sensor.polarity * ratio * model.units().g / radius
         }
         SensorKind::Strain { gain, unit, .. } => {
-            sensor.polarity * gain * unit.to_system(model.units.system)
+            sensor.polarity * gain * unit.to_system(model.units().system)
         }
     }
 }
@@ -104,7 +104,7 @@ pub fn sensor_gain(model: &Model, sensor: &Sensor) -> f64 {
 /// The joints the spec's accelerometers stand for, in order of first appearance.
 pub fn sensor_joints(model: &Model) -> Vec<JointId> {
     let mut joints: Vec<JointId> = Vec::new();
-    for joint in model.sensors.iter().filter_map(Sensor::joint) {
+    for joint in model.sensors().iter().filter_map(Sensor::joint) {
         if !joints.contains(&joint) {
             joints.push(joint);
         }
@@ -116,7 +116,7 @@ pub fn sensor_joints(model: &Model) -> Vec<JointId> {
 /// first appearance.
 pub fn sensor_springs(model: &Model) -> Vec<[JointId; 2]> {
     let mut springs: Vec<[JointId; 2]> = Vec::new();
-    for [a, b] in model.sensors.iter().filter_map(Sensor::spring) {
+    for [a, b] in model.sensors().iter().filter_map(Sensor::spring) {
         if !springs.contains(&[a, b]) && !springs.contains(&[b, a]) {
             springs.push([a, b]);
         }
@@ -147,7 +147,7 @@ pub fn spring_torque(
     let gauges = gauges_on(model, spring);
     if gauges.is_empty() {
         return Err(FlightError::NoSensors {
-            spec: model.origin.clone(),
+            spec: model.origin().to_string(),
             problem: format!(
                 "no strain gauge is on the spring {}-{}, so its torque cannot be read",
                 spring[0], spring[1]
@@ -224,9 +224,9 @@ pub fn joint_accelerations(
     record: &FlightRecord,
     model: &Model,
 ) -> Result<Vec<JointSeries>, FlightError> {
-    if model.sensors.is_empty() {
+    if model.sensors().is_empty() {
         return Err(FlightError::NoSensors {
-            spec: model.origin.clone(),
+            spec: model.origin().to_string(),
             problem: "the spec declares no [[sensors]], so records cannot be converted".into(),
         });
     }
@@ -249,7 +249,7 @@ pub fn joint_acceleration(
         .collect();
     if sensors.is_empty() {
         return Err(FlightError::NoSensors {
-            spec: model.origin.clone(),
+            spec: model.origin().to_string(),
             problem: format!(
                 "no accelerometer stands for joint {joint}, so it cannot be converted"
             ),
@@ -305,7 +305,7 @@ fn usable_channel<'a>(
             ))
         }
         (SensorKind::Strain { gain, .. }, Some(unit)) => match TorqueUnit::parse(unit) {
-            Some(unit) => sensor.polarity * gain * unit.to_system(model.units.system),
+            Some(unit) => sensor.polarity * gain * unit.to_system(model.units().system),
             None => {
                 return Err(refuse(
                     None,

@@ -561,13 +561,27 @@ impl Model {
         Ok(model)
     }
 
-    /// A copy with these sensors instead of the spec's (each on a joint of the model).
+    /// A copy with these sensors instead of the spec's (each on a joint, or a spring,
+    /// of the model).
     pub fn with_sensors(&self, sensors: Vec<Sensor>) -> Result<Model, ModelError> {
-        if let Some(s) = sensors.iter().find(|s| self.joint_index(s.joint).is_none()) {
-            return Err(self.change_error(format!(
-                "sensor `{}` is on joint {}, which the model lacks",
-                s.name, s.joint
-            )));
+        for s in &sensors {
+            let missing = match (s.joint(), s.spring()) {
+                (Some(joint), _) => self
+                    .joint_index(joint)
+                    .is_none()
+                    .then(|| format!("joint {joint}, which the model lacks")),
+                (_, Some([a, b])) => {
+                    let (ia, ib) = (self.joint_index(a), self.joint_index(b));
+                    let joined = self.springs.iter().any(|sp| {
+                        (Some(sp.a), Some(sp.b)) == (ia, ib) || (Some(sp.b), Some(sp.a)) == (ia, ib)
+                    });
+                    (!joined).then(|| format!("the spring {a}-{b}, which the model lacks"))
+                }
+                (None, None) => None,
+            };
+            if let Some(place) = missing {
+                return Err(self.change_error(format!("sensor `{}` is on {place}", s.name)));
+            }
         }
         let mut model = self.clone();
         model.sensors = sensors;

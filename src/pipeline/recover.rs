@@ -359,7 +359,7 @@ impl Recoverer {
     /// The joint of the first angular-acceleration output, if any.
     pub fn measured_joint(&self) -> Option<JointId> {
         self.plans_of_outputs.iter().find_map(|o| match o.output {
-            Output::Acceleration(j) => Some(self.model.joints[j].id),
+            Output::Acceleration(j) => Some(self.model.joints()[j].id),
             _ => None,
         })
     }
@@ -478,7 +478,7 @@ impl Recoverer {
             .collect();
         Ok(Recovery {
             dt_s,
-            input_joint: self.model.joints[self.input].id,
+            input_joint: self.model.joints()[self.input].id,
             outputs: recovered,
             torque_in_lb: deconvolution.forcing.clone(),
             times_ns,
@@ -511,7 +511,7 @@ impl Recoverer {
             quantity: "torque",
             joint: None,
             spring: Some(series.spring),
-            unit: model.units.system.torque_label(),
+            unit: model.units().system.torque_label(),
             sensors: series.sensors,
             times_ns: series.times_ns,
             samples: series.torque,
@@ -533,9 +533,8 @@ impl Recoverer {
                     }
                     Read::Channel(index) => {
                         // The channel alone, through its own gain.
-                        let sensor = &model.sensors[*index];
-                        let mut alone = model.clone();
-                        alone.sensors = vec![sensor.clone()];
+                        let sensor = &model.sensors()[*index];
+                        let alone = model.with_sensors(vec![sensor.clone()])?;
                         match (sensor.joint(), sensor.spring()) {
                             (Some(id), _) => {
                                 let s = convert::joint_acceleration(record, &alone, id)?;
@@ -573,7 +572,7 @@ impl Recoverer {
         (self.modes.rigid_count..self.modes.len())
             .filter(|&r| self.modes.frequency_hz[r] <= high)
             .map(|r| FreeMode {
-                zeta: self.model.damping.zeta(r - self.modes.rigid_count + 1),
+                zeta: self.model.damping().zeta(r - self.modes.rigid_count + 1),
                 omega_rad_s: self.modes.omega2[r].sqrt(),
             })
             .collect()
@@ -593,7 +592,7 @@ impl Recoverer {
                             &self.modes,
                             self.input,
                             o.output,
-                            &self.model.damping,
+                            self.model.damping(),
                         )
                     })
                     .collect::<Result<Vec<Frf>, _>>()?;
@@ -618,7 +617,7 @@ impl Recoverer {
 pub fn decay_time_s(model: &Model, modes: &Modes) -> f64 {
     let slowest = (modes.rigid_count..modes.len())
         .map(|r| {
-            let zeta = model.damping.zeta(r - modes.rigid_count + 1).max(1e-3);
+            let zeta = model.damping().zeta(r - modes.rigid_count + 1).max(1e-3);
             zeta * modes.omega2[r].sqrt()
         })
         .fold(f64::INFINITY, f64::min);
@@ -657,7 +656,7 @@ fn split_names(text: &str) -> Vec<String> {
 /// The outputs `names` stand for (see [`Outputs::Named`]).
 fn resolve_outputs(model: &Model, names: &[String]) -> Result<Vec<OutputPlan>, PipelineError> {
     let problem = |problem: String| PipelineError::Record {
-        record: model.origin.clone(),
+        record: model.origin().to_string(),
         problem,
     };
     if names.is_empty() {
@@ -672,15 +671,15 @@ fn resolve_outputs(model: &Model, names: &[String]) -> Result<Vec<OutputPlan>, P
             for spring in convert::sensor_springs(model) {
                 plans.push(spring_output(model, spring)?);
             }
-            if model.sensors.is_empty() {
+            if model.sensors().is_empty() {
                 return Err(problem("`all`: the spec declares no [[sensors]]".into()));
             }
-        } else if let Some(index) = model.sensors.iter().position(|s| s.name == *name) {
+        } else if let Some(index) = model.sensors().iter().position(|s| s.name == *name) {
             plans.push(sensor_output(model, index)?);
         } else if let Ok(j) = model.resolve_point(name) {
-            plans.push(joint_output(model, model.joints[j].id)?);
+            plans.push(joint_output(model, model.joints()[j].id)?);
         } else if let Ok((a, b)) = crate::response::SpringRef::split_name(name) {
-            let id = |n: &str| model.resolve_point(n).map(|j| model.joints[j].id);
+            let id = |n: &str| model.resolve_point(n).map(|j| model.joints()[j].id);
             plans.push(spring_output(model, [id(a)?, id(b)?])?);
         } else {
             // The point's error, with its did-you-mean.
@@ -691,9 +690,9 @@ fn resolve_outputs(model: &Model, names: &[String]) -> Result<Vec<OutputPlan>, P
 }
 
 fn joint_output(model: &Model, joint: JointId) -> Result<OutputPlan, PipelineError> {
-    if !model.sensors.iter().any(|s| s.joint() == Some(joint)) {
+    if !model.sensors().iter().any(|s| s.joint() == Some(joint)) {
         return Err(PipelineError::Record {
-            record: model.origin.clone(),
+            record: model.origin().to_string(),
             problem: format!(
                 "no accelerometer stands for joint {joint}{}",
                 sensors_hint(model)
@@ -710,9 +709,9 @@ fn joint_output(model: &Model, joint: JointId) -> Result<OutputPlan, PipelineErr
 fn spring_output(model: &Model, [a, b]: [JointId; 2]) -> Result<OutputPlan, PipelineError> {
     let on_spring =
         |s: &crate::model::Sensor| s.spring() == Some([a, b]) || s.spring() == Some([b, a]);
-    if !model.sensors.iter().any(on_spring) {
+    if !model.sensors().iter().any(on_spring) {
         return Err(PipelineError::Record {
-            record: model.origin.clone(),
+            record: model.origin().to_string(),
             problem: format!(
                 "no strain gauge is on the spring {a}-{b}{}",
                 sensors_hint(model)
@@ -729,7 +728,7 @@ fn spring_output(model: &Model, [a, b]: [JointId; 2]) -> Result<OutputPlan, Pipe
 
 /// `; the spec's sensors: ch12 (joint 43), sg (spring 43-44)`.
 fn sensors_hint(model: &Model) -> String {
-    if model.sensors.is_empty() {
+    if model.sensors().is_empty() {
         return "; the spec declares no [[sensors]]".into();
     }
     let listed: Vec<String> = model
@@ -746,7 +745,7 @@ fn sensors_hint(model: &Model) -> String {
 
 /// One sensor alone, its output oriented as the sensor is declared.
 fn sensor_output(model: &Model, index: usize) -> Result<OutputPlan, PipelineError> {
-    let sensor = &model.sensors[index];
+    let sensor = &model.sensors()[index];
     let mut plan = match (sensor.joint(), sensor.spring()) {
         (Some(joint), _) => joint_output(model, joint)?,
         (_, Some(spring)) => spring_output(model, spring)?,
@@ -758,9 +757,9 @@ fn sensor_output(model: &Model, index: usize) -> Result<OutputPlan, PipelineErro
 
 /// Each sensor of `output` alone.
 fn per_channel(model: &Model, output: &OutputPlan) -> Result<Vec<OutputPlan>, PipelineError> {
-    let plans: Vec<OutputPlan> = (0..model.sensors.len())
+    let plans: Vec<OutputPlan> = (0..model.sensors().len())
         .filter(|&i| {
-            let s = &model.sensors[i];
+            let s = &model.sensors()[i];
             match &output.read {
                 Read::Joint(joint) => s.joint() == Some(*joint),
                 Read::Spring([a, b]) => {
@@ -773,7 +772,7 @@ fn per_channel(model: &Model, output: &OutputPlan) -> Result<Vec<OutputPlan>, Pi
         .collect::<Result<_, _>>()?;
     if plans.is_empty() {
         return Err(PipelineError::Record {
-            record: model.origin.clone(),
+            record: model.origin().to_string(),
             problem: "the output has no sensor".into(),
         });
     }

@@ -52,13 +52,13 @@ fn strain_sensors_are_read_from_the_spec() {
     let m = model(&ranger_with(&format!(
         "{GAUGE}\n[[sensors]]\nname = \"sg_aft\"\nkind = \"strain\"\nspring = [41, 40]\ngain = 2.0\npolarity = -1.0\nunit = \"ft*lb\"\n"
     )));
-    assert_eq!(m.sensors.len(), 4);
-    let adapter = &m.sensors[2];
+    assert_eq!(m.sensors().len(), 4);
+    let adapter = &m.sensors()[2];
     assert_eq!(adapter.topic, "/strain/adapter");
     assert_eq!(adapter.spring(), Some([43, 44]));
     assert_eq!(adapter.joint(), None);
     assert_eq!(adapter.unit_label(), "in*lb");
-    let aft = &m.sensors[3];
+    let aft = &m.sensors()[3];
     assert_eq!(aft.topic, "/strain/sg_aft");
     assert_eq!(
         aft.kind,
@@ -139,11 +139,11 @@ fn bad_strain_sensors_are_refused_with_their_place() {
 /// hold per mode) that `beco synth` uses.
 fn integrate(model: &Model, torque: &[f64], dt_s: f64, substeps: usize) -> Vec<Vec<f64>> {
     let n = model.len();
-    let mass: Vec<f64> = model.joints.iter().map(|j| j.mass_inertia).collect();
+    let mass: Vec<f64> = model.joints().iter().map(|j| j.mass_inertia).collect();
     let modes = modal::solve(model).unwrap();
     let damping: Vec<(f64, Vec<f64>)> = (modes.rigid_count..modes.len())
         .map(|r| {
-            let zeta = model.damping.zeta(r - modes.rigid_count + 1);
+            let zeta = model.damping().zeta(r - modes.rigid_count + 1);
             let m_phi = (0..n).map(|j| mass[j] * modes.component(r, j)).collect();
             (2.0 * zeta * modes.omega2[r].sqrt(), m_phi)
         })
@@ -151,7 +151,7 @@ fn integrate(model: &Model, torque: &[f64], dt_s: f64, substeps: usize) -> Vec<V
     let gimbal = model.resolve_point("gimbal_block").unwrap();
     let accel = |theta: &[f64], omega: &[f64], t: f64| -> Vec<f64> {
         let mut force = vec![0.0; n];
-        for s in &model.springs {
+        for s in model.springs() {
             let f = s.k * (theta[s.a] - theta[s.b]);
             force[s.a] -= f;
             force[s.b] += f;
@@ -217,7 +217,7 @@ fn strain_channel_is_the_spring_torque_of_the_transient() {
     let angles = integrate(&m, &synthetic.truth_torque, synthetic.dt_s, 16);
     let (a, b) = (m.joint_index(43).unwrap(), m.joint_index(44).unwrap());
     let k = m
-        .springs
+        .springs()
         .iter()
         .find(|s| (s.a, s.b) == (a, b) || (s.a, s.b) == (b, a))
         .unwrap()
@@ -335,18 +335,20 @@ fn a_strain_channel_in_another_unit_is_converted_and_a_wrong_unit_refused() {
 fn flown(nominal: &Model) -> Model {
     let mut flown = nominal.clone();
     let index = |id| nominal.joint_index(id).unwrap();
-    for spring in &mut flown.springs {
-        let ends = (nominal.joints[spring.a].id, nominal.joints[spring.b].id);
+    for (i, spring) in nominal.springs().iter().enumerate() {
+        let ends = (nominal.joints()[spring.a].id, nominal.joints()[spring.b].id);
         match ends {
-            (44, 45) => spring.k *= 1.03,
-            (5, 43) => spring.k *= 0.97,
+            (44, 45) => flown.set_stiffness(i, spring.k * 1.03).unwrap(),
+            (5, 43) => flown.set_stiffness(i, spring.k * 0.97).unwrap(),
             _ => {}
         }
     }
     let j45 = index(45);
-    flown.joints[j45].inertia *= 0.97;
-    flown.joints[j45].mass_inertia *= 0.97;
-    flown.damping.default_zeta *= 1.2;
+    let inertia = nominal.joints()[j45].mass_inertia;
+    flown.set_mass_inertia(j45, 0.97 * inertia).unwrap();
+    let mut damping = nominal.damping().clone();
+    damping.default_zeta *= 1.2;
+    flown.set_damping(damping).unwrap();
     flown
 }
 
