@@ -42,14 +42,14 @@ fn recover_within(
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join(format!("{name}.csv"));
     let synthetic = synthesize(&truth, &options).unwrap();
-    write_csv(&path, &synthetic).unwrap();
+    write_csv(&path, &truth, &synthetic).unwrap();
     let record = read_record(&path, &ReadOptions::default()).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
     std::thread::spawn(move || {
         let recoverer = Recoverer::new(&interpreter, RecoveryOptions::default()).unwrap();
         let recovery = recoverer.recover(&record).unwrap();
         assert!(recovery.torque_in_lb.iter().all(|t| t.is_finite()));
-        assert!(recovery.end_level_rad_s2.is_finite());
+        assert!(recovery.outputs.iter().all(|o| o.end_level.is_finite()));
         let _ = send.send(recovery.warnings);
     });
     match receive.recv_timeout(budget) {
