@@ -383,7 +383,9 @@ class Model:
 
     @property
     def sensors(self) -> List[dict]:
-        """The spec's accelerometers: name, topic, joint, radius, ratio, polarity."""
+        """The spec's sensors: name, kind (``accelerometer`` or ``strain``), topic,
+        polarity; an accelerometer's joint, radius, ratio; a strain gauge's spring, gain,
+        unit."""
         return self._native.sensors
 
     @property
@@ -565,7 +567,7 @@ def _as_record(data, model: Model, dt, channels, event_time, output) -> Record:
         raise ValueError("an array record needs dt, the time step in s")
     if channels is None:
         joints = {model.points.get(p, None) or _int_or_none(p) for p in _points(output)}
-        channels = [s["name"] for s in model.sensors if s["joint"] in joints]
+        channels = [s["name"] for s in model.sensors if s.get("joint") in joints]
     channels = list(channels)
     return Record.from_arrays(np.asarray(samples), float(dt), channels, event_time=event_time)
 
