@@ -21,10 +21,14 @@ pub struct Column {
 }
 
 /// A recovery's time histories: each output (θ̈ of a joint, torque of a spring)
-/// measured and re-predicted, the torque and its 1σ.
+/// measured and re-predicted, the torque, its 1σ and the band torque ∓ 1σ (which
+/// Foxglove plots as two lines, `contrib/foxglove/beco.json`).
 pub fn recovery_columns(recovery: &Recovery) -> Vec<Column> {
     let input = recovery.input_joint;
-    let band = vec![recovery.deconvolution.forcing_std; recovery.torque_in_lb.len()];
+    let std = recovery.deconvolution.forcing_std;
+    let band = vec![std; recovery.torque_in_lb.len()];
+    let lo: Vec<f64> = recovery.torque_in_lb.iter().map(|t| t - std).collect();
+    let hi: Vec<f64> = recovery.torque_in_lb.iter().map(|t| t + std).collect();
     let mut columns = Vec::new();
     for output in &recovery.outputs {
         columns.push(column(
@@ -52,6 +56,18 @@ pub fn recovery_columns(recovery: &Recovery) -> Vec<Column> {
             format!("/derived/torque_{input}_std_in_lb"),
             "in*lb",
             &band,
+        ),
+        column(
+            format!("torque_{input}_lo_in_lb"),
+            format!("/derived/torque_{input}_lo_in_lb"),
+            "in*lb",
+            &lo,
+        ),
+        column(
+            format!("torque_{input}_hi_in_lb"),
+            format!("/derived/torque_{input}_hi_in_lb"),
+            "in*lb",
+            &hi,
         ),
     ]);
     columns

@@ -9,6 +9,7 @@ mod cli_synthesis;
 mod deconvolve;
 mod deconvolve_cli;
 mod flight_records;
+mod foxglove_layout;
 mod identify;
 mod layering;
 mod mcap_fixtures;
