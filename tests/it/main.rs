@@ -17,6 +17,7 @@ mod modes_large;
 mod modes_memorandum;
 mod modes_oracles;
 mod qualify;
+mod readme_examples;
 mod recover_bounds;
 mod replay_cli;
 mod response_cli;
