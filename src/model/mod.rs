@@ -17,9 +17,11 @@ use toml::Spanned;
 
 pub use components::{AttachError, Form};
 pub use reference::{ReferenceMode, ReferenceTable};
+pub use uncertainty::{DampingScope, Spread, Uncertainty};
 
 mod components;
 mod reference;
+mod uncertainty;
 
 /// Joint identifier as written in the spec (the memorandum's joint numbers).
 pub type JointId = u32;
@@ -187,6 +189,8 @@ pub struct Model {
     /// already joints and springs).
     pub components: Vec<crate::synthesis::AttachedComponent>,
     pub reference: Option<ReferenceTable>,
+    /// What is uncertain about the model (`[uncertainty]`; empty when the spec has none).
+    uncertainty: Uncertainty,
     /// The spec's text, so that results can carry what produced them.
     pub spec_text: String,
     /// Where the spec came from (a path, or a name for in-memory specs).
@@ -240,6 +244,7 @@ pub enum Problem {
         name: String,
         message: String,
     },
+    BadUncertainty(String),
 }
 
 impl fmt::Display for Problem {
@@ -315,6 +320,7 @@ impl fmt::Display for Problem {
             Problem::BadReference(message) => write!(f, "reference table: {message}"),
             Problem::BadComponent(message) => write!(f, "component: {message}"),
             Problem::BadSensor { name, message } => write!(f, "sensor `{name}`: {message}"),
+            Problem::BadUncertainty(message) => write!(f, "uncertainty: {message}"),
         }
     }
 }
@@ -654,6 +660,11 @@ impl Model {
         components(self.joints.len(), self.springs.iter().map(|s| (s.a, s.b)))
     }
 
+    /// What is uncertain about the model (`[uncertainty]`), empty when nothing is.
+    pub fn uncertainty(&self) -> &Uncertainty {
+        &self.uncertainty
+    }
+
     /// Gravitational acceleration in in/s² (what weight inertias are divided by).
     pub fn g_in_s2(&self) -> f64 {
         self.units.g / LengthUnit::Inch.to_system(self.units.system)
@@ -862,6 +873,7 @@ fn build(
         sensors: Vec::new(),
         components: Vec::new(),
         reference: None,
+        uncertainty: Uncertainty::default(),
         spec_text: text.to_string(),
         origin: origin.to_string(),
     };
@@ -892,6 +904,9 @@ fn build(
         Some(r) => Some(reference::build(r, &|id| index_of(id).is_some())?),
         None => None,
     };
+    if let Some(raw) = &raw.uncertainty {
+        model.uncertainty = uncertainty::build(raw, &model.joints, &model.springs)?;
+    }
     model.points = points;
     model.sensors = sensors;
     model.reference = reference;

@@ -32,6 +32,8 @@ pub(super) struct SpecFile {
     pub components: Vec<Spanned<ComponentRef>>,
     #[serde(default)]
     pub reference: Option<ReferenceSpec>,
+    #[serde(default)]
+    pub uncertainty: Option<UncertaintySpec>,
 }
 
 /// A component file attached at a joint.
@@ -160,4 +162,38 @@ pub(super) struct ReferenceModeSpec {
     pub known_discrepancy: bool,
     #[serde(default)]
     pub vanishing: bool,
+}
+
+/// `[uncertainty]`: 1σ (log-normal, percent) per spring, per inertia, for damping.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct UncertaintySpec {
+    #[serde(default)]
+    pub note: Option<String>,
+    #[serde(default)]
+    pub damping_sigma_pct: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub damping_modes: Option<Spanned<String>>,
+    #[serde(default)]
+    pub springs: Vec<Spanned<SpringUncertaintySpec>>,
+    #[serde(default)]
+    pub inertias: Vec<Spanned<InertiaUncertaintySpec>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct SpringUncertaintySpec {
+    pub between: Spanned<[u32; 2]>,
+    pub sigma_pct: Spanned<f64>,
+    #[serde(default)]
+    pub note: Option<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct InertiaUncertaintySpec {
+    pub joint: Spanned<u32>,
+    pub sigma_pct: Spanned<f64>,
+    #[serde(default)]
+    pub note: Option<String>,
 }
