@@ -104,13 +104,20 @@ fn bad_uncertainty_is_refused_with_its_place() {
         15,
         "unknown key `sigma`; expected one of between, sigma_pct, note",
     );
-    rejected("dampnig_sigma_pct = 10", 15, "did you mean `damping_sigma_pct`?");
+    rejected(
+        "dampnig_sigma_pct = 10",
+        15,
+        "did you mean `damping_sigma_pct`?",
+    );
 }
 
 #[test]
 fn shipped_specs_carry_the_memorandum_uncertainty() {
-    let ranger = Model::load(common::spec_path("ranger_final.toml"), LoadOptions::default())
-        .unwrap();
+    let ranger = Model::load(
+        common::spec_path("ranger_final.toml"),
+        LoadOptions::default(),
+    )
+    .unwrap();
     let u = ranger.uncertainty();
     let spring = |a: u32, b: u32| {
         let (a, b) = (
