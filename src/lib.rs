@@ -49,6 +49,7 @@ pub mod signal;
 pub mod synth;
 pub mod synthesis;
 pub mod units;
+pub mod update;
 
 pub use flight::{FlightError, FlightRecord};
 pub use modal::{ModalError, Modes};

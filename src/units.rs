@@ -154,6 +154,16 @@ impl InertiaUnit {
         }
     }
 
+    /// The unit as written in specs (`lb*in^2`).
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::LbIn2Weight => "lb*in^2",
+            Self::LbInS2 => "lb*in*s^2",
+            Self::SlugFt2 => "slug*ft^2",
+            Self::KgM2 => "kg*m^2",
+        }
+    }
+
     /// Whether the unit is a weight unit, which needs `g`.
     pub fn is_weight(self) -> bool {
         matches!(self, Self::LbIn2Weight)

@@ -141,3 +141,343 @@ fn shipped_specs_carry_the_memorandum_uncertainty() {
     .unwrap();
     assert_eq!(surveyor.uncertainty().springs().len(), 4);
 }
+
+mod updating {
+    use super::common;
+    use beco::modal;
+    use beco::model::{LoadOptions, Model};
+    use beco::update::{self, ModalTarget, Parameter, Prior, UpdateOptions};
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    fn ranger() -> Model {
+        Model::load(
+            common::spec_path("ranger_final.toml"),
+            LoadOptions::default(),
+        )
+        .unwrap()
+    }
+
+    fn spring(model: &Model, a: u32, b: u32) -> usize {
+        let (a, b) = (model.joint_index(a).unwrap(), model.joint_index(b).unwrap());
+        model
+            .springs
+            .iter()
+            .position(|s| (s.a, s.b) == (a, b) || (s.a, s.b) == (b, a))
+            .unwrap()
+    }
+
+    /// The issue's perturbed vehicle: payload spring −15 %, adapter spring +8 %, first
+    /// engine branch −10 %, damping 2 % instead of 1 %.
+    pub fn true_vehicle(nominal: &Model) -> Model {
+        let mut truth = nominal.clone();
+        for (a, b, factor) in [(44, 45, 0.85), (43, 44, 1.08), (41, 46, 0.90)] {
+            let s = spring(nominal, a, b);
+            truth
+                .set_stiffness(s, nominal.springs[s].k * factor)
+                .unwrap();
+        }
+        let mut damping = nominal.damping.clone();
+        damping.default_zeta = 0.02;
+        truth.set_damping(damping).unwrap();
+        truth
+    }
+
+    /// Measured modes of `truth`: its first `count` elastic modes, frequencies with a
+    /// relative σ, damping with a relative σ, each seen by `flights` flights with seeded
+    /// errors of that σ.
+    fn measured(
+        truth: &Model,
+        count: usize,
+        flights: usize,
+        f_sigma: f64,
+        z_sigma: f64,
+        seed: u64,
+    ) -> Vec<ModalTarget> {
+        let modes = modal::solve(truth).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let unit = Normal::new(0.0, 1.0).unwrap();
+        let mut targets = Vec::new();
+        for flight in 0..flights {
+            for e in 1..=count {
+                let f = modes.frequency_hz[modes.rigid_count + e - 1];
+                let zeta = truth.damping.zeta(e);
+                targets.push(ModalTarget {
+                    source: format!("flight {flight}"),
+                    elastic_mode: e,
+                    frequency_hz: f * (1.0 + f_sigma * unit.sample(&mut rng)),
+                    frequency_std_hz: f * f_sigma,
+                    damping_ratio: Some(zeta * (1.0 + z_sigma * unit.sample(&mut rng))),
+                    damping_std: Some(zeta * z_sigma),
+                });
+            }
+        }
+        targets
+    }
+
+    /// The priors of the spec's `[uncertainty]`, damping as one factor.
+    fn spec_priors(model: &Model) -> Vec<Prior> {
+        update::uncertain_parameters(model, 0)
+            .into_iter()
+            .chain([Parameter::DampingUniform])
+            .filter_map(|p| Prior::from_spec(model, p))
+            .collect()
+    }
+
+    #[test]
+    fn updating_recovers_what_the_data_can_see_and_says_what_it_cannot() {
+        let nominal = ranger();
+        let truth = true_vehicle(&nominal);
+        // Four flights, the first six elastic modes, 0.2 % and 10 % measurement σ.
+        let targets = measured(&truth, 6, 4, 0.002, 0.1, 1);
+        let priors = spec_priors(&nominal);
+        let result =
+            update::update(&nominal, &priors, &targets, &UpdateOptions::default()).unwrap();
+        assert!(result.converged, "{:?}", result.warnings);
+        let true_theta = |name: &str| match name {
+            "k 44-45" => 0.85f64.ln(),
+            "k 43-44" => 1.08f64.ln(),
+            "k 41-46" => 0.90f64.ln(),
+            "zeta (all modes)" => 2.0f64.ln(),
+            _ => 0.0,
+        };
+        for p in &result.parameters {
+            let sigma = p.posterior_sigma_pct / 100.0;
+            assert!(p.posterior_sigma_pct <= p.prior_sigma_pct + 1e-9, "{p:?}");
+            if p.seen {
+                let off = (p.theta - true_theta(&p.name)).abs();
+                assert!(
+                    off <= 2.0 * sigma,
+                    "{}: off by {off:.4}, 2σ = {:.4}",
+                    p.name,
+                    2.0 * sigma
+                );
+            }
+        }
+        let seen: Vec<&str> = result
+            .parameters
+            .iter()
+            .filter(|p| p.seen)
+            .map(|p| p.name.as_str())
+            .collect();
+        for name in ["k 44-45", "k 43-44", "k 41-46", "zeta (all modes)"] {
+            assert!(seen.contains(&name), "{name} should be seen: {seen:?}");
+        }
+        // The adapter base spring moves no mode the data hold: the posterior is the prior.
+        assert_eq!(result.identifiability.unseen, vec!["k 5-43".to_string()]);
+        let unseen = &result.parameters[0];
+        assert!(unseen.posterior_sigma_pct > 0.9 * unseen.prior_sigma_pct);
+        assert!(result.identifiability.data_rank >= 4);
+        assert!(result.identifiability.condition_number > 1e4);
+        // The frequencies now match within the measurement σ; before they did not.
+        assert!(result.chi2_before > 20.0 * result.chi2_after);
+        assert!(result.chi2_after < 2.0 * result.data_count as f64);
+        for m in &result.matches {
+            let (before, after) = m.frequency_error_pct();
+            assert!(after.abs() < 0.8, "{m:?}");
+            if m.elastic_mode_before == 1 {
+                assert!(before > 4.0 && after.abs() < 0.5, "{m:?}");
+            }
+        }
+        // Correlations: a symmetric matrix with a unit diagonal.
+        for (i, row) in result.correlation.iter().enumerate() {
+            assert!((row[i] - 1.0).abs() < 1e-12);
+            for (j, c) in row.iter().enumerate() {
+                assert!((c - result.correlation[j][i]).abs() < 1e-12 && c.abs() <= 1.0 + 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn exact_modes_give_back_the_true_model() {
+        let nominal = ranger();
+        let truth = true_vehicle(&nominal);
+        let mut targets = measured(&truth, 6, 1, 0.0, 0.0, 2);
+        for t in &mut targets {
+            t.frequency_std_hz = 1e-6 * t.frequency_hz;
+            t.damping_std = Some(1e-6);
+        }
+        let priors: Vec<Prior> = [
+            Parameter::Stiffness(spring(&nominal, 44, 45)),
+            Parameter::Stiffness(spring(&nominal, 43, 44)),
+            Parameter::Stiffness(spring(&nominal, 41, 46)),
+            Parameter::DampingUniform,
+        ]
+        .into_iter()
+        .map(|parameter| Prior {
+            parameter,
+            sigma_pct: 30.0,
+        })
+        .collect();
+        let options = UpdateOptions {
+            frequency_floor_pct: 0.0,
+            damping_floor_pct: 0.0,
+            ..UpdateOptions::default()
+        };
+        let result = update::update(&nominal, &priors, &targets, &options).unwrap();
+        let expected = [0.85, 1.08, 0.90, 2.0];
+        for (p, factor) in result.parameters.iter().zip(expected) {
+            assert!(
+                (p.after / p.before / factor - 1.0).abs() < 1e-6,
+                "{}: factor {} against {factor}",
+                p.name,
+                p.after / p.before
+            );
+        }
+        let updated = modal::solve(&result.model).unwrap();
+        let true_modes = modal::solve(&truth).unwrap();
+        for r in 1..8 {
+            let (a, b) = (updated.frequency_hz[r], true_modes.frequency_hz[r]);
+            assert!((a / b - 1.0).abs() < 1e-8, "mode {r}: {a} against {b}");
+        }
+        assert!((result.model.damping.default_zeta - 0.02).abs() < 1e-8);
+    }
+
+    /// Two branches on a heavy base: branch A (joint 2) at about 10 Hz, branch B (joint 3)
+    /// at about 12 Hz. The truth has A stiffened to 14 Hz, above B: the modes swap order.
+    fn two_branches(k_a: f64) -> Model {
+        let text = format!(
+            "name = \"two branches\"\n\
+             joints = [{{ id = 1, station = 0, inertia = 1e9 }}, {{ id = 2, station = 1, inertia = 386 }}, {{ id = 3, station = 2, inertia = 386 }}]\n\
+             springs = [{{ between = [1, 2], k = {k_a:e} }}, {{ between = [1, 3], k = {:e} }}]\n\
+             [damping]\ndefault_zeta = 0.01\n[[damping.modes]]\nmode = 1\nzeta = 0.03\n",
+            (2.0 * std::f64::consts::PI * 12.0f64).powi(2)
+        );
+        Model::from_spec_str(&text, "two.toml", LoadOptions::default()).unwrap()
+    }
+
+    #[test]
+    fn pairing_survives_modes_that_swap_order() {
+        let w = |f: f64| (2.0 * std::f64::consts::PI * f).powi(2);
+        let nominal = two_branches(w(10.0));
+        let truth = two_branches(w(14.0));
+        let truth_hz = modal::solve(&truth).unwrap().frequency_hz;
+        assert!((truth_hz[1] - 12.0).abs() < 0.01 && (truth_hz[2] - 14.0).abs() < 0.01);
+        // Identification pairs the 14 Hz mode with branch A, the spec's elastic mode 1.
+        let target = |mode: usize, f: f64| ModalTarget {
+            source: "test".into(),
+            elastic_mode: mode,
+            frequency_hz: f,
+            frequency_std_hz: 0.01,
+            damping_ratio: None,
+            damping_std: None,
+        };
+        let targets = [target(1, truth_hz[2]), target(2, truth_hz[1])];
+        let priors = [
+            Prior {
+                parameter: Parameter::Stiffness(0),
+                sigma_pct: 60.0,
+            },
+            Prior {
+                parameter: Parameter::Stiffness(1),
+                sigma_pct: 10.0,
+            },
+        ];
+        let result =
+            update::update(&nominal, &priors, &targets, &UpdateOptions::default()).unwrap();
+        let factor = result.parameters[0].after / result.parameters[0].before;
+        assert!((factor / 1.96 - 1.0).abs() < 0.01, "k_A factor {factor}");
+        assert!((result.parameters[1].change_pct).abs() < 0.5);
+        assert_eq!(result.mode_map[..2], [2, 1]);
+        assert_eq!(result.matches[0].elastic_mode_after, 2);
+        assert!(result.matches[0].shape_overlap > 0.99);
+        // Branch A's own damping (mode 1 in the spec) moved with it to mode 2.
+        assert_eq!(result.model.damping.zeta(2), 0.03);
+        assert_eq!(result.model.damping.zeta(1), 0.01);
+    }
+
+    #[test]
+    fn bad_requests_are_errors() {
+        let nominal = ranger();
+        let targets = measured(&nominal, 2, 1, 0.001, 0.1, 3);
+        let prior = Prior {
+            parameter: Parameter::Stiffness(spring(&nominal, 44, 45)),
+            sigma_pct: 10.0,
+        };
+        let options = UpdateOptions::default();
+        let message = |r: Result<update::Update, update::UpdateError>| r.unwrap_err().to_string();
+        assert!(
+            message(update::update(&nominal, &[prior], &[], &options)).contains("no measured mode")
+        );
+        assert!(
+            message(update::update(&nominal, &[], &targets, &options)).contains("nothing to vary")
+        );
+        assert!(message(update::update(
+            &nominal,
+            &[prior, prior],
+            &targets,
+            &options
+        ))
+        .contains("given twice"));
+        let mut far = targets.clone();
+        far[0].elastic_mode = 99;
+        assert!(message(update::update(&nominal, &[prior], &far, &options))
+            .contains("the model has 46"));
+        let mut nan = targets.clone();
+        nan[1].frequency_hz = f64::NAN;
+        assert!(message(update::update(&nominal, &[prior], &nan, &options))
+            .contains("finite and positive"));
+        let both = [
+            Prior {
+                parameter: Parameter::DampingUniform,
+                sigma_pct: 10.0,
+            },
+            Prior {
+                parameter: Parameter::DampingMode(1),
+                sigma_pct: 10.0,
+            },
+        ];
+        assert!(message(update::update(&nominal, &both, &targets, &options)).contains("not both"));
+    }
+
+    #[test]
+    fn samples_have_the_distribution_they_claim() {
+        let nominal = ranger();
+        let truth = true_vehicle(&nominal);
+        let targets = measured(&truth, 6, 4, 0.002, 0.1, 1);
+        let result = update::update(
+            &nominal,
+            &spec_priors(&nominal),
+            &targets,
+            &UpdateOptions::default(),
+        )
+        .unwrap();
+        let posterior = result.posterior(&nominal);
+        let draws = posterior.sample(20_000, 7);
+        let n = draws[0].len();
+        let mean: Vec<f64> = (0..n)
+            .map(|i| draws.iter().map(|d| d[i]).sum::<f64>() / draws.len() as f64)
+            .collect();
+        for i in 0..n {
+            let sigma = result.covariance[i][i].sqrt();
+            assert!((mean[i] - result.parameters[i].theta).abs() < 4.0 * sigma / 141.0);
+            for j in 0..n {
+                let c: f64 = draws
+                    .iter()
+                    .map(|d| (d[i] - mean[i]) * (d[j] - mean[j]))
+                    .sum::<f64>()
+                    / (draws.len() - 1) as f64;
+                let expected = result.covariance[i][j];
+                let scale = (result.covariance[i][i] * result.covariance[j][j]).sqrt();
+                assert!(
+                    (c - expected).abs() < 0.05 * scale,
+                    "cov[{i}][{j}] {c} vs {expected}"
+                );
+            }
+        }
+        // The same seed gives the same draws; the mean model is the updated one.
+        assert_eq!(posterior.sample(3, 7), draws[..3].to_vec());
+        let mean_model = posterior.mean_model().unwrap();
+        for (a, b) in mean_model.springs.iter().zip(&result.model.springs) {
+            assert_eq!(a.k, b.k);
+        }
+        // The prior: independent, σ as the spec says.
+        let prior = update::Distribution::prior(&nominal, 3).unwrap();
+        assert_eq!(prior.parameters().len(), 5 + 3);
+        let draws = prior.sample(20_000, 1);
+        let sd =
+            |i: usize| (draws.iter().map(|d| d[i] * d[i]).sum::<f64>() / draws.len() as f64).sqrt();
+        assert!((sd(2) / 0.25 - 1.0).abs() < 0.03, "{}", sd(2));
+        assert!((sd(7) / 0.50 - 1.0).abs() < 0.03, "{}", sd(7));
+    }
+}
