@@ -481,3 +481,230 @@ mod updating {
         assert!((sd(7) / 0.50 - 1.0).abs() < 0.03, "{}", sd(7));
     }
 }
+
+mod updated_spec {
+    use super::common;
+    use super::updating::true_vehicle;
+    use beco::modal;
+    use beco::model::{LoadOptions, Model};
+    use beco::update::Distribution;
+    use std::path::PathBuf;
+    use std::process::Command;
+
+    fn scratch(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("beco-updated-spec-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir.join(name)
+    }
+
+    fn beco(args: &[&str]) -> std::process::Output {
+        Command::new(env!("CARGO_BIN_EXE_beco"))
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .env("SOURCE_DATE_EPOCH", "1765756800")
+            .args(args)
+            .output()
+            .unwrap()
+    }
+
+    /// A measured-mode table of the true vehicle's first five modes, 0.1 % and 10 %.
+    fn modes_csv(name: &str) -> PathBuf {
+        let nominal = Model::load(
+            common::spec_path("ranger_final.toml"),
+            LoadOptions::default(),
+        )
+        .unwrap();
+        let truth = true_vehicle(&nominal);
+        let modes = modal::solve(&truth).unwrap();
+        let mut text =
+            String::from("source,mode,frequency_hz,frequency_std_hz,damping_ratio,damping_std\n");
+        for e in 1..=5 {
+            let f = modes.frequency_hz[e];
+            text += &format!("test,,{f},{},0.02,0.002\n", f * 1e-3);
+        }
+        let path = scratch(name);
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+
+    #[test]
+    fn the_updated_spec_keeps_the_original_and_round_trips() {
+        let csv = modes_csv("modes.csv");
+        let out = scratch("updated.toml");
+        let run = beco(&[
+            "update",
+            "specs/ranger_final.toml",
+            "--modes",
+            csv.to_str().unwrap(),
+            "--vary",
+            "44-45,43-44,41-46",
+            "--damping",
+            "uniform",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert!(run.status.success(), "{stderr}");
+        let report = String::from_utf8_lossy(&run.stdout);
+        assert!(
+            report.contains("k 44-45") && report.contains("zeta (all modes)"),
+            "{report}"
+        );
+        let text = std::fs::read_to_string(&out).unwrap();
+        let original = std::fs::read_to_string(common::spec_path("ranger_final.toml")).unwrap();
+        // Comments and layout of the original stay.
+        for kept in [
+            "# Atlas/Agena/Ranger Block III -- JPL final torsion model (Fig. 13 of the memorandum).",
+            "# Section II-A-4: theta''_43 = (g/d) (a12 + (3.5/4.4) a11), d = 60.5 in (radius 30.25 in).",
+            "  { id = 45, station = 215.0,   inertia = 0.97810e5, label = \"Ranger first cantilever torsion mode (equivalent branch)\" },",
+            "  { between = [5, 43], k = 0.6690e9 },",
+            "[uncertainty]",
+        ] {
+            assert!(original.contains(kept) && text.contains(kept), "lost: {kept}");
+        }
+        assert!(text.contains("# Updated by beco 0.1.0 on 2025-12-15 from specs/ranger_final.toml"));
+        assert!(!text.contains("{ between = [44, 45], k = 0.9520e8 }"));
+        assert!(
+            !text.contains("TM 33-277, Table 4"),
+            "the published table is replaced"
+        );
+        let sha = beco::io::sha256_hex(std::fs::read(&csv).unwrap().as_slice());
+        assert!(text.contains(&sha), "the record's SHA-256 is recorded");
+
+        // It loads: the values are the update's, the posterior is there.
+        let updated = Model::load(&out, LoadOptions::default()).unwrap();
+        let posterior = updated.posterior().expect("[update] is read");
+        assert_eq!(posterior.parameters.len(), 4);
+        assert_eq!(
+            posterior.from_spec.as_deref(),
+            Some("specs/ranger_final.toml")
+        );
+        let spring = |m: &Model, a: u32, b: u32| {
+            let (a, b) = (m.joint_index(a).unwrap(), m.joint_index(b).unwrap());
+            m.springs.iter().find(|s| (s.a, s.b) == (a, b)).unwrap().k
+        };
+        assert!((spring(&updated, 44, 45) / 0.9520e8 / 0.85 - 1.0).abs() < 0.03);
+        assert!((updated.damping.default_zeta / 0.02 - 1.0).abs() < 0.1);
+        // A Monte Carlo on it samples the posterior, narrower than the prior.
+        let distribution = Distribution::of_spec(&updated, 5).unwrap();
+        assert_eq!(distribution.parameters().len(), 4);
+        assert!(distribution.sigma().iter().all(|s| *s < 0.1));
+
+        // `modes --compare` pairs the measured modes and finds the match.
+        let compare = beco(&["modes", out.to_str().unwrap(), "--compare"]);
+        let table = String::from_utf8_lossy(&compare.stdout);
+        assert!(
+            compare.status.success(),
+            "{}",
+            String::from_utf8_lossy(&compare.stderr)
+        );
+        assert!(table.contains("ζ table"), "{table}");
+        let rows: Vec<&str> = table
+            .lines()
+            .skip_while(|l| !l.starts_with("Compared with"))
+            .skip(2)
+            .take(5)
+            .collect();
+        assert_eq!(rows.len(), 5, "{table}");
+        for row in rows {
+            assert!(row.contains(" ok"), "not within tolerance: {row}");
+        }
+        let nominal_compare = beco(&["modes", "specs/ranger_final.toml", "--compare"]);
+        assert!(nominal_compare.status.success());
+
+        // Editing an updated value afterwards makes the posterior stale: refused.
+        let edited = text.replacen("default_zeta = ", "default_zeta = 0.5 # ", 1);
+        let path = scratch("edited.toml");
+        std::fs::write(&path, edited).unwrap();
+        let error = Model::load(&path, LoadOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            error.contains("the posterior no longer describes the model"),
+            "{error}"
+        );
+    }
+
+    #[test]
+    fn tables_of_springs_and_bad_requests() {
+        // A spec written with [[springs]] tables is edited in that form.
+        let text = "name = \"two\"\n[[joints]]\nid = 1\nstation = 0\ninertia = 1e5\n\
+                    [[joints]]\nid = 2\nstation = 1\ninertia = 1e5\n\
+                    # the one spring\n[[springs]]\nbetween = [1, 2]\nk = 1e8\n\
+                    [damping]\ndefault_zeta = 0.01\n";
+        let spec = scratch("two.toml");
+        std::fs::write(&spec, text).unwrap();
+        let f = (2.0e8 * 386.0 / 1e5f64).sqrt() / (2.0 * std::f64::consts::PI);
+        let csv = scratch("two.csv");
+        std::fs::write(
+            &csv,
+            format!("frequency_hz,frequency_std_hz\n{}, 0.001\n", f * 1.1),
+        )
+        .unwrap();
+        let out = scratch("two_updated.toml");
+        let run = beco(&[
+            "update",
+            spec.to_str().unwrap(),
+            "--modes",
+            csv.to_str().unwrap(),
+            "--vary",
+            "1-2",
+            "--prior-pct",
+            "50",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let written = std::fs::read_to_string(&out).unwrap();
+        assert!(
+            written.contains("# the one spring\n[[springs]]\nbetween = [1, 2]\nk = 1.2"),
+            "{written}"
+        );
+        let updated = Model::load(&out, LoadOptions::default()).unwrap();
+        assert!((updated.springs[0].k / 1e8 / 1.21 - 1.0).abs() < 1e-3);
+
+        // No prior for the varied spring: a usage error that says what to do.
+        let run = beco(&[
+            "update",
+            spec.to_str().unwrap(),
+            "--modes",
+            csv.to_str().unwrap(),
+            "--vary",
+            "1-2",
+        ]);
+        assert_eq!(run.status.code(), Some(2));
+        assert!(String::from_utf8_lossy(&run.stderr).contains("give --prior-pct"));
+        // The input is never overwritten.
+        let run = beco(&[
+            "update",
+            spec.to_str().unwrap(),
+            "--modes",
+            csv.to_str().unwrap(),
+            "--vary",
+            "1-2",
+            "--prior-pct",
+            "50",
+            "--out",
+            spec.to_str().unwrap(),
+        ]);
+        assert_eq!(run.status.code(), Some(2));
+        assert_eq!(std::fs::read_to_string(&spec).unwrap(), text);
+        // A bad table: a data error with its line.
+        std::fs::write(&csv, "frequency_hz\nabc\n").unwrap();
+        let run = beco(&[
+            "update",
+            spec.to_str().unwrap(),
+            "--modes",
+            csv.to_str().unwrap(),
+            "--vary",
+            "1-2",
+            "--prior-pct",
+            "50",
+        ]);
+        assert_eq!(run.status.code(), Some(3));
+        assert!(String::from_utf8_lossy(&run.stderr).contains("two.csv:2: frequency_hz `abc`"));
+    }
+}

@@ -15,6 +15,7 @@ mod srs;
 mod stages;
 mod synth;
 mod tune;
+mod update;
 
 use anyhow::Result;
 use beco::model::{LoadOptions, Model, ModelError};
@@ -48,6 +49,9 @@ enum Command {
     Derive(derive::Args),
     /// Inverse solution: the stiffness or inertia that gives a mode a measured frequency.
     Tune(tune::Args),
+    /// Model updating: stiffnesses, inertias and damping adjusted to measured modes,
+    /// with posterior σ and what the data cannot see; writes the updated spec.
+    Update(update::Args),
     /// Frequency response between a torque at one joint and a joint's motion or a
     /// spring's torque.
     Frf(frf::Args),
@@ -107,6 +111,7 @@ pub fn main() -> ExitCode {
         Command::Modes(args) => modes::run(args),
         Command::Derive(args) => derive::run(args),
         Command::Tune(args) => tune::run(args),
+        Command::Update(args) => update::run(args),
         Command::Frf(args) => frf::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Replay(args) => replay::run(args),
@@ -157,6 +162,18 @@ fn exit_code(error: &anyhow::Error) -> u8 {
         if cause.is::<beco::synth::SynthError>()
             || cause.is::<beco::FlightError>()
             || cause.is::<beco::signal::SignalError>()
+        {
+            return EXIT_DATA;
+        }
+        if let Some(update_error) = cause.downcast_ref::<beco::update::UpdateError>() {
+            return if update_error.is_usage() {
+                EXIT_USAGE
+            } else {
+                EXIT_DATA
+            };
+        }
+        if cause.is::<beco::update::measured::MeasuredError>()
+            || cause.is::<beco::update::write::WriteError>()
         {
             return EXIT_DATA;
         }

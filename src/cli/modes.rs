@@ -260,9 +260,15 @@ fn table(
 
 fn comparison_table(c: &Comparison) -> String {
     let mut out = String::new();
+    let damped = c.rows.iter().any(|r| r.reference_zeta.is_some());
+    let damping_tolerance = if damped {
+        format!(", {} % in damping", c.damping_tolerance_pct)
+    } else {
+        String::new()
+    };
     let _ = writeln!(
         out,
-        "Compared with {} (tolerance {} % in frequency, {} % in shape; computed φ signed to match)",
+        "Compared with {} (tolerance {} % in frequency, {} % in shape{damping_tolerance}; computed φ signed to match)",
         c.source, c.frequency_tolerance_pct, c.shape_tolerance_pct
     );
     let _ = write!(
@@ -278,6 +284,9 @@ fn comparison_table(c: &Comparison) -> String {
             format!("φ{id} comp."),
             "dev_%"
         );
+    }
+    if damped {
+        let _ = write!(out, "  {:>10} {:>10} {:>7}", "ζ table", "ζ comp.", "dev_%");
     }
     let _ = writeln!(out, "  status");
     let mut notes = Vec::new();
@@ -309,6 +318,16 @@ fn comparison_table(c: &Comparison) -> String {
                     .map_or("-".into(), |d| format!("{d:+.1}"))
             );
         }
+        if damped {
+            let number = |v: Option<f64>, f: fn(f64) -> String| v.map_or("-".into(), f);
+            let _ = write!(
+                out,
+                "  {:>10} {:>10} {:>7}",
+                number(row.reference_zeta, |z| format!("{z:.4}")),
+                number(row.computed_zeta, |z| format!("{z:.4}")),
+                number(row.damping_deviation_pct, |d| format!("{d:+.1}"))
+            );
+        }
         let status = match (row.within(), row.known_discrepancy) {
             (true, _) if row.vanishing => "ok (vanishes)".to_string(),
             (true, _) => "ok".to_string(),
@@ -320,6 +339,9 @@ fn comparison_table(c: &Comparison) -> String {
                 }
                 if !row.shape_within {
                     what.push("shape");
+                }
+                if !row.damping_within {
+                    what.push("damping");
                 }
                 format!("BEYOND TOLERANCE ({})", what.join(", "))
             }
@@ -424,6 +446,10 @@ fn comparison_csv(c: &Comparison) -> String {
             ",phi_{id}_table,phi_{id}_computed,phi_{id}_deviation_pct"
         );
     }
+    let damped = c.rows.iter().any(|r| r.reference_zeta.is_some());
+    if damped {
+        out.push_str(",zeta_table,zeta_computed,zeta_deviation_pct");
+    }
     out.push_str(",within_tolerance,known_discrepancy\n");
     let optional = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
     for row in &c.rows {
@@ -443,6 +469,15 @@ fn comparison_csv(c: &Comparison) -> String {
                 row.reference_shape[k],
                 optional(row.computed_shape.get(k).copied()),
                 optional(row.shape_deviation_pct.get(k).copied())
+            );
+        }
+        if damped {
+            let _ = write!(
+                out,
+                ",{},{},{}",
+                optional(row.reference_zeta),
+                optional(row.computed_zeta),
+                optional(row.damping_deviation_pct)
             );
         }
         let _ = writeln!(out, ",{},{}", row.within(), row.known_discrepancy);

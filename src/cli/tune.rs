@@ -81,7 +81,7 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 /// The index of the spring `A-B` (either order).
-fn find_spring(model: &Model, text: &str) -> Result<usize> {
+pub(super) fn find_spring(model: &Model, text: &str) -> Result<usize> {
     let (a, b) = text
         .split_once('-')
         .ok_or_else(|| UsageError(format!("spring `{text}` is not of the form A-B")))?;

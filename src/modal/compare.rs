@@ -25,6 +25,13 @@ pub struct ComparedMode {
     pub shape_deviation_pct: Vec<f64>,
     pub frequency_within: bool,
     pub shape_within: bool,
+    /// The row's damping ratio, the model's for the mode, and their deviation in per
+    /// cent of the row's, where the row gives one.
+    pub reference_zeta: Option<f64>,
+    pub computed_zeta: Option<f64>,
+    pub damping_deviation_pct: Option<f64>,
+    /// Within the table's damping tolerance (true when the row gives no damping).
+    pub damping_within: bool,
     pub known_discrepancy: bool,
     /// The row's components are round-off of zero; the computed ones were checked to
     /// vanish (below 1e-6 of the mode's largest joint component).
@@ -35,7 +42,7 @@ pub struct ComparedMode {
 impl ComparedMode {
     /// Whether the row is reproduced within both tolerances.
     pub fn within(&self) -> bool {
-        self.frequency_within && self.shape_within
+        self.frequency_within && self.shape_within && self.damping_within
     }
 }
 
@@ -46,6 +53,7 @@ pub struct Comparison {
     pub joints: Vec<JointId>,
     pub frequency_tolerance_pct: f64,
     pub shape_tolerance_pct: f64,
+    pub damping_tolerance_pct: f64,
     pub rows: Vec<ComparedMode>,
 }
 
@@ -100,6 +108,14 @@ pub fn compare(model: &Model, modes: &Modes, table: &ReferenceTable) -> Comparis
                 };
             let frequency_deviation_pct =
                 computed_hz.map(|f| 100.0 * (f - row.frequency_hz) / row.frequency_hz);
+            let computed_zeta = row
+                .damping_ratio
+                .and(computed)
+                .map(|_| model.damping.zeta(row.elastic_index));
+            let damping_deviation_pct = row
+                .damping_ratio
+                .zip(computed_zeta)
+                .map(|(table, model)| 100.0 * (model - table) / table.max(f64::MIN_POSITIVE));
             ComparedMode {
                 elastic_index: row.elastic_index,
                 reference_hz: row.frequency_hz,
@@ -112,6 +128,12 @@ pub fn compare(model: &Model, modes: &Modes, table: &ReferenceTable) -> Comparis
                 shape_deviation_pct,
                 frequency_within: frequency_deviation_pct
                     .is_some_and(|d| d.abs() <= table.frequency_tolerance_pct),
+                reference_zeta: row.damping_ratio,
+                computed_zeta,
+                damping_within: row.damping_ratio.is_none()
+                    || damping_deviation_pct
+                        .is_some_and(|d| d.abs() <= table.damping_tolerance_pct),
+                damping_deviation_pct,
                 known_discrepancy: row.known_discrepancy,
                 vanishing: row.vanishing,
                 note: row.note.clone(),
@@ -123,6 +145,7 @@ pub fn compare(model: &Model, modes: &Modes, table: &ReferenceTable) -> Comparis
         joints: table.joints.clone(),
         frequency_tolerance_pct: table.frequency_tolerance_pct,
         shape_tolerance_pct: table.shape_tolerance_pct,
+        damping_tolerance_pct: table.damping_tolerance_pct,
         rows,
     }
 }

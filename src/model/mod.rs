@@ -16,10 +16,14 @@ use std::path::Path;
 use toml::Spanned;
 
 pub use components::{AttachError, Form};
+pub use parameter::{apply, uncertain_parameters, Parameter};
+pub use posterior::{Posterior, PosteriorParameter, RecordHash};
 pub use reference::{ReferenceMode, ReferenceTable};
 pub use uncertainty::{DampingScope, Spread, Uncertainty};
 
 mod components;
+mod parameter;
+mod posterior;
 mod reference;
 mod uncertainty;
 
@@ -191,6 +195,8 @@ pub struct Model {
     pub reference: Option<ReferenceTable>,
     /// What is uncertain about the model (`[uncertainty]`; empty when the spec has none).
     uncertainty: Uncertainty,
+    /// What `beco update` recorded when it wrote this spec (`[update]`).
+    posterior: Option<Posterior>,
     /// The spec's text, so that results can carry what produced them.
     pub spec_text: String,
     /// Where the spec came from (a path, or a name for in-memory specs).
@@ -245,6 +251,7 @@ pub enum Problem {
         message: String,
     },
     BadUncertainty(String),
+    BadUpdate(String),
 }
 
 impl fmt::Display for Problem {
@@ -321,6 +328,7 @@ impl fmt::Display for Problem {
             Problem::BadComponent(message) => write!(f, "component: {message}"),
             Problem::BadSensor { name, message } => write!(f, "sensor `{name}`: {message}"),
             Problem::BadUncertainty(message) => write!(f, "uncertainty: {message}"),
+            Problem::BadUpdate(message) => write!(f, "update: {message}"),
         }
     }
 }
@@ -665,6 +673,17 @@ impl Model {
         &self.uncertainty
     }
 
+    /// What `beco update` recorded in the spec (`[update]`): provenance and posterior.
+    pub fn posterior(&self) -> Option<&Posterior> {
+        self.posterior.as_ref()
+    }
+
+    /// Replaces the spec text the model carries (after an update has written the spec
+    /// that describes it).
+    pub fn set_spec_text(&mut self, text: String) {
+        self.spec_text = text;
+    }
+
     /// Gravitational acceleration in in/s² (what weight inertias are divided by).
     pub fn g_in_s2(&self) -> f64 {
         self.units.g / LengthUnit::Inch.to_system(self.units.system)
@@ -874,6 +893,7 @@ fn build(
         components: Vec::new(),
         reference: None,
         uncertainty: Uncertainty::default(),
+        posterior: None,
         spec_text: text.to_string(),
         origin: origin.to_string(),
     };
@@ -910,6 +930,9 @@ fn build(
     model.points = points;
     model.sensors = sensors;
     model.reference = reference;
+    if let Some(raw) = &raw.update {
+        model.posterior = Some(posterior::build(raw, &model)?);
+    }
     Ok(model)
 }
 

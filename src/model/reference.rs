@@ -11,6 +11,8 @@ pub struct ReferenceTable {
     pub joints: Vec<JointId>,
     pub frequency_tolerance_pct: f64,
     pub shape_tolerance_pct: f64,
+    /// Tolerance on the rows' damping ratios, percent of the ratio (20 unless given).
+    pub damping_tolerance_pct: f64,
     pub modes: Vec<ReferenceMode>,
 }
 
@@ -30,7 +32,12 @@ pub struct ReferenceMode {
     /// The published components are round-off of zero (a mode in which these joints
     /// do not move); the computed ones must vanish instead of matching.
     pub vanishing: bool,
+    /// The mode's damping ratio, where the table gives one (identified modes do).
+    pub damping_ratio: Option<f64>,
 }
+
+/// The damping tolerance of a table that does not give one, percent of the ratio.
+pub const DEFAULT_DAMPING_TOLERANCE_PCT: f64 = 20.0;
 
 pub(super) fn build(
     raw: spec::ReferenceSpec,
@@ -42,9 +49,13 @@ pub(super) fn build(
             return bad(raw.joints.span(), format!("joint {id} is not in the model"));
         }
     }
+    let damping_tolerance_pct = raw
+        .damping_tolerance_pct
+        .unwrap_or(DEFAULT_DAMPING_TOLERANCE_PCT);
     for (value, name) in [
         (raw.frequency_tolerance_pct, "frequency_tolerance_pct"),
         (raw.shape_tolerance_pct, "shape_tolerance_pct"),
+        (damping_tolerance_pct, "damping_tolerance_pct"),
     ] {
         if !(value.is_finite() && value > 0.0) {
             return bad(
@@ -74,6 +85,14 @@ pub(super) fn build(
                 format!("row {} has frequency {}", row + 1, spec.frequency_hz),
             );
         }
+        if let Some(zeta) = spec.damping_ratio {
+            if !(zeta.is_finite() && zeta >= 0.0) {
+                return bad(
+                    m.span(),
+                    format!("row {} has damping ratio {zeta}", row + 1),
+                );
+            }
+        }
         let elastic_index = spec.mode.unwrap_or(row + 1);
         if elastic_index == 0 {
             return bad(m.span(), "mode indices are 1-based".into());
@@ -86,6 +105,7 @@ pub(super) fn build(
             note: spec.note.clone(),
             known_discrepancy: spec.known_discrepancy,
             vanishing: spec.vanishing,
+            damping_ratio: spec.damping_ratio,
         });
     }
     Ok(ReferenceTable {
@@ -94,6 +114,7 @@ pub(super) fn build(
         joints: raw.joints.into_inner(),
         frequency_tolerance_pct: raw.frequency_tolerance_pct,
         shape_tolerance_pct: raw.shape_tolerance_pct,
+        damping_tolerance_pct,
         modes,
     })
 }

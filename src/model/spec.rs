@@ -34,6 +34,8 @@ pub(super) struct SpecFile {
     pub reference: Option<ReferenceSpec>,
     #[serde(default)]
     pub uncertainty: Option<UncertaintySpec>,
+    #[serde(default)]
+    pub update: Option<UpdateSpec>,
 }
 
 /// A component file attached at a joint.
@@ -144,6 +146,8 @@ pub(super) struct ReferenceSpec {
     pub frequency_tolerance_pct: f64,
     pub shape_tolerance_pct: f64,
     #[serde(default)]
+    pub damping_tolerance_pct: Option<f64>,
+    #[serde(default)]
     pub modes: Vec<Spanned<ReferenceModeSpec>>,
 }
 
@@ -162,6 +166,8 @@ pub(super) struct ReferenceModeSpec {
     pub known_discrepancy: bool,
     #[serde(default)]
     pub vanishing: bool,
+    #[serde(default)]
+    pub damping_ratio: Option<f64>,
 }
 
 /// `[uncertainty]`: 1σ (log-normal, percent) per spring, per inertia, for damping.
@@ -196,4 +202,66 @@ pub(super) struct InertiaUncertaintySpec {
     pub sigma_pct: Spanned<f64>,
     #[serde(default)]
     pub note: Option<String>,
+}
+
+/// `[update]`: written by `beco update`: where the spec came from and the posterior of
+/// its updated parameters.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct UpdateSpec {
+    #[serde(default)]
+    pub by: Option<String>,
+    #[serde(default)]
+    pub date: Option<String>,
+    #[serde(default)]
+    pub from_spec: Option<String>,
+    #[serde(default)]
+    pub from_spec_sha256: Option<String>,
+    #[serde(default)]
+    pub damping: Option<String>,
+    #[serde(default)]
+    pub records: Vec<RecordHashSpec>,
+    #[serde(default)]
+    pub chi2_before: Option<f64>,
+    #[serde(default)]
+    pub chi2_after: Option<f64>,
+    #[serde(default)]
+    pub data_count: Option<usize>,
+    #[serde(default)]
+    pub variance_scale: Option<f64>,
+    #[serde(default)]
+    pub parameters: Vec<Spanned<PosteriorParameterSpec>>,
+    #[serde(default)]
+    pub correlation: Option<Spanned<Vec<Vec<f64>>>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RecordHashSpec {
+    pub path: String,
+    pub sha256: String,
+}
+
+/// One updated parameter: exactly one of `spring`, `inertia`, `damping`,
+/// `damping_mode` says which.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct PosteriorParameterSpec {
+    /// For the reader; the parameter is what the other keys say.
+    #[serde(default, rename = "name")]
+    pub _name: Option<String>,
+    #[serde(default)]
+    pub spring: Option<Spanned<[u32; 2]>>,
+    #[serde(default)]
+    pub inertia: Option<Spanned<u32>>,
+    #[serde(default)]
+    pub damping: Option<Spanned<String>>,
+    #[serde(default)]
+    pub damping_mode: Option<Spanned<usize>>,
+    pub before: f64,
+    pub after: Spanned<f64>,
+    pub prior_sigma_pct: f64,
+    pub sigma_pct: Spanned<f64>,
+    #[serde(default)]
+    pub seen: Option<bool>,
 }

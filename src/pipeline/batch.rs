@@ -193,16 +193,7 @@ const _: () = {
     shared::<Batch>();
 };
 
-fn sha256_hex(bytes: &[u8]) -> String {
-    hex(&Sha256::digest(bytes))
-}
-
-fn hex(bytes: &[u8]) -> String {
-    bytes.iter().fold(String::new(), |mut s, b| {
-        let _ = write!(s, "{b:02x}");
-        s
-    })
-}
+use crate::io::{hex, sha256_hex};
 
 impl Batch {
     pub fn new(

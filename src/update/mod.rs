@@ -29,10 +29,11 @@
 //! told apart; a parameter whose posterior σ stays above [`UpdateOptions::unseen_ratio`]
 //! of its prior σ is reported as not seen by the data.
 
-mod parameter;
+pub mod measured;
 pub mod track;
+pub mod write;
 
-pub use parameter::{apply, uncertain_parameters, Parameter};
+pub use crate::model::{apply, uncertain_parameters, Parameter};
 
 use crate::modal::{self, Assembly, Eigen, ModalError};
 use crate::model::{Model, ModelError};
@@ -127,6 +128,16 @@ pub enum UpdateError {
     Modal(#[from] ModalError),
     #[error(transparent)]
     Model(#[from] ModelError),
+}
+
+impl UpdateError {
+    /// Whether the error is the user's request (what to vary) rather than the data.
+    pub fn is_usage(&self) -> bool {
+        matches!(
+            self,
+            UpdateError::NoParameters | UpdateError::BadParameter { .. }
+        )
+    }
 }
 
 /// One parameter before and after.
@@ -276,8 +287,34 @@ impl Distribution {
         })
     }
 
+    /// The model uncertainty a spec states: the posterior of its `[update]` (about the
+    /// values it holds) where it has one, else its `[uncertainty]` prior; `None` when
+    /// the spec states neither.
+    pub fn of_spec(model: &Model, elastic_modes: usize) -> Option<Distribution> {
+        let Some(posterior) = model.posterior() else {
+            return Distribution::prior(model, elastic_modes);
+        };
+        if posterior.parameters.is_empty() {
+            return None;
+        }
+        Some(Distribution {
+            base: model.clone(),
+            parameters: posterior.parameters.iter().map(|p| p.parameter).collect(),
+            mean: vec![0.0; posterior.parameters.len()],
+            covariance: posterior.covariance(),
+            mode_map: None,
+        })
+    }
+
     pub fn parameters(&self) -> &[Parameter] {
         &self.parameters
+    }
+
+    /// Standard deviation of each θ (the marginal 1σ, as a fraction).
+    pub fn sigma(&self) -> Vec<f64> {
+        (0..self.parameters.len())
+            .map(|i| self.covariance[i][i].max(0.0).sqrt())
+            .collect()
     }
 
     /// The model at the distribution's mean (the updated model, or the spec's).

@@ -1,7 +1,8 @@
-//! What an update varies: a stiffness, an inertia or damping ratios, each as the
-//! logarithm of its factor on the spec's value (`θ = ln(p / p_spec)`).
+//! What can be varied in a model (by an update, a Monte Carlo): a stiffness, an
+//! inertia or damping ratios, each as the logarithm of its factor on the spec's value
+//! (`θ = ln(p / p_spec)`).
 
-use crate::model::{Damping, Model, ModelError};
+use super::{Damping, DampingScope, Model, ModelError};
 
 /// One parameter of an update or a Monte Carlo.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -83,8 +84,8 @@ pub fn uncertain_parameters(model: &Model, elastic_modes: usize) -> Vec<Paramete
         .collect();
     if u.damping_sigma_pct().is_some() {
         match u.damping_scope() {
-            crate::model::DampingScope::Uniform => parameters.push(Parameter::DampingUniform),
-            crate::model::DampingScope::PerMode => {
+            DampingScope::Uniform => parameters.push(Parameter::DampingUniform),
+            DampingScope::PerMode => {
                 parameters.extend((1..=elastic_modes).map(Parameter::DampingMode))
             }
         }
