@@ -14,6 +14,7 @@ mod identify;
 mod layering;
 mod mcap_fixtures;
 mod modes_large;
+mod model_updating;
 mod modes_memorandum;
 mod modes_oracles;
 mod qualify;

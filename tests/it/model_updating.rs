@@ -1,8 +1,7 @@
 //! `[uncertainty]` in specs, model updating against modes of a perturbed "true" vehicle,
 //! the updated spec, and the Monte Carlo over model uncertainty.
 
-mod common;
-
+use crate::common;
 use beco::model::{DampingScope, LoadOptions, Model, ModelError};
 
 const BASE: &str = r#"name = "four joints"
@@ -143,7 +142,7 @@ fn shipped_specs_carry_the_memorandum_uncertainty() {
 }
 
 mod updating {
-    use super::common;
+    use crate::common;
     use beco::modal;
     use beco::model::{LoadOptions, Model};
     use beco::update::{self, ModalTarget, Parameter, Prior, UpdateOptions};
@@ -483,8 +482,8 @@ mod updating {
 }
 
 mod updated_spec {
-    use super::common;
     use super::updating::true_vehicle;
+    use crate::common;
     use beco::modal;
     use beco::model::{LoadOptions, Model};
     use beco::update::Distribution;
