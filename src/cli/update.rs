@@ -242,8 +242,8 @@ pub fn report(model: &Model, u: &Update) -> String {
     );
     let _ = writeln!(
         out,
-        "\n{:<18} {:>13} {:>13} {:>9} {:>9} {:>11}  {}",
-        "parameter", "before", "after", "change_%", "prior_σ%", "posterior_σ%", "seen"
+        "\n{:<18} {:>13} {:>13} {:>9} {:>9} {:>11}  seen",
+        "parameter", "before", "after", "change_%", "prior_σ%", "posterior_σ%"
     );
     for p in &u.parameters {
         let _ = writeln!(

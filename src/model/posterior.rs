@@ -93,7 +93,8 @@ pub(super) fn build(raw: &spec::UpdateSpec, model: &Model) -> Result<Posterior, 
         }
         let after = *p.after.get_ref();
         let now = parameter.value(model);
-        if !((after - now).abs() <= SAME_VALUE * now.abs().max(f64::MIN_POSITIVE)) {
+        let same = (after - now).abs() <= SAME_VALUE * now.abs().max(f64::MIN_POSITIVE);
+        if !same {
             return Err(bad(
                 p.after.span(),
                 format!(

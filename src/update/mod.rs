@@ -892,7 +892,7 @@ fn identifiability(
     let norms: Vec<f64> = (0..n)
         .map(|c| (0..rows).map(|r| j[(r, c)].powi(2)).sum::<f64>().sqrt())
         .collect();
-    let condition_number = if norms.iter().any(|&x| x == 0.0) {
+    let condition_number = if norms.contains(&0.0) {
         f64::INFINITY
     } else {
         let normalized = Mat::from_fn(rows, n, |r, c| j[(r, c)] / norms[c]);

@@ -71,16 +71,16 @@ fn keep_order_where_mixed(result: &mut [(usize, f64)], overlap: impl Fn(usize, u
         i
     }
     for i in 0..n {
-        for k in 0..n {
-            if i != k && result[k].0 != usize::MAX && overlap(i, result[k].0) > MIXED {
+        for (k, &(partner, _)) in result.iter().enumerate() {
+            if i != k && partner != usize::MAX && overlap(i, partner) > MIXED {
                 let (a, b) = (root(&mut group, i), root(&mut group, k));
                 group[a.max(b)] = a.min(b);
             }
         }
     }
     let mut members: std::collections::BTreeMap<usize, Vec<usize>> = Default::default();
-    for i in 0..n {
-        if result[i].0 != usize::MAX {
+    for (i, &(partner, _)) in result.iter().enumerate() {
+        if partner != usize::MAX {
             let r = root(&mut group, i);
             members.entry(r).or_default().push(i);
         }

@@ -473,9 +473,9 @@ fn update_table(original: &Model, update: &Update, provenance: &Provenance) -> T
     let c = &update.correlation;
     for (i, row) in c.iter().enumerate() {
         let mut r = Array::new();
-        for j in 0..row.len() {
+        for (j, value) in row.iter().enumerate() {
             // Symmetric to the last bit, rounded to 6 decimals.
-            r.push(number((0.5 * (c[i][j] + c[j][i]) * 1e6).round() / 1e6));
+            r.push(number((0.5 * (value + c[j][i]) * 1e6).round() / 1e6));
         }
         correlation.push(r);
     }
@@ -505,7 +505,7 @@ mod tests {
         assert_eq!(format_value(-0.25), "-0.25");
         assert_eq!(format_value(2e-5), "2.0e-5");
         assert_eq!(format_value(1.943112895123e-2), "0.01943112895");
-        let x = 80_916_381.234_567_89;
+        let x = 80_916_381.234_567_9;
         let back: f64 = format_value(x).parse().unwrap();
         assert!((back / x - 1.0).abs() < 1e-9);
     }
