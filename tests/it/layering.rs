@@ -1,6 +1,7 @@
 //! The layers the imports show (see ARCHITECTURE.md), checked on the source text:
 //!
-//! 1. core — `units`, `model`, `modal`, `response`, `signal`, `shock`, `synthesis`:
+//! 1. core — `units`, `model`, `modal`, `response`, `signal`, `shock`, `synthesis`,
+//!    `update`:
 //!    imports only the core, reads no file, draws no plot, knows no flag, prints nothing;
 //! 2. loading and output — `flight`, `io`, `plot`, `synth`: the core and each other;
 //! 3. pipeline — everything below it;
@@ -20,6 +21,7 @@ const CORE: &[&str] = &[
     "signal",
     "shock",
     "synthesis",
+    "update",
 ];
 const LOADING: &[&str] = &["flight", "io", "plot", "synth"];
 const PIPELINE: &[&str] = &["pipeline"];
@@ -49,6 +51,7 @@ const CORE_ORDER: &[&str] = &[
     "response",
     "shock",
     "synthesis",
+    "update",
 ];
 
 /// Known arrows against that order: (from, to, why), to be removed.
