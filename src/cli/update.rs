@@ -103,7 +103,7 @@ impl VaryArgs {
         if parameters.is_empty() {
             return Err(UsageError(format!(
                 "{}: nothing to vary: the spec's [uncertainty] lists nothing; give --vary A-B, --vary-inertia J or --damping",
-                model.origin
+                model.origin()
             ))
             .into());
         }
@@ -116,7 +116,7 @@ impl VaryArgs {
                     .ok_or_else(|| {
                         UsageError(format!(
                             "{}: {} has no prior σ: list it in the spec's [uncertainty] or give --prior-pct",
-                            model.origin,
+                            model.origin(),
                             parameter.name(model)
                         ))
                     })?;
@@ -156,7 +156,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     let priors = args.vary.priors(&model, &targets)?;
     let result = update::update(&model, &priors, &targets, &UpdateOptions::default())
-        .with_context(|| format!("{}: update", model.origin))?;
+        .with_context(|| format!("{}: update", model.origin()))?;
     for warning in &result.warnings {
         eprintln!("beco: warning: {warning}");
     }
@@ -211,14 +211,14 @@ pub fn write_spec(
         by: format!("beco {}", env!("CARGO_PKG_VERSION")),
         date: beco::io::utc_date(),
         from_spec: spec_path.display().to_string(),
-        from_spec_sha256: beco::io::sha256_hex(model.spec_text.as_bytes()),
+        from_spec_sha256: beco::io::sha256_hex(model.spec_text().as_bytes()),
         records,
     };
-    let text = write::updated_spec(&model.spec_text, model, result, &provenance)?;
+    let text = write::updated_spec(&model.spec_text(), model, result, &provenance)?;
     // Components are found relative to the spec: the written one must load from `out`.
     let reloaded = Model::from_spec_str(&text, &out.display().to_string(), Default::default())
         .with_context(|| "the updated spec does not load back (a bug in beco update)")?;
-    debug_assert_eq!(reloaded.springs.len(), result.model.springs.len());
+    debug_assert_eq!(reloaded.springs().len(), result.model.springs().len());
     beco::io::write_bytes(out, text.as_bytes())
         .with_context(|| format!("{}: cannot write", out.display()))?;
     Ok(text)
@@ -233,7 +233,7 @@ pub fn report(model: &Model, u: &Update) -> String {
         writeln!(
         out,
         "Update of {} against {} measured modes from {} source(s): {} parameters, {} iterations{}",
-        model.origin,
+        model.origin(),
         u.matches.len(),
         sources.len(),
         u.parameters.len(),

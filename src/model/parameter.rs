@@ -23,13 +23,13 @@ impl Parameter {
     pub fn name(&self, model: &Model) -> String {
         match *self {
             Parameter::Stiffness(s) => {
-                let spring = &model.springs[s];
+                let spring = &model.springs()[s];
                 format!(
                     "k {}-{}",
-                    model.joints[spring.a].id, model.joints[spring.b].id
+                    model.joints()[spring.a].id, model.joints()[spring.b].id
                 )
             }
-            Parameter::Inertia(j) => format!("I {}", model.joints[j].id),
+            Parameter::Inertia(j) => format!("I {}", model.joints()[j].id),
             Parameter::DampingUniform => "zeta (all modes)".into(),
             Parameter::DampingMode(e) => format!("zeta mode {e}"),
         }
@@ -39,18 +39,18 @@ impl Parameter {
     /// unit, or a damping ratio; the uniform factor reads the default ratio).
     pub fn value(&self, model: &Model) -> f64 {
         match *self {
-            Parameter::Stiffness(s) => model.springs[s].k / model.units.stiffness.to_consistent(),
-            Parameter::Inertia(j) => model.joints[j].inertia,
-            Parameter::DampingUniform => model.damping.default_zeta,
-            Parameter::DampingMode(e) => model.damping.zeta(e),
+            Parameter::Stiffness(s) => model.springs()[s].k / model.units().stiffness.to_consistent(),
+            Parameter::Inertia(j) => model.joints()[j].inertia,
+            Parameter::DampingUniform => model.damping().default_zeta,
+            Parameter::DampingMode(e) => model.damping().zeta(e),
         }
     }
 
     /// The unit of [`Self::value`].
     pub fn unit(&self, model: &Model) -> &'static str {
         match self {
-            Parameter::Stiffness(_) => model.units.stiffness.label(),
-            Parameter::Inertia(_) => model.units.inertia.label(),
+            Parameter::Stiffness(_) => model.units().stiffness.label(),
+            Parameter::Inertia(_) => model.units().inertia.label(),
             Parameter::DampingUniform | Parameter::DampingMode(_) => "",
         }
     }
@@ -110,10 +110,10 @@ pub fn apply(
         let factor = t.exp();
         match *p {
             Parameter::Stiffness(s) => {
-                updated.set_stiffness(s, model.springs[s].k * factor)?;
+                updated.set_stiffness(s, model.springs()[s].k * factor)?;
             }
             Parameter::Inertia(j) => {
-                updated.set_mass_inertia(j, model.joints[j].mass_inertia * factor)?;
+                updated.set_mass_inertia(j, model.joints()[j].mass_inertia * factor)?;
             }
             Parameter::DampingUniform => uniform *= factor,
             Parameter::DampingMode(e) => per_mode.push((e, factor)),
@@ -124,7 +124,7 @@ pub fn apply(
             .and_then(|map| map.get(e.wrapping_sub(1)).copied())
             .unwrap_or(e)
     };
-    let old = &model.damping;
+    let old = &model.damping();
     let mut damping = Damping {
         default_zeta: old.default_zeta * uniform,
         per_mode: Default::default(),

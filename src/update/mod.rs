@@ -421,7 +421,7 @@ impl<'a> Problem<'a> {
             let change = t.exp() - 1.0;
             match *p {
                 Parameter::Stiffness(s) => {
-                    let spring = &self.model.springs[s];
+                    let spring = &self.model.springs()[s];
                     let dk = spring.k * change;
                     a.k[(spring.a, spring.a)] += dk;
                     a.k[(spring.b, spring.b)] += dk;
@@ -429,7 +429,7 @@ impl<'a> Problem<'a> {
                     a.k[(spring.b, spring.a)] -= dk;
                 }
                 Parameter::Inertia(j) => {
-                    a.m[(j, j)] += self.model.joints[j].mass_inertia * change;
+                    a.m[(j, j)] += self.model.joints()[j].mass_inertia * change;
                 }
                 Parameter::DampingUniform | Parameter::DampingMode(_) => {}
             }
@@ -451,7 +451,7 @@ impl<'a> Problem<'a> {
     /// modes are tracked from (`None`: the spec's model, tracked by order).
     fn evaluate(&self, theta: &[f64], previous: Option<&State>) -> Result<State, UpdateError> {
         let assembly = self.assembly_at(theta);
-        let eigen = modal::solve_assembly(&assembly, &self.model.origin)?;
+        let eigen = modal::solve_assembly(&assembly, &self.model.origin())?;
         let modes = eigen.omega2.len();
         let track = match previous {
             None => (self.rigid..modes).map(|c| (c, 1.0)).collect(),
@@ -478,11 +478,11 @@ impl<'a> Problem<'a> {
             for (j, (p, &th)) in self.parameters.iter().zip(theta).enumerate() {
                 let d_omega2 = match *p {
                     Parameter::Stiffness(s) => {
-                        let spring = &self.model.springs[s];
+                        let spring = &self.model.springs()[s];
                         spring.k * th.exp() * (phi(spring.a) - phi(spring.b)).powi(2)
                     }
                     Parameter::Inertia(i) => {
-                        -omega2 * self.model.joints[i].mass_inertia * th.exp() * phi(i).powi(2)
+                        -omega2 * self.model.joints()[i].mass_inertia * th.exp() * phi(i).powi(2)
                     }
                     Parameter::DampingUniform | Parameter::DampingMode(_) => 0.0,
                 };
@@ -551,7 +551,7 @@ pub fn update(
         return Err(UpdateError::NoParameters);
     }
     let assembly = Assembly::of(model);
-    let nominal = modal::solve_assembly(&assembly, &model.origin)?;
+    let nominal = modal::solve_assembly(&assembly, &model.origin())?;
     let rigid = nominal.rigid_count;
     let elastic = nominal.omega2.len() - rigid;
     check_priors(model, priors, elastic)?;
@@ -564,7 +564,7 @@ pub fn update(
         targets,
         frequency_sigma,
         damping_sigma,
-        nominal_zeta: (1..=elastic).map(|e| model.damping.zeta(e)).collect(),
+        nominal_zeta: (1..=elastic).map(|e| model.damping().zeta(e)).collect(),
         rigid,
         options: *options,
     };
@@ -657,7 +657,7 @@ fn check_priors(model: &Model, priors: &[Prior], elastic: usize) -> Result<(), U
             )));
         }
         match prior.parameter {
-            Parameter::Inertia(j) if model.joints[j].mass_inertia == 0.0 => {
+            Parameter::Inertia(j) if model.joints()[j].mass_inertia == 0.0 => {
                 return Err(bad("the joint has no inertia to vary".into()))
             }
             Parameter::DampingMode(e) if e == 0 || e > elastic => {

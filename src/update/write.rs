@@ -151,7 +151,7 @@ pub fn updated_spec(
     update: &Update,
     provenance: &Provenance,
 ) -> Result<String, WriteError> {
-    let origin = original.origin.clone();
+    let origin = original.origin().to_string();
     let mut doc: DocumentMut =
         original_text
             .parse()
@@ -167,8 +167,8 @@ pub fn updated_spec(
     for p in &update.parameters {
         match p.parameter {
             Parameter::Stiffness(s) => {
-                let spring = &original.springs[s];
-                let ids = (original.joints[spring.a].id, original.joints[spring.b].id);
+                let spring = &original.springs()[s];
+                let ids = (original.joints()[spring.a].id, original.joints()[spring.b].id);
                 set_in_entries(&mut doc, "springs", "k", number(p.after), |entry| {
                     between(entry) == Some(ids) || between(entry) == Some((ids.1, ids.0))
                 })
@@ -180,7 +180,7 @@ pub fn updated_spec(
                 })?;
             }
             Parameter::Inertia(j) => {
-                let id = original.joints[j].id;
+                let id = original.joints()[j].id;
                 set_in_entries(&mut doc, "joints", "inertia", number(p.after), |entry| {
                     integer(entry, "id") == Some(i64::from(id))
                 })
@@ -191,12 +191,12 @@ pub fn updated_spec(
             Parameter::DampingUniform | Parameter::DampingMode(_) => {}
         }
     }
-    if updated.damping != original.damping {
-        write_damping(&mut doc, &updated.damping);
+    if updated.damping() != original.damping() {
+        write_damping(&mut doc, &updated.damping());
     }
     let name = format!(
         "{} (updated from {} record{})",
-        original.name,
+        original.name(),
         provenance.records.len(),
         if provenance.records.len() == 1 {
             ""
@@ -443,14 +443,14 @@ fn update_table(original: &Model, update: &Update, provenance: &Provenance) -> T
         t.insert("name", Value::from(p.name.as_str()));
         match p.parameter {
             Parameter::Stiffness(s) => {
-                let spring = &original.springs[s];
+                let spring = &original.springs()[s];
                 let mut pair = Array::new();
-                pair.push(i64::from(original.joints[spring.a].id));
-                pair.push(i64::from(original.joints[spring.b].id));
+                pair.push(i64::from(original.joints()[spring.a].id));
+                pair.push(i64::from(original.joints()[spring.b].id));
                 t.insert("spring", Value::Array(pair));
             }
             Parameter::Inertia(j) => {
-                t.insert("inertia", Value::from(i64::from(original.joints[j].id)));
+                t.insert("inertia", Value::from(i64::from(original.joints()[j].id)));
             }
             Parameter::DampingUniform => {
                 t.insert("damping", Value::from("uniform"));

@@ -173,10 +173,10 @@ mod updating {
         for (a, b, factor) in [(44, 45, 0.85), (43, 44, 1.08), (41, 46, 0.90)] {
             let s = spring(nominal, a, b);
             truth
-                .set_stiffness(s, nominal.springs[s].k * factor)
+                .set_stiffness(s, nominal.springs()[s].k * factor)
                 .unwrap();
         }
-        let mut damping = nominal.damping.clone();
+        let mut damping = nominal.damping().clone();
         damping.default_zeta = 0.02;
         truth.set_damping(damping).unwrap();
         truth
@@ -200,7 +200,7 @@ mod updating {
         for flight in 0..flights {
             for e in 1..=count {
                 let f = modes.frequency_hz[modes.rigid_count + e - 1];
-                let zeta = truth.damping.zeta(e);
+                let zeta = truth.damping().zeta(e);
                 targets.push(ModalTarget {
                     source: format!("flight {flight}"),
                     elastic_mode: e,
@@ -329,7 +329,7 @@ mod updating {
             let (a, b) = (updated.frequency_hz[r], true_modes.frequency_hz[r]);
             assert!((a / b - 1.0).abs() < 1e-8, "mode {r}: {a} against {b}");
         }
-        assert!((result.model.damping.default_zeta - 0.02).abs() < 1e-8);
+        assert!((result.model.damping().default_zeta - 0.02).abs() < 1e-8);
     }
 
     /// Two branches on a heavy base: branch A (joint 2) at about 10 Hz, branch B (joint 3)
@@ -381,8 +381,8 @@ mod updating {
         assert_eq!(result.matches[0].elastic_mode_after, 2);
         assert!(result.matches[0].shape_overlap > 0.99);
         // Branch A's own damping (mode 1 in the spec) moved with it to mode 2.
-        assert_eq!(result.model.damping.zeta(2), 0.03);
-        assert_eq!(result.model.damping.zeta(1), 0.01);
+        assert_eq!(result.model.damping().zeta(2), 0.03);
+        assert_eq!(result.model.damping().zeta(1), 0.01);
     }
 
     #[test]
@@ -467,7 +467,7 @@ mod updating {
         // The same seed gives the same draws; the mean model is the updated one.
         assert_eq!(posterior.sample(3, 7), draws[..3].to_vec());
         let mean_model = posterior.mean_model().unwrap();
-        for (a, b) in mean_model.springs.iter().zip(&result.model.springs) {
+        for (a, b) in mean_model.springs().iter().zip(&result.model.springs()) {
             assert_eq!(a.k, b.k);
         }
         // The prior: independent, σ as the spec says.
@@ -579,10 +579,10 @@ mod updated_spec {
         );
         let spring = |m: &Model, a: u32, b: u32| {
             let (a, b) = (m.joint_index(a).unwrap(), m.joint_index(b).unwrap());
-            m.springs.iter().find(|s| (s.a, s.b) == (a, b)).unwrap().k
+            m.springs().iter().find(|s| (s.a, s.b) == (a, b)).unwrap().k
         };
         assert!((spring(&updated, 44, 45) / 0.9520e8 / 0.85 - 1.0).abs() < 0.03);
-        assert!((updated.damping.default_zeta / 0.02 - 1.0).abs() < 0.1);
+        assert!((updated.damping().default_zeta / 0.02 - 1.0).abs() < 0.1);
         // A Monte Carlo on it samples the posterior, narrower than the prior.
         let distribution = Distribution::of_spec(&updated, 5).unwrap();
         assert_eq!(distribution.parameters().len(), 4);
@@ -663,7 +663,7 @@ mod updated_spec {
             "{written}"
         );
         let updated = Model::load(&out, LoadOptions::default()).unwrap();
-        assert!((updated.springs[0].k / 1e8 / 1.21 - 1.0).abs() < 1e-3);
+        assert!((updated.springs()[0].k / 1e8 / 1.21 - 1.0).abs() < 1e-3);
 
         // No prior for the varied spring: a usage error that says what to do.
         let run = beco(&[
