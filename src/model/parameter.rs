@@ -26,7 +26,8 @@ impl Parameter {
                 let spring = &model.springs()[s];
                 format!(
                     "k {}-{}",
-                    model.joints()[spring.a].id, model.joints()[spring.b].id
+                    model.joints()[spring.a].id,
+                    model.joints()[spring.b].id
                 )
             }
             Parameter::Inertia(j) => format!("I {}", model.joints()[j].id),
@@ -39,7 +40,9 @@ impl Parameter {
     /// unit, or a damping ratio; the uniform factor reads the default ratio).
     pub fn value(&self, model: &Model) -> f64 {
         match *self {
-            Parameter::Stiffness(s) => model.springs()[s].k / model.units().stiffness.to_consistent(),
+            Parameter::Stiffness(s) => {
+                model.springs()[s].k / model.units().stiffness.to_consistent()
+            }
             Parameter::Inertia(j) => model.joints()[j].inertia,
             Parameter::DampingUniform => model.damping().default_zeta,
             Parameter::DampingMode(e) => model.damping().zeta(e),

@@ -168,7 +168,10 @@ pub fn updated_spec(
         match p.parameter {
             Parameter::Stiffness(s) => {
                 let spring = &original.springs()[s];
-                let ids = (original.joints()[spring.a].id, original.joints()[spring.b].id);
+                let ids = (
+                    original.joints()[spring.a].id,
+                    original.joints()[spring.b].id,
+                );
                 set_in_entries(&mut doc, "springs", "k", number(p.after), |entry| {
                     between(entry) == Some(ids) || between(entry) == Some((ids.1, ids.0))
                 })
