@@ -214,7 +214,7 @@ pub fn write_spec(
         from_spec_sha256: beco::io::sha256_hex(model.spec_text().as_bytes()),
         records,
     };
-    let text = write::updated_spec(&model.spec_text(), model, result, &provenance)?;
+    let text = write::updated_spec(model.spec_text(), model, result, &provenance)?;
     // Components are found relative to the spec: the written one must load from `out`.
     let reloaded = Model::from_spec_str(&text, &out.display().to_string(), Default::default())
         .with_context(|| "the updated spec does not load back (a bug in beco update)")?;

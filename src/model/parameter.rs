@@ -127,7 +127,7 @@ pub fn apply(
             .and_then(|map| map.get(e.wrapping_sub(1)).copied())
             .unwrap_or(e)
     };
-    let old = &model.damping();
+    let old = model.damping();
     let mut damping = Damping {
         default_zeta: old.default_zeta * uniform,
         per_mode: Default::default(),

@@ -451,7 +451,7 @@ impl<'a> Problem<'a> {
     /// modes are tracked from (`None`: the spec's model, tracked by order).
     fn evaluate(&self, theta: &[f64], previous: Option<&State>) -> Result<State, UpdateError> {
         let assembly = self.assembly_at(theta);
-        let eigen = modal::solve_assembly(&assembly, &self.model.origin())?;
+        let eigen = modal::solve_assembly(&assembly, self.model.origin())?;
         let modes = eigen.omega2.len();
         let track = match previous {
             None => (self.rigid..modes).map(|c| (c, 1.0)).collect(),
@@ -551,7 +551,7 @@ pub fn update(
         return Err(UpdateError::NoParameters);
     }
     let assembly = Assembly::of(model);
-    let nominal = modal::solve_assembly(&assembly, &model.origin())?;
+    let nominal = modal::solve_assembly(&assembly, model.origin())?;
     let rigid = nominal.rigid_count;
     let elastic = nominal.omega2.len() - rigid;
     check_priors(model, priors, elastic)?;

@@ -195,7 +195,7 @@ pub fn updated_spec(
         }
     }
     if updated.damping() != original.damping() {
-        write_damping(&mut doc, &updated.damping());
+        write_damping(&mut doc, updated.damping());
     }
     let name = format!(
         "{} (updated from {} record{})",

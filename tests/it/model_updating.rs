@@ -467,7 +467,7 @@ mod updating {
         // The same seed gives the same draws; the mean model is the updated one.
         assert_eq!(posterior.sample(3, 7), draws[..3].to_vec());
         let mean_model = posterior.mean_model().unwrap();
-        for (a, b) in mean_model.springs().iter().zip(&result.model.springs()) {
+        for (a, b) in mean_model.springs().iter().zip(result.model.springs()) {
             assert_eq!(a.k, b.k);
         }
         // The prior: independent, σ as the spec says.
