@@ -219,6 +219,10 @@ pub fn write_spec(
     let reloaded = Model::from_spec_str(&text, &out.display().to_string(), Default::default())
         .with_context(|| "the updated spec does not load back (a bug in beco update)")?;
     debug_assert_eq!(reloaded.springs().len(), result.model.springs().len());
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create the folder", dir.display()))?;
+    }
     beco::io::write_bytes(out, text.as_bytes())
         .with_context(|| format!("{}: cannot write", out.display()))?;
     Ok(text)
