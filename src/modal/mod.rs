@@ -553,12 +553,13 @@ impl EigenWork {
 /// [`symmetric_eigen`] into reused buffers.
 ///
 /// faer's tridiagonal divide-and-conquer returns vectors orthonormal to 1e-14 but mixed
-/// with one another by 1e-10 to 1e-8 (residuals `‖Au − λu‖/‖A‖` of that size on these
-/// models, with or without mass grading), while the QR iteration reaches 1e-15 at two
-/// to four times the cost. From [`DIVIDE_AND_CONQUER_FROM`] rows on, the
-/// divide-and-conquer result is refined by one first-order Rayleigh–Ritz step
-/// ([`refine`]), which restores residuals of 1e-15 to 1e-13; should a residual stay
-/// above [`REFINED_RESIDUAL`], the QR iteration is run instead.
+/// with one another by 1e-10 to 1e-6 (residuals `‖Au − λu‖/‖A‖` of that size on these
+/// models, with or without mass grading, growing with the size), while the QR iteration
+/// reaches 1e-15 at two to four times the cost. From [`DIVIDE_AND_CONQUER_FROM`] rows
+/// on, the divide-and-conquer result is refined by up to [`REFINE_STEPS`] first-order
+/// Rayleigh–Ritz steps on the columns whose residual is above the bar ([`refine`]),
+/// which restores residuals of 1e-15 to 1e-13; should one stay above
+/// [`REFINED_RESIDUAL`], the QR iteration is run instead.
 pub(crate) fn symmetric_eigen_into(a: &Mat<f64>, work: &mut EigenWork) -> Option<()> {
     if a.nrows() < DIVIDE_AND_CONQUER_FROM {
         return work.run(a, work.qr);
@@ -598,11 +599,10 @@ impl SparseRows {
         }
     }
 
-    /// `A X`.
-    fn times(&self, x: &Mat<f64>) -> Mat<f64> {
+    /// Columns `columns` of `A X` into the same columns of `y`.
+    fn times_columns_into(&self, x: &Mat<f64>, columns: &[usize], y: &mut Mat<f64>) {
         let n = self.starts.len() - 1;
-        let mut y = Mat::<f64>::zeros(n, x.ncols());
-        for c in 0..x.ncols() {
+        for &c in columns {
             let xc = x.col(c);
             for i in 0..n {
                 let range = self.starts[i]..self.starts[i + 1];
@@ -613,7 +613,6 @@ impl SparseRows {
                     .sum();
             }
         }
-        y
     }
 
     /// `‖A‖_∞`, an upper bound of `‖A‖₂`.
@@ -629,47 +628,68 @@ impl SparseRows {
     }
 }
 
-/// One first-order Rayleigh–Ritz step on nearly exact eigenvectors `U`: with
-/// `S = Uᵀ A U`, the eigenvalues become `diag S` and `U ← U (I + E)`,
-/// `E_ij = S_ij / (S_jj − S_ii)` (zero within a pair too close to separate, where any
-/// mixture is an eigenvector to the same accuracy), columns renormalized. `A U` uses
-/// the sparsity of `A`. Returns the largest residual `‖Au − λu‖ / ‖A‖_∞` after it.
+/// At most this many refinement steps; each must cut the largest residual tenfold.
+const REFINE_STEPS: usize = 3;
+
+/// First-order Rayleigh–Ritz steps on nearly exact eigenvectors `U`, each on the
+/// columns `J` whose residual is above a sixteenth of [`REFINED_RESIDUAL`] (the others
+/// are kept as they are): with `S = Uᵀ A U_J`, `λ_j = S_jj` and
+/// `u_j ← u_j + Σ_i u_i S_ij / (S_jj − S_ii)` (the term dropped within a pair too close
+/// to separate, where any mixture is an eigenvector to the same accuracy), columns
+/// renormalized. Two `n × n × |J|` products per step; `A U` uses the sparsity of `A`.
+/// Stops when the largest residual is at most [`REFINED_RESIDUAL`] after a step, or a
+/// step did not cut it tenfold. Returns the largest residual `‖Au − λu‖ / ‖A‖_∞`.
 fn refine(a: &Mat<f64>, values: &mut [f64], vectors: &mut Mat<f64>) -> f64 {
     let n = a.nrows();
     let sparse = SparseRows::of(a);
-    let s = vectors.transpose() * sparse.times(vectors);
-    for (i, v) in values.iter_mut().enumerate() {
-        *v = s[(i, i)];
-    }
-    let e = Mat::from_fn(n, n, |i, j| {
-        let gap = values[j] - values[i];
-        if i == j || gap.abs() <= 1e3 * s[(i, j)].abs() {
-            0.0
-        } else {
-            s[(i, j)] / gap
-        }
-    });
-    let correction = &*vectors * &e;
-    *vectors += &correction;
-    for j in 0..n {
-        let norm = vectors.col(j).norm_l2();
-        vectors.col_mut(j).iter_mut().for_each(|x| *x /= norm);
-    }
-    if values.windows(2).any(|w| w[0] > w[1]) {
-        return f64::INFINITY; // reordered: let the QR iteration decide
-    }
     let norm = sparse.norm_inf().max(f64::MIN_POSITIVE);
-    let av = sparse.times(vectors);
-    (0..n)
-        .map(|j| {
+    let mut av = Mat::<f64>::zeros(n, n);
+    let mut residuals = vec![0.0; n];
+    let mut active: Vec<usize> = (0..n).collect();
+    let mut previous = f64::INFINITY;
+    for step in 0..=REFINE_STEPS {
+        sparse.times_columns_into(vectors, &active, &mut av);
+        for &j in &active {
             let lambda = values[j];
-            (0..n)
+            let error = (0..n)
                 .map(|i| (av[(i, j)] - lambda * vectors[(i, j)]).powi(2))
-                .sum::<f64>()
-                .sqrt()
-                / norm
-        })
-        .fold(0.0, f64::max)
+                .sum::<f64>();
+            residuals[j] = error.sqrt() / norm;
+        }
+        let largest = residuals.iter().fold(0.0f64, |a, &b| a.max(b));
+        active.retain(|&j| residuals[j] > REFINED_RESIDUAL / 16.0);
+        let done = step > 0 && largest <= REFINED_RESIDUAL;
+        if active.is_empty() || done || step == REFINE_STEPS || largest > 0.1 * previous {
+            return largest;
+        }
+        previous = largest;
+        let au = Mat::from_fn(n, active.len(), |i, c| av[(i, active[c])]);
+        let s = vectors.transpose() * &au;
+        let old_values = values.to_vec();
+        for (c, &j) in active.iter().enumerate() {
+            values[j] = s[(j, c)];
+        }
+        let e = Mat::from_fn(n, active.len(), |i, c| {
+            let j = active[c];
+            let gap = values[j] - old_values[i];
+            if i == j || gap.abs() <= 1e3 * s[(i, c)].abs() {
+                0.0
+            } else {
+                s[(i, c)] / gap
+            }
+        });
+        let correction = &*vectors * &e;
+        for (c, &j) in active.iter().enumerate() {
+            let mut column = vectors.col_mut(j);
+            column += correction.col(c);
+            let length = column.norm_l2();
+            column.iter_mut().for_each(|x| *x /= length);
+        }
+        if values.windows(2).any(|w| w[0] > w[1]) {
+            return f64::INFINITY; // reordered: let the QR iteration decide
+        }
+    }
+    unreachable!("the last step returns")
 }
 
 /// The stiffness matrix `K` of the model (n × n, dense).
