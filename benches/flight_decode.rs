@@ -9,8 +9,11 @@
 //! `beco.Block` uncompressed, 2.0 s zstd, 1.7 s lz4; 3.3 s for `beco.Sample`
 //! uncompressed, 4.6 s zstd (one JSON message per sample).
 
+#[path = "support/cpu_clock.rs"]
+mod cpu_clock;
+
 use beco::flight::{self, ReadOptions};
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use criterion::{measurement::Measurement, Criterion, Throughput};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -71,7 +74,7 @@ fn write_record(path: &Path, block: bool, compression: Option<mcap::Compression>
     writer.finish().unwrap();
 }
 
-fn bench_decode(c: &mut Criterion) {
+fn bench_decode<M: Measurement>(c: &mut Criterion<M>) {
     let dir: PathBuf =
         std::env::temp_dir().join(format!("beco-bench-flight-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -104,5 +107,4 @@ fn bench_decode(c: &mut Criterion) {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-criterion_group!(benches, bench_decode);
-criterion_main!(benches);
+cpu_clock::main_with_clock!(bench_decode);

@@ -9,13 +9,16 @@
 #[path = "../tests/it/common.rs"]
 mod common;
 
+#[path = "support/cpu_clock.rs"]
+mod cpu_clock;
+
 use beco::modal::{self, ModalPlan};
 use beco::model::{LoadOptions, Model};
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use criterion::{measurement::Measurement, BenchmarkId, Criterion};
 use std::hint::black_box;
 use std::time::Duration;
 
-fn shipped(c: &mut Criterion) {
+fn shipped<M: Measurement>(c: &mut Criterion<M>) {
     let mut group = c.benchmark_group("shipped");
     for name in ["ranger_final.toml", "surveyor_final.toml"] {
         let path = common::spec_path(name);
@@ -47,7 +50,7 @@ fn tree(n: usize) -> Model {
     Model::from_spec_str(&text, "tree", LoadOptions::default()).unwrap()
 }
 
-fn random_trees(c: &mut Criterion) {
+fn random_trees<M: Measurement>(c: &mut Criterion<M>) {
     let mut group = c.benchmark_group("tree");
     for n in [100usize, 500, 1000, 2000] {
         let model = tree(n);
@@ -62,7 +65,7 @@ fn random_trees(c: &mut Criterion) {
     group.finish();
 }
 
-fn lowest_modes(c: &mut Criterion) {
+fn lowest_modes<M: Measurement>(c: &mut Criterion<M>) {
     let mut group = c.benchmark_group("lowest13");
     group.sample_size(10);
     for n in [1000usize, 2000, 100_000] {
@@ -74,5 +77,4 @@ fn lowest_modes(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, shipped, random_trees, lowest_modes);
-criterion_main!(benches);
+cpu_clock::main_with_clock!(shipped, random_trees, lowest_modes);
