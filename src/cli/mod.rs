@@ -9,6 +9,7 @@ mod frf;
 mod modes;
 mod qualify;
 mod replay;
+mod sensors;
 mod simulate;
 mod slurm;
 mod srs;
@@ -55,6 +56,9 @@ enum Command {
     /// Frequency response between a torque at one joint and a joint's motion or a
     /// spring's torque.
     Frf(frf::Args),
+    /// Where to put flight sensors: predicted torque-recovery error of an accelerometer
+    /// at every joint and a strain gauge on every spring, nodal points, best sets.
+    Sensors(sensors::Args),
     /// Exact modal transient response to torque histories (CSV or built-in shapes).
     Simulate(simulate::Args),
     /// Summary of a flight record (MCAP, WAV, CSV) and, with a spec, joint angular acceleration.
@@ -114,6 +118,7 @@ pub fn main() -> ExitCode {
         Command::Update(args) => update::run(args),
         Command::Frf(args) => frf::run(args),
         Command::Simulate(args) => simulate::run(args),
+        Command::Sensors(args) => sensors::run(args),
         Command::Replay(args) => replay::run(args),
         Command::Deconvolve(args) => deconvolve::run(args),
         Command::Synth(args) => synth::run(args),

@@ -366,6 +366,37 @@ impl Recoverer {
 
     /// The record's outputs, deconvolved.
     pub fn recover(&self, record: &FlightRecord) -> Result<Recovery, PipelineError> {
+        self.recover_with(record, None)
+    }
+
+    /// What [`Self::recover`] is expected to give on `noise_free`, a record without
+    /// noise, once its outputs carry white noise of `noise_rms` each (in the outputs'
+    /// units, in the order of [`Recovery::output_names`]): the same chain, with λ chosen on
+    /// the expected data (see [`DeconvolutionPlan::run_expected`]). The recovered torque
+    /// is the noise-free one; `deconvolution.forcing_std` is the noise's part.
+    pub fn recover_expected(
+        &self,
+        noise_free: &FlightRecord,
+        noise_rms: &[f64],
+    ) -> Result<Recovery, PipelineError> {
+        if noise_rms.len() != self.plans_of_outputs.len() {
+            return Err(PipelineError::Record {
+                record: record_name(noise_free),
+                problem: format!(
+                    "{} noise levels given for {} outputs",
+                    noise_rms.len(),
+                    self.plans_of_outputs.len()
+                ),
+            });
+        }
+        self.recover_with(noise_free, Some(noise_rms))
+    }
+
+    fn recover_with(
+        &self,
+        record: &FlightRecord,
+        expected_noise: Option<&[f64]>,
+    ) -> Result<Recovery, PipelineError> {
         let name = record_name(record);
         let outputs = self.output_series(record)?;
         let times_ns = outputs[0].times_ns.clone();
@@ -456,7 +487,10 @@ impl Recoverer {
             end_levels.push(fit.level);
         }
         let views: Vec<&[f64]> = prepared.iter().map(|v| v.as_slice()).collect();
-        let deconvolution = plan.run_outputs(&views, m, self.options.lambda, None)?;
+        let deconvolution = match expected_noise {
+            Some(noise) => plan.run_expected(&views, m, self.options.lambda, noise)?,
+            None => plan.run_outputs(&views, m, self.options.lambda, None)?,
+        };
         let recovered = outputs
             .into_iter()
             .enumerate()

@@ -8,6 +8,8 @@
 #[cfg(feature = "plot")]
 mod figures;
 #[cfg(feature = "plot")]
+mod placement;
+#[cfg(feature = "plot")]
 mod response;
 #[cfg(feature = "plot")]
 mod shock;
@@ -15,13 +17,16 @@ mod shock;
 #[cfg(feature = "plot")]
 pub use figures::{mode_shapes, plot_time_panels};
 #[cfg(feature = "plot")]
+pub use placement::plot_placement;
+#[cfg(feature = "plot")]
 pub use response::{plot_frf, plot_time_histories};
 #[cfg(feature = "plot")]
 pub use shock::{plot_spec, plot_srs};
 
 #[cfg(not(feature = "plot"))]
 pub use disabled::{
-    mode_shapes, plot_frf, plot_spec, plot_srs, plot_time_histories, plot_time_panels,
+    mode_shapes, plot_frf, plot_placement, plot_spec, plot_srs, plot_time_histories,
+    plot_time_panels,
 };
 
 use crate::model::Model;
@@ -135,6 +140,35 @@ pub struct SpecPlot<'a> {
     pub y_label: &'a str,
 }
 
+/// A point of the [`plot_placement`] figure: a candidate's station, its predicted error
+/// and, from a Monte Carlo, the P5–P95 of it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlacementPoint {
+    pub station: f64,
+    pub error: f64,
+    pub spread: Option<(f64, f64)>,
+}
+
+/// The flown sensors in the [`plot_placement`] figure.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlownSensors {
+    pub label: String,
+    pub stations: Vec<f64>,
+    pub error: f64,
+}
+
+/// What the sensor-placement figure shows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlacementFigure<'a> {
+    pub title: &'a str,
+    pub station_label: String,
+    pub accelerometers: Vec<PlacementPoint>,
+    pub strain_gauges: Vec<PlacementPoint>,
+    /// (mode number, station) of every nodal point of the in-band modes.
+    pub nodes: Vec<(usize, f64)>,
+    pub flown: Option<FlownSensors>,
+}
+
 /// The springs of the model's main line: the longest chain of joints (a diameter of
 /// the spring graph); every other spring belongs to a branch drawn off it.
 pub fn main_line(model: &Model) -> Vec<bool> {
@@ -176,7 +210,7 @@ pub fn main_line(model: &Model) -> Vec<bool> {
 #[cfg(not(feature = "plot"))]
 mod disabled {
     //! The plot functions of a build without the `plot` feature: each says so.
-    use super::{PlotError, SpecPlot, TimePanel};
+    use super::{PlacementFigure, PlotError, SpecPlot, TimePanel};
     use crate::modal::Modes;
     use crate::model::Model;
     use crate::response::Response;
@@ -216,6 +250,9 @@ mod disabled {
         disabled(path)
     }
     pub fn plot_spec(_: &Specification, _: &SpecPlot, path: &Path) -> Result<(), PlotError> {
+        disabled(path)
+    }
+    pub fn plot_placement(_: &PlacementFigure<'_>, path: &Path) -> Result<(), PlotError> {
         disabled(path)
     }
 }

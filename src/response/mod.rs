@@ -215,7 +215,7 @@ impl Output {
     /// The output's value per unit of modal coordinate in mode `r` (its "shape"):
     /// `φ_j` for a joint, `k·(φa − φb)` for a spring, exactly 0 for a spring in a
     /// rigid-body mode.
-    fn modal_coefficient(&self, modes: &Modes, r: usize) -> f64 {
+    pub fn modal_coefficient(&self, modes: &Modes, r: usize) -> f64 {
         match *self {
             Output::Angle(j) | Output::Velocity(j) | Output::Acceleration(j) => {
                 modes.component(r, j)

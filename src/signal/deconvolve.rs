@@ -255,6 +255,41 @@ impl DeconvolutionPlan {
         lambda: Lambda,
         noise_rms: Option<&[f64]>,
     ) -> Result<Deconvolution, SignalError> {
+        self.solve(measured, recorded, lambda, noise_rms, false)
+    }
+
+    /// What [`Self::run_outputs`] is expected to give on `noise_free` measurements
+    /// carrying white noise of `noise_rms` per output: λ is chosen by `lambda` on the
+    /// expected data (each bin's noise-free power plus the noise's `recorded·σ²`), the
+    /// forcing is that of the noise-free data (its error is the regularization's bias
+    /// and the model's), and `forcing_std` is the noise's standard deviation through the
+    /// filter. The expected squared error of a recovered sample is the square of the
+    /// bias plus `forcing_std²`.
+    pub fn run_expected(
+        &self,
+        noise_free: &[&[f64]],
+        recorded: usize,
+        lambda: Lambda,
+        noise_rms: &[f64],
+    ) -> Result<Deconvolution, SignalError> {
+        if let Some(bad) = noise_rms.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
+            return Err(SignalError::Value {
+                what: "the expected noise level".into(),
+                value: *bad,
+                requirement: "finite and positive",
+            });
+        }
+        self.solve(noise_free, recorded, lambda, Some(noise_rms), true)
+    }
+
+    fn solve(
+        &self,
+        measured: &[&[f64]],
+        recorded: usize,
+        lambda: Lambda,
+        noise_rms: Option<&[f64]>,
+        expected: bool,
+    ) -> Result<Deconvolution, SignalError> {
         let q = self.outputs();
         if measured.len() != q {
             return Err(SignalError::Lengths(format!(
@@ -297,7 +332,7 @@ impl DeconvolutionPlan {
             ),
         };
         let output_weights = output_weights(&sigmas);
-        let combined = Combined::new(self, &spectra, &output_weights, &sigmas, m);
+        let combined = Combined::new(self, &spectra, &output_weights, &sigmas, m, expected);
         let data = &combined.data;
         let scale = data.scale;
         let noise_power = m as f64 * combined.noise_variance;
@@ -452,6 +487,7 @@ impl Combined {
         w: &[f64],
         sigmas: &[f64],
         m: usize,
+        expected: bool,
     ) -> Combined {
         let nb = plan.band_bins.len();
         let zero = c64::new(0.0, 0.0);
@@ -496,22 +532,39 @@ impl Combined {
                 fixed += plan.weights[k] * sum.norm_sqr();
             }
         }
-        let projected_noise = forcing_noise
+        let projected_noise: Vec<f64> = forcing_noise
             .iter()
             .zip(&power)
             .map(|(n, p)| if *p > 0.0 { n / p } else { 0.0 })
             .collect();
+        let noise_variance: f64 = w.iter().zip(sigmas).map(|(w, s)| w * w * s * s).sum();
+        if expected {
+            // The noise's expected power: in the projected data, and, in the residual no
+            // λ changes, that of the weighted sum `m Σ w²σ²` in every bin outside the
+            // band (or where no H reaches).
+            for (d, n) in projected.iter_mut().zip(&projected_noise) {
+                *d += n;
+            }
+            let outside: f64 = (0..spectra[0].len())
+                .filter(|&k| !in_band[k])
+                .map(|k| plan.weights[k])
+                .sum::<f64>()
+                + plan
+                    .band_bins
+                    .iter()
+                    .zip(&power)
+                    .filter(|(_, p)| **p == 0.0)
+                    .map(|(&k, _)| plan.weights[k])
+                    .sum::<f64>();
+            fixed += outside * m as f64 * noise_variance;
+        }
         let bin_weights: Vec<f64> = plan.band_bins.iter().map(|&k| plan.weights[k]).collect();
         let scale = power.iter().copied().fold(0.0, f64::max);
         Combined {
             cross,
             forcing_noise,
             projected_noise,
-            noise_variance: w
-                .iter()
-                .zip(sigmas)
-                .map(|(w, s)| w * w * s * s)
-                .sum::<f64>(),
+            noise_variance,
             data: SpectralData {
                 len: plan.len() as f64,
                 power,

@@ -479,3 +479,55 @@ fn time_domain_and_frequency_domain_on_one_record() {
         !time_domain.iter().all(|v| v.is_finite()) || peak(&time_domain) > 1e3 * peak(&banded);
     assert!(exploded, "time-domain peak {:e}", peak(&time_domain));
 }
+
+/// Oracle: the mean squared error over many noisy realizations. At a fixed λ the
+/// expected recovery's squared error (its noise-free bias, plus `m·forcing_std²`) is
+/// exactly that mean; with GCV, λ from the expected data is the one realizations pick.
+#[test]
+fn expected_recovery_is_the_mean_over_noise_realizations() {
+    let plan = plan();
+    let torque = truth_torque();
+    let (clean, band) = respond(&plan, &torque);
+    let m = clean.len();
+    let sigma = add_noise(&clean, 25.0, 0).1;
+    for lambda in [Lambda::Relative(1e-7), Lambda::Gcv] {
+        let expected = plan.run_expected(&[&clean], m, lambda, &[sigma]).unwrap();
+        let bias: f64 = expected
+            .forcing
+            .iter()
+            .zip(&band)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum();
+        let predicted = bias + m as f64 * expected.forcing_std.powi(2);
+        let runs = 200;
+        let (mut mean_square, mut lambdas) = (0.0, Vec::new());
+        for seed in 0..runs {
+            let (noisy, _) = add_noise(&clean, 25.0, 1000 + seed);
+            let run = plan.run(&noisy, lambda, Some(sigma)).unwrap();
+            mean_square += run
+                .forcing
+                .iter()
+                .zip(&band)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                / runs as f64;
+            lambdas.push(run.lambda_relative);
+        }
+        let ratio = predicted / mean_square;
+        // 200 realizations of a sum over ~3000 independent bins: a few % of scatter.
+        assert!(
+            (0.93..1.07).contains(&ratio),
+            "{lambda:?}: expected {predicted:e}, mean {mean_square:e}"
+        );
+        lambdas.sort_by(f64::total_cmp);
+        let median = lambdas[runs as usize / 2];
+        assert!(
+            (expected.lambda_relative / median - 1.0).abs() < 0.3,
+            "{lambda:?}: λ {} against the realizations' median {median}",
+            expected.lambda_relative
+        );
+    }
+    assert!(plan
+        .run_expected(&[&clean], m, Lambda::Gcv, &[0.0])
+        .is_err());
+}

@@ -22,6 +22,7 @@ mod readme_examples;
 mod recover_bounds;
 mod replay_cli;
 mod response_cli;
+mod sensors;
 mod shock;
 mod shock_cli;
 mod shock_spec;

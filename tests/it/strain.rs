@@ -332,7 +332,7 @@ fn a_strain_channel_in_another_unit_is_converted_and_a_wrong_unit_refused() {
 /// The vehicle that flew: the spacecraft branch and the adapter 3 % off the model, and
 /// 20 % more damping (the records of a recovery test never come from the model that
 /// interprets them).
-fn flown(nominal: &Model) -> Model {
+pub fn flown(nominal: &Model) -> Model {
     let mut flown = nominal.clone();
     let index = |id| nominal.joint_index(id).unwrap();
     for (i, spring) in nominal.springs().iter().enumerate() {

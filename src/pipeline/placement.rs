@@ -1,0 +1,684 @@
+//! Where to put flight sensors (`beco sensors`): for every candidate accelerometer joint
+//! and strain-gauged spring, the error the recovered input torque is expected to have,
+//! what each in-band mode shows the sensor and how far the sensor sits from the mode's
+//! nodal points; the best single sensor, pair and set.
+//!
+//! The prediction runs the recovery chain itself ([`Recoverer::recover_expected`]) on
+//! a noise-free record of the model's response to the synthetic BECO torque
+//! ([`crate::synth::flight_torque`], the one `beco synth` applies): the torque it
+//! recovers is the regularization's bias, and the noise, white at the given SNR against
+//! each output's own RMS as `beco synth` adds it, enters through the regularized
+//! inverse in closed form (`forcing_std`), with λ chosen by the same criterion on the
+//! expected data. The predicted error is the band-L2 relative error
+//! `√(‖T̂₀ − T_band‖² + m·σ_T²) / ‖T_band‖` ([`crate::signal::relative_band_error`]'s
+//! measure, `m` recorded samples).
+//!
+//! Sets are chosen by error, not by a proxy: the best pair is searched exhaustively
+//! among the [`PAIR_POOL`] best single sensors, the best set of `N` by greedy forward
+//! selection (start from the best single sensor, add the one that lowers the predicted
+//! error most).
+
+use super::recover::{Outputs, Recoverer, RecoveryOptions};
+use super::PipelineError;
+use crate::flight::{Channel, FlightMetadata, FlightRecord};
+use crate::modal::{self, Modes};
+use crate::model::{JointId, Model, Sensor, SensorKind};
+use crate::response::{Output, SpringRef, TransientPlan, Truncation};
+use crate::signal::band_limited_step;
+use crate::signal::deconvolve::Lambda;
+use crate::units::TorqueUnit;
+
+/// How many of the best single sensors the best pair is searched among.
+pub const PAIR_POOL: usize = 16;
+
+/// Which places are candidates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Candidates {
+    /// An accelerometer (a diametral pair: lateral motion cancels) at every joint with
+    /// inertia.
+    Joints,
+    /// A strain-gauge bridge on every spring.
+    Springs,
+    /// Both.
+    All,
+}
+
+/// The record the prediction is made for, and the recovery's settings.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct PlacementOptions {
+    /// Where the torque acts (point name or joint id).
+    pub input: String,
+    /// Band of the recovered torque, Hz.
+    pub band_hz: (f64, f64),
+    /// Signal-to-noise ratio of every sensor, dB (torsional RMS over noise RMS).
+    pub snr_db: f64,
+    pub candidates: Candidates,
+    /// Size of the best set.
+    pub count: usize,
+    pub sample_rate_hz: f64,
+    pub duration_s: f64,
+    pub onset_s: f64,
+    /// Seed of the BECO torque ([`crate::synth::flight_torque`]).
+    pub seed: u64,
+    #[serde(skip)]
+    pub lambda: Lambda,
+}
+
+impl Default for PlacementOptions {
+    fn default() -> Self {
+        let record = crate::synth::SynthOptions::default();
+        PlacementOptions {
+            input: "gimbal_block".into(),
+            band_hz: (0.0, 200.0),
+            snr_db: record.snr_db,
+            candidates: Candidates::All,
+            count: 3,
+            sample_rate_hz: record.sample_rate_hz,
+            duration_s: record.duration_s,
+            onset_s: record.onset_s,
+            seed: record.seed,
+            lambda: Lambda::Gcv,
+        }
+    }
+}
+
+/// Where a sensor is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Place {
+    /// An accelerometer pair giving a joint's angular acceleration.
+    Accelerometer { joint: JointId },
+    /// A strain-gauge bridge on a spring, reading `k·(θa − θb)`.
+    Strain { spring: [JointId; 2] },
+}
+
+impl Place {
+    /// `acc 43`, `sg 43-44`.
+    pub fn label(&self) -> String {
+        match self {
+            Place::Accelerometer { joint } => format!("acc {joint}"),
+            Place::Strain { spring: [a, b] } => format!("sg {a}-{b}"),
+        }
+    }
+
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Place::Accelerometer { .. } => "accelerometer",
+            Place::Strain { .. } => "strain",
+        }
+    }
+}
+
+/// A candidate and what is predicted for it alone.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct CandidateResult {
+    pub place: Place,
+    /// Station (a spring's: the middle of its joints'), in the spec's station unit.
+    pub station: f64,
+    /// Predicted band-L2 relative error of the recovered torque.
+    pub predicted_error: f64,
+    /// Its regularization (and end-treatment) part, and its noise part
+    /// (`predicted² = bias² + noise²`).
+    pub bias_error: f64,
+    pub noise_error: f64,
+    /// λ relative to `max |H|²` that the criterion takes on the expected data.
+    pub lambda_relative: f64,
+    /// Per in-band elastic mode: the sensor's modal coefficient (`φ_j`, or
+    /// `k·(φ_a − φ_b)`, per unit generalized mass).
+    pub modal_amplitude: Vec<f64>,
+    /// Per in-band elastic mode: distance in station to the mode's nearest nodal point
+    /// on the main line (`None`: the mode has none there).
+    pub node_distance: Vec<Option<f64>>,
+}
+
+/// An elastic mode inside the band.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct BandMode {
+    /// Elastic mode number, from 1.
+    pub number: usize,
+    pub frequency_hz: f64,
+    /// Stations of its nodal points on the main line (linear between joints).
+    pub nodes: Vec<f64>,
+}
+
+/// A set of sensors and its predicted error.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SensorSet {
+    /// Indices into [`Placement::candidates`].
+    pub members: Vec<usize>,
+    pub predicted_error: f64,
+}
+
+/// The spec's own sensors (the flown channels), predicted as they are.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct FlownSet {
+    /// The sensors' names.
+    pub sensors: Vec<String>,
+    pub places: Vec<Place>,
+    pub stations: Vec<f64>,
+    pub predicted_error: f64,
+}
+
+/// The placement study of one model.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Placement {
+    pub options: PlacementOptions,
+    pub station_unit: &'static str,
+    pub modes: Vec<BandMode>,
+    pub candidates: Vec<CandidateResult>,
+    pub best_single: usize,
+    pub best_pair: Option<SensorSet>,
+    pub best_set: SensorSet,
+    /// How the sets were chosen.
+    pub method: String,
+    /// The spec's sensors, when it has some.
+    pub flown: Option<FlownSet>,
+}
+
+/// Predicts the recovery error of sets of sensors on one model.
+pub struct Predictor {
+    model: Model,
+    options: PlacementOptions,
+    record: FlightRecord,
+    /// Noise-free truth of every candidate, in the candidates' order.
+    rms: Vec<f64>,
+    /// The torque, band-limited as the measure takes it.
+    truth_band: Vec<f64>,
+    places: Vec<Place>,
+}
+
+impl Predictor {
+    /// Simulates the model's response to the BECO torque at every candidate place.
+    pub fn new(
+        model: &Model,
+        options: &PlacementOptions,
+        places: Vec<Place>,
+    ) -> Result<Predictor, PipelineError> {
+        Self::with_truth(model, model, options, places)
+    }
+
+    /// As [`Self::new`], for a vehicle that is not the model: the records are the
+    /// response of `truth` (same joints and springs, other values), the recovery is made
+    /// with `model`, so the prediction carries the model's error as well.
+    pub fn with_truth(
+        model: &Model,
+        truth: &Model,
+        options: &PlacementOptions,
+        places: Vec<Place>,
+    ) -> Result<Predictor, PipelineError> {
+        check_options(model, options)?;
+        if truth.joints().len() != model.joints().len()
+            || truth.springs().len() != model.springs().len()
+        {
+            return Err(PipelineError::Record {
+                record: truth.origin().to_string(),
+                problem: format!(
+                    "the vehicle's {} joints and {} springs are not the model's {} and {}",
+                    truth.joints().len(),
+                    truth.springs().len(),
+                    model.joints().len(),
+                    model.springs().len()
+                ),
+            });
+        }
+        let modes = modal::solve(truth)?;
+        let input = truth.resolve_point(&options.input)?;
+        let dt_s = 1.0 / options.sample_rate_hz;
+        let samples = (options.duration_s * options.sample_rate_hz).round() as usize;
+        let torque_shape = crate::synth::flight_torque(options.seed, options.onset_s);
+        let torque: Vec<f64> = (0..samples)
+            .map(|n| torque_shape.sample(n as f64 * dt_s))
+            .collect();
+        let outputs = places
+            .iter()
+            .map(|p| output_of(truth, p))
+            .collect::<Result<Vec<_>, _>>()?;
+        let plan = TransientPlan::new(
+            truth,
+            &modes,
+            truth.damping(),
+            dt_s,
+            &[input],
+            &outputs,
+            Truncation::none(),
+        )?;
+        let response = plan.run(&[&torque])?.values;
+        let times_ns: Vec<i64> = (0..samples)
+            .map(|n| (n as f64 * dt_s * 1e9).round() as i64)
+            .collect();
+        let rms = response
+            .iter()
+            .map(|v| (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt())
+            .collect();
+        let torque_unit = TorqueUnit::of(model.units().system).label();
+        let channels = places
+            .iter()
+            .zip(response)
+            .map(|(place, values)| {
+                let sensor = sensor_at(model, place);
+                let mut channel = Channel::new(sensor.name.clone(), "memory");
+                channel.topic = Some(sensor.topic.clone());
+                channel.unit = Some(match place {
+                    Place::Accelerometer { .. } => "g".into(),
+                    Place::Strain { .. } => torque_unit.into(),
+                });
+                // Sensors of unit gain (see `sensor_at`): the channel is the output.
+                channel.values = values;
+                channel.times_ns = times_ns.clone();
+                channel
+            })
+            .collect();
+        let flight = FlightMetadata {
+            event_time_ns: Some((options.onset_s * 1e9).round() as i64),
+            ..FlightMetadata::default()
+        };
+        let record = FlightRecord::from_channels("noise-free prediction", flight, channels, None);
+        Ok(Predictor {
+            model: model.clone(),
+            options: options.clone(),
+            record,
+            rms,
+            truth_band: band_limited_step(&torque, options.band_hz, dt_s),
+            places,
+        })
+    }
+
+    /// The predicted (total, bias, noise, λ) of recovering with the sensors at
+    /// `members` (indices into the places), each output's noise `rms / 10^(SNR/20)`
+    /// over `√count` for `count` sensors on it.
+    pub fn predict(&self, members: &[usize], count: &[usize]) -> Result<Prediction, PipelineError> {
+        // Accelerometers first, then strain gauges: the order of the `all` outputs.
+        let mut order: Vec<usize> = (0..members.len()).collect();
+        order.sort_by_key(|&i| matches!(self.places[members[i]], Place::Strain { .. }));
+        let sensors: Vec<Sensor> = order
+            .iter()
+            .map(|&i| sensor_at(&self.model, &self.places[members[i]]))
+            .collect();
+        let model = self.model.with_sensors(sensors)?;
+        let options = RecoveryOptions {
+            input: self.options.input.clone(),
+            output: "all".into(),
+            lambda: self.options.lambda,
+            band_hz: self.options.band_hz,
+        };
+        let recoverer =
+            Recoverer::new(&model, options)?.with_outputs(Outputs::Named(vec!["all".into()]))?;
+        let snr = 10f64.powf(self.options.snr_db / 20.0);
+        let noise: Vec<f64> = order
+            .iter()
+            .map(|&i| self.rms[members[i]] / snr / (count[i] as f64).sqrt())
+            .collect();
+        let recovery = recoverer.recover_expected(&self.record, &noise)?;
+        let norm: f64 = self.truth_band.iter().map(|t| t * t).sum();
+        let bias: f64 = recovery
+            .torque_in_lb
+            .iter()
+            .zip(&self.truth_band)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum();
+        let m = self.truth_band.len() as f64;
+        let noise_energy = m * recovery.deconvolution.forcing_std.powi(2);
+        Ok(Prediction {
+            error: ((bias + noise_energy) / norm).sqrt(),
+            bias_error: (bias / norm).sqrt(),
+            noise_error: (noise_energy / norm).sqrt(),
+            lambda_relative: recovery.deconvolution.lambda_relative,
+        })
+    }
+}
+
+/// What [`Predictor::predict`] gives.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Prediction {
+    pub error: f64,
+    pub bias_error: f64,
+    pub noise_error: f64,
+    pub lambda_relative: f64,
+}
+
+/// The candidate places of `model`.
+pub fn candidate_places(model: &Model, candidates: Candidates) -> Vec<Place> {
+    let mut places = Vec::new();
+    if matches!(candidates, Candidates::Joints | Candidates::All) {
+        places.extend(
+            model
+                .joints()
+                .iter()
+                .filter(|j| j.mass_inertia > 0.0)
+                .map(|j| Place::Accelerometer { joint: j.id }),
+        );
+    }
+    if matches!(candidates, Candidates::Springs | Candidates::All) {
+        let joints = model.joints();
+        places.extend(model.springs().iter().map(|s| Place::Strain {
+            spring: [joints[s.a].id, joints[s.b].id],
+        }));
+    }
+    places
+}
+
+/// The study: every candidate alone, the best pair and set, the spec's own sensors.
+pub fn study(model: &Model, options: &PlacementOptions) -> Result<Placement, PipelineError> {
+    let places = candidate_places(model, options.candidates);
+    if places.is_empty() {
+        return Err(PipelineError::Record {
+            record: model.origin().to_string(),
+            problem: "the model has no candidate place for a sensor".into(),
+        });
+    }
+    let flown = flown_places(model);
+    let mut all_places = places.clone();
+    for (place, _) in &flown {
+        if !all_places.contains(place) {
+            all_places.push(*place);
+        }
+    }
+    let predictor = Predictor::new(model, options, all_places.clone())?;
+    let modes = modal::solve(model)?;
+    let band_modes = band_modes(model, &modes, options.band_hz);
+    let candidates = places
+        .iter()
+        .enumerate()
+        .map(|(i, place)| {
+            let p = predictor.predict(&[i], &[1])?;
+            Ok(CandidateResult {
+                place: *place,
+                station: station_of(model, place),
+                predicted_error: p.error,
+                bias_error: p.bias_error,
+                noise_error: p.noise_error,
+                lambda_relative: p.lambda_relative,
+                modal_amplitude: band_modes
+                    .iter()
+                    .map(|(r, _)| modal_amplitude(model, &modes, place, *r))
+                    .collect::<Result<_, PipelineError>>()?,
+                node_distance: band_modes
+                    .iter()
+                    .map(|(_, mode)| nearest(&mode.nodes, station_of(model, place)))
+                    .collect(),
+            })
+        })
+        .collect::<Result<Vec<_>, PipelineError>>()?;
+    let ranked = ranking(&candidates);
+    let best_single = ranked[0];
+    let set_error = |members: &[usize]| -> Result<f64, PipelineError> {
+        Ok(predictor.predict(members, &vec![1; members.len()])?.error)
+    };
+    let best_pair = best_pair(&ranked, &set_error)?;
+    let best_set = greedy_set(best_single, &candidates, options.count, &set_error)?;
+    let flown = if flown.is_empty() {
+        None
+    } else {
+        let members: Vec<usize> = flown
+            .iter()
+            .map(|(p, _)| all_places.iter().position(|q| q == p).unwrap_or_default())
+            .collect();
+        let counts: Vec<usize> = flown.iter().map(|(_, c)| *c).collect();
+        let error = predictor.predict(&members, &counts)?.error;
+        Some(FlownSet {
+            sensors: model.sensors().iter().map(|s| s.name.clone()).collect(),
+            places: flown.iter().map(|(p, _)| *p).collect(),
+            stations: flown.iter().map(|(p, _)| station_of(model, p)).collect(),
+            predicted_error: error,
+        })
+    };
+    Ok(Placement {
+        options: options.clone(),
+        station_unit: model.units().station.label(),
+        modes: band_modes.into_iter().map(|(_, m)| m).collect(),
+        candidates,
+        best_single,
+        best_pair,
+        best_set,
+        method: format!(
+            "predicted error of each set; best pair exhaustive among the {PAIR_POOL} best single sensors; set of N by greedy forward selection from the best single sensor"
+        ),
+        flown,
+    })
+}
+
+/// Candidate indices from the lowest predicted error.
+fn ranking(candidates: &[CandidateResult]) -> Vec<usize> {
+    let mut ranked: Vec<usize> = (0..candidates.len()).collect();
+    ranked.sort_by(|&a, &b| {
+        candidates[a]
+            .predicted_error
+            .total_cmp(&candidates[b].predicted_error)
+    });
+    ranked
+}
+
+fn best_pair(
+    ranked: &[usize],
+    set_error: &dyn Fn(&[usize]) -> Result<f64, PipelineError>,
+) -> Result<Option<SensorSet>, PipelineError> {
+    let pool = &ranked[..ranked.len().min(PAIR_POOL)];
+    let mut best: Option<SensorSet> = None;
+    for (i, &a) in pool.iter().enumerate() {
+        for &b in &pool[i + 1..] {
+            let error = set_error(&[a, b])?;
+            if best.as_ref().is_none_or(|s| error < s.predicted_error) {
+                best = Some(SensorSet {
+                    members: vec![a, b],
+                    predicted_error: error,
+                });
+            }
+        }
+    }
+    Ok(best)
+}
+
+fn greedy_set(
+    first: usize,
+    candidates: &[CandidateResult],
+    count: usize,
+    set_error: &dyn Fn(&[usize]) -> Result<f64, PipelineError>,
+) -> Result<SensorSet, PipelineError> {
+    let mut set = SensorSet {
+        members: vec![first],
+        predicted_error: candidates[first].predicted_error,
+    };
+    while set.members.len() < count.min(candidates.len()) {
+        let mut best: Option<(usize, f64)> = None;
+        for c in (0..candidates.len()).filter(|c| !set.members.contains(c)) {
+            let mut trial = set.members.clone();
+            trial.push(c);
+            let error = set_error(&trial)?;
+            if best.is_none_or(|(_, e)| error < e) {
+                best = Some((c, error));
+            }
+        }
+        let Some((c, error)) = best else { break };
+        set.members.push(c);
+        set.predicted_error = error;
+    }
+    Ok(set)
+}
+
+/// The places of the spec's sensors, each with how many sensors are on it.
+fn flown_places(model: &Model) -> Vec<(Place, usize)> {
+    let mut places: Vec<(Place, usize)> = Vec::new();
+    for sensor in model.sensors() {
+        let place = match (sensor.joint(), sensor.spring()) {
+            (Some(joint), _) => Place::Accelerometer { joint },
+            (_, Some(spring)) => Place::Strain { spring },
+            _ => continue,
+        };
+        let same = |p: &Place| match (p, &place) {
+            (Place::Strain { spring: [a, b] }, Place::Strain { spring: [c, d] }) => {
+                [a, b] == [c, d] || [a, b] == [d, c]
+            }
+            _ => *p == place,
+        };
+        match places.iter_mut().find(|(p, _)| same(p)) {
+            Some((_, count)) => *count += 1,
+            None => places.push((place, 1)),
+        }
+    }
+    places
+}
+
+/// The elastic modes inside the band: (mode index, description with nodal points).
+fn band_modes(model: &Model, modes: &Modes, band_hz: (f64, f64)) -> Vec<(usize, BandMode)> {
+    let line = crate::plot::main_line(model);
+    (modes.rigid_count..modes.len())
+        .filter(|&r| modes.frequency_hz[r] >= band_hz.0 && modes.frequency_hz[r] <= band_hz.1)
+        .map(|r| {
+            (
+                r,
+                BandMode {
+                    number: r - modes.rigid_count + 1,
+                    frequency_hz: modes.frequency_hz[r],
+                    nodes: nodal_points(model, modes, r, &line),
+                },
+            )
+        })
+        .collect()
+}
+
+/// The stations where mode `r` crosses zero along the main-line springs (linear between
+/// their joints), ascending.
+pub fn nodal_points(model: &Model, modes: &Modes, r: usize, line: &[bool]) -> Vec<f64> {
+    let joints = model.joints();
+    let mut nodes: Vec<f64> = model
+        .springs()
+        .iter()
+        .zip(line)
+        .filter(|(_, on)| **on)
+        .filter_map(|(s, _)| {
+            let (pa, pb) = (modes.component(r, s.a), modes.component(r, s.b));
+            let (sa, sb) = (joints[s.a].station, joints[s.b].station);
+            if pa == 0.0 {
+                Some(sa)
+            } else if pa * pb < 0.0 {
+                Some(sa + (sb - sa) * pa / (pa - pb))
+            } else {
+                None
+            }
+        })
+        .collect();
+    nodes.sort_by(f64::total_cmp);
+    nodes.dedup();
+    nodes
+}
+
+fn nearest(nodes: &[f64], station: f64) -> Option<f64> {
+    nodes
+        .iter()
+        .map(|n| (n - station).abs())
+        .min_by(f64::total_cmp)
+}
+
+/// A place's station: the joint's, or the middle of the spring's joints'.
+pub fn station_of(model: &Model, place: &Place) -> f64 {
+    let station = |id: JointId| {
+        model
+            .joint_index(id)
+            .map_or(f64::NAN, |j| model.joints()[j].station)
+    };
+    match place {
+        Place::Accelerometer { joint } => station(*joint),
+        Place::Strain { spring: [a, b] } => 0.5 * (station(*a) + station(*b)),
+    }
+}
+
+fn output_of(model: &Model, place: &Place) -> Result<Output, PipelineError> {
+    let index = |id: JointId| {
+        model.joint_index(id).ok_or_else(|| PipelineError::Record {
+            record: model.origin().to_string(),
+            problem: format!("the model has no joint {id}"),
+        })
+    };
+    Ok(match place {
+        Place::Accelerometer { joint } => Output::Acceleration(index(*joint)?),
+        Place::Strain { spring: [a, b] } => {
+            Output::Torque(SpringRef::find(model, index(*a)?, index(*b)?)?)
+        }
+    })
+}
+
+fn modal_amplitude(
+    model: &Model,
+    modes: &Modes,
+    place: &Place,
+    r: usize,
+) -> Result<f64, PipelineError> {
+    Ok(output_of(model, place)?.modal_coefficient(modes, r))
+}
+
+/// A sensor of unit gain at `place`: an accelerometer whose radius is `g` (its reading
+/// in g is the joint's angular acceleration), a bridge reading the spring's torque in
+/// the system's unit.
+pub fn sensor_at(model: &Model, place: &Place) -> Sensor {
+    let (name, kind) = match *place {
+        Place::Accelerometer { joint } => (
+            format!("acc{joint}"),
+            SensorKind::Accelerometer {
+                joint,
+                radius: model.units().g,
+                ratio: 1.0,
+            },
+        ),
+        Place::Strain { spring } => (
+            format!("sg{}_{}", spring[0], spring[1]),
+            SensorKind::Strain {
+                spring,
+                gain: 1.0,
+                unit: TorqueUnit::of(model.units().system),
+            },
+        ),
+    };
+    Sensor {
+        topic: format!("/candidate/{name}"),
+        name,
+        polarity: 1.0,
+        kind,
+    }
+}
+
+fn check_options(model: &Model, options: &PlacementOptions) -> Result<(), PipelineError> {
+    let problem = |problem: String| {
+        Err(PipelineError::Record {
+            record: model.origin().to_string(),
+            problem,
+        })
+    };
+    let (low, high) = options.band_hz;
+    if !(low >= 0.0 && high > low && high.is_finite()) {
+        return problem(format!("the band {low}:{high} Hz must have 0 ≤ low < high"));
+    }
+    if !options.snr_db.is_finite() {
+        return problem(format!("the SNR {} dB must be finite", options.snr_db));
+    }
+    let positive = [
+        ("the sample rate", options.sample_rate_hz),
+        ("the duration", options.duration_s),
+    ];
+    if let Some((what, value)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+        return problem(format!("{what} must be positive, not {value}"));
+    }
+    if high > 0.5 * options.sample_rate_hz {
+        return problem(format!(
+            "the band's top {high} Hz lies above the Nyquist frequency {} Hz",
+            0.5 * options.sample_rate_hz
+        ));
+    }
+    if !(options.onset_s >= 0.0 && options.onset_s < options.duration_s) {
+        return problem(format!(
+            "the onset {} s must lie inside the record (0 to {} s)",
+            options.onset_s, options.duration_s
+        ));
+    }
+    let samples = options.duration_s * options.sample_rate_hz;
+    if !(16.0..=crate::response::MAX_SAMPLES as f64).contains(&samples) {
+        return problem(format!(
+            "a record of {samples:.0} samples: between 16 and {} are needed",
+            crate::response::MAX_SAMPLES
+        ));
+    }
+    if options.count == 0 {
+        return problem("the set size must be at least 1".into());
+    }
+    Ok(())
+}

@@ -1,0 +1,256 @@
+//! `beco sensors`: the predicted recovery error of a sensor against the error measured
+//! on synthetic records of a perturbed vehicle (3 % off at the adapter and spacecraft,
+//! 20 % more damping; the prediction knows only the nominal model), within a factor of
+//! 1.5 at every place tried and in the same order; nodal points against a bisection of
+//! the mode shape; the command's outputs.
+
+use crate::strain::flown;
+
+use beco::flight::{read_record, ReadOptions};
+use beco::model::{LoadOptions, Model};
+use beco::pipeline::placement::{self, Place, PlacementOptions, Predictor};
+use beco::pipeline::{Recoverer, RecoveryOptions};
+use beco::signal::relative_band_error;
+use beco::synth::{self, SynthOptions};
+
+fn ranger() -> Model {
+    Model::load(
+        crate::common::spec_path("ranger_final.toml"),
+        LoadOptions::default(),
+    )
+    .unwrap()
+}
+
+/// Places spread along the vehicle, good and bad for both kinds.
+fn places() -> Vec<Place> {
+    let acc = |joint| Place::Accelerometer { joint };
+    let sg = |a, b| Place::Strain { spring: [a, b] };
+    vec![
+        acc(1),
+        acc(3),
+        acc(13),
+        acc(36),
+        acc(46),
+        sg(1, 2),
+        sg(6, 7),
+        sg(25, 26),
+        sg(43, 44),
+        sg(41, 46),
+    ]
+}
+
+const SEEDS: [u64; 3] = [3, 4, 5];
+const SNR_DB: f64 = 30.0;
+
+/// The error measured on a record of `truth` with one sensor at `place`, recovered
+/// with the nominal model.
+fn measured(nominal: &Model, truth: &Model, place: &Place, seed: u64) -> f64 {
+    let sensor = placement::sensor_at(nominal, place);
+    let truth = truth.with_sensors(vec![sensor.clone()]).unwrap();
+    let options = SynthOptions {
+        seed,
+        snr_db: SNR_DB,
+        lateral_g: 0.0,
+        bits: 0,
+        // The unit-gain accelerometer reads rad/s² as "g": no converter clips it.
+        full_scale_g: 1e9,
+        ..SynthOptions::default()
+    };
+    let synthetic = synth::synthesize(&truth, &options).unwrap();
+    let dir = std::env::temp_dir().join(format!("beco-sensors-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(format!("{}-{seed}.mcap", sensor.name));
+    let flight = synth::metadata(&options, &synthetic, "tests/sensors.rs");
+    synth::write_mcap(&path, &truth, &synthetic, &flight, true).unwrap();
+    let record = read_record(&path, &ReadOptions::default()).unwrap();
+    let _ = std::fs::remove_file(&path);
+    let interpreter = nominal.with_sensors(vec![sensor]).unwrap();
+    let recovery_options = RecoveryOptions {
+        output: "all".into(),
+        ..RecoveryOptions::default()
+    };
+    let band = recovery_options.band_hz;
+    let recovery = Recoverer::new(&interpreter, recovery_options)
+        .unwrap()
+        .recover(&record)
+        .unwrap();
+    relative_band_error(
+        &recovery.torque_in_lb,
+        &synthetic.truth_torque,
+        band,
+        recovery.dt_s,
+    )
+}
+
+/// Ranks (0 = smallest) of `values`.
+fn ranks(values: &[f64]) -> Vec<f64> {
+    let mut order: Vec<usize> = (0..values.len()).collect();
+    order.sort_by(|&a, &b| values[a].total_cmp(&values[b]));
+    let mut ranks = vec![0.0; values.len()];
+    for (rank, &i) in order.iter().enumerate() {
+        ranks[i] = rank as f64;
+    }
+    ranks
+}
+
+fn spearman(a: &[f64], b: &[f64]) -> f64 {
+    let (ra, rb) = (ranks(a), ranks(b));
+    let n = a.len() as f64;
+    let d2: f64 = ra.iter().zip(&rb).map(|(x, y)| (x - y).powi(2)).sum();
+    1.0 - 6.0 * d2 / (n * (n * n - 1.0))
+}
+
+#[test]
+fn predicted_error_agrees_with_the_error_measured_on_a_perturbed_vehicle() {
+    let nominal = ranger();
+    let truth = flown(&nominal);
+    let places = places();
+    let mut predicted = vec![0.0; places.len()];
+    let mut measured_rms = vec![0.0; places.len()];
+    for &seed in &SEEDS {
+        let options = PlacementOptions {
+            seed,
+            snr_db: SNR_DB,
+            ..PlacementOptions::default()
+        };
+        let predictor = Predictor::with_truth(&nominal, &truth, &options, places.clone()).unwrap();
+        for (i, place) in places.iter().enumerate() {
+            predicted[i] += predictor.predict(&[i], &[1]).unwrap().error.powi(2);
+            measured_rms[i] += measured(&nominal, &truth, place, seed).powi(2);
+        }
+    }
+    let k = SEEDS.len() as f64;
+    let predicted: Vec<f64> = predicted.iter().map(|p| (p / k).sqrt()).collect();
+    let measured: Vec<f64> = measured_rms.iter().map(|m| (m / k).sqrt()).collect();
+    for ((place, p), m) in places.iter().zip(&predicted).zip(&measured) {
+        eprintln!(
+            "{:<10} predicted {:.4} measured {:.4} ratio {:.3}",
+            place.label(),
+            p,
+            m,
+            p / m
+        );
+    }
+    for ((place, p), m) in places.iter().zip(&predicted).zip(&measured) {
+        let ratio = p / m;
+        assert!(
+            (1.0 / 1.5..=1.5).contains(&ratio),
+            "{}: predicted {p:.4} against measured {m:.4}",
+            place.label()
+        );
+    }
+    let rho = spearman(&predicted, &measured);
+    assert!(rho >= 0.8, "rank correlation {rho:.3}");
+}
+
+/// A free-free chain of `n` equal joints one station apart: mode `r` is
+/// `cos(rπ(j − ½)/n)`, with `r` nodes at `j = (2q + 1)n/(2r) + ½`.
+#[test]
+fn nodal_points_of_a_uniform_chain_are_where_its_cosine_modes_vanish() {
+    let n = 24;
+    let mut text = String::from("name = \"chain\"\n");
+    for j in 1..=n {
+        text += &format!("[[joints]]\nid = {j}\nstation = {j}.0\ninertia = 386.0\n");
+    }
+    for j in 1..n {
+        text += &format!("[[springs]]\nbetween = [{j}, {}]\nk = 1.0e6\n", j + 1);
+    }
+    let model = Model::from_spec_str(&text, "chain", LoadOptions::default()).unwrap();
+    let modes = beco::modal::solve(&model).unwrap();
+    let line = beco::plot::main_line(&model);
+    for r in 1..=4 {
+        let nodes = placement::nodal_points(&model, &modes, modes.rigid_count + r - 1, &line);
+        assert_eq!(nodes.len(), r, "mode {r}: {nodes:?}");
+        for (q, node) in nodes.iter().enumerate() {
+            let exact = (2 * q + 1) as f64 * n as f64 / (2 * r) as f64 + 0.5;
+            // Linear between joints: off by at most the curvature over one spacing.
+            assert!(
+                (node - exact).abs() < 0.02,
+                "mode {r} node {q}: {node} against {exact}"
+            );
+        }
+    }
+}
+
+#[test]
+fn the_sensors_command_ranks_places_and_refuses_what_it_cannot_do() {
+    let spec = crate::common::spec_path("ranger_final.toml");
+    let beco = env!("CARGO_BIN_EXE_beco");
+    let out = std::process::Command::new(beco)
+        .args([
+            "sensors",
+            spec.to_str().unwrap(),
+            "--candidates",
+            "springs",
+            "--count",
+            "2",
+        ])
+        .args(["--format", "json", "--snr-db", "20"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let candidates = v["candidates"].as_array().unwrap();
+    let model = ranger();
+    assert_eq!(candidates.len(), model.springs().len());
+    assert!(candidates.iter().all(|c| c["place"]["strain"].is_object()));
+    let errors: Vec<f64> = candidates
+        .iter()
+        .map(|c| c["predicted_error"].as_f64().unwrap())
+        .collect();
+    let best = v["best_single"].as_u64().unwrap() as usize;
+    assert!(errors.iter().all(|e| *e >= errors[best]));
+    assert_eq!(v["best_set"]["members"].as_array().unwrap().len(), 2);
+    assert!(
+        v["best_pair"]["predicted_error"].as_f64().unwrap() <= errors[best],
+        "a pair is no worse than its better member"
+    );
+    assert!(v["flown"]["predicted_error"].as_f64().unwrap() > 0.0);
+    assert_eq!(
+        v["modes"].as_array().unwrap().len(),
+        10,
+        "ten modes below 200 Hz"
+    );
+
+    let csv = std::process::Command::new(beco)
+        .args([
+            "sensors",
+            spec.to_str().unwrap(),
+            "--candidates",
+            "joints",
+            "--format",
+            "csv",
+        ])
+        .output()
+        .unwrap();
+    assert!(csv.status.success());
+    let text = String::from_utf8(csv.stdout).unwrap();
+    assert!(text.starts_with("kind,place,station,predicted_error"));
+    assert_eq!(
+        text.lines().count() - 1,
+        model
+            .joints()
+            .iter()
+            .filter(|j| j.mass_inertia > 0.0)
+            .count()
+    );
+
+    for bad in [
+        &["--monte-carlo", "5"][..],
+        &["--band", "0:5000"],
+        &["--count", "0"],
+    ] {
+        let out = std::process::Command::new(beco)
+            .args(["sensors", spec.to_str().unwrap()])
+            .args(bad)
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "{bad:?} accepted");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!stderr.contains("panicked"), "{stderr}");
+    }
+}
