@@ -1,6 +1,6 @@
 //! `beco sensors SPEC`: where to put flight sensors, accelerometers and strain gauges.
 
-use super::{load_model, DeconvolutionArgs, Format, UsageError};
+use super::{load_model, DeconvolutionArgs, Format};
 use anyhow::Result;
 use beco::pipeline::placement::{self, Candidates, Placement, PlacementOptions};
 use beco::plot::{FlownSensors, PlacementFigure, PlacementPoint};
@@ -41,10 +41,14 @@ pub struct Args {
     /// Time of the cutoff from its start, s.
     #[arg(long, default_value_t = 0.5)]
     onset: f64,
-    /// Monte Carlo samples of the spec's [uncertainty]: not available in this build (the
-    /// [uncertainty] table is not parsed yet); any value but 0 is refused.
+    /// Vehicles drawn from the spec's [uncertainty] (its [update] posterior where it has
+    /// one): the spread and worst case of each predicted error, recovered with the
+    /// spec's model, and the nodal points' shifts per 1σ of each parameter.
     #[arg(long, default_value_t = 0)]
     monte_carlo: usize,
+    /// Seed of the BECO torque and of the Monte Carlo draws.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
     /// Plot the predicted error along the station axis (.svg or .png).
@@ -56,12 +60,6 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    if args.monte_carlo > 0 {
-        return Err(UsageError(
-            "--monte-carlo: the spec's [uncertainty] is not supported by this build yet, so there is nothing to vary".into(),
-        )
-        .into());
-    }
     let model = load_model(&args.spec, args.allow_disconnected)?;
     let recovery = args.deconvolution.options("all")?;
     let options = PlacementOptions {
@@ -77,8 +75,9 @@ pub fn run(args: Args) -> Result<()> {
         sample_rate_hz: args.rate,
         duration_s: args.duration,
         onset_s: args.onset,
+        seed: args.seed,
+        monte_carlo: args.monte_carlo,
         lambda: recovery.lambda,
-        ..PlacementOptions::default()
     };
     let study = placement::study(&model, &options)?;
     let text = match args.format {
@@ -104,7 +103,7 @@ fn figure<'a>(study: &Placement, title: &'a str) -> PlacementFigure<'a> {
             .map(|c| PlacementPoint {
                 station: c.station,
                 error: c.predicted_error,
-                spread: None,
+                spread: c.robustness.map(|r| (r.p5, r.p95)),
             })
             .collect()
     };
@@ -159,11 +158,40 @@ fn table(study: &Placement) -> String {
             }
         );
     }
+    let monte_carlo = study.options.monte_carlo > 0;
+    if monte_carlo {
+        let _ = writeln!(
+            text,
+            "\nNodal-point shift for +1σ of each uncertain parameter ({} vehicles drawn), {unit}:",
+            study.options.monte_carlo
+        );
+        for m in &study.modes {
+            for shift in &m.node_shifts {
+                let values: Vec<String> = shift
+                    .shift_per_sigma
+                    .iter()
+                    .map(|v| v.map_or("-".into(), |v| format!("{v:+.1}")))
+                    .collect();
+                if !values.is_empty() {
+                    let _ = writeln!(
+                        text,
+                        "  mode {:>2} {:<10} {}",
+                        m.number,
+                        shift.parameter,
+                        values.join(", ")
+                    );
+                }
+            }
+        }
+    }
     let _ = write!(
         text,
         "\n{:<12} {:>9} {:>9} {:>8} {:>8}",
         "sensor", "station", "error", "bias", "noise"
     );
+    if monte_carlo {
+        let _ = write!(text, " {:>8} {:>8} {:>8}", "MC P50", "MC P95", "MC max");
+    }
     for m in &study.modes {
         let _ = write!(text, " {:>13}", format!("m{} amp|node", m.number));
     }
@@ -178,6 +206,15 @@ fn table(study: &Placement) -> String {
             100.0 * c.bias_error,
             100.0 * c.noise_error
         );
+        if let Some(r) = c.robustness {
+            let _ = write!(
+                text,
+                " {:>7.2}% {:>7.2}% {:>7.2}%",
+                100.0 * r.median,
+                100.0 * r.p95,
+                100.0 * r.worst
+            );
+        }
         for (a, d) in c.modal_amplitude.iter().zip(&c.node_distance) {
             let distance = d.map_or("-".into(), |d| format!("{d:.0}"));
             let _ = write!(text, " {:>13}", format!("{a:.2e}|{distance}"));
@@ -245,7 +282,7 @@ fn csv(study: &Placement) -> String {
     for m in &study.modes {
         let _ = write!(text, ",mode{0}_amplitude,mode{0}_node_distance", m.number);
     }
-    text.push('\n');
+    text.push_str(",mc_p5,mc_median,mc_p95,mc_worst\n");
     for c in &study.candidates {
         let place = match c.place {
             placement::Place::Accelerometer { joint } => joint.to_string(),

@@ -27,6 +27,9 @@ use crate::response::{Output, SpringRef, TransientPlan, Truncation};
 use crate::signal::band_limited_step;
 use crate::signal::deconvolve::Lambda;
 use crate::units::TorqueUnit;
+use crate::update::Distribution;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
 
 /// How many of the best single sensors the best pair is searched among.
 pub const PAIR_POOL: usize = 16;
@@ -59,8 +62,11 @@ pub struct PlacementOptions {
     pub sample_rate_hz: f64,
     pub duration_s: f64,
     pub onset_s: f64,
-    /// Seed of the BECO torque ([`crate::synth::flight_torque`]).
+    /// Seed of the BECO torque ([`crate::synth::flight_torque`]) and of the Monte Carlo.
     pub seed: u64,
+    /// Vehicles drawn from the spec's `[uncertainty]` (its `[update]` posterior where it
+    /// has one); 0: none.
+    pub monte_carlo: usize,
     #[serde(skip)]
     pub lambda: Lambda,
 }
@@ -78,6 +84,7 @@ impl Default for PlacementOptions {
             duration_s: record.duration_s,
             onset_s: record.onset_s,
             seed: record.seed,
+            monte_carlo: 0,
             lambda: Lambda::Gcv,
         }
     }
@@ -130,6 +137,43 @@ pub struct CandidateResult {
     /// Per in-band elastic mode: distance in station to the mode's nearest nodal point
     /// on the main line (`None`: the mode has none there).
     pub node_distance: Vec<Option<f64>>,
+    /// Over the Monte Carlo's vehicles (records of each, recovered with the model).
+    pub robustness: Option<Robustness>,
+}
+
+/// The spread of a predicted error over vehicles drawn from the model's uncertainty.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Robustness {
+    pub p5: f64,
+    pub median: f64,
+    pub p95: f64,
+    pub worst: f64,
+}
+
+impl Robustness {
+    fn of(mut values: Vec<f64>) -> Robustness {
+        values.sort_by(f64::total_cmp);
+        let at = |q: f64| {
+            values[((q * (values.len() - 1) as f64).round() as usize).min(values.len() - 1)]
+        };
+        Robustness {
+            p5: at(0.05),
+            median: at(0.5),
+            p95: at(0.95),
+            worst: values[values.len() - 1],
+        }
+    }
+}
+
+/// How far a nodal point moves when one uncertain parameter moves by its 1σ.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct NodeShift {
+    /// The parameter (`k 44-45`, `I 45`).
+    pub parameter: String,
+    /// Per nodal point of the mode: its shift in station for +1σ (central difference
+    /// of the station against the parameter's logarithm, times σ); `None` where the
+    /// node is not found again.
+    pub shift_per_sigma: Vec<Option<f64>>,
 }
 
 /// An elastic mode inside the band.
@@ -140,6 +184,8 @@ pub struct BandMode {
     pub frequency_hz: f64,
     /// Stations of its nodal points on the main line (linear between joints).
     pub nodes: Vec<f64>,
+    /// The nodes' sensitivity to each uncertain stiffness and inertia of the spec.
+    pub node_shifts: Vec<NodeShift>,
 }
 
 /// A set of sensors and its predicted error.
@@ -176,16 +222,23 @@ pub struct Placement {
     pub flown: Option<FlownSet>,
 }
 
-/// Predicts the recovery error of sets of sensors on one model.
+/// Predicts the recovery error of sets of sensors on one model: the recoverer of each
+/// set is made once (the model's transfer functions on the FFT grid), the records are
+/// those of [`Predictor::with_truth`]'s vehicle, replaced by [`Predictor::set_truth`]
+/// (a Monte Carlo draws many vehicles for the one model).
 pub struct Predictor {
     model: Model,
     options: PlacementOptions,
-    record: FlightRecord,
-    /// Noise-free truth of every candidate, in the candidates' order.
-    rms: Vec<f64>,
-    /// The torque, band-limited as the measure takes it.
-    truth_band: Vec<f64>,
     places: Vec<Place>,
+    truth: Truth,
+    recoverers: Mutex<HashMap<Vec<usize>, Arc<Recoverer>>>,
+}
+
+/// A vehicle's noise-free response at every place, and the torque as the measure takes it.
+struct Truth {
+    record: FlightRecord,
+    rms: Vec<f64>,
+    truth_band: Vec<f64>,
 }
 
 impl Predictor {
@@ -208,6 +261,93 @@ impl Predictor {
         places: Vec<Place>,
     ) -> Result<Predictor, PipelineError> {
         check_options(model, options)?;
+        let truth = Truth::of(model, truth, options, &places)?;
+        Ok(Predictor {
+            model: model.clone(),
+            options: options.clone(),
+            places,
+            truth,
+            recoverers: Mutex::new(HashMap::new()),
+        })
+    }
+
+    /// Predictions from now on for records of `truth`.
+    pub fn set_truth(&mut self, truth: &Model) -> Result<(), PipelineError> {
+        self.truth = Truth::of(&self.model, truth, &self.options, &self.places)?;
+        Ok(())
+    }
+
+    /// The recoverer of the sensors at `members`, accelerometers first (the order of
+    /// the `all` outputs), and that order.
+    fn recoverer(&self, members: &[usize]) -> Result<(Arc<Recoverer>, Vec<usize>), PipelineError> {
+        let mut order: Vec<usize> = (0..members.len()).collect();
+        order.sort_by_key(|&i| matches!(self.places[members[i]], Place::Strain { .. }));
+        let key: Vec<usize> = order.iter().map(|&i| members[i]).collect();
+        if let Some(r) = self
+            .recoverers
+            .lock()
+            .ok()
+            .and_then(|m| m.get(&key).cloned())
+        {
+            return Ok((r, order));
+        }
+        let sensors: Vec<Sensor> = key
+            .iter()
+            .map(|&c| sensor_at(&self.model, &self.places[c]))
+            .collect();
+        let model = self.model.with_sensors(sensors)?;
+        let options = RecoveryOptions {
+            input: self.options.input.clone(),
+            output: "all".into(),
+            lambda: self.options.lambda,
+            band_hz: self.options.band_hz,
+        };
+        let recoverer = Arc::new(
+            Recoverer::new(&model, options)?.with_outputs(Outputs::Named(vec!["all".into()]))?,
+        );
+        if let Ok(mut map) = self.recoverers.lock() {
+            map.insert(key, recoverer.clone());
+        }
+        Ok((recoverer, order))
+    }
+
+    /// The predicted (total, bias, noise, λ) of recovering with the sensors at
+    /// `members` (indices into the places), each output's noise `rms / 10^(SNR/20)`
+    /// over `√count` for `count` sensors on it.
+    pub fn predict(&self, members: &[usize], count: &[usize]) -> Result<Prediction, PipelineError> {
+        let (recoverer, order) = self.recoverer(members)?;
+        let truth = &self.truth;
+        let snr = 10f64.powf(self.options.snr_db / 20.0);
+        let noise: Vec<f64> = order
+            .iter()
+            .map(|&i| truth.rms[members[i]] / snr / (count[i] as f64).sqrt())
+            .collect();
+        let recovery = recoverer.recover_expected(&truth.record, &noise)?;
+        let norm: f64 = truth.truth_band.iter().map(|t| t * t).sum();
+        let bias: f64 = recovery
+            .torque_in_lb
+            .iter()
+            .zip(&truth.truth_band)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum();
+        let m = truth.truth_band.len() as f64;
+        let noise_energy = m * recovery.deconvolution.forcing_std.powi(2);
+        Ok(Prediction {
+            error: ((bias + noise_energy) / norm).sqrt(),
+            bias_error: (bias / norm).sqrt(),
+            noise_error: (noise_energy / norm).sqrt(),
+            lambda_relative: recovery.deconvolution.lambda_relative,
+        })
+    }
+}
+
+impl Truth {
+    fn of(
+        model: &Model,
+        truth: &Model,
+        options: &PlacementOptions,
+        places: &[Place],
+    ) -> Result<Truth, PipelineError> {
         if truth.joints().len() != model.joints().len()
             || truth.springs().len() != model.springs().len()
         {
@@ -273,57 +413,10 @@ impl Predictor {
             event_time_ns: Some((options.onset_s * 1e9).round() as i64),
             ..FlightMetadata::default()
         };
-        let record = FlightRecord::from_channels("noise-free prediction", flight, channels, None);
-        Ok(Predictor {
-            model: model.clone(),
-            options: options.clone(),
-            record,
+        Ok(Truth {
+            record: FlightRecord::from_channels("noise-free prediction", flight, channels, None),
             rms,
             truth_band: band_limited_step(&torque, options.band_hz, dt_s),
-            places,
-        })
-    }
-
-    /// The predicted (total, bias, noise, λ) of recovering with the sensors at
-    /// `members` (indices into the places), each output's noise `rms / 10^(SNR/20)`
-    /// over `√count` for `count` sensors on it.
-    pub fn predict(&self, members: &[usize], count: &[usize]) -> Result<Prediction, PipelineError> {
-        // Accelerometers first, then strain gauges: the order of the `all` outputs.
-        let mut order: Vec<usize> = (0..members.len()).collect();
-        order.sort_by_key(|&i| matches!(self.places[members[i]], Place::Strain { .. }));
-        let sensors: Vec<Sensor> = order
-            .iter()
-            .map(|&i| sensor_at(&self.model, &self.places[members[i]]))
-            .collect();
-        let model = self.model.with_sensors(sensors)?;
-        let options = RecoveryOptions {
-            input: self.options.input.clone(),
-            output: "all".into(),
-            lambda: self.options.lambda,
-            band_hz: self.options.band_hz,
-        };
-        let recoverer =
-            Recoverer::new(&model, options)?.with_outputs(Outputs::Named(vec!["all".into()]))?;
-        let snr = 10f64.powf(self.options.snr_db / 20.0);
-        let noise: Vec<f64> = order
-            .iter()
-            .map(|&i| self.rms[members[i]] / snr / (count[i] as f64).sqrt())
-            .collect();
-        let recovery = recoverer.recover_expected(&self.record, &noise)?;
-        let norm: f64 = self.truth_band.iter().map(|t| t * t).sum();
-        let bias: f64 = recovery
-            .torque_in_lb
-            .iter()
-            .zip(&self.truth_band)
-            .map(|(a, b)| (a - b).powi(2))
-            .sum();
-        let m = self.truth_band.len() as f64;
-        let noise_energy = m * recovery.deconvolution.forcing_std.powi(2);
-        Ok(Prediction {
-            error: ((bias + noise_energy) / norm).sqrt(),
-            bias_error: (bias / norm).sqrt(),
-            noise_error: (noise_energy / norm).sqrt(),
-            lambda_relative: recovery.deconvolution.lambda_relative,
         })
     }
 }
@@ -397,9 +490,122 @@ pub fn study(model: &Model, options: &PlacementOptions) -> Result<Placement, Pip
                     .iter()
                     .map(|(_, mode)| nearest(&mode.nodes, station_of(model, place)))
                     .collect(),
+                robustness: None,
             })
         })
         .collect::<Result<Vec<_>, PipelineError>>()?;
+    let mut band_modes = band_modes;
+    let mut candidates = candidates;
+    if options.monte_carlo > 0 {
+        let distribution = uncertainty_of(model, &modes)?;
+        node_shifts(model, &distribution, &mut band_modes)?;
+        let mut predictor = predictor;
+        let mut errors = vec![Vec::with_capacity(options.monte_carlo); candidates.len()];
+        for theta in distribution.sample(options.monte_carlo, options.seed) {
+            predictor.set_truth(&distribution.model_at(&theta)?)?;
+            for (c, errors) in errors.iter_mut().enumerate() {
+                errors.push(predictor.predict(&[c], &[1])?.error);
+            }
+        }
+        for (candidate, errors) in candidates.iter_mut().zip(errors) {
+            candidate.robustness = Some(Robustness::of(errors));
+        }
+        predictor.set_truth(model)?;
+        return finish(
+            model,
+            options,
+            band_modes,
+            candidates,
+            &predictor,
+            &flown,
+            &all_places,
+        );
+    }
+    finish(
+        model,
+        options,
+        band_modes,
+        candidates,
+        &predictor,
+        &flown,
+        &all_places,
+    )
+}
+
+/// The spec's model uncertainty, or why there is none to vary.
+fn uncertainty_of(model: &Model, modes: &Modes) -> Result<Distribution, PipelineError> {
+    Distribution::of_spec(model, modes.len() - modes.rigid_count).ok_or_else(|| {
+        PipelineError::Record {
+            record: model.origin().to_string(),
+            problem:
+                "--monte-carlo: the spec has no [uncertainty] (nor [update]) to draw vehicles from"
+                    .into(),
+        }
+    })
+}
+
+/// Step of the central difference of a node's station, in the parameter's logarithm.
+const NODE_STEP: f64 = 0.01;
+
+/// Each band mode's node shifts for +1σ of each uncertain stiffness and inertia.
+fn node_shifts(
+    model: &Model,
+    distribution: &Distribution,
+    band_modes: &mut [(usize, BandMode)],
+) -> Result<(), PipelineError> {
+    let line = crate::plot::main_line(model);
+    let n = distribution.parameters().len();
+    let sigma = distribution.sigma();
+    for (p, parameter) in distribution.parameters().iter().enumerate() {
+        if parameter.is_damping() {
+            continue;
+        }
+        let at = |step: f64| -> Result<Modes, PipelineError> {
+            let mut theta = vec![0.0; n];
+            theta[p] = step;
+            Ok(modal::solve(&distribution.model_at(&theta)?)?)
+        };
+        let (up, down) = (at(NODE_STEP)?, at(-NODE_STEP)?);
+        for (r, mode) in band_modes.iter_mut() {
+            let (nodes_up, nodes_down) = (
+                nodal_points(model, &up, *r, &line),
+                nodal_points(model, &down, *r, &line),
+            );
+            let shift_per_sigma = mode
+                .nodes
+                .iter()
+                .map(|&s| {
+                    let moved = |nodes: &[f64]| {
+                        nodes
+                            .iter()
+                            .copied()
+                            .min_by(|a, b| (a - s).abs().total_cmp(&(b - s).abs()))
+                    };
+                    match (moved(&nodes_up), moved(&nodes_down)) {
+                        (Some(u), Some(d)) => Some((u - d) / (2.0 * NODE_STEP) * sigma[p]),
+                        _ => None,
+                    }
+                })
+                .collect();
+            mode.node_shifts.push(NodeShift {
+                parameter: parameter.name(model),
+                shift_per_sigma,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The sets, the spec's own sensors and the study.
+fn finish(
+    model: &Model,
+    options: &PlacementOptions,
+    band_modes: Vec<(usize, BandMode)>,
+    candidates: Vec<CandidateResult>,
+    predictor: &Predictor,
+    flown: &[(Place, usize)],
+    all_places: &[Place],
+) -> Result<Placement, PipelineError> {
     let ranked = ranking(&candidates);
     let best_single = ranked[0];
     let set_error = |members: &[usize]| -> Result<f64, PipelineError> {
@@ -531,6 +737,7 @@ fn band_modes(model: &Model, modes: &Modes, band_hz: (f64, f64)) -> Vec<(usize, 
                     number: r - modes.rigid_count + 1,
                     frequency_hz: modes.frequency_hz[r],
                     nodes: nodal_points(model, modes, r, &line),
+                    node_shifts: Vec::new(),
                 },
             )
         })

@@ -240,7 +240,7 @@ fn the_sensors_command_ranks_places_and_refuses_what_it_cannot_do() {
     );
 
     for bad in [
-        &["--monte-carlo", "5"][..],
+        &["--snr-db", "nan"][..],
         &["--band", "0:5000"],
         &["--count", "0"],
     ] {
