@@ -637,6 +637,8 @@ fn read_record(
     start_time: f64,
 ) -> PyResult<Record> {
     let names = channels.unwrap_or_default();
+    // Every field is set today; the update keeps the defaults of fields added later.
+    #[allow(clippy::needless_update)]
     let options = ReadOptions {
         dataset_names: names.clone(),
         channel_names: names,
