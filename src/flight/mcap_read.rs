@@ -18,14 +18,14 @@
 //! is marked partial. Messages may come in any order: each channel is sorted by log time
 //! (a note says so). Decoded samples take 16 bytes each (time and value).
 
+use super::mcap_bounds::{self, parse_record, SummarySection};
 use super::{
     format_time_ns, json, AttachmentInfo, Channel, FlightError, FlightMetadata, FlightRecord,
     MetadataRecord, OtherChannel, Problem, ProblemKind, RecordFormat, BLOCK_SCHEMA,
     FLIGHT_METADATA_NAME, SAMPLE_SCHEMA,
 };
-use mcap::records::{op, ChunkHeader, Record};
+use mcap::records::{op, ChunkHeader, ChunkIndex, Record};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
-use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
 use mcap::McapError;
 use std::borrow::Cow;
 use std::collections::HashMap;
@@ -94,7 +94,7 @@ pub fn for_each_record(
                 visit_chunk(path, chunk_number, data, visitor)?;
             }
             Ok(LinearReadEvent::Record { opcode, data }) => {
-                let record = mcap::parse_record(opcode, data).map_err(|e| {
+                let record = parse_record(opcode, data).map_err(|e| {
                     FlightError::malformed(
                         path,
                         format!("record (opcode {opcode:#04x}) before byte {bytes_read}"),
@@ -156,7 +156,7 @@ fn visit_chunk(
         }
         place
     };
-    let (header, data) = match mcap::parse_record(op::CHUNK, body) {
+    let (header, data) = match parse_record(op::CHUNK, body) {
         Ok(Record::Chunk { header, data }) => (header, data),
         Ok(_) => unreachable!("parse_record(op::CHUNK) returns a chunk"),
         Err(e) => return Err(FlightError::malformed(path, place(visitor, None, &[]), e)),
@@ -223,7 +223,7 @@ fn chunk_records(mut rest: &[u8]) -> impl Iterator<Item = Result<Record<'_>, Str
         if opcode == op::MESSAGE {
             return Some(message_record(body));
         }
-        Some(mcap::parse_record(opcode, body).map_err(|e| e.to_string()))
+        Some(parse_record(opcode, body))
     })
 }
 
@@ -391,7 +391,19 @@ impl Decoder {
     }
 
     fn message(&mut self, channel_id: u16, log_time: u64, data: &[u8]) -> Result<(), FlightError> {
-        let log_time_ns = i64::try_from(log_time).unwrap_or(i64::MAX);
+        // MCAP times are u64; beco's are i64 ns (to 2262): a later time is refused, not
+        // clamped (clamping made every later message a duplicate of i64::MAX).
+        let log_time_ns = i64::try_from(log_time).map_err(|_| {
+            FlightError::malformed(
+                &self.path,
+                format!("message on channel id {channel_id}"),
+                format!(
+                    "log time {log_time} ns is beyond the {} ns (the year 2262) that beco's \
+                     time stamps hold; re-base the record's times",
+                    i64::MAX
+                ),
+            )
+        })?;
         let slot = self.slot(channel_id).ok_or_else(|| {
             let place = format!("message at log time {}", format_time_ns(log_time_ns));
             FlightError::malformed(
@@ -459,6 +471,17 @@ impl Decoder {
         let before = channel.values.len();
         let block = json::block_into(data, &mut channel.values)?;
         let count = channel.values.len() - before;
+        let span_ns = count as f64 * 1e9 / block.sample_rate_hz;
+        if block.start_time_ns as f64 + span_ns >= i64::MAX as f64 {
+            channel.values.truncate(before);
+            return Err(format!(
+                "a block of {count} samples at {} Hz from {} ns runs past the {} ns that \
+                 beco's time stamps hold",
+                block.sample_rate_hz,
+                block.start_time_ns,
+                i64::MAX
+            ));
+        }
         channel.declared_rate_hz = Some(block.sample_rate_hz);
         if count > 0
             && channel
@@ -587,11 +610,12 @@ impl RecordVisitor for Decoder {
 /// channels are recognized by their first message); other channels are listed, not read.
 pub fn read_mcap(path: &Path) -> Result<FlightRecord, FlightError> {
     let mut file = File::open(path).map_err(|e| FlightError::io(path, e))?;
-    let summary = match read_summary(&mut file) {
+    let file_len = file.metadata().map_err(|e| FlightError::io(path, e))?.len();
+    let summary = match mcap_bounds::read_summary(&mut file, file_len) {
         Some(summary) if !summary.chunk_indexes.is_empty() => summary,
         _ => return read_linear(path),
     };
-    match read_indexed(path, &mut file, &summary) {
+    match read_indexed(path, &mut file, &summary, file_len) {
         Ok(record) => Ok(record),
         // A summary that points astray (or a damaged chunk): the linear read either
         // succeeds without it, with a note, or fails with its own, more exact, message.
@@ -649,34 +673,15 @@ fn truncation_problem(record: &FlightRecord, bytes_read: u64) -> Problem {
     }
 }
 
-/// The summary section, if the file has one that can be read.
-fn read_summary(file: &mut File) -> Option<mcap::Summary> {
-    let file_len = file.metadata().ok()?.len();
-    let options = SummaryReaderOptions::default()
-        .with_file_size(file_len)
-        .with_record_length_limit(usize::try_from(file_len).ok()?);
-    let mut reader = SummaryReader::new_with_options(options);
-    while let Some(event) = reader.next_event() {
-        match event.ok()? {
-            SummaryReadEvent::ReadRequest(need) => {
-                let got = file.read(reader.insert(need)).ok()?;
-                reader.notify_read(got);
-            }
-            SummaryReadEvent::SeekRequest(to) => {
-                let position = file.seek(to).ok()?;
-                reader.notify_seeked(position);
-            }
-        }
-    }
-    reader.finish()
-}
-
 /// Reserves room for each `beco.Sample` channel's samples, from the summary's message
-/// counts (one sample per message), so that a long record is not copied as it grows.
-fn reserve_from_statistics(decoder: &mut Decoder, summary: &mcap::Summary) {
-    let Some(stats) = &summary.stats else {
+/// counts (one sample per message), so that a long record is not copied as it grows;
+/// never more than the file could hold (a count is a claim: at least 4 bytes of file per
+/// message, even compressed), so that a damaged count cannot ask for gigabytes.
+fn reserve_from_statistics(decoder: &mut Decoder, summary: &SummarySection, file_len: u64) {
+    let Some(stats) = &summary.statistics else {
         return;
     };
+    let most = usize::try_from(file_len / 4).unwrap_or(usize::MAX);
     for (id, &count) in &stats.channel_message_counts {
         if let Some(Slot::Samples {
             index,
@@ -684,7 +689,7 @@ fn reserve_from_statistics(decoder: &mut Decoder, summary: &mcap::Summary) {
         }) = decoder.slot(*id)
         {
             let channel = &mut decoder.record.channels[index];
-            let count = usize::try_from(count).unwrap_or(0).min(1 << 28);
+            let count = usize::try_from(count).unwrap_or(0).min(most);
             channel.times_ns.reserve_exact(count);
             channel.values.reserve_exact(count);
         }
@@ -718,37 +723,22 @@ fn parse_whole<'a>(
         let problem = format!("expected opcode {opcode:#04x}, found {:#04x}", bytes[0]);
         return Err(FlightError::malformed(path, place, problem));
     }
-    mcap::parse_record(opcode, &bytes[9..]).map_err(|e| FlightError::malformed(path, place, e))
+    parse_record(opcode, &bytes[9..]).map_err(|e| FlightError::malformed(path, place, e))
 }
 
 fn read_indexed(
     path: &Path,
     file: &mut File,
-    summary: &mcap::Summary,
+    summary: &SummarySection,
+    file_len: u64,
 ) -> Result<FlightRecord, FlightError> {
     let mut decoder = Decoder::new(path);
     decoder.record.read_mode = "indexed";
-    let mut schema_ids: Vec<&u16> = summary.schemas.keys().collect();
-    schema_ids.sort();
-    for id in schema_ids {
-        let schema = &summary.schemas[id];
-        decoder
-            .schemas
-            .insert(*id, (schema.name.clone(), schema.encoding.clone()));
+    decoder.schemas.extend(summary.schemas.clone());
+    for channel in summary.channels.values() {
+        decoder.add_channel(channel);
     }
-    let mut channel_ids: Vec<&u16> = summary.channels.keys().collect();
-    channel_ids.sort();
-    for id in channel_ids {
-        let channel = &summary.channels[id];
-        decoder.add_channel(&mcap::records::Channel {
-            id: *id,
-            schema_id: channel.schema.as_ref().map_or(0, |s| s.id),
-            topic: channel.topic.clone(),
-            message_encoding: channel.message_encoding.clone(),
-            metadata: channel.metadata.clone(),
-        });
-    }
-    reserve_from_statistics(&mut decoder, summary);
+    reserve_from_statistics(&mut decoder, summary, file_len);
     for index in &summary.metadata_indexes {
         let bytes = read_at(path, file, index.offset, index.length)?;
         decoder.record(&parse_whole(path, &bytes, op::METADATA, "metadata index")?)?;
@@ -772,7 +762,7 @@ fn read_indexed(
             });
         }
     }
-    let mut chunks: Vec<&mcap::records::ChunkIndex> = summary.chunk_indexes.iter().collect();
+    let mut chunks: Vec<&ChunkIndex> = summary.chunk_indexes.iter().collect();
     chunks.sort_by_key(|c| c.chunk_start_offset);
     for (number, index) in chunks.into_iter().enumerate() {
         let bytes = read_at(path, file, index.chunk_start_offset, index.chunk_length)?;

@@ -17,6 +17,7 @@
 pub mod convert;
 pub mod csv;
 mod json;
+mod mcap_bounds;
 pub mod mcap_read;
 pub mod mcap_write;
 pub mod uff;
@@ -474,6 +475,15 @@ pub struct ReadOptions {
 /// Reads a record by its extension (`.mcap`, `.wav`, `.csv`, `.uff`/`.unv`) and checks
 /// its channels.
 pub fn read_record(path: &Path, options: &ReadOptions) -> Result<FlightRecord, FlightError> {
+    let metadata = std::fs::metadata(path).map_err(|e| FlightError::io(path, e))?;
+    if !metadata.is_file() {
+        // A FIFO or a device would be read for ever (or block), a folder not at all.
+        return Err(FlightError::malformed(
+            path,
+            "file",
+            "not a regular file (a folder, FIFO, device or socket)",
+        ));
+    }
     let mut record = match RecordFormat::from_path(path) {
         Some(RecordFormat::Mcap) => mcap_read::read_mcap(path)?,
         Some(RecordFormat::Wav) => wav::read_wav(path, options)?,
