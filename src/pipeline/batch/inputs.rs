@@ -5,10 +5,12 @@
 use super::BatchError;
 use crate::flight::csv::parse_seconds_ns;
 use crate::flight::RecordFormat;
+pub use crate::io::absolute;
+use crate::io::FileId;
 use sha2::{Digest, Sha256};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::fs;
-use std::path::{Component, Path, PathBuf};
+use std::path::{Path, PathBuf};
 
 /// Per-record options: how to read the record and which channel stands for which sensor.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -34,6 +36,9 @@ pub struct Input {
     /// name in the summary and its output folder under `records/`.
     pub key: String,
     pub options: RecordOptions,
+    /// A folder under the inputs that could not be read (why), not a record: it is
+    /// reported as failed, since the records it may hold are unknown.
+    pub unreadable: Option<String>,
 }
 
 /// Whether a `.csv` file is a manifest (its first header field is `path`) rather
@@ -58,103 +63,199 @@ pub fn is_manifest(path: &Path) -> bool {
 
 /// The records of `inputs`: files as given; directories searched recursively for
 /// `.mcap`, `.wav` and `.csv` files (hidden entries and `exclude`, the output folder,
-/// skipped); manifests read (their paths relative to the manifest's folder). Every
-/// record starts from `defaults`, which a manifest row overrides. Sorted by key, the
-/// same file given twice kept once.
+/// skipped; symlinks followed, but no folder entered twice and no file counted twice,
+/// by device and inode); manifests read (their paths relative to the manifest's
+/// folder). Every record starts from `defaults`, which a manifest row overrides.
+/// Sorted by key, the same file given twice (or reached by two paths) kept once. A
+/// folder under the inputs that cannot be read becomes an input whose
+/// [`Input::unreadable`] says why (its records cannot be known; the batch reports it).
 pub fn collect_inputs(
     inputs: &[PathBuf],
     defaults: &RecordOptions,
     exclude: Option<&Path>,
 ) -> Result<Vec<Input>, BatchError> {
-    let exclude = exclude.map(absolute);
-    let mut found: Vec<(PathBuf, RecordOptions)> = Vec::new();
+    let mut walker = Walker::new(exclude);
+    let mut found: Vec<(PathBuf, RecordOptions, Option<String>)> = Vec::new();
     for input in inputs {
-        let metadata = fs::metadata(input)
-            .map_err(|e| BatchError::Usage(format!("{}: {e}", input.display())))?;
+        let metadata = walker.input_metadata(input)?;
         if metadata.is_dir() {
-            let mut files = Vec::new();
-            walk(input, exclude.as_deref(), &mut files)?;
-            found.extend(files.into_iter().map(|f| (f, defaults.clone())));
+            let before = walker.found.files.len();
+            walker.dir(input);
+            let files = walker.found.files.split_off(before);
+            found.extend(files.into_iter().map(|f| (f, defaults.clone(), None)));
         } else if is_manifest(input) {
-            found.extend(read_manifest(input, defaults)?);
+            found.extend(
+                read_manifest(input, defaults)?
+                    .into_iter()
+                    .map(|(path, options)| (path, options, None)),
+            );
         } else {
-            found.push((input.clone(), defaults.clone()));
+            found.push((input.clone(), defaults.clone(), None));
         }
     }
+    let unreadable = std::mem::take(&mut walker.found.unreadable);
     if found.is_empty() {
-        return Err(BatchError::Usage(
-            "no records found in the inputs (.mcap, .wav or .csv files, or a manifest)".into(),
-        ));
+        return Err(BatchError::Usage(nothing_found(&unreadable)));
     }
-    let absolutes: Vec<PathBuf> = found.iter().map(|(p, _)| absolute(p)).collect();
-    let root = common_root(&absolutes);
-    let mut records: Vec<(PathBuf, Input)> = found
+    found.extend(
+        unreadable
+            .into_iter()
+            .map(|(path, why)| (path, defaults.clone(), Some(why))),
+    );
+    let absolutes: Vec<PathBuf> = found.iter().map(|(p, _, _)| absolute(p)).collect();
+    let root = crate::io::common_folder(&absolutes);
+    let mut records: Vec<(FileId, Input)> = found
         .into_iter()
         .zip(absolutes)
-        .map(|((path, options), abs)| {
+        .map(|((path, options, unreadable), abs)| {
             let key = relative_key(&abs, &root);
-            (abs, Input { path, key, options })
+            let id = FileId::of(&path);
+            let input = Input {
+                path,
+                key,
+                options,
+                unreadable,
+            };
+            (id, input)
         })
         .collect();
     records.sort_by(|a, b| a.1.key.cmp(&b.1.key));
+    let mut first: HashMap<FileId, usize> = HashMap::new();
     let mut unique: Vec<Input> = Vec::with_capacity(records.len());
-    for (i, (_, input)) in records.iter().enumerate() {
-        if i > 0 && records[i - 1].1.key == input.key {
-            if records[i - 1].1.options != input.options {
+    for (id, input) in records {
+        match first.get(&id) {
+            Some(&at) if unique[at].options != input.options => {
                 return Err(BatchError::Usage(format!(
-                    "{}: given twice with different options",
-                    input.key
+                    "{} and {}: the same file, given twice with different options",
+                    unique[at].key, input.key
                 )));
             }
-            continue;
+            Some(_) => {}
+            None => {
+                first.insert(id, unique.len());
+                unique.push(input);
+            }
         }
-        unique.push(input.clone());
     }
     Ok(unique)
 }
 
-/// The record files of `inputs`: files as given, folders searched recursively (hidden
-/// entries and `exclude`, an output folder, skipped), each folder's in name order.
-pub fn record_files(
-    inputs: &[PathBuf],
-    exclude: Option<&Path>,
-) -> Result<Vec<PathBuf>, BatchError> {
-    let exclude = exclude.map(absolute);
-    let mut files = Vec::new();
-    for input in inputs {
-        let metadata = fs::metadata(input)
-            .map_err(|e| BatchError::Usage(format!("{}: {e}", input.display())))?;
-        if metadata.is_dir() {
-            walk(input, exclude.as_deref(), &mut files)?;
-        } else {
-            files.push(input.clone());
-        }
-    }
-    Ok(files)
+/// What a walk of the inputs found.
+#[derive(Debug, Default)]
+pub struct Found {
+    /// Record files, each once (by device and inode), folders in name order.
+    pub files: Vec<PathBuf>,
+    /// Folders (or entries) under the inputs that could not be read, with why.
+    pub unreadable: Vec<(PathBuf, String)>,
 }
 
-fn walk(dir: &Path, exclude: Option<&Path>, out: &mut Vec<PathBuf>) -> Result<(), BatchError> {
-    if exclude.is_some_and(|e| absolute(dir) == e) {
-        return Ok(());
-    }
-    let entries =
-        fs::read_dir(dir).map_err(|e| BatchError::Usage(format!("{}: {e}", dir.display())))?;
-    let mut entries: Vec<PathBuf> = entries
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            !p.file_name()
-                .is_some_and(|n| n.to_string_lossy().starts_with('.'))
-        })
-        .collect();
-    entries.sort();
-    for path in entries {
-        if path.is_dir() {
-            walk(&path, exclude, out)?;
-        } else if RecordFormat::from_path(&path).is_some() {
-            out.push(path);
+/// The record files of `inputs`: files as given, folders searched recursively (hidden
+/// entries and `exclude`, an output folder, skipped; symlinks followed, no folder
+/// entered twice and no file counted twice, by device and inode), each folder's in
+/// name order; and the folders under them that could not be read.
+pub fn record_files(inputs: &[PathBuf], exclude: Option<&Path>) -> Result<Found, BatchError> {
+    let mut walker = Walker::new(exclude);
+    for input in inputs {
+        if walker.input_metadata(input)?.is_dir() {
+            walker.dir(input);
+        } else {
+            walker.file(input);
         }
     }
-    Ok(())
+    Ok(walker.found)
+}
+
+/// The message when the inputs hold no record.
+fn nothing_found(unreadable: &[(PathBuf, String)]) -> String {
+    let mut message =
+        "no records found in the inputs (.mcap, .wav or .csv files, or a manifest)".to_string();
+    for (path, why) in unreadable {
+        message += &format!("; {} cannot be read: {why}", path.display());
+    }
+    message
+}
+
+/// A walk over folders that enters each folder once and lists each file once.
+struct Walker {
+    exclude: Option<FileId>,
+    seen: HashSet<FileId>,
+    found: Found,
+}
+
+impl Walker {
+    fn new(exclude: Option<&Path>) -> Walker {
+        Walker {
+            exclude: exclude.filter(|e| e.exists()).map(FileId::of),
+            seen: HashSet::new(),
+            found: Found::default(),
+        }
+    }
+
+    /// An input given on the command line: it must exist, and be a folder or a regular
+    /// file (a FIFO or a device would be read for ever).
+    fn input_metadata(&self, input: &Path) -> Result<fs::Metadata, BatchError> {
+        let metadata = fs::metadata(input)
+            .map_err(|e| BatchError::Usage(format!("{}: {e}", input.display())))?;
+        if !(metadata.is_dir() || metadata.is_file()) {
+            return Err(BatchError::Usage(format!(
+                "{}: not a regular file (a FIFO, device or socket)",
+                input.display()
+            )));
+        }
+        Ok(metadata)
+    }
+
+    fn file(&mut self, path: &Path) {
+        if self.seen.insert(FileId::of(path)) {
+            self.found.files.push(path.to_path_buf());
+        }
+    }
+
+    /// Walks `dir` depth first, its entries in name order (a path is at most a few
+    /// thousand bytes long, so the recursion is bounded).
+    fn dir(&mut self, dir: &Path) {
+        let id = FileId::of(dir);
+        if self.exclude.as_ref() == Some(&id) || !self.seen.insert(id) {
+            return; // the output folder, or a folder already walked (a loop)
+        }
+        let entries = match fs::read_dir(dir) {
+            Ok(entries) => entries,
+            Err(e) => {
+                self.found
+                    .unreadable
+                    .push((dir.to_path_buf(), e.to_string()));
+                return;
+            }
+        };
+        let mut paths = Vec::new();
+        for entry in entries {
+            match entry {
+                Ok(entry) => paths.push(entry.path()),
+                Err(e) => self
+                    .found
+                    .unreadable
+                    .push((dir.to_path_buf(), e.to_string())),
+            }
+        }
+        paths.retain(|p| {
+            !p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with('.'))
+        });
+        paths.sort();
+        for path in paths {
+            let is_record = RecordFormat::from_path(&path).is_some();
+            match fs::metadata(&path) {
+                Ok(m) if m.is_dir() => self.dir(&path),
+                Ok(m) if is_record && !m.is_file() => self
+                    .found
+                    .unreadable
+                    .push((path, "not a regular file (a FIFO, device or socket)".into())),
+                Ok(_) if is_record => self.file(&path),
+                Err(e) if is_record => self.found.unreadable.push((path, e.to_string())),
+                _ => {} // not a record, or a broken link to something that is none
+            }
+        }
+    }
 }
 
 /// Reads a manifest: a CSV with a header; `path` (required, relative to the manifest's
@@ -287,45 +388,6 @@ pub(crate) fn split_csv_line(line: &str) -> Vec<String> {
     fields
 }
 
-/// `path` joined to the working directory, with `.` and `..` resolved lexically.
-pub fn absolute(path: &Path) -> PathBuf {
-    let joined = if path.is_absolute() {
-        path.to_path_buf()
-    } else {
-        std::env::current_dir()
-            .unwrap_or_else(|_| PathBuf::from("/"))
-            .join(path)
-    };
-    let mut normal = PathBuf::new();
-    for component in joined.components() {
-        match component {
-            Component::CurDir => {}
-            Component::ParentDir => {
-                normal.pop();
-            }
-            other => normal.push(other.as_os_str()),
-        }
-    }
-    normal
-}
-
-/// The deepest folder that holds every file.
-fn common_root(files: &[PathBuf]) -> PathBuf {
-    let mut root: Vec<Component> = files[0]
-        .parent()
-        .map(|p| p.components().collect())
-        .unwrap_or_default();
-    for file in &files[1..] {
-        let parent: Vec<Component> = file
-            .parent()
-            .map(|p| p.components().collect())
-            .unwrap_or_default();
-        let same = root.iter().zip(&parent).take_while(|(a, b)| a == b).count();
-        root.truncate(same);
-    }
-    root.iter().map(|c| c.as_os_str()).collect()
-}
-
 fn relative_key(file: &Path, root: &Path) -> String {
     let relative = file.strip_prefix(root).unwrap_or(file);
     relative
@@ -379,11 +441,14 @@ mod tests {
             PathBuf::from("/data/a/x.mcap"),
             PathBuf::from("/data/b/y.mcap"),
         ];
-        let root = common_root(&files);
+        let root = crate::io::common_folder(&files);
         assert_eq!(root, PathBuf::from("/data"));
         assert_eq!(relative_key(&files[0], &root), "a/x.mcap");
         let single = [PathBuf::from("/data/a/x.mcap")];
-        assert_eq!(relative_key(&single[0], &common_root(&single)), "x.mcap");
+        assert_eq!(
+            relative_key(&single[0], &crate::io::common_folder(&single)),
+            "x.mcap"
+        );
         assert_eq!(absolute(Path::new("/a/./b/../c")), PathBuf::from("/a/c"));
     }
 
