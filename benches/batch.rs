@@ -56,16 +56,18 @@ fn main() {
     );
     let mut best = Vec::new();
     for jobs in [1, 2] {
-        let batch = Batch::new(
-            &model,
-            None,
-            BatchOptions {
-                jobs,
-                force: true,
-                ..BatchOptions::default()
-            },
-        )
-        .unwrap();
+        let batch = std::sync::Arc::new(
+            Batch::new(
+                &model,
+                None,
+                BatchOptions {
+                    jobs,
+                    force: true,
+                    ..BatchOptions::default()
+                },
+            )
+            .unwrap(),
+        );
         let mut times = Vec::new();
         let mut cpus = Vec::new();
         for run in 0..3 {

@@ -6,8 +6,9 @@
 //! (every task would run the same shard), and `--shard all` runs every record there.
 //!
 //! Exit codes: 0 every record recovered; 4 ([`super::EXIT_PARTIAL`]) the batch ran but some
-//! records failed (the summary lists them with their reasons); 2 usage; 3 a spec or a
-//! summary that cannot be used; 1 the output folder cannot be written.
+//! records failed (the summary lists them with their reasons); 2 usage (the output
+//! folder included: an input, a file, unwritable, or in use by another run); 3 a spec
+//! or a summary that cannot be used.
 
 use super::{load_model, slurm, UsageError};
 use anyhow::{Context, Result};
@@ -88,9 +89,20 @@ pub struct Args {
     /// The target's joint where the shaker drives the test article.
     #[arg(long = "field-joint", default_value = "field_joint")]
     target_field: String,
+    /// Seconds a record may run (plus 1 s per MB of its file) before it fails as timed
+    /// out and the batch goes on without it; 0: no limit.
+    #[arg(long, value_name = "SECONDS", default_value_t = batch::DEFAULT_RECORD_TIMEOUT.as_secs_f64())]
+    record_timeout: f64,
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if !(args.record_timeout.is_finite() && args.record_timeout >= 0.0) {
+        return Err(UsageError(format!(
+            "--record-timeout {}: give seconds ≥ 0 (0: no limit)",
+            args.record_timeout
+        ))
+        .into());
+    }
     if args.merge {
         let summary = merge(&args.inputs, &args.out)?;
         eprintln!(
@@ -121,6 +133,8 @@ pub fn run(args: Args) -> Result<()> {
         allow_partial: args.allow_partial,
         jobs: args.jobs,
         force: args.force,
+        record_timeout: (args.record_timeout > 0.0)
+            .then(|| std::time::Duration::from_secs_f64(args.record_timeout)),
     };
     if let Some(fs) = args.full_scale.filter(|fs| !(fs.is_finite() && *fs > 0.0)) {
         return Err(
@@ -140,8 +154,9 @@ pub fn run(args: Args) -> Result<()> {
         start_time_ns: 0,
     };
     let shard = choose_shard(args.shard.as_deref(), |name| std::env::var(name).ok())?;
+    beco::io::check_output_folder(&args.out, &args.inputs)?;
     let inputs = collect_inputs(&args.inputs, &defaults, Some(&args.out))?;
-    let batch = Batch::new(&model, target.as_ref(), options)?;
+    let batch = std::sync::Arc::new(Batch::new(&model, target.as_ref(), options)?);
     let selected = match shard {
         Some((k, n)) => batch::select_shard(&inputs, k, n).len(),
         None => inputs.len(),

@@ -149,7 +149,7 @@ fn exit_code(error: &anyhow::Error) -> u8 {
                 return EXIT_DATA;
             }
         }
-        if cause.is::<UsageError>() {
+        if cause.is::<UsageError>() || cause.is::<beco::io::OutputError>() {
             return EXIT_USAGE;
         }
         if cause.is::<PartialFailure>() {

@@ -65,7 +65,15 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let started = Instant::now();
     let (chain, derivation) = plan(&args)?;
-    let paths = record_files(&args.records, Some(&args.out))?;
+    // Before any record is read: the output folder is no input, can be made, and no
+    // other run is writing into it (the lock is held until the run ends).
+    let _lock = beco::io::OutputLock::acquire(&args.out, &args.records)?;
+    let found = record_files(&args.records, Some(&args.out))?;
+    let paths = found.files;
+    let unreadable_count = found.unreadable.len();
+    for (path, why) in &found.unreadable {
+        eprintln!("beco: {}: cannot be read, left out: {why}", path.display());
+    }
     if paths.is_empty() {
         return Err(UsageError(format!(
             "no records (.mcap, .wav, .csv) in {}",
@@ -73,6 +81,7 @@ pub fn run(args: Args) -> Result<()> {
         ))
         .into());
     }
+    check_derivation(&derivation, paths.len())?;
     eprintln!(
         "beco: qualify: {} record(s); {} → {}",
         paths.len(),
@@ -93,7 +102,11 @@ pub fn run(args: Args) -> Result<()> {
         }
     });
     let mut flights = Vec::new();
-    let mut failures = Vec::new();
+    let mut failures: Vec<(PathBuf, String)> = found
+        .unreadable
+        .into_iter()
+        .map(|(path, why)| (path, format!("cannot be read: {why}")))
+        .collect();
     for (path, result) in paths.iter().zip(results) {
         match result {
             Ok(flight) => flights.push(flight),
@@ -105,6 +118,12 @@ pub fn run(args: Args) -> Result<()> {
         anyhow::bail!(beco::pipeline::PipelineError::Record {
             record: display_list(&args.records),
             problem: "no record could be used".into()
+        });
+    }
+    if let Err(e) = check_derivation(&derivation, flights.len()) {
+        anyhow::bail!(beco::pipeline::PipelineError::Record {
+            record: display_list(&args.records),
+            problem: format!("{} record(s) failed, leaving too few: {e}", failures.len())
         });
     }
     let freq_hz = chain.spectrum.frequencies_hz()?;
@@ -137,13 +156,26 @@ pub fn run(args: Args) -> Result<()> {
         .verdict(&qualification.transient, &qualification.limits)?;
     if !failures.is_empty() {
         return Err(super::PartialFailure(format!(
-            "{} of {} records could not be used; the specification is from the others",
+            "{} of {} records (or folders) could not be used; the specification is from the others",
             failures.len(),
-            paths.len()
+            paths.len() + unreadable_count
         ))
         .into());
     }
     Ok(())
+}
+
+/// The derivation options checked for `flights` flights, with the way around too few.
+fn check_derivation(derivation: &DerivationOptions, flights: usize) -> Result<()> {
+    match derivation.check(flights) {
+        Err(beco::shock::ShockError::TooFewFlights { count, needed }) => Err(UsageError(format!(
+            "{count} record(s): the {} envelope needs at least {needed}; give more records, \
+             or --envelope max to envelope fewer",
+            derivation.spec.envelope.name()
+        ))
+        .into()),
+        other => Ok(other?),
+    }
 }
 
 fn report_progress(q: &qualify::Qualification) {
@@ -184,6 +216,7 @@ fn plan(args: &Args) -> Result<(FlightChain, DerivationOptions)> {
         fmax_hz: args.fmax,
         ..SpectrumOptions::default()
     };
+    spectrum.check()?;
     let chain = FlightChain::new(
         &source,
         &target,

@@ -47,12 +47,13 @@ pub use summary::{
     SUMMARY_JSON,
 };
 
+use super::deadline::{run_with_deadlines, Ended};
 use super::{Carrier, PipelineError, PlanCache, Recoverer, RecoveryOptions};
 use crate::flight::csv::Table;
 use crate::flight::{read_record, FlightRecord, ProblemKind, ReadOptions};
+use crate::io::{OutputError, OutputLock};
 use crate::model::{JointId, Model};
 use crate::shock::{octave_frequencies, ShockError, SrsOptions, SrsPlan};
-use rayon::prelude::*;
 use serde_json::json;
 use sha2::{Digest, Sha256};
 use std::collections::{BTreeMap, HashMap};
@@ -60,8 +61,9 @@ use std::fmt::Write as _;
 use std::fs;
 use std::io;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 /// Version of the output layout; part of every hash.
 pub const FORMAT_VERSION: u32 = 1;
@@ -86,6 +88,9 @@ pub enum BatchError {
         #[source]
         source: io::Error,
     },
+    /// The output folder cannot be used (an input, a file, locked by another run).
+    #[error(transparent)]
+    Output(#[from] OutputError),
     #[error(transparent)]
     Pipeline(#[from] PipelineError),
     #[error(transparent)]
@@ -103,7 +108,7 @@ impl BatchError {
     /// Whether the error is the user's request rather than the data.
     pub fn is_usage(&self) -> bool {
         match self {
-            BatchError::Usage(_) => true,
+            BatchError::Usage(_) | BatchError::Output(_) => true,
             BatchError::Pipeline(e) => e.is_usage(),
             BatchError::Shock(e) => e.is_usage(),
             _ => false,
@@ -136,6 +141,19 @@ pub struct BatchOptions {
     pub jobs: usize,
     /// Redo every record, even those whose outputs are complete.
     pub force: bool,
+    /// How long a record may run, plus 1 s per MB of its file, before it is failed as
+    /// timed out and abandoned; `None`: no limit.
+    pub record_timeout: Option<Duration>,
+}
+
+/// Default of [`BatchOptions::record_timeout`]: far above what a record takes (the
+/// shipped ones take a few hundredths of a second, a 10-minute 10 kHz record seconds).
+pub const DEFAULT_RECORD_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// 1 s per MB of the record's file (0 when its size cannot be read).
+fn record_size_allowance(path: &Path) -> Duration {
+    let bytes = fs::metadata(path).map_or(0, |m| m.len());
+    Duration::from_secs_f64(bytes as f64 / 1e6)
 }
 
 /// Lowest, highest natural frequency (Hz) and frequencies per octave of the default
@@ -155,6 +173,7 @@ impl Default for BatchOptions {
             allow_partial: false,
             jobs: 0,
             force: false,
+            record_timeout: Some(DEFAULT_RECORD_TIMEOUT),
         }
     }
 }
@@ -307,50 +326,24 @@ impl Batch {
 
     /// Runs the batch on `inputs` (all of them; with `shard = Some((k, n))`, only
     /// shard k of n) into `out`, calling `progress` as each record ends, and writes the
-    /// summary. Fails only when the output folder cannot be used.
+    /// summary. Fails only when the output folder cannot be used: it is locked first
+    /// ([`OutputLock`]: a second run into it is refused), and the summaries of the run
+    /// before stay in place until the new ones replace them (atomically).
     pub fn run(
-        &self,
+        self: &Arc<Self>,
         inputs: &[Input],
         out: &Path,
         shard: Option<(usize, usize)>,
         progress: &(dyn Fn(&Event<'_>) + Sync),
     ) -> Result<Summary, BatchError> {
+        let paths: Vec<PathBuf> = inputs.iter().map(|i| i.path.clone()).collect();
+        let _lock = OutputLock::acquire(out, &paths)?;
         let selected = match shard {
             Some((k, n)) => select_shard(inputs, k, n),
             None => inputs.to_vec(),
         };
         fs::create_dir_all(out.join(RECORDS_DIR)).map_err(|e| BatchError::io(out, e))?;
-        for name in [SUMMARY_JSON, SUMMARY_CSV] {
-            match fs::remove_file(out.join(name)) {
-                Err(e) if e.kind() != io::ErrorKind::NotFound => {
-                    return Err(BatchError::io(&out.join(name), e))
-                }
-                _ => {}
-            }
-        }
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(self.options.jobs)
-            .build()
-            .map_err(|e| BatchError::Usage(format!("--jobs {}: {e}", self.options.jobs)))?;
-        let done = AtomicUsize::new(0);
-        let total = selected.len();
-        let rows: Vec<RecordRow> = pool.install(|| {
-            selected
-                .par_iter()
-                .with_max_len(1)
-                .map(|input| {
-                    let (row, skipped) = self.run_one(input, out);
-                    let done = done.fetch_add(1, Ordering::Relaxed) + 1;
-                    progress(&Event {
-                        done,
-                        total,
-                        row: &row,
-                        skipped,
-                    });
-                    row
-                })
-                .collect()
-        });
+        let rows = self.run_records(&selected, out, progress);
         let mut summary = self.summary();
         summary.records = rows;
         summary.shard = shard.map(|(index, count)| ShardInfo {
@@ -363,8 +356,89 @@ impl Batch {
         Ok(summary)
     }
 
+    /// Runs every record, `jobs` at a time, each on a thread of its own. A record still
+    /// running past its deadline ([`BatchOptions::record_timeout`]) is failed as timed
+    /// out and abandoned (it writes nothing once abandoned), so a record that hangs
+    /// cannot hold up the batch. Rows come back in the order of `selected`.
+    fn run_records(
+        self: &Arc<Self>,
+        selected: &[Input],
+        out: &Path,
+        progress: &(dyn Fn(&Event<'_>) + Sync),
+    ) -> Vec<RecordRow> {
+        let jobs = match self.options.jobs {
+            0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            n => n,
+        };
+        let inputs: Arc<Vec<Input>> = Arc::new(selected.to_vec());
+        let work = {
+            let (batch, inputs, out) = (Arc::clone(self), Arc::clone(&inputs), out.to_path_buf());
+            Arc::new(move |index: usize, abandoned: &AtomicBool| {
+                batch.run_one(&inputs[index], &out, abandoned)
+            })
+        };
+        let total = selected.len();
+        let mut rows: Vec<Option<RecordRow>> = vec![None; total];
+        let mut done = 0;
+        run_with_deadlines(
+            total,
+            jobs,
+            |index| self.record_deadline(&selected[index]),
+            work,
+            |index, ended| {
+                let input = &selected[index];
+                let (row, skipped) = match ended {
+                    Ended::Done(result) => result,
+                    Ended::TimedOut => (self.timed_out(input), false),
+                    Ended::NoThread(e) => {
+                        let message = format!("{}: no thread to run it: {e}", input.key);
+                        (RecordRow::failed(&input.key, "", message), false)
+                    }
+                };
+                done += 1;
+                progress(&Event {
+                    done,
+                    total,
+                    row: &row,
+                    skipped,
+                });
+                rows[index] = Some(row);
+            },
+        );
+        rows.into_iter()
+            .map(|r| r.expect("every record has a row"))
+            .collect()
+    }
+
+    /// When a record's run is given up: the timeout plus 1 s per MB of its file.
+    fn record_deadline(&self, input: &Input) -> Option<Instant> {
+        let timeout = self.options.record_timeout?;
+        Some(Instant::now() + timeout + record_size_allowance(&input.path))
+    }
+
+    fn timed_out(&self, input: &Input) -> RecordRow {
+        let limit =
+            self.options.record_timeout.unwrap_or_default() + record_size_allowance(&input.path);
+        let message =
+            format!(
+            "{}: timed out: still running after {:.0} s ({} s, `--record-timeout`, plus 1 s per \
+             MB of the record); its processing was abandoned, and it is tried again on the \
+             next run",
+            input.key,
+            limit.as_secs_f64(),
+            self.options.record_timeout.unwrap_or_default().as_secs_f64()
+        );
+        RecordRow::failed(&input.key, "", message)
+    }
+
     /// One record: skipped when up to date, else processed and its folder written.
-    fn run_one(&self, input: &Input, out: &Path) -> (RecordRow, bool) {
+    fn run_one(&self, input: &Input, out: &Path, abandoned: &AtomicBool) -> (RecordRow, bool) {
+        if let Some(why) = &input.unreadable {
+            // No folder is written: the key is a folder of the inputs, whose records'
+            // folders (from a run that could read it) must stay.
+            let message = format!("{}: folder cannot be read: {why}", input.key);
+            return (RecordRow::failed(&input.key, "", message), false);
+        }
         let hash = match self.record_hash(input) {
             Ok(hash) => hash,
             Err(e) => {
@@ -393,6 +467,9 @@ impl Batch {
                 return (RecordRow::failed(&input.key, &hash, message), false);
             }
         };
+        if abandoned.load(Ordering::SeqCst) {
+            return (row, false); // timed out: the batch has moved on without it
+        }
         match write_record(&dir, &row, files) {
             Ok(()) => (row, false),
             Err(e) => {

@@ -8,6 +8,7 @@
 pub mod batch;
 mod cache;
 pub mod carry;
+mod deadline;
 pub mod placement;
 pub mod qualify;
 pub mod recover;

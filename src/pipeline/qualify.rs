@@ -51,13 +51,23 @@ impl SpectrumOptions {
         band_frequencies(self.fmin_hz, self.fmax_hz, self.octave)
     }
 
-    fn plan(&self, dt_s: f64) -> Result<SrsPlan, ShockError> {
-        let options = SrsOptions {
+    fn srs_options(&self) -> SrsOptions {
+        SrsOptions {
             q: self.q,
             min_points_per_cycle: self.min_points_per_cycle,
             upsample: true,
-        };
-        SrsPlan::new(&self.frequencies_hz()?, dt_s, &options)
+        }
+    }
+
+    /// Checks the options before any record is read: the frequencies and the SRS
+    /// options.
+    pub fn check(&self) -> Result<(), ShockError> {
+        self.frequencies_hz()?;
+        self.srs_options().check()
+    }
+
+    fn plan(&self, dt_s: f64) -> Result<SrsPlan, ShockError> {
+        SrsPlan::new(&self.frequencies_hz()?, dt_s, &self.srs_options())
     }
 }
 
@@ -67,6 +77,9 @@ pub struct FlightAnalysis {
     /// The record's flight name (metadata), or its file stem.
     pub name: String,
     pub path: PathBuf,
+    /// What its outputs are named by: the file stem, made distinct among the flights of
+    /// one run by [`FlightChain::analyze_all`] ([`crate::io::unique_stems`]).
+    pub stem: String,
     pub record: FlightRecord,
     pub recovery: Recovery,
     /// The target's response to the recovered torque.
@@ -140,6 +153,7 @@ impl FlightChain {
         Ok(FlightAnalysis {
             name: flight_name(&record, path),
             path: path.to_path_buf(),
+            stem: crate::io::unique_stems(&[path.to_path_buf()]).remove(0),
             record,
             recovery,
             carried,
@@ -149,20 +163,27 @@ impl FlightChain {
     }
 
     /// Every record, in parallel; `progress` is told of each as it finishes. The
-    /// result keeps the order of `paths`.
+    /// result keeps the order of `paths`; the flights' stems are distinct.
     pub fn analyze_all(
         &self,
         paths: &[PathBuf],
         progress: &(dyn Fn(&Path, &Result<FlightAnalysis, PipelineError>) + Sync),
     ) -> Vec<Result<FlightAnalysis, PipelineError>> {
-        paths
+        let mut results: Vec<Result<FlightAnalysis, PipelineError>> = paths
             .par_iter()
             .map(|path| {
                 let result = self.analyze(path);
                 progress(path, &result);
                 result
             })
-            .collect()
+            .collect();
+        let stems = crate::io::unique_stems(paths);
+        for (result, stem) in results.iter_mut().zip(stems) {
+            if let Ok(flight) = result {
+                flight.stem = stem;
+            }
+        }
+        results
     }
 }
 
@@ -210,6 +231,15 @@ impl Default for DerivationOptions {
             shaker: ShakerLimits::default(),
             transient_octave: 12,
         }
+    }
+}
+
+impl DerivationOptions {
+    /// Checks the options for `flights` flights before any is processed (the spec's
+    /// margin, smoothing and envelope, the synthesis options).
+    pub fn check(&self, flights: usize) -> Result<(), ShockError> {
+        self.spec.check(flights)?;
+        self.synthesis.check()
     }
 }
 

@@ -209,11 +209,7 @@ pub fn plot_flight(
 
 /// A file name stem for a flight: its record's file stem.
 pub fn flight_stem(flight: &FlightAnalysis) -> String {
-    flight
-        .path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| flight.name.replace(' ', "_"))
+    flight.stem.clone()
 }
 
 /// Path of a flight's output with this extension under `dir`.
@@ -244,6 +240,13 @@ pub fn write_run(
 ) -> Result<Vec<PathBuf>, PipelineError> {
     let flights_dir = dir.join("flights");
     std::fs::create_dir_all(&flights_dir).map_err(|e| PipelineError::io(&flights_dir, e))?;
+    let records: Vec<PathBuf> = flights.iter().map(|f| f.path.clone()).collect();
+    for flight in flights {
+        for path in flight_paths(&flights_dir, flight, &inputs.plot_extension) {
+            crate::io::check_not_input(&path, &records)
+                .map_err(|e| PipelineError::io(&path, std::io::Error::other(e)))?;
+        }
+    }
     let mut written = Vec::new();
     for flight in flights {
         written.extend(write_flight(
@@ -282,6 +285,9 @@ pub fn write_run(
     crate::io::write_bytes(&report, markdown.as_bytes())
         .map_err(|e| PipelineError::io(&report, e))?;
     written.push(report);
+    // Flights of an earlier run into this folder that this run does not have.
+    crate::io::remove_previous(&flights_dir, &written)
+        .map_err(|e| PipelineError::io(&flights_dir, e))?;
     Ok(written)
 }
 

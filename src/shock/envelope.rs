@@ -101,6 +101,30 @@ impl Default for SpecOptions {
     }
 }
 
+impl SpecOptions {
+    /// Checks the options for `flights` flights, before any flight is processed: a finite
+    /// margin, usable smoothing, and enough flights for the envelope.
+    pub fn check(&self, flights: usize) -> Result<(), ShockError> {
+        check_envelope(self.envelope, self.margin_db, flights)?;
+        self.smoothing.check()
+    }
+}
+
+/// A finite margin, and enough flights for a tolerance limit (its probabilities valid).
+fn check_envelope(kind: EnvelopeKind, margin_db: f64, flights: usize) -> Result<(), ShockError> {
+    if !margin_db.is_finite() {
+        return Err(ShockError::BadMargin { margin_db });
+    }
+    if let EnvelopeKind::Tolerance {
+        coverage,
+        confidence,
+    } = kind
+    {
+        check_tolerance_inputs(flights, coverage, confidence)?;
+    }
+    Ok(())
+}
+
 /// A test specification: the flights' envelope, the margin, and the straight-line spec.
 /// Levels are in the unit of the flights' SRS (rad/s² for a field-joint angular
 /// acceleration).
@@ -152,9 +176,7 @@ impl Envelope {
         kind: EnvelopeKind,
         margin_db: f64,
     ) -> Result<Envelope, ShockError> {
-        if !margin_db.is_finite() {
-            return Err(ShockError::BadMargin { margin_db });
-        }
+        check_envelope(kind, margin_db, flights.len().max(1))?;
         check_flights(freq_hz, flights)?;
         let maximum = maximum_envelope(flights)?;
         let (envelope, tolerance_factor) = match kind {
@@ -292,20 +314,8 @@ fn check_positive(flights: &[Vec<f64>]) -> Result<(), ShockError> {
     Ok(())
 }
 
-/// Most samples a tolerance factor is computed for.
-pub const MAX_TOLERANCE_SAMPLES: usize = 100_000;
-
-/// The exact one-sided normal tolerance factor `k` for `n` samples: `m + k·s` lies above
-/// the `coverage` quantile of the population with probability `confidence`.
-/// `k = t'_γ(n − 1, z_p·√n)/√n`, the noncentral t quantile found by bisection on its
-/// distribution function, `P(T ≤ t) = ∫₀^∞ Φ(t·x/√ν − δ) f_χν(x) dx` (χ density with ν
-/// degrees of freedom), integrated by Simpson's rule; Φ is good to about 10⁻⁷ relative,
-/// so k is good to about six digits.
-pub fn normal_tolerance_factor(
-    n: usize,
-    coverage: f64,
-    confidence: f64,
-) -> Result<f64, ShockError> {
+/// Probabilities strictly inside (0, 1), and from 2 to [`MAX_TOLERANCE_SAMPLES`] samples.
+fn check_tolerance_inputs(n: usize, coverage: f64, confidence: f64) -> Result<(), ShockError> {
     for (name, value) in [("coverage", coverage), ("confidence", confidence)] {
         if !(value > 0.0 && value < 1.0) {
             return Err(ShockError::BadProbability { name, value });
@@ -323,6 +333,24 @@ pub fn normal_tolerance_factor(
             limit: MAX_TOLERANCE_SAMPLES,
         });
     }
+    Ok(())
+}
+
+/// Most samples a tolerance factor is computed for.
+pub const MAX_TOLERANCE_SAMPLES: usize = 100_000;
+
+/// The exact one-sided normal tolerance factor `k` for `n` samples: `m + k·s` lies above
+/// the `coverage` quantile of the population with probability `confidence`.
+/// `k = t'_γ(n − 1, z_p·√n)/√n`, the noncentral t quantile found by bisection on its
+/// distribution function, `P(T ≤ t) = ∫₀^∞ Φ(t·x/√ν − δ) f_χν(x) dx` (χ density with ν
+/// degrees of freedom), integrated by Simpson's rule; Φ is good to about 10⁻⁷ relative,
+/// so k is good to about six digits.
+pub fn normal_tolerance_factor(
+    n: usize,
+    coverage: f64,
+    confidence: f64,
+) -> Result<f64, ShockError> {
+    check_tolerance_inputs(n, coverage, confidence)?;
     let root_n = (n as f64).sqrt();
     let t = noncentral_t_quantile(confidence, n - 1, normal_quantile(coverage) * root_n);
     Ok(t / root_n)

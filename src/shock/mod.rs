@@ -412,19 +412,27 @@ pub struct SrsPlan {
     bank: filter::Bank,
 }
 
+impl SrsOptions {
+    /// Q finite and above 0.5; at least 2 points per cycle.
+    pub fn check(&self) -> Result<(), ShockError> {
+        if !(self.q.is_finite() && self.q > 0.5) {
+            return Err(ShockError::BadQ { q: self.q });
+        }
+        let minimum = self.min_points_per_cycle;
+        if !(minimum.is_finite() && minimum >= 2.0) {
+            return Err(ShockError::BadPointsPerCycle { points: minimum });
+        }
+        Ok(())
+    }
+}
+
 impl SrsPlan {
     /// Plans spectra at `freq_hz` for signals sampled every `dt_s` seconds.
     pub fn new(freq_hz: &[f64], dt_s: f64, options: &SrsOptions) -> Result<SrsPlan, ShockError> {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return Err(ShockError::BadTimeStep { dt_s });
         }
-        if !(options.q.is_finite() && options.q > 0.5) {
-            return Err(ShockError::BadQ { q: options.q });
-        }
-        let minimum = options.min_points_per_cycle;
-        if !(minimum.is_finite() && minimum >= 2.0) {
-            return Err(ShockError::BadPointsPerCycle { points: minimum });
-        }
+        options.check()?;
         if freq_hz.is_empty() {
             return Err(ShockError::NoFrequencies);
         }

@@ -388,19 +388,26 @@ pub(crate) fn check_spectrum(freq_hz: &[f64], level: &[f64]) -> Result<(), Shock
 
 fn check(freq_hz: &[f64], level: &[f64], options: &SmoothingOptions) -> Result<(), ShockError> {
     check_spectrum(freq_hz, level)?;
-    let levels = options.max_lift_db / options.step_db;
-    let levels_ok = options.step_db > 0.0
-        && options.max_lift_db >= 0.0
-        && levels.is_finite()
-        && levels < MAX_LEVELS as f64;
-    if options.max_segments == 0 || !levels_ok {
-        return Err(ShockError::BadSmoothing {
-            max_segments: options.max_segments,
-            max_lift_db: options.max_lift_db,
-            step_db: options.step_db,
-        });
+    options.check()
+}
+
+impl SmoothingOptions {
+    /// At least one segment, a positive step, and at most [`MAX_LEVELS`] lift levels.
+    pub fn check(&self) -> Result<(), ShockError> {
+        let levels = self.max_lift_db / self.step_db;
+        let levels_ok = self.step_db > 0.0
+            && self.max_lift_db >= 0.0
+            && levels.is_finite()
+            && levels < MAX_LEVELS as f64;
+        if self.max_segments == 0 || !levels_ok {
+            return Err(ShockError::BadSmoothing {
+                max_segments: self.max_segments,
+                max_lift_db: self.max_lift_db,
+                step_db: self.step_db,
+            });
+        }
+        Ok(())
     }
-    Ok(())
 }
 
 /// `integral[j] = ∫_{x_0}^{x_j} y dx` (trapezoids).

@@ -354,45 +354,53 @@ fn iterate(
 
 fn check(freq_hz: &[f64], spec: &[f64], options: &SynthesisOptions) -> Result<(), ShockError> {
     super::smooth::check_spectrum(freq_hz, spec)?;
-    let o = options;
-    let band_ok = o.tolerance_low_db < 0.0
-        && o.tolerance_high_db > 0.0
-        && o.tolerance_high_db.is_finite()
-        && o.tolerance_low_db.is_finite()
-        && o.guard_db >= 0.0
-        && 2.0 * o.guard_db < o.tolerance_high_db - o.tolerance_low_db;
-    if !band_ok {
-        return Err(ShockError::BadTolerance {
-            low_db: o.tolerance_low_db,
-            high_db: o.tolerance_high_db,
-            guard_db: o.guard_db,
-        });
-    }
-    let odd = |n: u32| n >= 3 && n % 2 == 1;
-    let iteration_ok = o.gain_exponent > 0.0
-        && o.gain_exponent <= 1.0
-        && o.points_per_cycle >= 10.0
-        && o.attempts >= 1;
-    let waves_ok =
-        odd(o.min_half_sines) && odd(o.max_half_sines) && o.max_half_sines >= o.min_half_sines;
-    if let Basis::DampedSines { zeta } = o.basis {
-        if !(zeta > 0.0 && zeta < 1.0) {
-            return Err(ShockError::BadProbability {
-                name: "damped-sine damping ratio",
-                value: zeta,
+    options.check()
+}
+
+impl SynthesisOptions {
+    /// A tolerance band about 0 dB wider than twice its guard, a convergent iteration,
+    /// odd numbers of half-sines.
+    pub fn check(&self) -> Result<(), ShockError> {
+        let o = self;
+        let band_ok = o.tolerance_low_db < 0.0
+            && o.tolerance_high_db > 0.0
+            && o.tolerance_high_db.is_finite()
+            && o.tolerance_low_db.is_finite()
+            && o.guard_db >= 0.0
+            && 2.0 * o.guard_db < o.tolerance_high_db - o.tolerance_low_db;
+        if !band_ok {
+            return Err(ShockError::BadTolerance {
+                low_db: o.tolerance_low_db,
+                high_db: o.tolerance_high_db,
+                guard_db: o.guard_db,
             });
         }
+        let odd = |n: u32| n >= 3 && n % 2 == 1;
+        let iteration_ok = o.gain_exponent > 0.0
+            && o.gain_exponent <= 1.0
+            && o.points_per_cycle >= 10.0
+            && o.attempts >= 1;
+        let waves_ok =
+            odd(o.min_half_sines) && odd(o.max_half_sines) && o.max_half_sines >= o.min_half_sines;
+        if let Basis::DampedSines { zeta } = o.basis {
+            if !(zeta > 0.0 && zeta < 1.0) {
+                return Err(ShockError::BadProbability {
+                    name: "damped-sine damping ratio",
+                    value: zeta,
+                });
+            }
+        }
+        if !(iteration_ok && waves_ok && o.points_per_cycle.is_finite()) {
+            return Err(ShockError::BadSynthesis {
+                gain_exponent: o.gain_exponent,
+                points_per_cycle: o.points_per_cycle,
+                min_half_sines: o.min_half_sines,
+                max_half_sines: o.max_half_sines,
+                attempts: o.attempts,
+            });
+        }
+        Ok(())
     }
-    if !(iteration_ok && waves_ok && o.points_per_cycle.is_finite()) {
-        return Err(ShockError::BadSynthesis {
-            gain_exponent: o.gain_exponent,
-            points_per_cycle: o.points_per_cycle,
-            min_half_sines: o.min_half_sines,
-            max_half_sines: o.max_half_sines,
-            attempts: o.attempts,
-        });
-    }
-    Ok(())
 }
 
 /// Half-sines (or damping), delays, signs and first amplitudes (the spec level) of the

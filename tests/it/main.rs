@@ -10,6 +10,7 @@ mod deconvolve;
 mod deconvolve_cli;
 mod flight_records;
 mod foxglove_layout;
+mod hostile;
 mod identify;
 mod layering;
 mod mcap_fixtures;

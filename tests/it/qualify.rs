@@ -46,7 +46,9 @@ fn chain() -> FlightChain {
 #[test]
 fn spec_from_recovered_torques_matches_spec_from_true_torques() {
     let chain = chain();
-    let paths = beco::pipeline::batch::record_files(&[root().join("flight_data")], None).unwrap();
+    let paths = beco::pipeline::batch::record_files(&[root().join("flight_data")], None)
+        .unwrap()
+        .files;
     assert_eq!(paths.len(), 4);
     let flights: Vec<_> = chain
         .analyze_all(&paths, &|_, _| {})

@@ -381,10 +381,11 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary, BatchError> {
             w[0].record
         )));
     }
-    fs::create_dir_all(out).map_err(|e| BatchError::io(out, e))?;
-    let out_abs = super::inputs::absolute(out);
+    // The output may be one of the shards' folders (its records are already there).
+    let _lock = crate::io::OutputLock::acquire(out, &[])?;
+    let out_id = crate::io::FileId::of(out);
     for (dir, summary) in dirs.iter().zip(&summaries) {
-        if super::inputs::absolute(dir) == out_abs {
+        if crate::io::FileId::of(dir) == out_id {
             continue;
         }
         for row in &summary.records {

@@ -1,0 +1,568 @@
+//! Hostile and unusual input, as a user would meet it on the command line (#13): every
+//! run ends with a documented exit code, within a memory limit, and never with a silent
+//! wrong answer. Each test names the row of #13 it guards.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const SPEC: &str = "specs/ranger_final.toml";
+
+fn command(args: &[&str]) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_beco"));
+    command.current_dir(env!("CARGO_MANIFEST_DIR")).args(args);
+    command
+}
+
+fn beco(args: &[&str]) -> Output {
+    command(args).output().unwrap()
+}
+
+/// Runs beco with its address space limited to `limit_bytes` (as `prlimit --as` does),
+/// so that a reservation made from a length field's claim fails as it would on a
+/// machine with that much memory, instead of being granted lazily by overcommit.
+#[cfg(unix)]
+fn beco_limited(args: &[&str], limit_bytes: u64) -> Output {
+    use std::os::unix::process::CommandExt;
+    let mut command = command(args);
+    // SAFETY: setrlimit is async-signal-safe; nothing else runs between fork and exec.
+    unsafe {
+        command.pre_exec(move || {
+            let limit = libc::rlimit {
+                rlim_cur: limit_bytes as libc::rlim_t,
+                rlim_max: limit_bytes as libc::rlim_t,
+            };
+            if libc::setrlimit(libc::RLIMIT_AS, &limit) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    command.output().unwrap()
+}
+
+#[cfg(not(unix))]
+fn beco_limited(args: &[&str], _limit_bytes: u64) -> Output {
+    beco(args)
+}
+
+/// 2 GiB: far more than any of these runs needs, less than the claims they must not honour.
+const LIMIT: u64 = 2 << 30;
+
+fn stderr(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+fn stdout(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stdout).into_owned()
+}
+
+fn fresh_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("beco-hostile-{name}-{}", std::process::id()));
+    let _ = fs::remove_dir_all(&dir);
+    fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn shipped(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("flight_data")
+        .join(name)
+}
+
+/// Exit code, or 128 + signal (as a shell reports it).
+fn code(output: &Output) -> i32 {
+    #[cfg(unix)]
+    {
+        use std::os::unix::process::ExitStatusExt;
+        if let Some(signal) = output.status.signal() {
+            return 128 + signal;
+        }
+    }
+    output.status.code().unwrap_or(-1)
+}
+
+fn path_str(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
+/// The records of an MCAP file's summary section: (offset of the opcode, opcode, length).
+fn summary_records(bytes: &[u8]) -> Vec<(usize, u8, usize)> {
+    let footer = bytes.len() - 37;
+    let start = u64::from_le_bytes(bytes[footer + 9..footer + 17].try_into().unwrap()) as usize;
+    let mut records = Vec::new();
+    let mut at = start;
+    while at < footer {
+        let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+        records.push((at, bytes[at], len));
+        at += 9 + len;
+    }
+    records
+}
+
+/// Clears the summary CRC of an MCAP file (0: not checked), after the summary was edited.
+fn clear_summary_crc(bytes: &mut [u8]) {
+    let footer = bytes.len() - 37;
+    bytes[footer + 25..footer + 29].fill(0);
+}
+
+#[test]
+fn d3_a_string_length_of_4_gib_in_a_25_byte_file_is_refused_not_reserved() {
+    let dir = fresh_dir("d3");
+    let path = dir.join("d3.mcap");
+    let mut bytes = mcap::MAGIC.to_vec();
+    bytes.push(0x01); // header record
+    bytes.extend_from_slice(&8u64.to_le_bytes());
+    bytes.extend_from_slice(&u32::MAX.to_le_bytes()); // profile: 4 GiB claimed
+    bytes.extend_from_slice(b"beco");
+    assert_eq!(bytes.len(), 25);
+    fs::write(&path, &bytes).unwrap();
+    let output = beco_limited(&["replay", path_str(&path)], LIMIT);
+    assert_eq!(code(&output), 3, "{}", stderr(&output));
+    let message = stderr(&output);
+    assert!(
+        message.contains("d3.mcap") && message.contains("claims 4294967295 bytes"),
+        "{message}"
+    );
+}
+
+#[test]
+fn d3_a_string_length_claim_in_the_summary_is_refused_not_reserved() {
+    let dir = fresh_dir("d3-summary");
+    let mut bytes = fs::read(shipped("ranger_vi.mcap")).unwrap();
+    let (at, _, _) = summary_records(&bytes)
+        .into_iter()
+        .find(|&(_, opcode, _)| opcode == 0x04)
+        .unwrap();
+    // Channel: id (2), schema id (2), then the topic's length.
+    bytes[at + 9 + 4..at + 9 + 8].copy_from_slice(&u32::MAX.to_le_bytes());
+    clear_summary_crc(&mut bytes);
+    let path = dir.join("d3s.mcap");
+    fs::write(&path, &bytes).unwrap();
+    let output = beco_limited(&["replay", path_str(&path)], LIMIT);
+    assert_eq!(code(&output), 3, "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains("claims 4294967295 bytes"),
+        "{}",
+        stderr(&output)
+    );
+}
+
+#[test]
+fn d4_statistics_claiming_1e8_messages_reserve_no_more_than_the_file_holds() {
+    let dir = fresh_dir("d4");
+    let record = dir.join("sample.mcap");
+    let made = beco(&[
+        "synth",
+        SPEC,
+        "--schema",
+        "sample",
+        "--out",
+        path_str(&record),
+    ]);
+    assert!(made.status.success(), "{}", stderr(&made));
+    let mut bytes = fs::read(&record).unwrap();
+    let (at, _, _) = summary_records(&bytes)
+        .into_iter()
+        .find(|&(_, opcode, _)| opcode == 0x0B)
+        .unwrap();
+    let body = at + 9;
+    bytes[body..body + 8].copy_from_slice(&100_000_000u64.to_le_bytes());
+    // The channel message counts: after 8 + 2 + 4·4 + 8 + 8 bytes, a u32 byte length,
+    // then (u16 id, u64 count) entries.
+    let map = body + 42;
+    let len = u32::from_le_bytes(bytes[map..map + 4].try_into().unwrap()) as usize;
+    assert!(len >= 10 && len % 10 == 0);
+    for entry in (map + 4..map + 4 + len).step_by(10) {
+        bytes[entry + 2..entry + 10].copy_from_slice(&(1u64 << 28).to_le_bytes());
+    }
+    clear_summary_crc(&mut bytes);
+    let path = dir.join("d4.mcap");
+    fs::write(&path, &bytes).unwrap();
+    let output = beco_limited(&["replay", path_str(&path)], LIMIT);
+    assert_eq!(code(&output), 0, "{}", stderr(&output));
+    assert!(
+        stdout(&output).contains("beco.Sample"),
+        "{}",
+        stdout(&output)
+    );
+}
+
+/// An MCAP of `beco.Sample` messages on `/accel/ch12` at the given log times, with a
+/// summary, written by the mcap crate.
+fn sample_mcap(path: &Path, times_ns: impl Iterator<Item = u64>) {
+    let file = std::io::BufWriter::new(fs::File::create(path).unwrap());
+    let mut writer = mcap::WriteOptions::new()
+        .compression(None)
+        .create(file)
+        .unwrap();
+    let schema = writer
+        .add_schema("beco.Sample", "jsonschema", b"{}")
+        .unwrap();
+    let metadata = std::collections::BTreeMap::new();
+    let channel = writer
+        .add_channel(schema, "/accel/ch12", "json", &metadata)
+        .unwrap();
+    for (k, time) in times_ns.enumerate() {
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: k as u32,
+            log_time: time,
+            publish_time: time,
+        };
+        let data = format!("{{\"value\": {}}}", (k as f64 * 0.01).sin());
+        writer
+            .write_to_known_channel(&header, data.as_bytes())
+            .unwrap();
+    }
+    writer.finish().unwrap();
+}
+
+#[test]
+fn log_times_at_or_beyond_2_pow_63_ns_are_refused_not_clamped() {
+    let dir = fresh_dir("u64-time");
+    let path = dir.join("late.mcap");
+    let start = (1u64 << 63) - 1_000_000;
+    sample_mcap(&path, (0..3000u64).map(|k| start + k * 1000));
+    let output = beco(&["replay", path_str(&path)]);
+    assert_eq!(code(&output), 3, "{}", stdout(&output));
+    assert!(
+        stderr(&output).contains("beyond the 9223372036854775807 ns"),
+        "{}",
+        stderr(&output)
+    );
+    // Just below 2⁶³ the times are read as they are.
+    let path = dir.join("early.mcap");
+    sample_mcap(&path, (0..1000u64).map(|k| start + k * 1000));
+    let output = beco(&["replay", path_str(&path)]);
+    assert_eq!(code(&output), 0, "{}", stderr(&output));
+    assert!(stdout(&output).contains("1000"), "{}", stdout(&output));
+}
+
+/// Runs `command` and waits at most `seconds`; a run still going then is killed and
+/// the test fails (a hang is the defect).
+fn within(mut command: Command, seconds: u64) -> Output {
+    use std::process::Stdio;
+    let mut child = command
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(seconds);
+    while child.try_wait().unwrap().is_none() {
+        if std::time::Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("still running after {seconds} s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
+}
+
+/// The four shipped records copied into a fresh `DIR/recs`.
+fn records_folder(name: &str) -> (PathBuf, PathBuf) {
+    let dir = fresh_dir(name);
+    let recs = dir.join("recs");
+    fs::create_dir_all(&recs).unwrap();
+    for entry in fs::read_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("flight_data")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "mcap") {
+            fs::copy(&path, recs.join(path.file_name().unwrap())).unwrap();
+        }
+    }
+    (dir, recs)
+}
+
+#[cfg(unix)]
+#[test]
+fn d10_symlink_loops_and_second_paths_count_each_flight_once() {
+    use std::os::unix::fs::symlink;
+    let (dir, recs) = records_folder("d10");
+    symlink(".", recs.join("self")).unwrap();
+    fs::create_dir(recs.join("sub")).unwrap();
+    symlink("..", recs.join("sub/up")).unwrap(); // a branching loop
+    fs::hard_link(recs.join("ranger_vi.mcap"), recs.join("sub/vi_again.mcap")).unwrap();
+    symlink("../ranger_vii.mcap", recs.join("sub/vii_link.mcap")).unwrap();
+    let out = dir.join("out");
+    let output = within(
+        command(&["qualify", path_str(&recs), "--out", path_str(&out)]),
+        60,
+    );
+    assert_eq!(code(&output), 0, "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains("qualify: 4 record(s)"),
+        "{}",
+        stderr(&output)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(
+        summary["flights"].as_array().map(Vec::len),
+        Some(4),
+        "{summary}"
+    );
+    // batch counts them once too, and the same file given twice on the command line
+    // (by two paths) is one record.
+    let out = dir.join("batch");
+    let output = within(
+        command(&[
+            "batch",
+            path_str(&recs),
+            path_str(&recs.join("self/ranger_viii.mcap")),
+            "--spec",
+            SPEC,
+            "--out",
+            path_str(&out),
+        ]),
+        60,
+    );
+    assert_eq!(code(&output), 0, "{}", stderr(&output));
+    let summary: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(
+        summary["records"].as_array().map(Vec::len),
+        Some(4),
+        "{summary}"
+    );
+}
+
+/// A command run as the unprivileged user `nobody` when the tests run as root (as CI
+/// does), so that a folder without read permission is unreadable to it.
+#[cfg(unix)]
+fn unprivileged(args: &[&str]) -> Command {
+    use std::os::unix::process::CommandExt;
+    let mut command = command(args);
+    // SAFETY: getuid, setgroups, setgid and setuid are async-signal-safe.
+    unsafe {
+        command.pre_exec(|| {
+            if libc::getuid() == 0
+                && (libc::setgroups(0, std::ptr::null()) != 0
+                    || libc::setgid(65534) != 0
+                    || libc::setuid(65534) != 0)
+            {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    command
+}
+
+#[cfg(unix)]
+#[test]
+fn d16_an_unreadable_subfolder_fails_alone_and_the_others_complete() {
+    use std::os::unix::fs::PermissionsExt;
+    let (dir, recs) = records_folder("d16");
+    let locked = recs.join("locked");
+    fs::create_dir(&locked).unwrap();
+    fs::copy(recs.join("ranger_vi.mcap"), locked.join("hidden.mcap")).unwrap();
+    fs::set_permissions(&locked, fs::Permissions::from_mode(0o000)).unwrap();
+    for d in [&dir, &recs] {
+        fs::set_permissions(d, fs::Permissions::from_mode(0o777)).unwrap();
+    }
+    let out = dir.join("batch");
+    let output = within(
+        unprivileged(&[
+            "batch",
+            path_str(&recs),
+            "--spec",
+            SPEC,
+            "--out",
+            path_str(&out),
+        ]),
+        60,
+    );
+    let summary = fs::read_to_string(out.join("summary.json"));
+    fs::set_permissions(&locked, fs::Permissions::from_mode(0o755)).unwrap();
+    assert_eq!(code(&output), 4, "{}", stderr(&output));
+    let summary: serde_json::Value = serde_json::from_str(&summary.unwrap()).unwrap();
+    let rows = summary["records"].as_array().unwrap();
+    assert_eq!(rows.len(), 5, "{summary}");
+    let failed: Vec<&serde_json::Value> = rows.iter().filter(|r| r["status"] == "failed").collect();
+    assert_eq!(failed.len(), 1, "{summary}");
+    assert_eq!(failed[0]["record"], "locked");
+    assert!(
+        failed[0]["error"]
+            .as_str()
+            .unwrap()
+            .contains("cannot be read"),
+        "{summary}"
+    );
+    fs::set_permissions(&locked, fs::Permissions::from_mode(0o000)).unwrap();
+    let out = dir.join("qualify");
+    let output = within(
+        unprivileged(&["qualify", path_str(&recs), "--out", path_str(&out)]),
+        60,
+    );
+    fs::set_permissions(&locked, fs::Permissions::from_mode(0o755)).unwrap();
+    assert_eq!(code(&output), 4, "{}", stderr(&output));
+    assert!(stderr(&output).contains("locked"), "{}", stderr(&output));
+    assert!(out.join("report.md").is_file());
+}
+
+/// The 25-byte MCAP of D3 and a Statistics-inflated MCAP of D4, written into `dir`.
+fn hostile_mcaps(dir: &Path) {
+    let mut d3 = mcap::MAGIC.to_vec();
+    d3.push(0x01);
+    d3.extend_from_slice(&8u64.to_le_bytes());
+    d3.extend_from_slice(&u32::MAX.to_le_bytes());
+    d3.extend_from_slice(b"beco");
+    fs::write(dir.join("d3.mcap"), &d3).unwrap();
+    let sample = dir.parent().unwrap().join("d4-source.mcap");
+    let made = beco(&[
+        "synth",
+        SPEC,
+        "--schema",
+        "sample",
+        "--out",
+        path_str(&sample),
+    ]);
+    assert!(made.status.success(), "{}", stderr(&made));
+    let mut bytes = fs::read(&sample).unwrap();
+    fs::remove_file(&sample).unwrap();
+    let (at, _, _) = summary_records(&bytes)
+        .into_iter()
+        .find(|&(_, opcode, _)| opcode == 0x0B)
+        .unwrap();
+    let map = at + 9 + 42;
+    let len = u32::from_le_bytes(bytes[map..map + 4].try_into().unwrap()) as usize;
+    for entry in (map + 4..map + 4 + len).step_by(10) {
+        bytes[entry + 2..entry + 10].copy_from_slice(&(1u64 << 28).to_le_bytes());
+    }
+    clear_summary_crc(&mut bytes);
+    fs::write(dir.join("d4.mcap"), &bytes).unwrap();
+}
+
+fn summary_rows(out: &Path) -> Vec<serde_json::Value> {
+    let text = fs::read_to_string(out.join("summary.json")).unwrap();
+    let summary: serde_json::Value = serde_json::from_str(&text).unwrap();
+    summary["records"].as_array().unwrap().clone()
+}
+
+#[test]
+fn d5_a_batch_with_d3_and_d4_records_completes_under_a_memory_limit() {
+    let (dir, recs) = records_folder("d5");
+    let out = dir.join("out");
+    let args = [
+        "batch",
+        path_str(&recs),
+        "--spec",
+        SPEC,
+        "--out",
+        path_str(&out),
+    ];
+    let first = beco_limited(&args, LIMIT);
+    assert_eq!(code(&first), 0, "{}", stderr(&first));
+    hostile_mcaps(&recs);
+    let second = beco_limited(&args, LIMIT);
+    assert_eq!(code(&second), 4, "{}", stderr(&second));
+    let rows = summary_rows(&out);
+    assert_eq!(rows.len(), 6);
+    for row in &rows {
+        let failed = row["record"] == "d3.mcap";
+        assert_eq!(row["status"] == "failed", failed, "{row}");
+    }
+}
+
+#[test]
+fn d5_an_interrupted_batch_leaves_the_previous_summaries_in_place() {
+    let (dir, recs) = records_folder("d5-kill");
+    let out = dir.join("out");
+    let args = [
+        "batch",
+        path_str(&recs),
+        "--spec",
+        SPEC,
+        "--out",
+        path_str(&out),
+    ];
+    let first = beco(&args);
+    assert_eq!(code(&first), 0, "{}", stderr(&first));
+    let before = fs::read(out.join("summary.json")).unwrap();
+    // A record long enough (200 000 samples a channel) to be killed in the middle of.
+    let big = recs.join("long.mcap");
+    let made = beco(&[
+        "synth",
+        SPEC,
+        "--rate",
+        "20000",
+        "--duration",
+        "10",
+        "--out",
+        path_str(&big),
+    ]);
+    assert!(made.status.success(), "{}", stderr(&made));
+    let mut child = command(&args).spawn().unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert_eq!(fs::read(out.join("summary.json")).unwrap(), before);
+    assert!(out.join("summary.csv").is_file());
+    // The killed run left no lock: the next run goes ahead and resumes.
+    let third = beco(&args);
+    assert_eq!(code(&third), 0, "{}", stderr(&third));
+    assert_eq!(summary_rows(&out).len(), 5);
+}
+
+#[cfg(unix)]
+#[test]
+fn d11_a_second_run_into_a_folder_in_use_is_refused_with_a_clear_message() {
+    let (dir, recs) = records_folder("d11");
+    let out = dir.join("out");
+    fs::create_dir_all(&out).unwrap();
+    // Another run holds the folder (as a running beco does).
+    let held = fs::File::open(&out).unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::io::AsRawFd;
+        // SAFETY: flock on a descriptor `held` owns.
+        assert_eq!(unsafe { libc::flock(held.as_raw_fd(), libc::LOCK_EX) }, 0);
+    }
+    let args = [
+        "batch",
+        path_str(&recs),
+        "--spec",
+        SPEC,
+        "--out",
+        path_str(&out),
+    ];
+    let refused = beco(&args);
+    assert_eq!(code(&refused), 2, "{}", stderr(&refused));
+    assert!(
+        stderr(&refused).contains("in use by another beco run"),
+        "{}",
+        stderr(&refused)
+    );
+    assert_eq!(fs::read_dir(&out).unwrap().count(), 0, "nothing written");
+    let refused = beco(&["qualify", path_str(&recs), "--out", path_str(&out)]);
+    assert_eq!(code(&refused), 2, "{}", stderr(&refused));
+    drop(held);
+    let ran = beco(&args);
+    assert_eq!(code(&ran), 0, "{}", stderr(&ran));
+    // Two at once: one of them is refused, the other completes; no record is marked
+    // failed and every folder is whole.
+    let out = dir.join("both");
+    let a = command(
+        &args[..4]
+            .iter()
+            .copied()
+            .chain(["--out", path_str(&out)])
+            .collect::<Vec<_>>(),
+    )
+    .spawn()
+    .unwrap();
+    let b = beco(
+        &args[..4]
+            .iter()
+            .copied()
+            .chain(["--out", path_str(&out)])
+            .collect::<Vec<_>>(),
+    );
+    let a = a.wait_with_output().unwrap();
+    for output in [&a, &b] {
+        assert!([0, 2].contains(&code(output)), "{}", stderr(output));
+    }
+    let rows = summary_rows(&out);
+    assert!(rows.iter().all(|r| r["status"] == "ok"), "{rows:?}");
+}
