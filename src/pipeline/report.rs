@@ -217,6 +217,18 @@ fn flight_path(dir: &Path, flight: &FlightAnalysis, extension: &str) -> PathBuf 
     dir.join(format!("{}.{extension}", flight_stem(flight)))
 }
 
+/// Every file [`write_flight`] writes for a flight, so that they can be checked against
+/// the inputs before anything is written.
+fn flight_paths(dir: &Path, flight: &FlightAnalysis, plots: PlotFormat) -> Vec<PathBuf> {
+    let mut paths = vec![
+        flight_path(dir, flight, "csv"),
+        flight_path(dir, flight, "mcap"),
+        flight_path(dir, flight, "fourier.csv"),
+    ];
+    paths.extend(plots.extension().map(|ext| flight_path(dir, flight, ext)));
+    paths
+}
+
 /// What the run was given, for the summary and the report.
 #[derive(Debug, Clone)]
 pub struct RunInputs {
@@ -242,7 +254,7 @@ pub fn write_run(
     std::fs::create_dir_all(&flights_dir).map_err(|e| PipelineError::io(&flights_dir, e))?;
     let records: Vec<PathBuf> = flights.iter().map(|f| f.path.clone()).collect();
     for flight in flights {
-        for path in flight_paths(&flights_dir, flight, &inputs.plot_extension) {
+        for path in flight_paths(&flights_dir, flight, inputs.plots) {
             crate::io::check_not_input(&path, &records)
                 .map_err(|e| PipelineError::io(&path, std::io::Error::other(e)))?;
         }
@@ -312,7 +324,7 @@ fn write_flight(
         plot_flight(&figure, flight, field_joint)?;
         written.push(figure);
     }
-    let fourier = dir.join(format!("{}.fourier.csv", flight_stem(flight)));
+    let fourier = flight_path(dir, flight, "fourier.csv");
     let recovery = &flight.recovery;
     let output = recovery.primary();
     write_fourier(
