@@ -111,6 +111,12 @@ pub struct UsageError(pub String);
 
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    // faer's own parallelism off for its operator products (the models' matrices are
+    // small; the big dense solve asks for threads itself, and beco is parallel over
+    // records): every thread that multiplies matrices keeps a packing buffer of twice
+    // the L3 cache size, which on a machine with a large shared L3 (480 MiB here) costs
+    // ~1 GB of address space per thread and failed batches under a memory limit.
+    faer::set_global_parallelism(faer::Par::Seq);
     let result = match cli.command {
         Command::Modes(args) => modes::run(args),
         Command::Derive(args) => derive::run(args),

@@ -9,6 +9,13 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
+/// A running item: its deadline, its abandoned flag, its thread.
+type Running = (
+    Option<Instant>,
+    Arc<AtomicBool>,
+    std::thread::JoinHandle<()>,
+);
+
 /// How an item ended.
 #[derive(Debug)]
 pub(crate) enum Ended<T> {
@@ -36,7 +43,10 @@ pub(crate) fn run_with_deadlines<T, W>(
 {
     let jobs = jobs.max(1);
     let (sender, receiver) = mpsc::channel::<(usize, T)>();
-    let mut running: HashMap<usize, (Option<Instant>, Arc<AtomicBool>)> = HashMap::new();
+    // By item: its deadline, its flag, and its thread (joined when its result is in, so
+    // that no more than `jobs` threads are alive with their thread-local buffers; a
+    // matrix product keeps one per thread, of twice the L3 size).
+    let mut running: HashMap<usize, Running> = HashMap::new();
     let mut next = 0;
     while next < count || !running.is_empty() {
         while running.len() < jobs && next < count {
@@ -51,8 +61,8 @@ pub(crate) fn run_with_deadlines<T, W>(
                     let _ = sender.send((index, result));
                 });
             match spawned {
-                Ok(_) => {
-                    running.insert(index, (deadline(index), abandoned));
+                Ok(thread) => {
+                    running.insert(index, (deadline(index), abandoned, thread));
                 }
                 Err(e) => ended(index, Ended::NoThread(e)),
             }
@@ -62,14 +72,16 @@ pub(crate) fn run_with_deadlines<T, W>(
         }
         let wait = running
             .values()
-            .filter_map(|(deadline, _)| *deadline)
+            .filter_map(|(deadline, _, _)| *deadline)
             .min()
             .map_or(Duration::from_secs(3600), |d| {
                 d.saturating_duration_since(Instant::now())
             });
         match receiver.recv_timeout(wait) {
             Ok((index, result)) => {
-                if running.remove(&index).is_some() {
+                if let Some((_, _, thread)) = running.remove(&index) {
+                    // It has sent its result: it ends at once.
+                    let _ = thread.join();
                     ended(index, Ended::Done(result));
                 }
             }
@@ -77,12 +89,12 @@ pub(crate) fn run_with_deadlines<T, W>(
                 let now = Instant::now();
                 let mut expired: Vec<usize> = running
                     .iter()
-                    .filter(|(_, (deadline, _))| deadline.is_some_and(|d| d <= now))
+                    .filter(|(_, (deadline, _, _))| deadline.is_some_and(|d| d <= now))
                     .map(|(&index, _)| index)
                     .collect();
                 expired.sort_unstable();
                 for index in expired {
-                    if let Some((_, abandoned)) = running.remove(&index) {
+                    if let Some((_, abandoned, _)) = running.remove(&index) {
                         abandoned.store(true, Ordering::SeqCst);
                         ended(index, Ended::TimedOut);
                     }

@@ -46,8 +46,12 @@ fn beco_limited(args: &[&str], _limit_bytes: u64) -> Output {
     beco(args)
 }
 
-/// 2 GiB: far more than any of these runs needs, less than the claims they must not honour.
-const LIMIT: u64 = 2 << 30;
+/// 4 GiB (the limit #13 is checked under): more than any of these runs needs, less than
+/// the claims they must not honour. (Not less: on a machine with a large L3 cache, as
+/// this one with 480 MiB, every thread that multiplies matrices with faer keeps a
+/// packing buffer of twice the L3 size, ~1 GB of address space, so that a 2-job batch
+/// needs over 2 GiB.)
+const LIMIT: u64 = 4 << 30;
 
 fn stderr(output: &Output) -> String {
     String::from_utf8_lossy(&output.stderr).into_owned()
