@@ -48,6 +48,8 @@ pub struct Args {
     /// Plot measured and re-predicted θ̈ and the torque with its ±1σ band (.svg, .png).
     #[arg(long)]
     plot: Option<PathBuf>,
+    #[command(flatten)]
+    resolution: super::Resolution,
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
 }
@@ -157,7 +159,7 @@ fn recover_one(
     if let Some(plot) = &args.plot {
         let plot = per_record(plot, path, several);
         let title = record.flight.flight.clone().unwrap_or_else(|| stem(path));
-        recovery.plot(&title, &plot)?;
+        recovery.plot(&title, args.resolution.figure(&plot))?;
         eprintln!("beco: wrote {}", plot.display());
     }
     Ok(summary_row(path, &recovery))

@@ -54,6 +54,8 @@ pub struct Args {
     /// Plot magnitude and phase (.svg or .png).
     #[arg(long, value_name = "FILE")]
     plot: Option<PathBuf>,
+    #[command(flatten)]
+    resolution: super::Resolution,
     /// Accept a model that falls apart into several parts.
     #[arg(long)]
     allow_disconnected: bool,
@@ -85,7 +87,13 @@ pub fn run(args: Args) -> Result<()> {
     };
     print!("{text}");
     if let Some(path) = &args.plot {
-        beco::plot::plot_frf(&freq_hz, &values, &title, &unit, path)?;
+        beco::plot::plot_frf(
+            &freq_hz,
+            &values,
+            &title,
+            &unit,
+            args.resolution.figure(path),
+        )?;
         eprintln!("beco: wrote {}", path.display());
     }
     Ok(())

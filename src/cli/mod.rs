@@ -20,6 +20,7 @@ mod update;
 
 use anyhow::Result;
 use beco::model::{LoadOptions, Model, ModelError};
+use beco::plot::FigureFile;
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -84,6 +85,24 @@ enum Command {
     /// Stage 3: a test transient (wavelets or damped sines) whose SRS meets a spec given
     /// as breakpoints, at rest at both ends, checked against shaker limits.
     Transient(stages::TransientCommand),
+}
+
+/// The resolution of PNG figures, for every command that draws.
+#[derive(Debug, Clone, Copy, clap::Args)]
+pub struct Resolution {
+    /// PNG resolution, dots per inch: figures are laid out at 96 px per inch, so a
+    /// full-width figure is 1750 px wide at the default (SVG figures are vector).
+    #[arg(long, value_name = "DPI", default_value_t = FigureFile::DEFAULT_DPI,
+          value_parser = clap::value_parser!(u32).range(
+              *FigureFile::DPI_RANGE.start() as i64..=*FigureFile::DPI_RANGE.end() as i64))]
+    pub dpi: u32,
+}
+
+impl Resolution {
+    /// The figure at `path` (its format by extension) at this resolution.
+    pub fn figure<'a>(&self, path: &'a std::path::Path) -> FigureFile<'a> {
+        FigureFile::new(path).with_dpi(self.dpi)
+    }
 }
 
 /// Output formats of the reporting commands.

@@ -32,6 +32,8 @@ pub struct Args {
     /// Draw the mode shapes against station, one panel per listed elastic mode (.svg or .png).
     #[arg(long, value_name = "FILE")]
     plot: Option<PathBuf>,
+    #[command(flatten)]
+    resolution: super::Resolution,
     /// Accept a model that falls apart into several parts.
     #[arg(long)]
     allow_disconnected: bool,
@@ -148,7 +150,12 @@ pub fn run(args: Args) -> Result<()> {
             .copied()
             .filter(|&r| !modes.is_rigid(r))
             .collect();
-        beco::plot::mode_shapes(&model, &modes, &elastic_listed, path)?;
+        beco::plot::mode_shapes(
+            &model,
+            &modes,
+            &elastic_listed,
+            args.resolution.figure(path),
+        )?;
         eprintln!("beco: wrote {}", path.display());
     }
     Ok(())

@@ -60,6 +60,8 @@ pub struct Args {
     /// Figures: svg, png, or none (a headless run draws nothing).
     #[arg(long, default_value = "svg")]
     plots: beco::plot::PlotFormat,
+    #[command(flatten)]
+    resolution: super::Resolution,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -134,7 +136,7 @@ pub fn run(args: Args) -> Result<()> {
         target_spec: args.target.clone(),
         options: options_table(&args),
         failures: failures.clone(),
-        plots: args.plots,
+        plots: args.plots.with_dpi(args.resolution.dpi),
     };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create the output folder", args.out.display()))?;

@@ -67,6 +67,8 @@ pub struct Args {
     /// Plot the time histories, one panel per output (.svg or .png).
     #[arg(long, value_name = "FILE")]
     plot: Option<PathBuf>,
+    #[command(flatten)]
+    resolution: super::Resolution,
     /// Accept a model that falls apart into several parts.
     #[arg(long)]
     allow_disconnected: bool,
@@ -131,7 +133,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     if let Some(path) = &args.plot {
         let title = format!("{} at {}", args.force, args.input);
-        beco::plot::plot_time_histories(&model, &response, &title, path)?;
+        beco::plot::plot_time_histories(&model, &response, &title, args.resolution.figure(path))?;
         eprintln!("beco: wrote {}", path.display());
     }
     Ok(())

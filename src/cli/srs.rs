@@ -87,6 +87,8 @@ pub struct Args {
     /// Plot the maximax spectra, log-log (.svg or .png).
     #[arg(long, value_name = "FILE")]
     plot: Option<PathBuf>,
+    #[command(flatten)]
+    resolution: super::Resolution,
     /// Fewest samples per cycle of the highest frequency before the record is upsampled.
     #[arg(long, value_name = "N", default_value_t = 10.0)]
     min_points_per_cycle: f64,
@@ -133,7 +135,12 @@ pub fn run(args: Args) -> Result<()> {
                 )
             })
             .collect();
-        beco::plot::plot_srs(plan.freq_hz(), &lines, args.kind.axis_label(), path)?;
+        beco::plot::plot_srs(
+            plan.freq_hz(),
+            &lines,
+            args.kind.axis_label(),
+            args.resolution.figure(path),
+        )?;
         eprintln!("beco: wrote {}", path.display());
     }
     Ok(())

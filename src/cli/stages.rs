@@ -349,6 +349,8 @@ pub struct SpecCommand {
     /// Plot the envelope and the spec (.svg or .png).
     #[arg(long, value_name = "FILE")]
     plot: Option<PathBuf>,
+    #[command(flatten)]
+    resolution: super::Resolution,
 }
 
 pub fn spec(args: SpecCommand) -> Result<()> {
@@ -427,7 +429,7 @@ pub fn spec(args: SpecCommand) -> Result<()> {
             synthesized: None,
             y_label: &format!("SRS, {}", unit.display()),
         };
-        plot_spec(&spec, &plot, path)?;
+        plot_spec(&spec, &plot, args.resolution.figure(path))?;
         eprintln!("beco: wrote {}", path.display());
     }
     Ok(())
@@ -453,6 +455,8 @@ pub struct TransientCommand {
     /// Plot format.
     #[arg(long, default_value = "svg")]
     plots: PlotFormat,
+    #[command(flatten)]
+    resolution: super::Resolution,
     /// Write the universal file as binary 58b rather than ASCII 58.
     #[arg(long)]
     binary_uff: bool,
@@ -471,7 +475,7 @@ pub fn transient(args: TransientCommand) -> Result<()> {
         .with_context(|| format!("{}: cannot create the output folder", args.out.display()))?;
     let files = TransientFiles {
         unit: unit.clone(),
-        plots: args.plots,
+        plots: args.plots.with_dpi(args.resolution.dpi),
         binary_uff: args.binary_uff,
         node: args.node,
         name: "test transient",

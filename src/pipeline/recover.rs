@@ -205,6 +205,34 @@ impl RecoveredOutput {
         format!("{}_{}", self.name, self.unit_suffix())
     }
 
+    /// The output as figures name it: `θ̈43`, `θ̈43 (ch12)`, `torque 43–44`.
+    pub fn label(&self) -> String {
+        match (self.joint, self.spring) {
+            (Some(joint), _) => {
+                let stem = format!("theta{joint}_ddot");
+                match self
+                    .name
+                    .strip_prefix(&stem)
+                    .and_then(|s| s.strip_prefix('_'))
+                {
+                    Some(channel) if !channel.is_empty() => format!("θ̈{joint} ({channel})"),
+                    _ => format!("θ̈{joint}"),
+                }
+            }
+            (None, Some([a, b])) => format!("torque {a}–{b}"),
+            (None, None) => self.name.clone(),
+        }
+    }
+
+    /// The unit as figures print it: `rad/s²`, `in·lb`, `N·m`.
+    pub fn display_unit(&self) -> &'static str {
+        match self.unit {
+            "rad/s^2" => "rad/s²",
+            "N*m" => "N·m",
+            _ => "in·lb",
+        }
+    }
+
     /// The re-predicted column: `theta43_ddot_predicted_rad_s2`.
     pub fn predicted_column_name(&self) -> String {
         format!("{}_predicted_{}", self.name, self.unit_suffix())
@@ -267,9 +295,13 @@ impl Recovery {
     }
 
     /// Writes measured against re-predicted outputs and the recovered torque with its
-    /// ±1σ band, as SVG or PNG by the extension.
-    pub fn plot(&self, title: &str, path: &std::path::Path) -> Result<(), crate::plot::PlotError> {
-        plot_recovery(self, title, path)
+    /// ±1σ band, as SVG or PNG by the extension (a PNG at the figure's dpi).
+    pub fn plot<'f>(
+        &self,
+        title: &str,
+        figure: impl Into<crate::plot::FigureFile<'f>>,
+    ) -> Result<(), crate::plot::PlotError> {
+        plot_recovery(self, title, figure.into())
     }
 }
 
@@ -1220,12 +1252,12 @@ fn continue_free_decay(
     continuation
 }
 
-/// Measured against re-predicted first output (bias included), and the recovered torque
-/// with its ±1σ band.
+/// Measured against re-predicted first output (bias included), the recovered torque
+/// with its ±1σ band, and that band where it can be seen ([`band_panel`]).
 fn plot_recovery(
     recovery: &Recovery,
     title: &str,
-    path: &std::path::Path,
+    figure: crate::plot::FigureFile<'_>,
 ) -> Result<(), crate::plot::PlotError> {
     use crate::plot::{plot_time_panels, TimePanel, Trace};
     let n = recovery.times_ns.len();
@@ -1238,10 +1270,10 @@ fn plot_recovery(
         TimePanel {
             title: format!(
                 "{title}: {} measured and re-predicted (onset {:.4} s)",
-                output.name,
+                output.label(),
                 recovery.onset_s()
             ),
-            y_label: format!("{}, {}", output.quantity, output.unit),
+            y_label: format!("{}, {}", output.quantity, output.display_unit()),
             traces: vec![
                 trace("measured", &output.measured),
                 trace("re-predicted", &output.predicted),
@@ -1255,11 +1287,50 @@ fn plot_recovery(
             y_label: "torque change, in·lb".into(),
             traces: vec![Trace {
                 band: Some(&band),
-                ..trace("recovered ±1σ", &recovery.torque_in_lb)
+                ..trace("recovered", &recovery.torque_in_lb)
             }],
         },
+        band_panel(recovery, &times, &band, None),
     ];
-    plot_time_panels(path, &panels)
+    plot_time_panels(figure, &panels)
+}
+
+/// The panel that shows the recovered torque's ±1σ band (`band`, at each of `times`)
+/// at a scale where it can be seen, next to a torque step that dwarfs it: given the
+/// recovery's error against the true torque, that error in the band; otherwise the
+/// recovered torque over the last 40 % of the record, after the step.
+pub(crate) fn band_panel<'a>(
+    recovery: &'a Recovery,
+    times: &'a [f64],
+    band: &'a [f64],
+    error_in_lb: Option<&'a [f64]>,
+) -> crate::plot::TimePanel<'a> {
+    use crate::plot::{TimePanel, Trace};
+    let input = recovery.input_joint;
+    let std = recovery.deconvolution.forcing_std;
+    match error_in_lb {
+        Some(error) => TimePanel {
+            title: format!("error of the torque at joint {input}, ±1σ = {std:.0} in·lb"),
+            y_label: "recovered − true torque, in·lb".into(),
+            traces: vec![Trace {
+                band: Some(band),
+                ..Trace::new("recovered − true", times, error)
+            }],
+        },
+        None => {
+            let from = times.len().min(band.len()) * 3 / 5;
+            TimePanel {
+                title: format!(
+                    "torque at joint {input} after the step (last 40 %), ±1σ = {std:.0} in·lb"
+                ),
+                y_label: "torque change, in·lb".into(),
+                traces: vec![Trace {
+                    band: Some(&band[from..]),
+                    ..Trace::new("recovered", &times[from..], &recovery.torque_in_lb[from..])
+                }],
+            }
+        }
+    }
 }
 
 #[cfg(test)]

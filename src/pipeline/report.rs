@@ -6,7 +6,9 @@ use super::qualify::{FlightAnalysis, Qualification};
 use super::{PipelineError, Recovery};
 use crate::flight::csv::{write_csv, Table};
 use crate::flight::{FlightError, McapWriter, SampleTimes};
-use crate::plot::{plot_spec, plot_time_panels, PlotError, PlotFormat, SpecPlot, TimePanel, Trace};
+use crate::plot::{
+    plot_spec, plot_time_panels, FigureFile, PlotError, PlotFormat, SpecPlot, TimePanel, Trace,
+};
 use crate::shock::fourier_amplitude;
 use serde_json::json;
 use std::fmt::Write as _;
@@ -153,10 +155,11 @@ pub fn write_columns_mcap(
     writer.finish()
 }
 
-/// A flight's histories: θ̈ measured and re-predicted, the recovered torque with its
-/// band (and the truth where known), and the target's field-joint transient.
+/// A flight's histories: θ̈ measured and re-predicted, the target's field-joint
+/// transient, the recovered torque with its band (and the truth where known), and the
+/// band where it can be seen (the error against the truth where known).
 pub fn plot_flight(
-    path: &Path,
+    figure: FigureFile<'_>,
     flight: &FlightAnalysis,
     field_joint: u32,
 ) -> Result<(), PlotError> {
@@ -169,13 +172,17 @@ pub fn plot_flight(
     let output = recovery.primary();
     let mut torque = vec![Trace {
         band: Some(&band),
-        ..trace("recovered ±1σ", &times, &recovery.torque_in_lb)
+        ..trace("recovered", &times, &recovery.torque_in_lb)
     }];
     let mut target = vec![trace(
         "from recovered torque",
         &times,
         &flight.carried.accel_rad_s2,
     )];
+    let error: Option<Vec<f64>> = flight.truth.as_ref().map(|truth| {
+        let pairs = recovery.torque_in_lb.iter().zip(&truth.torque_in_lb);
+        pairs.map(|(r, t)| r - t).collect()
+    });
     if let Some(truth) = &flight.truth {
         torque.push(trace("true", &times, &truth.torque_in_lb));
         target.push(trace(
@@ -186,25 +193,30 @@ pub fn plot_flight(
     }
     let panels = [
         TimePanel {
-            title: format!("{}: {} measured and re-predicted", flight.name, output.name),
-            y_label: format!("{}, {}", output.quantity, output.unit),
+            title: format!(
+                "{}: {} measured and re-predicted",
+                flight.name,
+                output.label()
+            ),
+            y_label: format!("{}, {}", output.quantity, output.display_unit()),
             traces: vec![
                 trace("measured", &times, &output.measured),
                 trace("re-predicted", &times, &output.predicted),
             ],
         },
         TimePanel {
-            title: format!("recovered torque at joint {}", recovery.input_joint),
-            y_label: "in·lb".into(),
-            traces: torque,
-        },
-        TimePanel {
             title: format!("target field joint θ̈{field_joint}"),
-            y_label: "rad/s²".into(),
+            y_label: "angular acceleration, rad/s²".into(),
             traces: target,
         },
+        TimePanel {
+            title: format!("recovered torque at joint {}", recovery.input_joint),
+            y_label: "torque change, in·lb".into(),
+            traces: torque,
+        },
+        super::recover::band_panel(recovery, &times, &band, error.as_deref()),
     ];
-    plot_time_panels(path, &panels)
+    plot_time_panels(figure, &panels)
 }
 
 /// A file name stem for a flight: its record's file stem.
@@ -321,7 +333,7 @@ fn write_flight(
     let mut written = vec![csv, mcap];
     if let Some(extension) = plots.extension() {
         let figure = flight_path(dir, flight, extension);
-        plot_flight(&figure, flight, field_joint)?;
+        plot_flight(plots.figure(&figure), flight, field_joint)?;
         written.push(figure);
     }
     let fourier = flight_path(dir, flight, "fourier.csv");
@@ -463,7 +475,7 @@ fn write_spec(
         synthesized: Some(&transient.srs),
         y_label: "SRS of field-joint angular acceleration, rad/s² (Q = 10)",
     };
-    plot_spec(spec, &plot, &figure)?;
+    plot_spec(spec, &plot, plots.figure(&figure))?;
     written.push(figure);
     Ok(written)
 }

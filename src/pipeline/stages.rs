@@ -620,7 +620,7 @@ pub fn write_transient_files(
     let mut written = vec![csv, mcap, uff_path];
     if let Some(extension) = files.plots.extension() {
         let plot = dir.join(format!("transient.{extension}"));
-        plot_time_panels(&plot, &panels)?;
+        plot_time_panels(files.plots.figure(&plot), &panels)?;
         written.push(plot);
     }
     super::report::write_fourier(

@@ -1,6 +1,9 @@
-//! Plots (SVG or PNG, by the file's extension), drawn with `plotters`, text through a
-//! pure-Rust rasterizer (`ab_glyph`) with DejaVu Sans embedded in the binary (no system
-//! fonts or libraries), written atomically.
+//! Plots (SVG or PNG, by the file's extension), written atomically. Every figure is
+//! drawn once as SVG with `plotters` (text measured with `ab_glyph`); a PNG is that SVG
+//! rasterized by `resvg` at the [`FigureFile`]'s resolution (default
+//! [`FigureFile::DEFAULT_DPI`], a full-width figure 1750 px wide), its text shaped
+//! with DejaVu Sans embedded in the binary: no system fonts or libraries, and the two
+//! formats look alike.
 //!
 //! Plotting is the cargo feature `plot` (on by default). Without it every function here
 //! returns [`PlotError::Disabled`], and the crate does not depend on `plotters`.
@@ -31,6 +34,60 @@ pub use disabled::{
 
 use crate::model::Model;
 use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+
+/// Where a figure goes and, for a PNG, at what resolution. The format is the file's
+/// extension (`.svg` or `.png`). Figures are laid out in SVG pixels (1/96 inch, the CSS
+/// pixel); a PNG has `dpi / 96` pixels per SVG pixel.
+#[derive(Debug, Clone, Copy)]
+pub struct FigureFile<'a> {
+    path: &'a Path,
+    dpi: u32,
+}
+
+impl<'a> FigureFile<'a> {
+    /// PNG resolution unless told otherwise: a full-width figure (1120 SVG pixels) is
+    /// 1750 px wide, a two-column print at 150 dpi.
+    pub const DEFAULT_DPI: u32 = 150;
+    /// The resolutions accepted: enough for a thumbnail, bounded so that a figure's
+    /// pixels stay under ~130 MB.
+    pub const DPI_RANGE: std::ops::RangeInclusive<u32> = 24..=600;
+
+    pub fn new(path: &'a Path) -> Self {
+        FigureFile {
+            path,
+            dpi: Self::DEFAULT_DPI,
+        }
+    }
+
+    /// The same file at `dpi` (clamped to [`Self::DPI_RANGE`]; the CLI refuses others).
+    pub fn with_dpi(self, dpi: u32) -> Self {
+        FigureFile {
+            dpi: dpi.clamp(*Self::DPI_RANGE.start(), *Self::DPI_RANGE.end()),
+            ..self
+        }
+    }
+
+    pub fn path(&self) -> &'a Path {
+        self.path
+    }
+
+    pub fn dpi(&self) -> u32 {
+        self.dpi
+    }
+}
+
+impl<'a> From<&'a Path> for FigureFile<'a> {
+    fn from(path: &'a Path) -> Self {
+        FigureFile::new(path)
+    }
+}
+
+impl<'a> From<&'a PathBuf> for FigureFile<'a> {
+    fn from(path: &'a PathBuf) -> Self {
+        FigureFile::new(path)
+    }
+}
 
 /// Errors of plotting.
 #[derive(Debug, thiserror::Error)]
@@ -58,12 +115,14 @@ impl From<std::io::Error> for PlotError {
     }
 }
 
-/// Which figures a run draws: SVG, PNG, or none (headless runs).
+/// Which figures a run draws: SVG, PNG (at a resolution), or none (headless runs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum PlotFormat {
     #[default]
     Svg,
-    Png,
+    Png {
+        dpi: u32,
+    },
     None,
 }
 
@@ -72,8 +131,24 @@ impl PlotFormat {
     pub fn extension(self) -> Option<&'static str> {
         match self {
             PlotFormat::Svg => Some("svg"),
-            PlotFormat::Png => Some("png"),
+            PlotFormat::Png { .. } => Some("png"),
             PlotFormat::None => None,
+        }
+    }
+
+    /// The same format with PNGs at `dpi` (SVG and none are unchanged).
+    pub fn with_dpi(self, dpi: u32) -> Self {
+        match self {
+            PlotFormat::Png { .. } => PlotFormat::Png { dpi },
+            other => other,
+        }
+    }
+
+    /// The figure at `path` in this format's resolution.
+    pub fn figure(self, path: &Path) -> FigureFile<'_> {
+        match self {
+            PlotFormat::Png { dpi } => FigureFile::new(path).with_dpi(dpi),
+            _ => FigureFile::new(path),
         }
     }
 }
@@ -83,7 +158,9 @@ impl std::str::FromStr for PlotFormat {
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
             "svg" => Ok(PlotFormat::Svg),
-            "png" => Ok(PlotFormat::Png),
+            "png" => Ok(PlotFormat::Png {
+                dpi: FigureFile::DEFAULT_DPI,
+            }),
             "none" => Ok(PlotFormat::None),
             other => Err(format!("`{other}`: plots are svg, png or none")),
         }
@@ -210,49 +287,66 @@ pub fn main_line(model: &Model) -> Vec<bool> {
 #[cfg(not(feature = "plot"))]
 mod disabled {
     //! The plot functions of a build without the `plot` feature: each says so.
-    use super::{PlacementFigure, PlotError, SpecPlot, TimePanel};
+    use super::{FigureFile, PlacementFigure, PlotError, SpecPlot, TimePanel};
     use crate::modal::Modes;
     use crate::model::Model;
     use crate::response::Response;
     use crate::shock::Specification;
     use faer::c64;
-    use std::path::Path;
 
-    fn disabled(path: &Path) -> Result<(), PlotError> {
+    fn disabled<'f>(figure: impl Into<FigureFile<'f>>) -> Result<(), PlotError> {
         Err(PlotError::Disabled {
-            path: path.display().to_string(),
+            path: figure.into().path().display().to_string(),
         })
     }
 
-    pub fn mode_shapes(_: &Model, _: &Modes, _: &[usize], path: &Path) -> Result<(), PlotError> {
-        disabled(path)
+    pub fn mode_shapes<'f>(
+        _: &Model,
+        _: &Modes,
+        _: &[usize],
+        figure: impl Into<FigureFile<'f>>,
+    ) -> Result<(), PlotError> {
+        disabled(figure)
     }
-    pub fn plot_time_panels(path: &Path, _: &[TimePanel<'_>]) -> Result<(), PlotError> {
-        disabled(path)
+    pub fn plot_time_panels<'f>(
+        figure: impl Into<FigureFile<'f>>,
+        _: &[TimePanel<'_>],
+    ) -> Result<(), PlotError> {
+        disabled(figure)
     }
-    pub fn plot_time_histories(
+    pub fn plot_time_histories<'f>(
         _: &Model,
         _: &Response,
         _: &str,
-        path: &Path,
+        figure: impl Into<FigureFile<'f>>,
     ) -> Result<(), PlotError> {
-        disabled(path)
+        disabled(figure)
     }
-    pub fn plot_frf(_: &[f64], _: &[c64], _: &str, _: &str, path: &Path) -> Result<(), PlotError> {
-        disabled(path)
+    pub fn plot_frf<'f>(
+        _: &[f64],
+        _: &[c64],
+        _: &str,
+        _: &str,
+        figure: impl Into<FigureFile<'f>>,
+    ) -> Result<(), PlotError> {
+        disabled(figure)
     }
-    pub fn plot_srs(
+    pub fn plot_srs<'f>(
         _: &[f64],
         _: &[(String, Vec<f64>)],
         _: &str,
-        path: &Path,
+        figure: impl Into<FigureFile<'f>>,
     ) -> Result<(), PlotError> {
-        disabled(path)
+        disabled(figure)
     }
-    pub fn plot_spec(_: &Specification, _: &SpecPlot, path: &Path) -> Result<(), PlotError> {
-        disabled(path)
+    pub fn plot_spec<'f>(
+        _: &Specification,
+        _: &SpecPlot,
+        figure: impl Into<FigureFile<'f>>,
+    ) -> Result<(), PlotError> {
+        disabled(figure)
     }
-    pub fn plot_placement(_: &PlacementFigure<'_>, path: &Path) -> Result<(), PlotError> {
+    pub fn plot_placement(_: &PlacementFigure<'_>, path: &std::path::Path) -> Result<(), PlotError> {
         disabled(path)
     }
 }

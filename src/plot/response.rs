@@ -1,21 +1,22 @@
 //! Plots of responses: time histories and FRFs (SVG or PNG by extension, atomic).
 
-use super::figures::{draw_panels, plot_time_panels};
-use super::{PlotError, TimePanel, Trace};
+use super::figures::{
+    chart, draw_panels, log_axis, log_tick_label, plot_time_panels, style_mesh, tick_label, PALETTE,
+};
+use super::{FigureFile, PlotError, TimePanel, Trace};
 use crate::model::Model;
 use crate::response::Response;
 use faer::c64;
 use plotters::prelude::*;
-use std::path::Path;
 
-const LINE: RGBColor = RGBColor(31, 90, 170);
+const LINE: RGBColor = PALETTE[0];
 
 /// One panel per output of `response`, against time.
-pub fn plot_time_histories(
+pub fn plot_time_histories<'f>(
     model: &Model,
     response: &Response,
     title: &str,
-    path: &Path,
+    figure: impl Into<FigureFile<'f>>,
 ) -> Result<(), PlotError> {
     let times: Vec<f64> = (0..response.len()).map(|k| response.time_s(k)).collect();
     let panels: Vec<TimePanel> = response
@@ -31,16 +32,16 @@ pub fn plot_time_histories(
             }
         })
         .collect();
-    plot_time_panels(path, &panels)
+    plot_time_panels(figure, &panels)
 }
 
 /// Magnitude (log scale) and phase (degrees) of an FRF against frequency.
-pub fn plot_frf(
+pub fn plot_frf<'f>(
     freq_hz: &[f64],
     values: &[c64],
     title: &str,
     unit: &str,
-    path: &Path,
+    figure: impl Into<FigureFile<'f>>,
 ) -> Result<(), PlotError> {
     let (f_min, f_max) = match (freq_hz.first(), freq_hz.last()) {
         (Some(&a), Some(&b)) if b > a => (a, b),
@@ -62,22 +63,16 @@ pub fn plot_frf(
     } else {
         (m_lo / 10.0, m_lo * 10.0)
     };
-    draw_panels(path, 2, |panel, area| {
-        let mut builder = ChartBuilder::on(area);
-        builder
-            .margin(8)
-            .x_label_area_size(36)
-            .y_label_area_size(70);
+    draw_panels(figure, 2, |panel, area| {
         if panel == 0 {
-            let mut chart = builder
-                .caption(format!("{title}: magnitude"), ("sans-serif", 16))
-                .build_cartesian_2d(f_min..f_max, (m_lo..m_hi).log_scale())
+            let mut chart = chart(area, format!("{title}: magnitude"))
+                .build_cartesian_2d(f_min..f_max, log_axis(m_lo, m_hi))
                 .map_err(|e| e.to_string())?;
-            chart
-                .configure_mesh()
+            style_mesh(&mut chart.configure_mesh())
                 .x_desc("frequency, Hz")
                 .y_desc(format!("|H|, {unit}"))
-                .y_label_formatter(&|v| format!("{v:.1e}"))
+                .x_label_formatter(&|v| tick_label(*v, f_max - f_min))
+                .y_label_formatter(&|v| log_tick_label(*v))
                 .draw()
                 .map_err(|e| e.to_string())?;
             let points = freq_hz
@@ -88,14 +83,14 @@ pub fn plot_frf(
                 .draw_series(LineSeries::new(points, LINE.stroke_width(1)))
                 .map_err(|e| e.to_string())?;
         } else {
-            let mut chart = builder
-                .caption(format!("{title}: phase"), ("sans-serif", 16))
+            let mut chart = chart(area, format!("{title}: phase"))
                 .build_cartesian_2d(f_min..f_max, -180.0..180.0)
                 .map_err(|e| e.to_string())?;
-            chart
-                .configure_mesh()
+            style_mesh(&mut chart.configure_mesh())
                 .x_desc("frequency, Hz")
                 .y_desc("phase, deg")
+                .x_label_formatter(&|v| tick_label(*v, f_max - f_min))
+                .y_label_formatter(&|v| tick_label(*v, 360.0))
                 .draw()
                 .map_err(|e| e.to_string())?;
             let points = freq_hz

@@ -1,39 +1,34 @@
 //! Log-log plots of shock response spectra and test specifications (SVG or PNG by
 //! extension, atomic).
 
-use super::figures::{draw_panels, log_tick_label};
-use super::{PlotError, SpecPlot};
+use super::figures::{chart, draw_legend, draw_panels, log_axis, log_tick_label, style_mesh};
+use super::{FigureFile, PlotError, SpecPlot};
 use crate::shock::Specification;
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
-use std::path::Path;
 
 const LINE: RGBColor = RGBColor(31, 90, 170);
-const FLIGHT: RGBColor = RGBColor(150, 150, 150);
+const FLIGHT: RGBColor = RGBColor(140, 140, 140);
 const ENVELOPE: RGBColor = RGBColor(220, 110, 20);
 const SPEC: RGBColor = RGBColor(0, 0, 0);
 const SYNTHESIZED: RGBColor = RGBColor(200, 30, 30);
 
 /// One log-log panel per named spectrum, against natural frequency. Values at or below
 /// zero are drawn at the bottom of the axis (a log axis has no zero).
-pub fn plot_srs(
+pub fn plot_srs<'f>(
     freq_hz: &[f64],
     spectra: &[(String, Vec<f64>)],
     y_label: &str,
-    path: &Path,
+    figure: impl Into<FigureFile<'f>>,
 ) -> Result<(), PlotError> {
     let (f_lo, f_hi) = log_range(freq_hz.iter().copied());
-    draw_panels(path, spectra.len(), |panel, area| {
+    draw_panels(figure, spectra.len(), |panel, area| {
         let (name, values) = &spectra[panel];
         let (y_lo, y_hi) = log_range(values.iter().copied());
-        let mut chart = ChartBuilder::on(area)
-            .caption(format!("SRS: {name}"), ("sans-serif", 16))
-            .margin(8)
-            .x_label_area_size(36)
-            .y_label_area_size(70)
-            .build_cartesian_2d((f_lo..f_hi).log_scale(), (y_lo..y_hi).log_scale())
+        let mut chart = chart(area, format!("SRS: {name}"))
+            .build_cartesian_2d(log_axis(f_lo, f_hi), log_axis(y_lo, y_hi))
             .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
+        style_mesh(&mut chart.configure_mesh())
             .x_desc("natural frequency, Hz")
             .y_desc(y_label)
             .x_label_formatter(&|v| log_tick_label(*v))
@@ -50,8 +45,12 @@ pub fn plot_srs(
 
 /// One log-log panel: each flight's SRS (thin grey), the envelope with its margin
 /// (orange), the straight-line spec (black) with its tolerance band (dashed) and the
-/// synthesized transient's SRS (red) when given, with a legend.
-pub fn plot_spec(spec: &Specification, plot: &SpecPlot, path: &Path) -> Result<(), PlotError> {
+/// synthesized transient's SRS (red) when given, with a legend naming each.
+pub fn plot_spec<'f>(
+    spec: &Specification,
+    plot: &SpecPlot,
+    figure: impl Into<FigureFile<'f>>,
+) -> Result<(), PlotError> {
     let f = &spec.freq_hz;
     let (f_lo, f_hi) = log_range(f.iter().copied());
     let band = |db: f64| -> Vec<(f64, f64)> {
@@ -69,24 +68,17 @@ pub fn plot_spec(spec: &Specification, plot: &SpecPlot, path: &Path) -> Result<(
         all.chain(high.iter().map(|p| p.1))
             .chain(low.iter().map(|p| p.1)),
     );
-    draw_panels(path, 1, |_, area| {
-        let mut chart = ChartBuilder::on(area)
-            .caption(
-                format!(
-                    "Test spec: {} envelope of {} flight(s) + {} dB",
-                    spec.kind.name(),
-                    spec.flights,
-                    spec.margin_db
-                ),
-                ("sans-serif", 16),
-            )
-            .margin(8)
-            .x_label_area_size(36)
-            .y_label_area_size(70)
-            .build_cartesian_2d((f_lo..f_hi).log_scale(), (y_lo..y_hi).log_scale())
+    draw_panels(figure, 1, |_, area| {
+        let title = format!(
+            "Test spec: {} envelope of {} flight(s) + {} dB",
+            spec.kind.name(),
+            spec.flights,
+            spec.margin_db
+        );
+        let mut chart = chart(area, title)
+            .build_cartesian_2d(log_axis(f_lo, f_hi), log_axis(y_lo, y_hi))
             .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
+        style_mesh(&mut chart.configure_mesh())
             .x_desc("natural frequency, Hz")
             .y_desc(plot.y_label)
             .x_label_formatter(&|v| log_tick_label(*v))
@@ -97,7 +89,9 @@ pub fn plot_spec(spec: &Specification, plot: &SpecPlot, path: &Path) -> Result<(
             f.iter().zip(v).map(|(&x, &y)| (x, y.max(y_lo))).collect()
         };
         let key = |color: RGBColor| {
-            move |(x, y): (i32, i32)| PathElement::new(vec![(x, y), (x + 20, y)], color)
+            move |(x, y): (i32, i32)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            }
         };
         for (i, (_, values)) in plot.flights.iter().enumerate() {
             let series = chart
@@ -120,8 +114,14 @@ pub fn plot_spec(spec: &Specification, plot: &SpecPlot, path: &Path) -> Result<(
             .map_err(|e| e.to_string())?
             .label("spec")
             .legend(key(SPEC));
-        for edge in [&low, &high] {
-            chart
+        // A spec plotted alone (`beco spec`) has no tolerance band: no dashed lines.
+        let edges = if plot.band_db == (0.0, 0.0) {
+            Vec::new()
+        } else {
+            vec![&low, &high]
+        };
+        for (i, edge) in edges.into_iter().enumerate() {
+            let series = chart
                 .draw_series(DashedLineSeries::new(
                     edge.iter().copied(),
                     6,
@@ -129,6 +129,21 @@ pub fn plot_spec(spec: &Specification, plot: &SpecPlot, path: &Path) -> Result<(
                     SPEC.stroke_width(1),
                 ))
                 .map_err(|e| e.to_string())?;
+            if i == 0 {
+                series
+                    .label(format!(
+                        "tolerance {:+}/{:+} dB",
+                        plot.band_db.0, plot.band_db.1
+                    ))
+                    .legend(|(x, y)| {
+                        DashedPathElement::new(
+                            vec![(x, y), (x + 20, y)],
+                            6,
+                            4,
+                            SPEC.stroke_width(1),
+                        )
+                    });
+            }
         }
         if let Some(values) = plot.synthesized {
             chart
@@ -137,14 +152,8 @@ pub fn plot_spec(spec: &Specification, plot: &SpecPlot, path: &Path) -> Result<(
                 .label("synthesized")
                 .legend(key(SYNTHESIZED));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::LowerRight)
-            .draw()
-            .map_err(|e| e.to_string())?;
-        Ok(())
+        // Upper left: the spectra rise from low levels at the low frequencies.
+        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)
     })
 }
 

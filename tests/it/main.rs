@@ -8,6 +8,7 @@ mod cli_spec;
 mod cli_synthesis;
 mod deconvolve;
 mod deconvolve_cli;
+mod figures;
 mod flight_records;
 mod foxglove_layout;
 mod hostile;
