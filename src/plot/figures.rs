@@ -52,7 +52,7 @@ fn register_fonts() -> bool {
 /// The drawing area of one panel.
 pub(crate) type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
 
-/// Draws a figure of `panels` panels, two a row (one panel: the full width), as SVG
+/// Draws a figure of `panels` panels, two a row (a lone panel: the full width), as SVG
 /// or, by the file's extension, as a PNG rasterized from that SVG at the figure's dpi.
 pub(crate) fn draw_panels<'f>(
     figure: impl Into<FigureFile<'f>>,
@@ -90,8 +90,14 @@ pub(crate) fn draw_panels<'f>(
     {
         let root = SVGBackend::with_string(&mut svg, (FIGURE_WIDTH, height)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| draw_error(e.to_string()))?;
-        let areas = root.split_evenly((rows, columns));
-        for (i, area) in areas.iter().enumerate().take(panels) {
+        // Two panels a row; an odd last panel takes its row's whole width (no empty
+        // cell beside it).
+        let mut areas = Vec::with_capacity(panels);
+        for (row, band) in root.split_evenly((rows, 1)).into_iter().enumerate() {
+            let in_row = (panels - row * columns).min(columns);
+            areas.extend(band.split_evenly((1, in_row)));
+        }
+        for (i, area) in areas.iter().enumerate() {
             draw(i, &area.margin(4, 4, 6, 6)).map_err(draw_error)?;
         }
         root.present().map_err(|e| draw_error(e.to_string()))?;
