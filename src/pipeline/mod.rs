@@ -13,6 +13,7 @@ pub mod placement;
 pub mod qualify;
 pub mod recover;
 pub mod report;
+pub mod report_html;
 pub mod stages;
 
 pub use cache::PlanCache;

@@ -309,6 +309,9 @@ pub fn write_run(
     crate::io::write_bytes(&report, markdown.as_bytes())
         .map_err(|e| PipelineError::io(&report, e))?;
     written.push(report);
+    written.push(super::report_html::write_report_html(
+        dir, &markdown, flights, inputs,
+    )?);
     // Flights of an earlier run into this folder that this run does not have.
     crate::io::remove_previous(&flights_dir, &written)
         .map_err(|e| PipelineError::io(&flights_dir, e))?;
@@ -678,28 +681,7 @@ fn report_markdown(
         transient.velocity.last().copied().unwrap_or(0.0),
         transient.displacement.last().copied().unwrap_or(0.0),
     );
-    let _ = writeln!(
-        md,
-        "| quantity | peak | shaker limit | |\n|---|---|---|---|"
-    );
-    let limit = |quantity: &str| qualification.limits.iter().find(|l| l.quantity == quantity);
-    for (quantity, unit, value) in [
-        ("acceleration", "rad/s²", transient.peak_accel),
-        ("velocity", "rad/s", transient.peak_velocity),
-        ("displacement", "rad", transient.peak_displacement),
-    ] {
-        let (limit_text, verdict) = match limit(quantity) {
-            Some(l) => (
-                format!("{:.4e}", l.limit),
-                if l.pass { "pass" } else { "**exceeds**" },
-            ),
-            None => ("not given".to_string(), ""),
-        };
-        let _ = writeln!(
-            md,
-            "| {quantity} | {value:.4e} {unit} | {limit_text} | {verdict} |"
-        );
-    }
+    write_peaks_table(&mut md, qualification);
     if let Some(ext) = figures {
         let _ = writeln!(md, "\n![test transient](transient.{ext})\n");
     }
@@ -719,29 +701,39 @@ fn report_markdown(
     md
 }
 
+/// The flights table; the column of the error against the truth only when some flight
+/// has its truth (no empty column).
 fn write_flight_table(md: &mut String, flights: &[FlightAnalysis], ext: &str) {
     let _ = writeln!(md, "## Flights\n");
+    let any_truth = flights.iter().any(|f| f.truth.is_some());
+    let (truth_header, truth_rule) = if any_truth {
+        (" torque error vs truth |", "---|")
+    } else {
+        ("", "")
+    };
     let _ = writeln!(
         md,
-        "| flight | λ / max\\|H\\|² | residual (rad/s² RMS) | noise (rad/s² RMS) | torque peak (in·lb) | 1σ (in·lb) | field joint peak (rad/s²) | torque error vs truth |\n|---|---|---|---|---|---|---|---|"
+        "| flight | λ / max\\|H\\|² | residual (rad/s² RMS) | noise (rad/s² RMS) | torque peak, signed (in·lb) | 1σ (in·lb) | field joint peak, signed (rad/s²) |{truth_header}\n|---|---|---|---|---|---|---|{truth_rule}"
     );
     for flight in flights {
         let d = &flight.recovery.deconvolution;
-        let truth = flight.truth.as_ref().map_or("—".to_string(), |t| {
-            format!("{:.1} %", 100.0 * t.torque_relative_error)
-        });
+        let truth = match (&flight.truth, any_truth) {
+            (Some(t), _) => format!(" {:.1} % |", 100.0 * t.torque_relative_error),
+            (None, true) => " — |".to_string(),
+            (None, false) => String::new(),
+        };
         let _ = writeln!(
             md,
-            "| [{}](flights/{}.{ext}) | {:.2e} ({}) | {:.2e} | {:.2e} | {:.0} | {:.0} | {:.3} | {truth} |",
+            "| [{}](flights/{}.{ext}) | {:.2e} ({}) | {:.2e} | {:.2e} | {:.0} | {:.0} | {:.3} |{truth}",
             flight.name,
             flight_stem(flight),
             d.lambda_relative,
             d.criterion,
             d.residual_rms,
             d.noise_rms,
-            flight.recovery.torque_peak_in_lb(),
+            signed_peak(&flight.recovery.torque_in_lb),
             d.forcing_std,
-            flight.carried.accel_peak_rad_s2(),
+            signed_peak(&flight.carried.accel_rad_s2),
         );
     }
     let _ = writeln!(md);
@@ -756,7 +748,7 @@ fn write_spec_section(md: &mut String, qualification: &Qualification) {
     let _ = writeln!(
         md,
         "Maximax absolute-acceleration SRS of the field-joint transient, enveloped by the {}{factor}, plus {:+.1} dB margin, written as straight lines on log-log axes through these breakpoints:\n",
-        spec.kind.name(),
+        spec.kind.describe(),
         spec.margin_db,
     );
     let _ = writeln!(
@@ -769,6 +761,44 @@ fn write_spec_section(md: &mut String, qualification: &Qualification) {
         let _ = writeln!(md, "| {:.2} | {:.4} | {slope} |", b.freq_hz, b.level);
     }
     let _ = writeln!(md);
+}
+
+/// The test transient's peaks, each against its shaker limit (with its unit) where one
+/// was given; without any limit, no limit columns.
+fn write_peaks_table(md: &mut String, qualification: &Qualification) {
+    let transient = &qualification.transient;
+    let limits = &qualification.limits;
+    if limits.is_empty() {
+        let _ = writeln!(md, "| quantity | peak |\n|---|---|");
+    } else {
+        let _ = writeln!(
+            md,
+            "| quantity | peak | shaker limit | verdict |\n|---|---|---|---|"
+        );
+    }
+    for (quantity, unit, value) in [
+        ("acceleration", "rad/s²", transient.peak_accel),
+        ("velocity", "rad/s", transient.peak_velocity),
+        ("displacement", "rad", transient.peak_displacement),
+    ] {
+        let limit = limits.iter().find(|l| l.quantity == quantity);
+        let columns = match (limit, limits.is_empty()) {
+            (_, true) => String::new(),
+            (Some(l), false) => format!(
+                " {:.4e} {unit} | {} |",
+                l.limit,
+                if l.pass { "pass" } else { "**exceeds**" }
+            ),
+            (None, false) => " not given | — |".to_string(),
+        };
+        let _ = writeln!(md, "| {quantity} | {value:.4e} {unit} |{columns}");
+    }
+    if limits.is_empty() {
+        let _ = writeln!(
+            md,
+            "\nNo shaker limits were given (`--shaker-accel`, `--shaker-velocity`, `--shaker-displacement`)."
+        );
+    }
 }
 
 fn write_truth_section(md: &mut String, qualification: &Qualification) {
@@ -785,6 +815,14 @@ fn write_truth_section(md: &mut String, qualification: &Qualification) {
         min(&truth.line_difference_db),
         max(&truth.line_difference_db),
     );
+}
+
+/// The value of largest magnitude, with its sign (the BECO torque step is negative).
+fn signed_peak(values: &[f64]) -> f64 {
+    values
+        .iter()
+        .copied()
+        .fold(0.0, |peak, v| if v.abs() > peak.abs() { v } else { peak })
 }
 
 fn min(values: &[f64]) -> f64 {

@@ -23,6 +23,7 @@ mod qualify;
 mod readme_examples;
 mod recover_bounds;
 mod replay_cli;
+mod report_html;
 mod response_cli;
 mod sensors;
 mod shock;
