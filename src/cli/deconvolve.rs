@@ -6,9 +6,11 @@ use super::{load_model, Format, UsageError};
 use anyhow::{Context, Result};
 use beco::flight::{read_record, FlightRecord, ReadOptions};
 use beco::model::Model;
+use beco::pipeline::monte_carlo::{self, MonteCarloOptions, TorqueSpread};
 use beco::pipeline::recover::{EndTreatment, Outputs, Preprocessing};
 use beco::pipeline::report;
 use beco::pipeline::{Recoverer, Recovery};
+use beco::update::Distribution;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 
@@ -22,6 +24,8 @@ pub struct Args {
     spec: PathBuf,
     #[command(flatten)]
     deconvolution: super::DeconvolutionArgs,
+    #[command(flatten)]
+    monte_carlo: super::MonteCarloArgs,
     /// What the record gives, comma-separated, deconvolved together by noise-weighted
     /// least squares: a point name or joint id (its angular acceleration, from its
     /// accelerometers), a spring `A-B` (the torque k·(θA − θB) it carries, from its
@@ -41,8 +45,10 @@ pub struct Args {
     #[arg(long, default_value_t = 6.0)]
     onset_sigma: f64,
     /// Write the torque: .csv (`time_s`, `torque_in_lb`, `torque_std_in_lb`,
-    /// `torque_lo_in_lb`, `torque_hi_in_lb`) or .mcap (derived channels, the spec
-    /// attached). With several records, the record's name is added to the file name.
+    /// `torque_lo_in_lb`, `torque_hi_in_lb`; with --monte-carlo also
+    /// `torque_model_std_in_lb`, `torque_model_bias_in_lb` and `torque_total_std_in_lb`)
+    /// or .mcap (derived channels, the spec attached). With several records, the
+    /// record's name is added to the file name.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Plot measured and re-predicted θ̈ and the torque with its ±1σ band (.svg, .png).
@@ -103,11 +109,19 @@ pub fn run(args: Args) -> Result<()> {
             ..Preprocessing::default()
         })
         .with_outputs(outputs)?;
+    let monte_carlo = args.monte_carlo.plan(&model)?;
     let several = args.records.len() > 1;
     let mut rows = Vec::new();
     let mut failures = 0usize;
     for path in &args.records {
-        match recover_one(&args, &model, &recoverer, path, several) {
+        match recover_one(
+            &args,
+            &model,
+            &recoverer,
+            monte_carlo.as_ref(),
+            path,
+            several,
+        ) {
             Ok(row) => rows.push(row),
             Err(error) => {
                 if !several {
@@ -137,6 +151,7 @@ fn recover_one(
     args: &Args,
     model: &Model,
     recoverer: &Recoverer,
+    monte_carlo: Option<&(Distribution, MonteCarloOptions)>,
     path: &Path,
     several: bool,
 ) -> Result<Value> {
@@ -147,12 +162,33 @@ fn recover_one(
     for warning in &recovery.warnings {
         eprintln!("beco: warning: {}: {warning}", path.display());
     }
+    let spread = monte_carlo.map(|(distribution, options)| {
+        let label = path.display().to_string();
+        let spread = monte_carlo::torque_spread(
+            recoverer,
+            distribution,
+            &record,
+            &recovery,
+            *options,
+            &super::monte_carlo_progress(&label),
+        );
+        if spread.failed > 0 {
+            eprintln!(
+                "beco: warning: {}: {} of {} Monte Carlo samples failed and are left out; the first: {}",
+                path.display(),
+                spread.failed,
+                options.samples,
+                spread.first_failure.as_deref().unwrap_or("")
+            );
+        }
+        spread
+    });
     if let Some(out) = &args.out {
         let out = per_record(out, path, several);
         if extension(&out) == "mcap" {
             write_mcap(&out, model, &record, &recovery)?;
         } else {
-            write_csv(&out, &recovery)?;
+            write_csv(&out, &recovery, spread.as_ref())?;
         }
         eprintln!("beco: wrote {}", out.display());
     }
@@ -162,7 +198,19 @@ fn recover_one(
         recovery.plot(&title, args.resolution.figure(&plot))?;
         eprintln!("beco: wrote {}", plot.display());
     }
-    Ok(summary_row(path, &recovery))
+    let mut row = summary_row(path, &recovery);
+    if let Some(spread) = &spread {
+        row["monte_carlo"] = json!({
+            "samples": spread.samples,
+            "failed": spread.failed,
+            "seed": args.monte_carlo.mc_seed,
+            "model_std_peak_in_lb": spread.model_std_peak_in_lb,
+            "model_std_rms_in_lb": spread.model_std_rms_in_lb,
+            "model_bias_peak_in_lb": spread.model_bias_peak_in_lb(),
+            "noise_std_in_lb": spread.noise_std_in_lb,
+        });
+    }
+    Ok(row)
 }
 
 /// Each output: its name, quantity, unit, channels, weight, noise, residual, bias and
@@ -250,8 +298,16 @@ fn print_summary(args: &Args, rows: &[Value], band: (f64, f64)) -> Result<()> {
                 band.0, band.1
             );
             println!(
-                "{:<28} {:>16} {:>10} {:>12} {:>10} {:>10} {:>10} {:>9}  notes",
-                "record", "onset s (src)", "λ", "criterion", "residual", "noise", "peak", "±1σ"
+                "{:<28} {:>16} {:>10} {:>12} {:>10} {:>10} {:>10} {:>9} {:>9}  notes",
+                "record",
+                "onset s (src)",
+                "λ",
+                "criterion",
+                "residual",
+                "noise",
+                "peak",
+                "±1σ",
+                "model σ"
             );
             for row in rows {
                 let record = row["record"].as_str().unwrap_or("");
@@ -281,8 +337,11 @@ fn print_summary(args: &Args, rows: &[Value], band: (f64, f64)) -> Result<()> {
                         format!("{:.3e}", number("noise_rms_rad_s2")),
                     )
                 };
+                let model_std = row["monte_carlo"]["model_std_peak_in_lb"]
+                    .as_f64()
+                    .map_or_else(|| "-".to_string(), |s| format!("{s:.1}"));
                 println!(
-                    "{record:<28} {onset:>16} {:>10.3e} {:>12} {residual:>10} {noise:>10} {:>10.1} {:>9.1}  {}",
+                    "{record:<28} {onset:>16} {:>10.3e} {:>12} {residual:>10} {noise:>10} {:>10.1} {:>9.1} {model_std:>9}  {}",
                     number("lambda_relative"),
                     row["criterion"].as_str().unwrap_or(""),
                     number("torque_peak_in_lb"),
@@ -299,17 +358,30 @@ fn print_summary(args: &Args, rows: &[Value], band: (f64, f64)) -> Result<()> {
     Ok(())
 }
 
-fn write_csv(path: &Path, recovery: &Recovery) -> Result<()> {
+fn write_csv(path: &Path, recovery: &Recovery, spread: Option<&TorqueSpread>) -> Result<()> {
     let mut text =
-        String::from("time_s,torque_in_lb,torque_std_in_lb,torque_lo_in_lb,torque_hi_in_lb\n");
+        String::from("time_s,torque_in_lb,torque_std_in_lb,torque_lo_in_lb,torque_hi_in_lb");
+    if spread.is_some() {
+        text += ",torque_model_std_in_lb,torque_model_bias_in_lb,torque_total_std_in_lb";
+    }
+    text += "\n";
     let std = recovery.deconvolution.forcing_std;
     for (n, torque) in recovery.torque_in_lb.iter().enumerate() {
         text += &format!(
-            "{},{torque:?},{std:?},{:?},{:?}\n",
+            "{},{torque:?},{std:?},{:?},{:?}",
             beco::flight::format_seconds(recovery.times_ns[n] - recovery.times_ns[0]),
             torque - std,
             torque + std,
         );
+        if let Some(spread) = spread {
+            let model = spread.model_std_in_lb[n];
+            text += &format!(
+                ",{model:?},{:?},{:?}",
+                spread.model_bias_in_lb[n],
+                model.hypot(std)
+            );
+        }
+        text.push('\n');
     }
     beco::io::write_bytes(path, text.as_bytes())
         .with_context(|| format!("{}: cannot write", path.display()))

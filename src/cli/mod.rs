@@ -275,6 +275,73 @@ impl DeconvolutionArgs {
     }
 }
 
+/// The Monte Carlo over model uncertainty that `deconvolve` and `qualify` share.
+#[derive(Debug, clap::Args)]
+pub struct MonteCarloArgs {
+    /// Run N samples of the model uncertainty the spec states (its `[update]` posterior,
+    /// else its `[uncertainty]`) through the chain, and report the model part of the
+    /// spread beside the noise part.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub monte_carlo: usize,
+    /// Seed of the Monte Carlo's draws.
+    #[arg(long, value_name = "SEED", default_value_t = 1)]
+    pub mc_seed: u64,
+}
+
+/// Most Monte Carlo samples accepted (each is a full recovery).
+const MONTE_CARLO_MAX: usize = 1_000_000;
+
+impl MonteCarloArgs {
+    /// The distribution of `model` to sample and the options, `None` without
+    /// `--monte-carlo`; a usage error when the spec states no uncertainty.
+    pub fn plan(
+        &self,
+        model: &Model,
+    ) -> Result<
+        Option<(
+            beco::update::Distribution,
+            beco::pipeline::monte_carlo::MonteCarloOptions,
+        )>,
+    > {
+        if self.monte_carlo == 0 {
+            return Ok(None);
+        }
+        if self.monte_carlo < 2 || self.monte_carlo > MONTE_CARLO_MAX {
+            return Err(UsageError(format!(
+                "--monte-carlo {}: give 2 to {MONTE_CARLO_MAX} samples",
+                self.monte_carlo
+            ))
+            .into());
+        }
+        let modes = beco::modal::solve(model)?;
+        let elastic = modes.len() - modes.rigid_count;
+        let distribution = beco::update::Distribution::of_spec(model, elastic).ok_or_else(|| {
+            UsageError(format!(
+                "{}: --monte-carlo: the spec states no model uncertainty; give it an [uncertainty] table (see the README)",
+                model.origin()
+            ))
+        })?;
+        Ok(Some((
+            distribution,
+            beco::pipeline::monte_carlo::MonteCarloOptions {
+                samples: self.monte_carlo,
+                seed: self.mc_seed,
+            },
+        )))
+    }
+}
+
+/// A progress line on stderr every tenth of the samples.
+pub fn monte_carlo_progress(label: &str) -> impl Fn(usize, usize) + Sync + '_ {
+    let last = std::sync::atomic::AtomicUsize::new(0);
+    move |done, all| {
+        let tenth = done * 10 / all.max(1);
+        if last.fetch_max(tenth, std::sync::atomic::Ordering::Relaxed) < tenth {
+            eprintln!("beco: {label}: Monte Carlo {done}/{all}");
+        }
+    }
+}
+
 /// Parses a frequency band `LO:HI` (Hz, 0 ≤ LO < HI).
 fn parse_band(text: &str) -> Result<(f64, f64)> {
     let parsed = text.split_once(':').and_then(|(lo, hi)| {

@@ -4,6 +4,7 @@
 use super::UsageError;
 use anyhow::{Context, Result};
 use beco::pipeline::batch::record_files;
+use beco::pipeline::monte_carlo::{self, ChainDistributions, ChainSpread};
 use beco::pipeline::qualify::{self, DerivationOptions, FlightChain, SpectrumOptions};
 use beco::pipeline::report::{self, RunInputs};
 use beco::shock::SpecOptions;
@@ -28,6 +29,8 @@ pub struct Args {
     out: PathBuf,
     #[command(flatten)]
     deconvolution: super::DeconvolutionArgs,
+    #[command(flatten)]
+    monte_carlo: super::MonteCarloArgs,
     /// What the records give, comma-separated (as `deconvolve --output`): joints
     /// (their accelerometers), springs `A-B` (their strain gauges), sensor names, `all`.
     #[arg(long, default_value = "adapter_accelerometers")]
@@ -129,8 +132,10 @@ pub fn run(args: Args) -> Result<()> {
         });
     }
     let freq_hz = chain.spectrum.frequencies_hz()?;
-    let qualification = qualify::derive(&freq_hz, &flights, &derivation)?;
+    let mut qualification = qualify::derive(&freq_hz, &flights, &derivation)?;
     report_progress(&qualification);
+    qualification.model_uncertainty =
+        model_uncertainty(&args, &chain, &flights, &derivation, &qualification)?;
     let inputs = RunInputs {
         source_spec: args.spec.clone(),
         target_spec: args.target.clone(),
@@ -178,6 +183,59 @@ fn check_derivation(derivation: &DerivationOptions, flights: usize) -> Result<()
         .into()),
         other => Ok(other?),
     }
+}
+
+/// The Monte Carlo of `--monte-carlo`: the flown vehicle's model uncertainty, and the
+/// target's where its spec states one.
+fn model_uncertainty(
+    args: &Args,
+    chain: &FlightChain,
+    flights: &[qualify::FlightAnalysis],
+    derivation: &DerivationOptions,
+    qualification: &qualify::Qualification,
+) -> Result<Option<ChainSpread>> {
+    let Some((source, options)) = args.monte_carlo.plan(chain.recoverer.model())? else {
+        return Ok(None);
+    };
+    let target = match args.monte_carlo.plan(chain.carrier.model()) {
+        Ok(plan) => plan.map(|(d, _)| d),
+        Err(_) => None,
+    };
+    let started = Instant::now();
+    let spread = monte_carlo::chain_spread(
+        chain,
+        flights,
+        &derivation.spec,
+        ChainDistributions {
+            source: &source,
+            target: target.as_ref(),
+        },
+        &qualification.specification.level,
+        options,
+        &super::monte_carlo_progress("qualify"),
+    )?;
+    eprintln!(
+        "beco: Monte Carlo: {} samples in {:.1} s{}; specification level 1σ: model up to {:.2} dB, noise up to {:.2} dB",
+        options.samples,
+        started.elapsed().as_secs_f64(),
+        if target.is_some() { " (flown vehicle and target)" } else { " (flown vehicle; the target's spec states no uncertainty)" },
+        spread.model.worst_std_db(),
+        spread.noise.worst_std_db()
+    );
+    if spread.model.failed + spread.noise.failed > 0 {
+        eprintln!(
+            "beco: warning: {} model and {} noise samples failed and are left out; the first: {}",
+            spread.model.failed,
+            spread.noise.failed,
+            spread
+                .model
+                .first_failure
+                .as_deref()
+                .or(spread.noise.first_failure.as_deref())
+                .unwrap_or("")
+        );
+    }
+    Ok(Some(spread))
 }
 
 fn report_progress(q: &qualify::Qualification) {
@@ -266,6 +324,13 @@ fn options_table(args: &Args) -> Vec<(String, String)> {
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
     .collect();
+    if args.monte_carlo.monte_carlo > 0 {
+        rows.push((
+            "monte_carlo".into(),
+            args.monte_carlo.monte_carlo.to_string(),
+        ));
+        rows.push(("mc_seed".into(), args.monte_carlo.mc_seed.to_string()));
+    }
     rows.extend(
         args.transient
             .options_table(&beco::pipeline::stages::LevelUnit::rad_s2()),

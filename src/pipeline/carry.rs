@@ -45,7 +45,38 @@ impl Carrier {
     pub fn new(model: &Model, input: &str, field_joint: &str) -> Result<Carrier, PipelineError> {
         let input = model.resolve_point(input)?;
         let field = model.resolve_point(field_joint)?;
-        let modes = modal::solve(model)?;
+        Carrier::with_modes(model, modal::solve(model)?, input, field)
+    }
+
+    /// The same carrier (input and field joint) on another model of the same vehicle
+    /// (same joints and springs; other values), whose modes are `modes`: a sample of a
+    /// Monte Carlo.
+    pub fn with_model(&self, model: &Model, modes: Modes) -> Result<Carrier, PipelineError> {
+        let same = model.joints.len() == self.model.joints.len()
+            && model
+                .joints
+                .iter()
+                .zip(&self.model.joints)
+                .all(|(a, b)| a.id == b.id)
+            && model.springs.len() == self.model.springs.len();
+        if !same {
+            return Err(PipelineError::Record {
+                record: model.origin.clone(),
+                problem: format!(
+                    "not a model of the vehicle of {} (its joints or springs differ)",
+                    self.model.origin
+                ),
+            });
+        }
+        Carrier::with_modes(model, modes, self.input, self.field)
+    }
+
+    fn with_modes(
+        model: &Model,
+        modes: Modes,
+        input: usize,
+        field: usize,
+    ) -> Result<Carrier, PipelineError> {
         let mut outputs = vec![Output::Acceleration(field)];
         for spring in model
             .springs

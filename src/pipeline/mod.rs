@@ -10,6 +10,7 @@ mod cache;
 pub mod carry;
 mod deadline;
 pub mod placement;
+pub mod monte_carlo;
 pub mod qualify;
 pub mod recover;
 pub mod report;

@@ -131,12 +131,7 @@ impl FlightChain {
         let record = read_record(path, &ReadOptions::default())?;
         let recovery = self.recoverer.recover(&record)?;
         let carried = self.carrier.carry(&recovery.torque_in_lb, recovery.dt_s)?;
-        let plan = self.srs_plans.get_or_make(recovery.dt_s.to_bits(), || {
-            self.spectrum.plan(recovery.dt_s)
-        })?;
-        let srs = |accel: &[f64]| -> Result<Vec<f64>, PipelineError> {
-            Ok(plan.run(accel)?.absacc.overall.maximax())
-        };
+        let srs = |accel: &[f64]| self.srs(accel, recovery.dt_s);
         let srs_rad_s2 = srs(&carried.accel_rad_s2)?;
         let truth = match truth_torque(&record, recovery.times_ns.len()) {
             Some(torque_in_lb) => {
@@ -160,6 +155,15 @@ impl FlightChain {
             srs_rad_s2,
             truth,
         })
+    }
+
+    /// The maximax absolute-acceleration SRS of a field-joint acceleration sampled
+    /// every `dt_s` (the plan made once per step).
+    pub fn srs(&self, accel_rad_s2: &[f64], dt_s: f64) -> Result<Vec<f64>, PipelineError> {
+        let plan = self
+            .srs_plans
+            .get_or_make(dt_s.to_bits(), || self.spectrum.plan(dt_s))?;
+        Ok(plan.run(accel_rad_s2)?.absacc.overall.maximax())
     }
 
     /// Every record, in parallel; `progress` is told of each as it finishes. The
@@ -252,6 +256,8 @@ pub struct Qualification {
     pub limits: Vec<LimitCheck>,
     /// The specification the true torques give, when every flight carries its truth.
     pub truth: Option<TruthComparison>,
+    /// The spread from model uncertainty and from noise (`--monte-carlo`), where run.
+    pub model_uncertainty: Option<super::monte_carlo::ChainSpread>,
 }
 
 /// The specification from true torques against the one from recovered torques.
@@ -319,6 +325,7 @@ pub fn derive(
         specification,
         transient,
         truth,
+        model_uncertainty: None,
     })
 }
 

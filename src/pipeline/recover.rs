@@ -336,21 +336,89 @@ pub struct Recoverer {
 
 impl Recoverer {
     pub fn new(model: &Model, options: RecoveryOptions) -> Result<Recoverer, PipelineError> {
-        let input = model.resolve_point(&options.input)?;
         let modes = modal::solve(model)?;
-        let decay_s = decay_time_s(model, &modes);
         let plans_of_outputs = resolve_outputs(model, &split_names(&options.output))?;
+        Recoverer::assemble(model, modes, options, plans_of_outputs)
+    }
+
+    fn assemble(
+        model: &Model,
+        modes: Modes,
+        options: RecoveryOptions,
+        plans_of_outputs: Vec<OutputPlan>,
+    ) -> Result<Recoverer, PipelineError> {
+        let input = model.resolve_point(&options.input)?;
         Ok(Recoverer {
             model: model.clone(),
+            decay_s: decay_time_s(model, &modes),
             modes,
             input,
             options,
             preprocessing: Preprocessing::default(),
             outputs: Outputs::Joint,
             plans_of_outputs,
-            decay_s,
             plans: PlanCache::default(),
         })
+    }
+
+    /// The same recoverer (options, preparation, outputs) on another model of the same
+    /// vehicle (same joints, points and sensors; other stiffnesses, inertias or
+    /// damping), whose modes are `modes`: a sample of a Monte Carlo.
+    pub fn with_model(&self, model: &Model, modes: Modes) -> Result<Recoverer, PipelineError> {
+        let joints = |m: &Model| m.joints().iter().map(|j| j.id).collect::<Vec<_>>();
+        let springs = |m: &Model| m.springs().iter().map(|s| (s.a, s.b)).collect::<Vec<_>>();
+        if joints(model) != joints(&self.model)
+            || springs(model) != springs(&self.model)
+            || model.sensors() != self.model.sensors()
+            || modes.joint_ids.len() < model.joints().len()
+        {
+            return Err(PipelineError::Record {
+                record: model.origin().to_string(),
+                problem: format!(
+                    "not a model of the vehicle of {} (its joints, springs or sensors differ)",
+                    self.model.origin()
+                ),
+            });
+        }
+        let mut recoverer = Recoverer::assemble(
+            model,
+            modes,
+            self.options.clone(),
+            self.plans_of_outputs.clone(),
+        )?;
+        recoverer.preprocessing = self.preprocessing;
+        recoverer.outputs = self.outputs.clone();
+        Ok(recoverer)
+    }
+
+    /// A realization of the recovered torque's noise part for `recovery` (made by this
+    /// recoverer): white measurement noise at the σ the deconvolution found (per
+    /// output), seeded by `seed` and `stream`, through the same filter (same λ), in·lb
+    /// per record sample. Its standard deviation is the recovery's `forcing_std`.
+    pub fn noise_realization(
+        &self,
+        recovery: &Recovery,
+        seed: u64,
+        stream: u64,
+    ) -> Result<Vec<f64>, PipelineError> {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution as _, Normal};
+        let m = recovery.times_ns.len();
+        let plan = self.plan(m, recovery.dt_s)?;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(stream);
+        let sigmas = &recovery.deconvolution.noise_rms_outputs;
+        let noise: Vec<Vec<f64>> = sigmas
+            .iter()
+            .map(|&sigma| {
+                let unit = Normal::new(0.0, 1.0).expect("unit normal");
+                let mut n: Vec<f64> = (0..m).map(|_| sigma * unit.sample(&mut rng)).collect();
+                n.resize(plan.len(), 0.0);
+                n
+            })
+            .collect();
+        let views: Vec<&[f64]> = noise.iter().map(|v| v.as_slice()).collect();
+        Ok(plan.filter_outputs(&views, m, &recovery.deconvolution)?)
     }
 
     /// The same recoverer with another preparation.

@@ -2,6 +2,7 @@
 //! time histories and a plot; the specification's tables and plots; `summary.json`
 //! and `report.md`. Every file is written atomically.
 
+use super::monte_carlo::ChainSpread;
 use super::qualify::{FlightAnalysis, Qualification};
 use super::{PipelineError, Recovery};
 use crate::flight::csv::{write_csv, Table};
@@ -298,6 +299,9 @@ pub fn write_run(
             name: "qualification test transient",
         },
     )?);
+    if let Some(spread) = &qualification.model_uncertainty {
+        written.push(write_monte_carlo_csv(dir, qualification, spread)?);
+    }
     let summary = dir.join("summary.json");
     let json = summary_json(flights, qualification, inputs);
     let text = serde_json::to_string_pretty(&json).expect("a JSON value serializes");
@@ -614,6 +618,7 @@ fn summary_json(
             "final_displacement_rad": transient.displacement.last(),
             "shaker_limits": qualification.limits,
         },
+        "monte_carlo": qualification.model_uncertainty.as_ref().map(monte_carlo_json),
         "truth_comparison": qualification.truth.as_ref().map(|t| json!({
             "worst_db": t.worst_db(),
             "level_difference_db": t.level_difference_db,
@@ -686,6 +691,9 @@ fn report_markdown(
         let _ = writeln!(md, "\n![test transient](transient.{ext})\n");
     }
     write_truth_section(&mut md, qualification);
+    if let Some(spread) = &qualification.model_uncertainty {
+        write_monte_carlo_section(&mut md, flights, spread);
+    }
     let _ = writeln!(md, "## Options\n");
     let _ = writeln!(md, "| option | value |\n|---|---|");
     for (name, value) in &inputs.options {
@@ -823,6 +831,100 @@ fn signed_peak(values: &[f64]) -> f64 {
         .iter()
         .copied()
         .fold(0.0, |peak, v| if v.abs() > peak.abs() { v } else { peak })
+}
+
+fn monte_carlo_json(spread: &ChainSpread) -> serde_json::Value {
+    json!({
+        "samples": spread.model.samples,
+        "failed": spread.model.failed,
+        "first_failure": spread.model.first_failure,
+        "target_sampled": spread.target_sampled,
+        "worst_model_std_db": spread.model.worst_std_db(),
+        "worst_noise_std_db": spread.noise.worst_std_db(),
+        "model": spread.model,
+        "noise": spread.noise,
+        "total_std_db": spread.total_std_db,
+        "torque": spread.torque,
+    })
+}
+
+fn write_monte_carlo_section(md: &mut String, flights: &[FlightAnalysis], spread: &ChainSpread) {
+    let _ = writeln!(md, "## Model uncertainty (Monte Carlo)\n");
+    let _ = writeln!(
+        md,
+        "{} samples of the flown vehicle's model uncertainty{} (the spec's `[update]` posterior, else its `[uncertainty]`), each through recovery, carry, SRS and envelope; {} noise realizations through the nominal chain (the same λ).{}\n",
+        spread.model.samples,
+        if spread.target_sampled { " and the target's" } else { "" },
+        spread.noise.samples,
+        if spread.model.failed + spread.noise.failed > 0 {
+            format!(
+                " **{} model and {} noise samples failed** and are left out (first: {}).",
+                spread.model.failed,
+                spread.noise.failed,
+                spread.model.first_failure.as_deref().or(spread.noise.first_failure.as_deref()).unwrap_or("")
+            )
+        } else {
+            String::new()
+        }
+    );
+    let _ = writeln!(
+        md,
+        "| flight | torque 1σ, noise (in·lb) | torque 1σ, model: peak / RMS (in·lb) | model mean − nominal, peak (in·lb) |\n|---|---|---|---|"
+    );
+    for (flight, t) in flights.iter().zip(&spread.torque) {
+        let _ = writeln!(
+            md,
+            "| {} | {:.0} | {:.0} / {:.0} | {:.0} |",
+            flight.name,
+            t.noise_std_in_lb,
+            t.model_std_peak_in_lb,
+            t.model_std_rms_in_lb,
+            t.model_bias_peak_in_lb()
+        );
+    }
+    let worst = |values: &[f64]| {
+        values
+            .iter()
+            .zip(&spread.freq_hz)
+            .fold(
+                (0.0f64, f64::NAN),
+                |(a, f), (&v, &g)| if v > a { (v, g) } else { (a, f) },
+            )
+    };
+    let (model, model_at) = worst(&spread.model.std_db);
+    let (noise, noise_at) = worst(&spread.noise.std_db);
+    let (total, total_at) = worst(&spread.total_std_db);
+    let _ = writeln!(
+        md,
+        "\nSpread of the specification level (envelope plus margin), 1σ in dB: model up to **{model:.2} dB** (at {model_at:.1} Hz), noise up to {noise:.2} dB (at {noise_at:.1} Hz), both up to {total:.2} dB (at {total_at:.1} Hz); per frequency in `monte_carlo.csv`.\n"
+    );
+}
+
+/// The specification's spread per frequency: `monte_carlo.csv`.
+fn write_monte_carlo_csv(
+    dir: &Path,
+    qualification: &Qualification,
+    spread: &ChainSpread,
+) -> Result<PathBuf, PipelineError> {
+    let path = dir.join("monte_carlo.csv");
+    let mut text = String::from(
+        "frequency_hz,level_rad_s2,model_mean_db,model_std_db,model_p05_db,model_p95_db,noise_std_db,total_std_db\n",
+    );
+    for (j, f) in spread.freq_hz.iter().enumerate() {
+        let _ = writeln!(
+            text,
+            "{f:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?}",
+            qualification.specification.level[j],
+            spread.model.mean_db[j],
+            spread.model.std_db[j],
+            spread.model.p05_db[j],
+            spread.model.p95_db[j],
+            spread.noise.std_db[j],
+            spread.total_std_db[j]
+        );
+    }
+    crate::io::write_bytes(&path, text.as_bytes()).map_err(|e| PipelineError::io(&path, e))?;
+    Ok(path)
 }
 
 fn min(values: &[f64]) -> f64 {

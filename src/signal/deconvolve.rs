@@ -109,6 +109,10 @@ pub struct Deconvolution {
     pub forcing_std: f64,
     /// Effective degrees of freedom resolved, `Σ filter factors`.
     pub effective_dof: f64,
+    /// The filter factors on the plan's in-band bins (what λ made of the data):
+    /// [`DeconvolutionPlan::filter_outputs`] applies them to other data.
+    #[serde(skip)]
+    pub filter: Vec<f64>,
 }
 
 /// Points of the λ grid over `LAMBDA_MIN..LAMBDA_MAX` (× max P) for the L-curve.
@@ -453,7 +457,61 @@ impl DeconvolutionPlan {
             noise_estimated: estimated,
             forcing_std: variance.sqrt(),
             effective_dof: trace,
+            filter: filter.to_vec(),
         }
+    }
+
+    /// The forcing that `measured` (one series per output, the first `recorded`
+    /// samples measured) gives through the filter of `done`, a deconvolution made by
+    /// this plan: the same λ, the same output weights. Linear in `measured`: measurement
+    /// noise alone gives a realization of the forcing's noise part.
+    pub fn filter_outputs(
+        &self,
+        measured: &[&[f64]],
+        recorded: usize,
+        done: &Deconvolution,
+    ) -> Result<Vec<f64>, SignalError> {
+        let q = self.outputs();
+        if measured.len() != q
+            || done.output_weights.len() != q
+            || done.filter.len() != self.band_bins.len()
+        {
+            return Err(SignalError::Lengths(format!(
+                "{} measurements and a deconvolution of {} outputs and {} filter bins given to a plan of {q} outputs and {} bins",
+                measured.len(),
+                done.output_weights.len(),
+                done.filter.len(),
+                self.band_bins.len()
+            )));
+        }
+        if measured
+            .iter()
+            .any(|x| x.len() > self.len() || x.len() < recorded)
+            || recorded == 0
+        {
+            return Err(SignalError::Lengths(format!(
+                "measurements of {recorded} recorded samples for a plan of {}",
+                self.len()
+            )));
+        }
+        let spectra: Vec<Vec<c64>> = measured.iter().map(|x| self.fft.forward(x)).collect();
+        let combined = Combined::new(
+            self,
+            &spectra,
+            &done.output_weights,
+            &done.noise_rms_outputs,
+            recorded,
+        );
+        let mut forcing_spectrum = vec![c64::new(0.0, 0.0); spectra[0].len()];
+        for (j, &k) in self.band_bins.iter().enumerate() {
+            let p = combined.data.power[j];
+            if done.filter[j] != 0.0 && p != 0.0 {
+                forcing_spectrum[k] = combined.cross[j] * (done.filter[j] / p);
+            }
+        }
+        let mut forcing = self.fft.inverse(&forcing_spectrum);
+        forcing.truncate(recorded);
+        Ok(forcing)
     }
 }
 

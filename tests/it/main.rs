@@ -19,6 +19,7 @@ mod model_updating;
 mod modes_large;
 mod modes_memorandum;
 mod modes_oracles;
+mod monte_carlo;
 mod qualify;
 mod readme_examples;
 mod recover_bounds;
