@@ -108,11 +108,11 @@ fn noise_realizations_have_the_deconvolutions_sigma() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// One uncertain spring of σ = 3 %: the Monte Carlo's σ of the torque against
-/// `|∂T/∂θ|·σ` by central differences.
+/// One uncertain spring of σ = 0.5 % (small enough for the recovery to be linear in
+/// it): the Monte Carlo's σ of the torque against `|∂T/∂θ|·σ` by central differences.
 #[test]
 fn the_model_spread_is_the_linear_propagation_for_a_small_sigma() {
-    let sigma = 0.03;
+    let sigma = 0.005;
     let nominal = ranger_with(&format!(
         "[uncertainty]\nsprings = [ {{ between = [44, 45], sigma_pct = {} }} ]\n",
         sigma * 100.0
@@ -154,14 +154,10 @@ fn the_model_spread_is_the_linear_propagation_for_a_small_sigma() {
     assert_eq!((spread.samples, spread.failed), (400, 0));
     let (mc, lin) = (rms(&spread.model_std_in_lb), rms(&linear));
     assert!(
-        (mc / lin - 1.0).abs() < 0.12,
+        (mc / lin - 1.0).abs() < 0.1,
         "Monte Carlo σ RMS {mc:.1} in·lb against linear {lin:.1}"
     );
-    assert!(
-        lin > 0.1 * spread.noise_std_in_lb,
-        "the spring must matter: {lin} against noise {}",
-        spread.noise_std_in_lb
-    );
+    assert!(lin > 1.0, "the spring must matter: {lin} in·lb");
     assert_eq!(spread.noise_std_in_lb, recovery.deconvolution.forcing_std);
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -341,9 +337,12 @@ fn deconvolve_and_qualify_take_monte_carlo() {
     assert!(String::from_utf8_lossy(&run.stderr).contains("[uncertainty]"));
 
     let out = dir.join("out");
+    let (second, _) = record_of(&true_vehicle(&nominal), 9, &dir);
+    let second = second.display().to_string();
     let run = beco(&[
         "qualify",
         &record,
+        &second,
         "--monte-carlo",
         "12",
         "--plots",
