@@ -501,6 +501,7 @@ impl DeconvolutionPlan {
             &done.output_weights,
             &done.noise_rms_outputs,
             recorded,
+            false,
         );
         let mut forcing_spectrum = vec![c64::new(0.0, 0.0); spectra[0].len()];
         for (j, &k) in self.band_bins.iter().enumerate() {
