@@ -421,7 +421,7 @@ fn write_mcap(
     Ok(())
 }
 
-fn extension(path: &Path) -> String {
+pub(super) fn extension(path: &Path) -> String {
     path.extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default()
@@ -441,14 +441,14 @@ fn check_extension(path: &Path, allowed: &[&str]) -> Result<()> {
     }
 }
 
-fn stem(path: &Path) -> String {
+pub(super) fn stem(path: &Path) -> String {
     path.file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "record".into())
 }
 
 /// `out.csv` for one record; `out_RECORD.csv` for each of several.
-fn per_record(out: &Path, record: &Path, several: bool) -> PathBuf {
+pub(super) fn per_record(out: &Path, record: &Path, several: bool) -> PathBuf {
     if !several {
         return out.to_path_buf();
     }

@@ -6,6 +6,7 @@ mod batch;
 mod deconvolve;
 mod derive;
 mod frf;
+mod identify;
 mod modes;
 mod qualify;
 mod replay;
@@ -68,6 +69,9 @@ enum Command {
     Deconvolve(deconvolve::Args),
     /// A synthetic BECO flight record (MCAP, CSV or WAV) with its truth.
     Synth(synth::Args),
+    /// Modes of records' free response (ERA with a stabilization check, refined by
+    /// maximum likelihood), paired with the model's, per record and pooled.
+    Identify(identify::Args),
     /// The main job: flight records → recovered BECO torques → target field-joint
     /// transients → SRS envelope and test specification → synthesized test transient.
     Qualify(qualify::Args),
@@ -147,6 +151,7 @@ pub fn main() -> ExitCode {
         Command::Replay(args) => replay::run(args),
         Command::Deconvolve(args) => deconvolve::run(args),
         Command::Synth(args) => synth::run(args),
+        Command::Identify(args) => identify::run(args),
         Command::Srs(args) => srs::run(args),
         Command::Qualify(args) => qualify::run(args),
         Command::Batch(args) => batch::run(args),

@@ -15,6 +15,7 @@
 
 mod compare;
 mod lanczos;
+pub mod pairing;
 mod plan;
 
 pub use compare::{compare, ComparedMode, Comparison};

@@ -9,6 +9,7 @@ pub mod batch;
 mod cache;
 pub mod carry;
 mod deadline;
+pub mod identify;
 pub mod monte_carlo;
 pub mod placement;
 pub mod qualify;

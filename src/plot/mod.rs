@@ -11,6 +11,7 @@
 #[cfg(feature = "plot")]
 mod figures;
 #[cfg(feature = "plot")]
+mod identify;
 mod placement;
 #[cfg(feature = "plot")]
 mod response;
@@ -20,6 +21,7 @@ mod shock;
 #[cfg(feature = "plot")]
 pub use figures::{mode_shapes, plot_time_panels};
 #[cfg(feature = "plot")]
+pub use identify::plot_identification;
 pub use placement::plot_placement;
 #[cfg(feature = "plot")]
 pub use response::{plot_frf, plot_time_histories};
@@ -28,7 +30,8 @@ pub use shock::{plot_spec, plot_srs};
 
 #[cfg(not(feature = "plot"))]
 pub use disabled::{
-    mode_shapes, plot_frf, plot_placement, plot_spec, plot_srs, plot_time_histories,
+    mode_shapes, plot_frf, plot_identification, plot_placement, plot_spec, plot_srs,
+    plot_time_histories,
     plot_time_panels,
 };
 
@@ -313,6 +316,15 @@ mod disabled {
         _: &[TimePanel<'_>],
     ) -> Result<(), PlotError> {
         disabled(figure)
+    }
+    pub fn plot_identification(
+        _: &crate::signal::identify::Identification,
+        _: &[crate::modal::pairing::PredictedMode],
+        _: &crate::modal::pairing::Pairing,
+        _: &str,
+        path: &std::path::Path,
+    ) -> Result<(), PlotError> {
+        disabled(path)
     }
     pub fn plot_time_histories<'f>(
         _: &Model,

@@ -13,6 +13,7 @@ mod flight_records;
 mod foxglove_layout;
 mod hostile;
 mod identify;
+mod identify_records;
 mod layering;
 mod mcap_fixtures;
 mod model_updating;
