@@ -135,6 +135,7 @@ pub fn run(args: Args) -> Result<()> {
         force: args.force,
         record_timeout: (args.record_timeout > 0.0)
             .then(|| std::time::Duration::from_secs_f64(args.record_timeout)),
+        model_check: !args.deconvolution.no_model_check,
     };
     if let Some(fs) = args.full_scale.filter(|fs| !(fs.is_finite() && *fs > 0.0)) {
         return Err(

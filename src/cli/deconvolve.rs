@@ -7,6 +7,7 @@ use anyhow::{Context, Result};
 use beco::flight::{read_record, FlightRecord, ReadOptions};
 use beco::model::Model;
 use beco::pipeline::monte_carlo::{self, MonteCarloOptions, TorqueSpread};
+use beco::pipeline::identify::{IdentificationOptions, ModelChecker};
 use beco::pipeline::recover::{EndTreatment, Outputs, Preprocessing};
 use beco::pipeline::report;
 use beco::pipeline::{Recoverer, Recovery};
@@ -110,6 +111,15 @@ pub fn run(args: Args) -> Result<()> {
         })
         .with_outputs(outputs)?;
     let monte_carlo = args.monte_carlo.plan(&model)?;
+    let checker = if args.deconvolution.no_model_check {
+        None
+    } else {
+        Some(ModelChecker::new(
+            &model,
+            &args.deconvolution.input,
+            IdentificationOptions::default(),
+        )?)
+    };
     let several = args.records.len() > 1;
     let mut rows = Vec::new();
     let mut failures = 0usize;
@@ -119,6 +129,7 @@ pub fn run(args: Args) -> Result<()> {
             &model,
             &recoverer,
             monte_carlo.as_ref(),
+            checker.as_ref(),
             path,
             several,
         ) {
@@ -152,6 +163,7 @@ fn recover_one(
     model: &Model,
     recoverer: &Recoverer,
     monte_carlo: Option<&(Distribution, MonteCarloOptions)>,
+    checker: Option<&ModelChecker>,
     path: &Path,
     several: bool,
 ) -> Result<Value> {
@@ -161,6 +173,16 @@ fn recover_one(
         .with_context(|| format!("{}", path.display()))?;
     for warning in &recovery.warnings {
         eprintln!("beco: warning: {}: {warning}", path.display());
+    }
+    let model_check = checker.map(|c| c.check_summary(&record, &recovery));
+    match &model_check {
+        Some(Ok(check)) => {
+            for warning in &check.warnings {
+                eprintln!("beco: warning: {}: {warning}", path.display());
+            }
+        }
+        Some(Err(reason)) => eprintln!("beco: warning: {}: {reason}", path.display()),
+        None => {}
     }
     let spread = monte_carlo.map(|(distribution, options)| {
         let label = path.display().to_string();
@@ -199,6 +221,11 @@ fn recover_one(
         eprintln!("beco: wrote {}", plot.display());
     }
     let mut row = summary_row(path, &recovery);
+    row["model_check"] = match model_check {
+        None => Value::Null,
+        Some(Ok(check)) => json!(check),
+        Some(Err(reason)) => json!({ "error": reason }),
+    };
     if let Some(spread) = &spread {
         row["monte_carlo"] = json!({
             "samples": spread.samples,

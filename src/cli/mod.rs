@@ -260,6 +260,10 @@ pub struct DeconvolutionArgs {
     /// Band of the recovered torque, LO:HI Hz.
     #[arg(long, default_value = "0:200")]
     pub band: String,
+    /// Do not check each record against the model (the modes its free response shows
+    /// against the model's, the torque after the forcing against its band).
+    #[arg(long)]
+    pub no_model_check: bool,
 }
 
 impl DeconvolutionArgs {

@@ -97,12 +97,23 @@ pub fn run(args: Args) -> Result<()> {
     let results = chain.analyze_all(&paths, &|path, result| {
         let k = done.fetch_add(1, Ordering::Relaxed) + 1;
         match result {
-            Ok(f) => eprintln!(
-                "beco: [{k}/{}] {}: torque peak {:.0} in*lb (λ {:.2e}, {}), field joint peak {:.3} rad/s^2",
-                paths.len(), path.display(), f.recovery.torque_peak_in_lb(),
-                f.recovery.deconvolution.lambda_relative, f.recovery.deconvolution.criterion,
-                f.carried.accel_peak_rad_s2()
-            ),
+            Ok(f) => {
+                eprintln!(
+                    "beco: [{k}/{}] {}: torque peak {:.0} in*lb (λ {:.2e}, {}), field joint peak {:.3} rad/s^2",
+                    paths.len(), path.display(), f.recovery.torque_peak_in_lb(),
+                    f.recovery.deconvolution.lambda_relative, f.recovery.deconvolution.criterion,
+                    f.carried.accel_peak_rad_s2()
+                );
+                match &f.model_check {
+                    Some(Ok(check)) => {
+                        for warning in &check.warnings {
+                            eprintln!("beco: warning: {}: {warning}", path.display());
+                        }
+                    }
+                    Some(Err(reason)) => eprintln!("beco: warning: {}: {reason}", path.display()),
+                    None => {}
+                }
+            }
             Err(e) => eprintln!("beco: [{k}/{}] {}: FAILED: {e}", paths.len(), path.display()),
         }
     });
@@ -277,7 +288,7 @@ fn plan(args: &Args) -> Result<(FlightChain, DerivationOptions)> {
         ..SpectrumOptions::default()
     };
     spectrum.check()?;
-    let chain = FlightChain::new(
+    let mut chain = FlightChain::new(
         &source,
         &target,
         recovery,
@@ -285,6 +296,9 @@ fn plan(args: &Args) -> Result<(FlightChain, DerivationOptions)> {
         &args.field_joint,
         spectrum,
     )?;
+    if args.deconvolution.no_model_check {
+        chain = chain.without_model_check();
+    }
     let mut spec = SpecOptions {
         envelope: args.envelope.kind()?,
         margin_db: args.envelope.margin_db,

@@ -48,6 +48,7 @@ pub use summary::{
 };
 
 use super::deadline::{run_with_deadlines, Ended};
+use super::identify::{IdentificationOptions, ModelChecker};
 use super::{Carrier, PipelineError, PlanCache, Recoverer, RecoveryOptions};
 use crate::flight::csv::Table;
 use crate::flight::{read_record, FlightRecord, ProblemKind, ReadOptions};
@@ -141,6 +142,9 @@ pub struct BatchOptions {
     pub jobs: usize,
     /// Redo every record, even those whose outputs are complete.
     pub force: bool,
+    /// Check each record against the model ([`ModelChecker`]): the findings go to the
+    /// row's `model_check` and, as warnings, to its notes.
+    pub model_check: bool,
     /// How long a record may run, plus 1 s per MB of its file, before it is failed as
     /// timed out and abandoned; `None`: no limit.
     pub record_timeout: Option<Duration>,
@@ -174,6 +178,7 @@ impl Default for BatchOptions {
             jobs: 0,
             force: false,
             record_timeout: Some(DEFAULT_RECORD_TIMEOUT),
+            model_check: true,
         }
     }
 }
@@ -193,6 +198,7 @@ pub struct Event<'a> {
 /// SRS plans are shared by all records and threads.
 pub struct Batch {
     recoverer: Recoverer,
+    checker: Option<ModelChecker>,
     carrier: Option<Carrier>,
     options: BatchOptions,
     spec: SpecInfo,
@@ -207,6 +213,7 @@ pub struct Batch {
 const _: () = {
     const fn shared<T: Send + Sync>() {}
     shared::<Recoverer>();
+    shared::<ModelChecker>();
     shared::<Carrier>();
     shared::<SrsPlan>();
     shared::<Batch>();
@@ -248,6 +255,7 @@ impl Batch {
             "target_input": target.map(|_| options.target_input.clone()),
             "target_field": target.map(|_| options.target_field.clone()),
             "allow_partial": options.allow_partial,
+            "model_check": options.model_check,
         });
         let mut seed = format!(
             "beco {}\nbatch format {FORMAT_VERSION}\n{}\n",
@@ -263,8 +271,18 @@ impl Batch {
             seed += "\0target\n";
             seed += &t.spec_text;
         }
+        let checker = if options.model_check {
+            Some(ModelChecker::new(
+                model,
+                &options.recovery.input,
+                IdentificationOptions::default(),
+            )?)
+        } else {
+            None
+        };
         Ok(Batch {
             recoverer,
+            checker,
             target_joint: carrier.as_ref().map(Carrier::field_joint),
             carrier,
             spec: info(model),
@@ -552,6 +570,22 @@ impl Batch {
             }
             text
         })?;
+        let model_check = self
+            .checker
+            .as_ref()
+            .map(|c| c.check_summary(&record, &recovery));
+        let mut notes = notes;
+        let model_check = match model_check {
+            None => None,
+            Some(Ok(summary)) => {
+                notes.extend(summary.warnings.iter().cloned());
+                Some(summary)
+            }
+            Some(Err(reason)) => {
+                notes.push(reason.replace(&path_text, key));
+                None
+            }
+        };
         // The SRS and the peaks are of the first angular acceleration among the outputs
         // (of the first output, a torque, when there is none).
         let measured_output = recovery
@@ -615,6 +649,7 @@ impl Batch {
                 .map(|s| s.absacc.overall.maximax())
                 .unwrap_or_default(),
             notes,
+            model_check,
         };
 
         let times = &recovery.times_ns;

@@ -94,7 +94,7 @@ pub enum WindowSource {
 }
 
 /// The recovered torque over the free-response window.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TorqueAfterForcing {
     /// RMS of the torque's departure from its mean over the window, in·lb.
     pub rms_in_lb: f64,
@@ -182,6 +182,19 @@ impl ModelChecker {
 
     pub fn options(&self) -> &IdentificationOptions {
         &self.options
+    }
+
+    /// The chain's check of a recovered record: its summary, or why the check could
+    /// not be made (a warning, never a failure of the record: a record too short for
+    /// identification still gives its torque).
+    pub fn check_summary(
+        &self,
+        record: &FlightRecord,
+        recovery: &Recovery,
+    ) -> Result<ModelCheckSummary, String> {
+        self.check(record, recovery)
+            .map(|f| f.summary())
+            .map_err(|e| format!("the model could not be checked against the record: {e}"))
     }
 
     /// Identifies and checks `record`, whose torque `recovery` is (by this model).
@@ -453,7 +466,7 @@ pub fn pool(flights: &[FlightIdentification]) -> Vec<PooledMode> {
 }
 
 /// What a row of the model-against-record table says.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ComparisonStatus {
     /// An identified mode and the model mode it is.
@@ -470,7 +483,7 @@ pub enum ComparisonStatus {
 
 /// One row of the model-against-record table: an identified mode, a model mode, or
 /// both.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ModeComparison {
     pub status: ComparisonStatus,
     pub elastic_index: Option<usize>,
@@ -494,7 +507,7 @@ pub struct ModeComparison {
 
 /// A record's model check without the stabilization diagram: what `summary.json`
 /// and `record.json` carry.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ModelCheckSummary {
     pub window_s: (f64, f64),
     pub outputs: Vec<String>,

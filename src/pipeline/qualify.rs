@@ -6,7 +6,13 @@
 //! When a record carries its true torque (`/truth/torque`, as the synthetic records of
 //! `beco synth` do), the whole chain is run on the truth too, and the specification
 //! from recovered torques is compared with the one from true torques.
+//!
+//! Every record is also checked against the source model ([`ModelChecker`]: the modes
+//! its free response shows against the model's, and the recovered torque after the
+//! forcing against its band); the findings are warnings with numbers, and
+//! `summary.json` carries them per flight.
 
+use super::identify::{IdentificationOptions, ModelCheckSummary, ModelChecker};
 use super::{Carried, Carrier, PipelineError, PlanCache, Recoverer, Recovery, RecoveryOptions};
 use crate::flight::{read_record, FlightRecord, ReadOptions};
 use crate::model::Model;
@@ -88,6 +94,9 @@ pub struct FlightAnalysis {
     pub srs_rad_s2: Vec<f64>,
     /// The same chain on the record's true torque, where it carries one.
     pub truth: Option<TruthRun>,
+    /// The record against the source model, or why it could not be checked (`None`
+    /// when the check is off).
+    pub model_check: Option<Result<ModelCheckSummary, String>>,
 }
 
 /// The chain run on a record's true torque.
@@ -105,6 +114,8 @@ pub struct FlightChain {
     pub recoverer: Recoverer,
     pub carrier: Carrier,
     pub spectrum: SpectrumOptions,
+    /// Checks each record against the source model (`None`: no check).
+    pub checker: Option<ModelChecker>,
     srs_plans: PlanCache<u64, SrsPlan>,
 }
 
@@ -119,11 +130,22 @@ impl FlightChain {
     ) -> Result<FlightChain, PipelineError> {
         spectrum.frequencies_hz().map_err(PipelineError::from)?;
         Ok(FlightChain {
+            checker: Some(ModelChecker::new(
+                source,
+                &recovery.input,
+                IdentificationOptions::default(),
+            )?),
             recoverer: Recoverer::new(source, recovery)?,
             carrier: Carrier::new(target, target_input, field_joint)?,
             spectrum,
             srs_plans: PlanCache::default(),
         })
+    }
+
+    /// The same chain without the model check.
+    pub fn without_model_check(mut self) -> FlightChain {
+        self.checker = None;
+        self
     }
 
     /// Reads, recovers, carries and takes the spectrum of one record.
@@ -145,7 +167,12 @@ impl FlightChain {
             }
             None => None,
         };
+        let model_check = self
+            .checker
+            .as_ref()
+            .map(|c| c.check_summary(&record, &recovery));
         Ok(FlightAnalysis {
+            model_check,
             name: flight_name(&record, path),
             path: path.to_path_buf(),
             stem: crate::io::unique_stems(&[path.to_path_buf()]).remove(0),

@@ -16,6 +16,7 @@ mod identify;
 mod identify_records;
 mod layering;
 mod mcap_fixtures;
+mod model_check_chain;
 mod model_updating;
 mod modes_large;
 mod modes_memorandum;

@@ -6,6 +6,7 @@
 
 use super::BatchError;
 use crate::model::JointId;
+use crate::pipeline::identify::ModelCheckSummary;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 use std::fmt::Write as _;
@@ -68,8 +69,13 @@ pub struct RecordRow {
     pub srs_rad_s2: Vec<f64>,
     /// The same of the target's field-joint θ̈ (with a target).
     pub target_srs_rad_s2: Vec<f64>,
-    /// The record's problems that did not stop it (saturation, reordering, ...).
+    /// The record's problems that did not stop it (saturation, reordering, ...), and
+    /// the model check's warnings.
     pub notes: Vec<String>,
+    /// The record against the model: identified against model modes, the torque
+    /// after the forcing (absent when the check is off or could not be made).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model_check: Option<ModelCheckSummary>,
 }
 
 impl RecordRow {
@@ -96,6 +102,7 @@ impl RecordRow {
             srs_rad_s2: Vec::new(),
             target_srs_rad_s2: Vec::new(),
             notes: Vec::new(),
+            model_check: None,
         }
     }
 }

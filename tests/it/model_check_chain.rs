@@ -1,0 +1,197 @@
+//! The chain's check of the model against each record (`deconvolve`, `batch`,
+//! `qualify`): records of a perturbed vehicle (no inverse crime) warn with numbers and
+//! carry them in the summaries; records of the nominal vehicle do not warn.
+
+use crate::common;
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn beco(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_beco"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn stderr(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+/// A folder with one record of the perturbed vehicle (`perturbed.mcap`) and one of the
+/// nominal (`nominal.mcap`), both `beco synth` at 30 dB.
+fn records(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("beco-model-check-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let records = dir.join("records");
+    std::fs::create_dir_all(&records).unwrap();
+    let spec = dir.join("true.toml");
+    std::fs::write(&spec, common::perturbed_ranger_text()).unwrap();
+    for (file, spec) in [
+        ("perturbed.mcap", spec.to_str().unwrap().to_string()),
+        ("nominal.mcap", "specs/ranger_final.toml".to_string()),
+    ] {
+        let out = records.join(file);
+        let output = beco(&[
+            "synth",
+            &spec,
+            "--seed",
+            "5",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(output.status.success(), "{}", stderr(&output));
+    }
+    dir
+}
+
+/// The checked mode of model mode `number` in a `model_check` summary.
+fn checked(check: &Value, number: u64) -> &Value {
+    check["modes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|m| m["elastic_index"] == number && m["status"] == "paired")
+        .unwrap_or_else(|| panic!("mode {number} not paired: {check:#}"))
+}
+
+fn assert_perturbed(check: &Value) {
+    let first = checked(check, 1);
+    let delta = first["delta_frequency_pct"].as_f64().unwrap();
+    // 11.93 Hz against the nominal 12.575: −5.1 %.
+    assert!((delta + 5.1).abs() < 0.6, "{first:#}");
+    assert!(
+        first["damping_ratio"].as_f64().unwrap() > 0.015,
+        "{first:#}"
+    );
+    let warnings: Vec<&str> = check["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w.as_str().unwrap())
+        .collect();
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.contains("mode 1 of the model at 12.57 Hz: the record shows 11.")),
+        "{warnings:#?}"
+    );
+    assert!(
+        check["torque_after_forcing"]["ratio"].as_f64().unwrap() > 2.0,
+        "{check:#}"
+    );
+}
+
+fn assert_nominal(check: &Value) {
+    assert!(
+        check["warnings"].as_array().unwrap().is_empty(),
+        "{check:#}"
+    );
+    let first = checked(check, 1);
+    assert!(
+        first["delta_frequency_pct"].as_f64().unwrap().abs() < 0.5,
+        "{first:#}"
+    );
+}
+
+#[test]
+fn deconvolve_warns_of_a_model_that_is_not_the_vehicle_and_carries_the_numbers() {
+    let dir = records("deconvolve");
+    let record = |name: &str| dir.join("records").join(name);
+    let run = |name: &str, extra: &[&str]| {
+        let path = record(name);
+        let mut args = vec![
+            "deconvolve",
+            path.to_str().unwrap(),
+            "--spec",
+            "specs/ranger_final.toml",
+            "--format",
+            "json",
+        ];
+        args.extend(extra);
+        let output = beco(&args);
+        assert!(output.status.success(), "{}", stderr(&output));
+        let row: Value = serde_json::from_slice(&output.stdout).unwrap();
+        (row, stderr(&output))
+    };
+    let (row, err) = run("perturbed.mcap", &[]);
+    assert_perturbed(&row["model_check"]);
+    assert!(
+        err.contains("warning") && err.contains("model against record: mode 1 of the model"),
+        "{err}"
+    );
+    let (row, err) = run("nominal.mcap", &[]);
+    assert_nominal(&row["model_check"]);
+    assert!(!err.contains("model against record"), "{err}");
+    // Off on request.
+    let (row, err) = run("perturbed.mcap", &["--no-model-check"]);
+    assert!(row["model_check"].is_null());
+    assert!(!err.contains("model against record"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+fn summary(out: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn batch_rows_and_qualify_flights_carry_the_check() {
+    let dir = records("chain");
+    let inputs = dir.join("records");
+    let out = dir.join("batch");
+    let output = beco(&[
+        "batch",
+        inputs.to_str().unwrap(),
+        "--spec",
+        "specs/ranger_final.toml",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let rows = summary(&out)["records"].as_array().unwrap().clone();
+    let row = |key: &str| rows.iter().find(|r| r["record"] == key).unwrap().clone();
+    let perturbed = row("perturbed.mcap");
+    assert_perturbed(&perturbed["model_check"]);
+    let notes: Vec<&str> = perturbed["notes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n.as_str().unwrap())
+        .collect();
+    assert!(
+        notes
+            .iter()
+            .any(|n| n.contains("model against record: mode 1 of the model")),
+        "{notes:#?}"
+    );
+    assert_nominal(&row("nominal.mcap")["model_check"]);
+    let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert!(csv.contains("model against record"), "{csv}");
+
+    let out = dir.join("qualify");
+    let output = beco(&[
+        "qualify",
+        inputs.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains("model against record: mode 1 of the model"),
+        "{}",
+        stderr(&output)
+    );
+    let flights = summary(&out)["flights"].as_array().unwrap().clone();
+    let flight = |file: &str| {
+        flights
+            .iter()
+            .find(|f| f["record"].as_str().unwrap().ends_with(file))
+            .unwrap_or_else(|| panic!("{file} not in {flights:#?}"))
+            .clone()
+    };
+    assert_perturbed(&flight("perturbed.mcap")["model_check"]);
+    assert_nominal(&flight("nominal.mcap")["model_check"]);
+    std::fs::remove_dir_all(&dir).ok();
+}
