@@ -300,20 +300,13 @@ fn table(args: &Args, plan: &SrsPlan, names: &[String], spectra: &[Srs]) -> Stri
 }
 
 fn csv(args: &Args, plan: &SrsPlan, names: &[String], spectra: &[Srs]) -> String {
-    let mut out = String::from("frequency_hz");
-    for name in names {
-        let _ = write!(out, ",{name}");
-    }
-    out.push('\n');
     let columns: Vec<Vec<f64>> = spectra.iter().map(|s| maximax(args, s)).collect();
-    for (i, f) in plan.freq_hz().iter().enumerate() {
-        let _ = write!(out, "{f}");
-        for column in &columns {
-            let _ = write!(out, ",{:e}", column[i]);
-        }
-        out.push('\n');
-    }
-    out
+    let columns: Vec<(&str, &[f64])> = names
+        .iter()
+        .zip(&columns)
+        .map(|(name, column)| (name.as_str(), column.as_slice()))
+        .collect();
+    beco::io::csv::table("frequency_hz", plan.freq_hz(), &columns)
 }
 
 fn peaks_json(peaks: &Peaks) -> serde_json::Value {

@@ -4,51 +4,28 @@
 //! channel shares the `time_s` column; its unit is unknown (taken as g by a conversion).
 
 use super::{format_seconds, Channel, FlightError, FlightRecord, RecordFormat, NS_PER_S};
-use std::fmt::Write as _;
-use std::io::BufRead as _;
+use crate::io::csv::{Reader, Writer};
 use std::path::Path;
 
-/// Reads a CSV record, streaming it line by line (one reused buffer, no allocation per
-/// row; values parsed by `fast-float2`, correctly rounded like `str::parse`).
+/// Reads a CSV record, streaming it row by row through the one CSV
+/// [`Reader`] (reused buffers, no allocation per row; values
+/// parsed by `fast-float2`, correctly rounded like `str::parse`).
 pub fn read_csv(path: &Path) -> Result<FlightRecord, FlightError> {
     let file = std::fs::File::open(path).map_err(|e| FlightError::io(path, e))?;
-    let mut reader = std::io::BufReader::with_capacity(1 << 16, file);
-    let mut line = Vec::new();
-    let mut number = 0usize;
-    // The next non-blank line, without its line break; `false` at the end of the file.
-    let mut next_line = |line: &mut Vec<u8>, number: &mut usize| -> Result<bool, FlightError> {
-        loop {
-            line.clear();
-            if reader
-                .read_until(b'\n', line)
-                .map_err(|e| FlightError::io(path, e))?
-                == 0
-            {
-                return Ok(false);
-            }
-            *number += 1;
-            while let Some(b'\n' | b'\r') = line.last() {
-                line.pop();
-            }
-            if !line.trim_ascii().is_empty() {
-                return Ok(true);
-            }
-        }
-    };
-    if !next_line(&mut line, &mut number)? {
-        return Err(FlightError::malformed(
-            path,
-            "line 1",
-            "empty file: expected a header `time_s,...`",
-        ));
-    }
-    let header = String::from_utf8_lossy(&line).into_owned();
-    let names: Vec<&str> = header.split(',').map(str::trim).collect();
+    let mut rows = Reader::new(std::io::BufReader::with_capacity(1 << 16, file));
+    let header = rows.next_row().map_err(|e| FlightError::io(path, e))?;
+    let header = header.ok_or_else(|| {
+        FlightError::malformed(path, "line 1", "empty file: expected a header `time_s,...`")
+    })?;
+    let names: Vec<&str> = header.iter().collect();
     if names[0] != "time_s" || names.len() < 2 {
-        let problem = format!("header `{header}`: expected `time_s` then one column per channel");
+        let problem = format!(
+            "header `{}`: expected `time_s` then one column per channel",
+            names.join(",")
+        );
         return Err(FlightError::malformed(
             path,
-            format!("line {number}"),
+            format!("line {}", header.line),
             problem,
         ));
     }
@@ -59,37 +36,25 @@ pub fn read_csv(path: &Path) -> Result<FlightRecord, FlightError> {
         .map(|name| Channel::new(*name, "csv"))
         .collect();
     let columns = names.len();
-    while next_line(&mut line, &mut number)? {
-        let place = || format!("line {number}");
-        let mut cells = line.split(|&b| b == b',').map(<[u8]>::trim_ascii);
-        let time_cell = cells.next().unwrap_or_default();
-        let time_ns = std::str::from_utf8(time_cell)
-            .ok()
-            .and_then(parse_seconds_ns)
-            .ok_or_else(|| {
-                let cell = String::from_utf8_lossy(time_cell);
-                FlightError::malformed(path, place(), format!("time_s `{cell}` is not a time"))
-            })?;
-        let mut count = 1;
-        for (channel, cell) in record.channels.iter_mut().zip(cells.by_ref()) {
-            count += 1;
+    while let Some(row) = rows.next_row().map_err(|e| FlightError::io(path, e))? {
+        let place = || format!("line {}", row.line);
+        if row.len() != columns {
+            let problem = format!("{} cells, the header has {columns}", row.len());
+            return Err(FlightError::malformed(path, place(), problem));
+        }
+        let time_cell = row.get(0).unwrap_or_default();
+        let time_ns = parse_seconds_ns(time_cell).ok_or_else(|| {
+            FlightError::malformed(path, place(), format!("time_s `{time_cell}` is not a time"))
+        })?;
+        for (channel, cell) in record.channels.iter_mut().zip(row.iter().skip(1)) {
             let value = parse_value(cell).ok_or_else(|| FlightError::Channel {
                 file: path.display().to_string(),
                 channel: channel.name.clone(),
                 time_ns: Some(time_ns),
-                problem: format!(
-                    "{}: `{}` is not a number",
-                    place(),
-                    String::from_utf8_lossy(cell)
-                ),
+                problem: format!("{}: `{cell}` is not a number", place()),
             })?;
             channel.times_ns.push(time_ns);
             channel.values.push(value);
-        }
-        count += cells.count();
-        if count != columns {
-            let problem = format!("{count} cells, the header has {columns}");
-            return Err(FlightError::malformed(path, place(), problem));
         }
     }
     Ok(record)
@@ -97,7 +62,7 @@ pub fn read_csv(path: &Path) -> Result<FlightRecord, FlightError> {
 
 /// A cell's value: a number as `str::parse` reads it (`NaN`, `inf` included), NaN for
 /// an empty cell.
-fn parse_value(cell: &[u8]) -> Option<f64> {
+fn parse_value(cell: &str) -> Option<f64> {
     if cell.is_empty() {
         return Some(f64::NAN);
     }
@@ -146,20 +111,16 @@ impl Table<'_> {
     /// The CSV text. Values are written with the shortest representation that reads back
     /// to the same `f64`.
     pub fn to_csv(&self) -> String {
-        let mut text = String::from("time_s");
-        for (name, _) in &self.columns {
-            text.push(',');
-            text.push_str(name);
-        }
-        text.push('\n');
+        let names = std::iter::once("time_s").chain(self.columns.iter().map(|(n, _)| n.as_str()));
+        let mut writer = Writer::new(names);
         for (i, &t) in self.times_ns.iter().enumerate() {
-            text.push_str(&format_seconds(t - self.origin_ns));
+            writer.value(format_seconds(t - self.origin_ns));
             for (_, values) in &self.columns {
-                let _ = write!(text, ",{:?}", values[i]);
+                writer.number(values[i]);
             }
-            text.push('\n');
+            writer.end_row();
         }
-        text
+        writer.finish()
     }
 }
 

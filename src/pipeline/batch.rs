@@ -679,30 +679,23 @@ impl Batch {
         }
         let accel = table(columns);
         let (j, unit) = (stem(measured_output), measured_output.unit_suffix());
-        let mut srs_csv = format!("freq_hz,{j}_pos_{unit},{j}_neg_{unit},{j}_maximax_{unit}");
-        if let Some(f) = self.target_joint {
-            let _ = write!(
-                srs_csv,
-                ",target_theta{f}_pos_rad_s2,target_theta{f}_neg_rad_s2,target_theta{f}_maximax_rad_s2"
-            );
-        }
-        srs_csv.push('\n');
-        let spectra = |s: &crate::shock::Srs| -> Vec<String> {
+        let spectra = |prefix: String, unit: &str, s: &crate::shock::Srs| {
             let o = &s.absacc.overall;
-            let maximax = o.maximax();
-            (0..maximax.len())
-                .map(|k| format!("{:?},{:?},{:?}", o.positive[k], o.negative[k], maximax[k]))
-                .collect()
+            [
+                (format!("{prefix}_pos_{unit}"), o.positive.clone()),
+                (format!("{prefix}_neg_{unit}"), o.negative.clone()),
+                (format!("{prefix}_maximax_{unit}"), o.maximax()),
+            ]
         };
-        let own = spectra(&srs);
-        let target = target_srs.as_ref().map(spectra);
-        for (k, f) in srs.freq_hz.iter().enumerate() {
-            let _ = write!(srs_csv, "{f:?},{}", own[k]);
-            if let Some(t) = &target {
-                let _ = write!(srs_csv, ",{}", t[k]);
-            }
-            srs_csv.push('\n');
+        let mut srs_columns = spectra(j, unit, &srs).to_vec();
+        if let (Some(f), Some(t)) = (self.target_joint, &target_srs) {
+            srs_columns.extend(spectra(format!("target_theta{f}"), "rad_s2", t));
         }
+        let srs_columns: Vec<(&str, &[f64])> = srs_columns
+            .iter()
+            .map(|(n, v)| (n.as_str(), v.as_slice()))
+            .collect();
+        let srs_csv = crate::io::csv::table("freq_hz", &srs.freq_hz, &srs_columns);
         let mut files = vec![
             ("torque.csv".to_string(), torque.into_bytes()),
             ("accel.csv".to_string(), accel.into_bytes()),

@@ -24,7 +24,8 @@ use crate::modal::{self, Modes};
 use crate::model::{JointId, Model};
 use crate::response::{Frf, Output};
 use crate::signal::deconvolve::{Deconvolution, DeconvolutionPlan, Lambda};
-use crate::signal::{fast_len, tukey};
+use crate::signal::fast_len;
+use crate::signal::window::{fade_in, fall, tukey};
 use std::sync::Arc;
 
 /// What to recover and how.
@@ -769,13 +770,10 @@ pub fn padded_len(decay_s: f64, len: usize, dt_s: f64) -> usize {
 /// 40 % of it, a raised cosine down to 0 at 90 %, 0 after.
 pub fn roll_off(j: usize, extension: usize) -> f64 {
     let (from, to) = (extension * 2 / 5, extension * 9 / 10);
-    if j < from {
-        1.0
-    } else if j >= to {
+    if j >= to {
         0.0
     } else {
-        let u = (j - from) as f64 / (to - from) as f64;
-        0.5 * (1.0 + (std::f64::consts::PI * u).cos())
+        fall(j.saturating_sub(from) as f64 / (to - from) as f64)
     }
 }
 
@@ -1026,9 +1024,7 @@ fn prepare(
     }
     // A raised-cosine start over the quiet part's first half (it is noise about 0).
     let ramp = (quiet / 2).min(m / 20);
-    for (n, v) in x.iter_mut().enumerate().take(ramp) {
-        *v *= 0.5 * (1.0 - (std::f64::consts::PI * n as f64 / ramp as f64).cos());
-    }
+    fade_in(&mut x, ramp);
     // The fitted end: the last third after the onset, at least 32 samples, fitted on
     // at most 8192 of them (every `stride`-th, ending at the last).
     let after = m - onset.min(m - 1);

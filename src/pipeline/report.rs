@@ -7,6 +7,7 @@ use super::qualify::{FlightAnalysis, Qualification};
 use super::{PipelineError, Recovery};
 use crate::flight::csv::{write_csv, Table};
 use crate::flight::{FlightError, McapWriter, SampleTimes};
+use crate::io::csv;
 use crate::plot::{
     plot_spec, plot_time_panels, FigureFile, PlotError, PlotFormat, SpecPlot, TimePanel, Trace,
 };
@@ -376,18 +377,12 @@ pub(super) fn write_fourier(
         .iter()
         .map(|(_, values)| fourier_amplitude(values, dt_s))
         .collect::<Result<Vec<_>, _>>()?;
-    let mut text = String::from("frequency_hz");
-    for (name, _) in signals {
-        let _ = write!(text, ",{name}");
-    }
-    text.push('\n');
-    for (k, f) in spectra[0].freq_hz.iter().enumerate() {
-        let _ = write!(text, "{f:?}");
-        for spectrum in &spectra {
-            let _ = write!(text, ",{:?}", spectrum.amplitude[k]);
-        }
-        text.push('\n');
-    }
+    let columns: Vec<(&str, &[f64])> = signals
+        .iter()
+        .zip(&spectra)
+        .map(|((name, _), s)| (name.as_str(), s.amplitude.as_slice()))
+        .collect();
+    let text = csv::table("frequency_hz", &spectra[0].freq_hz, &columns);
     crate::io::write_bytes(path, text.as_bytes()).map_err(|e| PipelineError::io(path, e))
 }
 
@@ -445,22 +440,15 @@ fn write_spec(
             truth.specification.line_levels(),
         ));
     }
-    let mut text = String::from("frequency_hz");
-    for (name, _) in &columns {
-        text.push(',');
-        text.push_str(name);
-    }
-    text.push('\n');
-    for (k, f) in qualification.freq_hz.iter().enumerate() {
-        text.push_str(&format!("{f:?}"));
-        for (_, values) in &columns {
-            text.push_str(&format!(",{:?}", values[k]));
-        }
-        text.push('\n');
-    }
-    let csv = dir.join("spec.csv");
-    crate::io::write_bytes(&csv, text.as_bytes()).map_err(|e| PipelineError::io(&csv, e))?;
-    let mut written = vec![csv];
+    let table: Vec<(&str, &[f64])> = columns
+        .iter()
+        .map(|(name, values)| (name.as_str(), values.as_slice()))
+        .collect();
+    let text = csv::table("frequency_hz", &qualification.freq_hz, &table);
+    let spec_csv = dir.join("spec.csv");
+    crate::io::write_bytes(&spec_csv, text.as_bytes())
+        .map_err(|e| PipelineError::io(&spec_csv, e))?;
+    let mut written = vec![spec_csv];
     written.extend(write_stage_tables(
         dir,
         flights,

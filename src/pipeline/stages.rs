@@ -22,11 +22,11 @@
 use super::PipelineError;
 use crate::flight::uff::{self, Axis, Function, DATA_ACCELERATION, DIRECTION_ROLL};
 use crate::flight::FlightError;
+use crate::io::csv::{self, Reader};
 use crate::shock::{
     band_frequencies, synthesize, Breakpoint, Envelope, LogLogLine, ShockError, Synthesis,
     SynthesisOptions,
 };
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 /// Column-name units the tables know, with their display and ASCII forms and those of
@@ -144,28 +144,21 @@ fn malformed(
 /// skipped); only the columns `wanted` accepts are read (the others may hold anything),
 /// and only those are in the result, `first` always among them.
 fn read_csv(path: &Path, first: &str, wanted: &dyn Fn(&str) -> bool) -> Result<Csv, PipelineError> {
-    let text = std::fs::read_to_string(path).map_err(|e| PipelineError::io(path, e))?;
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .map(|(i, l)| (i + 1, l.trim()))
-        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
-    let (number, header) = lines.next().ok_or_else(|| {
+    let file = std::fs::File::open(path).map_err(|e| PipelineError::io(path, e))?;
+    let mut rows = Reader::new(std::io::BufReader::new(file)).skip_comments();
+    let read = |e| PipelineError::io(path, e);
+    let header = rows.next_row().map_err(read)?.ok_or_else(|| {
         malformed(
             path,
             "line 1",
             format!("empty: expected a header `{first},...`"),
         )
     })?;
-    let all: Vec<String> = header
-        .trim_start_matches('\u{feff}')
-        .split(',')
-        .map(|h| h.trim().to_string())
-        .collect();
+    let all: Vec<String> = header.iter().map(String::from).collect();
     if all[0] != first || all.len() < 2 {
         return Err(malformed(
             path,
-            format!("line {number}"),
+            format!("line {}", header.line),
             format!(
                 "header `{}`: expected `{first}` then one or more columns",
                 all.join(",")
@@ -176,21 +169,21 @@ fn read_csv(path: &Path, first: &str, wanted: &dyn Fn(&str) -> bool) -> Result<C
         .filter(|&i| i == 0 || wanted(&all[i]))
         .collect();
     let mut columns = vec![Vec::new(); keep.len()];
-    for (number, line) in lines {
-        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
-        if cells.len() != all.len() {
+    while let Some(row) = rows.next_row().map_err(read)? {
+        if row.len() != all.len() {
             return Err(malformed(
                 path,
-                format!("line {number}"),
-                format!("{} cells, the header has {}", cells.len(), all.len()),
+                format!("line {}", row.line),
+                format!("{} cells, the header has {}", row.len(), all.len()),
             ));
         }
         for (column, &i) in columns.iter_mut().zip(&keep) {
-            let value = cells[i].parse::<f64>().map_err(|_| {
+            let cell = row.get(i).unwrap_or_default();
+            let value = cell.parse::<f64>().map_err(|_| {
                 malformed(
                     path,
-                    format!("line {number}, column {}", all[i]),
-                    format!("`{}` is not a number", cells[i]),
+                    format!("line {}, column {}", row.line, all[i]),
+                    format!("`{cell}` is not a number"),
                 )
             })?;
             column.push(value);
@@ -318,23 +311,6 @@ fn read_spectrum_table(path: &Path) -> Result<SpectrumTable, PipelineError> {
     Ok(table)
 }
 
-/// Writes a table: `first` then named columns, full precision.
-fn table_text(first: &str, abscissa: &[f64], columns: &[(String, &[f64])]) -> String {
-    let mut text = String::from(first);
-    for (name, _) in columns {
-        let _ = write!(text, ",{name}");
-    }
-    text.push('\n');
-    for (k, x) in abscissa.iter().enumerate() {
-        let _ = write!(text, "{x:?}");
-        for (_, values) in columns {
-            let _ = write!(text, ",{:?}", values[k]);
-        }
-        text.push('\n');
-    }
-    text
-}
-
 fn write_text(path: &Path, text: &str) -> Result<(), PipelineError> {
     crate::io::write_bytes(path, text.as_bytes()).map_err(|e| PipelineError::io(path, e))
 }
@@ -347,7 +323,7 @@ pub fn write_spectrum_table(path: &Path, table: &SpectrumTable) -> Result<(), Pi
         .zip(&table.spectra)
         .map(|(n, s)| (table.unit.column(&format!("srs_{n}")), s.as_slice()))
         .collect();
-    write_text(path, &table_text("frequency_hz", &table.freq_hz, &columns))
+    write_text(path, &csv::table("frequency_hz", &table.freq_hz, &columns))
 }
 
 /// Writes an envelope table (`envelope.csv`): the flights, maximum, envelope, level.
@@ -370,7 +346,7 @@ pub fn write_envelope_table(
     ]);
     write_text(
         path,
-        &table_text("frequency_hz", &envelope.freq_hz, &columns),
+        &csv::table("frequency_hz", &envelope.freq_hz, &columns),
     )
 }
 
@@ -406,15 +382,19 @@ pub fn write_breakpoints(
     unit: &LevelUnit,
 ) -> Result<(), PipelineError> {
     let slopes = line.slopes_db_per_octave();
-    let mut text = format!(
-        "frequency_hz,{},slope_db_per_octave\n",
-        unit.column("level")
-    );
+    let mut writer = csv::Writer::new([
+        "frequency_hz",
+        unit.column("level").as_str(),
+        "slope_db_per_octave",
+    ]);
     for (i, b) in line.breakpoints.iter().enumerate() {
-        let slope = slopes.get(i).map_or(String::new(), |s| format!("{s:?}"));
-        let _ = writeln!(text, "{:?},{:?},{slope}", b.freq_hz, b.level);
+        writer
+            .number(b.freq_hz)
+            .number(b.level)
+            .optional(slopes.get(i).copied())
+            .end_row();
     }
-    write_text(path, &text)
+    write_text(path, &writer.finish())
 }
 
 /// Reads a breakpoint table: `frequency_hz`, `level_UNIT` (any other column ignored).

@@ -3,7 +3,6 @@
 
 use super::{ResponseError, MAX_SAMPLES};
 use std::f64::consts::PI;
-use std::path::Path;
 
 /// The BECO torque model of the synthetic flight records: the change of the roll torque
 /// at the gimbal block from its steady pre-cutoff value, as the booster thrust decays
@@ -184,7 +183,8 @@ impl Shape {
     }
 }
 
-/// A uniformly sampled torque history read from CSV: `time_s`, then one column per input.
+/// A uniformly sampled torque history: `time_s`, then one column per input (read from CSV
+/// by `TimeHistory::load` in the loading layer, `crate::io`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TimeHistory {
     /// Time of the first sample, s.
@@ -194,108 +194,6 @@ pub struct TimeHistory {
     pub names: Vec<String>,
     /// One history per column.
     pub columns: Vec<Vec<f64>>,
-}
-
-/// Relative deviation of a time step from the first step beyond which the time is not
-/// uniform: loose enough for times printed with few digits (1/3000 s to 6 decimals is off
-/// by 0.3 %), tight enough to catch a missing or doubled sample.
-const UNIFORM_TOLERANCE: f64 = 0.01;
-
-impl TimeHistory {
-    /// Reads a CSV file.
-    pub fn load(path: &Path) -> Result<TimeHistory, ResponseError> {
-        let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ResponseError::Read {
-            path: shown.clone(),
-            source,
-        })?;
-        TimeHistory::from_csv_str(&text, &shown)
-    }
-
-    /// Parses CSV text; `origin` names it in errors. A byte-order mark, blank lines and
-    /// lines starting with `#` are skipped. Time must be finite, increasing and uniform; values finite.
-    pub fn from_csv_str(text: &str, origin: &str) -> Result<TimeHistory, ResponseError> {
-        let error = |line: usize, problem: String| ResponseError::Csv {
-            path: origin.to_string(),
-            line,
-            problem,
-        };
-        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-        let mut lines = text
-            .lines()
-            .enumerate()
-            .map(|(i, l)| (i + 1, l.trim()))
-            .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
-        let (header_line, header) = lines.next().ok_or_else(|| {
-            error(
-                1,
-                "the file is empty; expected a header `time_s,...`".into(),
-            )
-        })?;
-        let names: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
-        if names[0] != "time_s" {
-            return Err(error(
-                header_line,
-                format!("the first column is `{}`; it must be `time_s`", names[0]),
-            ));
-        }
-        if names.len() < 2 {
-            return Err(error(header_line, "no torque column after `time_s`".into()));
-        }
-        let mut time = Vec::new();
-        let mut columns = vec![Vec::new(); names.len() - 1];
-        let mut last_line = header_line;
-        for (line, row) in lines {
-            last_line = line;
-            let fields: Vec<&str> = row.split(',').map(str::trim).collect();
-            if fields.len() != names.len() {
-                return Err(error(
-                    line,
-                    format!(
-                        "{} field(s), but the header has {} columns",
-                        fields.len(),
-                        names.len()
-                    ),
-                ));
-            }
-            for (c, field) in fields.iter().enumerate() {
-                let value: f64 = field.parse().map_err(|_| {
-                    error(
-                        line,
-                        format!("column `{}`: `{field}` is not a number", names[c]),
-                    )
-                })?;
-                if !value.is_finite() {
-                    return Err(error(
-                        line,
-                        format!(
-                            "column `{}`: the value is {value}; values must be finite",
-                            names[c]
-                        ),
-                    ));
-                }
-                if c == 0 {
-                    check_time(&time, value).map_err(|p| error(line, p))?;
-                    time.push(value);
-                } else {
-                    columns[c - 1].push(value);
-                }
-            }
-        }
-        if time.len() < 2 {
-            return Err(error(
-                last_line,
-                format!("{} sample(s); a time history needs at least 2", time.len()),
-            ));
-        }
-        let dt_s = (time[time.len() - 1] - time[0]) / (time.len() - 1) as f64;
-        Ok(TimeHistory {
-            start_s: time[0],
-            dt_s,
-            names: names[1..].to_vec(),
-            columns,
-        })
-    }
 }
 
 impl TimeHistory {
@@ -311,27 +209,4 @@ impl TimeHistory {
             expected,
         })
     }
-}
-
-/// Checks that `t` continues the increasing, uniform time `previous`.
-fn check_time(previous: &[f64], t: f64) -> Result<(), String> {
-    let Some(&last) = previous.last() else {
-        return Ok(());
-    };
-    if t <= last {
-        return Err(format!(
-            "time {t} s does not follow {last} s; time must increase"
-        ));
-    }
-    if previous.len() >= 2 {
-        let first_step = previous[1] - previous[0];
-        let step = t - last;
-        if (step - first_step).abs() > UNIFORM_TOLERANCE * first_step {
-            return Err(format!(
-                "time step {step} s (from {last} s to {t} s) differs from the first step \
-                 {first_step} s; the time must be uniformly sampled"
-            ));
-        }
-    }
-    Ok(())
 }

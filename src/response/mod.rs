@@ -16,13 +16,15 @@
 
 mod forcing;
 mod frf;
+mod step;
 mod transient;
 
 pub use forcing::{BecoTorque, Shape, TimeHistory};
 pub use frf::{fft_grid_hz, parse_grid_hz, Frf};
+pub use step::ModeStep;
 pub use transient::{
-    InitialConditions, ModeSelection, ModeStep, OutputTruncation, Response, TransientPlan,
-    Truncation, TruncationReport,
+    InitialConditions, ModeSelection, OutputTruncation, Response, TransientPlan, Truncation,
+    TruncationReport,
 };
 
 use crate::modal::Modes;

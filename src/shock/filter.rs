@@ -1,7 +1,7 @@
 //! The ramp-invariant SDOF filter bank and the closed-form residual peaks.
 
 use super::Peaks;
-use nalgebra::Matrix4;
+use crate::response::ModeStep;
 use rayon::prelude::*;
 use std::f64::consts::PI;
 
@@ -26,25 +26,15 @@ struct Sdof {
 
 impl Sdof {
     /// The exact first-order-hold discretization of `z̈ + 2ζωż + ω²z = −u` over `dt_s`:
-    /// the exponential of the system augmented by the input `u` and its slope `u̇`
-    /// (constant over a step) maps `[z, ż, u_k, u̇]` to `[z, ż]_{k+1}`, and
-    /// `u̇ = (u_{k+1} − u_k)/dt_s`.
+    /// the modal propagator [`ModeStep`] with the forcing `f = −u`.
     fn new(freq_hz: f64, dt_s: f64, zeta: f64) -> Sdof {
         let omega = 2.0 * PI * freq_hz;
         let sigma = zeta * omega;
-        #[rustfmt::skip]
-        let m = Matrix4::new(
-            0.0, 1.0, 0.0, 0.0,
-            -omega * omega, -2.0 * sigma, -1.0, 0.0,
-            0.0, 0.0, 0.0, 1.0,
-            0.0, 0.0, 0.0, 0.0,
-        );
-        let e = (m * dt_s).exp();
-        let input = |row: usize| e[(row, 2)] - e[(row, 3)] / dt_s;
+        let step = ModeStep::new(omega * omega, zeta, dt_s);
         Sdof {
-            phi: [[e[(0, 0)], e[(0, 1)]], [e[(1, 0)], e[(1, 1)]]],
-            g0: [input(0), input(1)],
-            g1: [e[(0, 3)] / dt_s, e[(1, 3)] / dt_s],
+            phi: step.a,
+            g0: step.b0.map(|b| -b),
+            g1: step.b1.map(|b| -b),
             omega2: omega * omega,
             two_sigma: 2.0 * sigma,
             sigma,

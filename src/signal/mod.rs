@@ -8,6 +8,9 @@
 
 pub mod deconvolve;
 pub mod identify;
+pub mod window;
+
+pub use window::tukey;
 
 use faer::c64;
 use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
@@ -139,23 +142,6 @@ pub fn fast_len(n: usize) -> usize {
     best
 }
 
-/// A Tukey (tapered cosine) window: flat, with cosine tapers over `fraction / 2` of
-/// the length at each end (`fraction` 0 is rectangular, 1 is Hann).
-pub fn tukey(len: usize, fraction: f64) -> Vec<f64> {
-    let fraction = fraction.clamp(0.0, 1.0);
-    let taper = ((fraction * (len.saturating_sub(1)) as f64) / 2.0).floor() as usize;
-    (0..len)
-        .map(|n| {
-            let from_edge = n.min(len - 1 - n);
-            if taper == 0 || from_edge >= taper {
-                1.0
-            } else {
-                0.5 * (1.0 - (std::f64::consts::PI * from_edge as f64 / taper as f64).cos())
-            }
-        })
-        .collect()
-}
-
 /// A step-like history (one that ends at a level and stays there, as the BECO torque
 /// does) restricted to a band: `x` extended by its final value over 8 record lengths
 /// (rolled off by a raised cosine over the last half of the extension), with its
@@ -169,16 +155,9 @@ pub fn band_limited_step(x: &[f64], band_hz: (f64, f64), dt_s: f64) -> Vec<f64> 
     let padded = fast_len(9 * m);
     let last = x[m - 1];
     let extension = padded - m;
-    let start = extension / 2;
     let mut extended = x.to_vec();
-    extended.extend((0..extension).map(|j| {
-        if j < start {
-            last
-        } else {
-            let u = (j - start) as f64 / (extension - start) as f64;
-            last * 0.5 * (1.0 + (std::f64::consts::PI * u).cos())
-        }
-    }));
+    extended.resize(padded, last);
+    window::roll_off(&mut extended[m..], extension / 2, extension);
     let fft = RealFft::new(padded);
     let mut spectrum = fft.forward(&extended);
     for (bin, f) in spectrum.iter_mut().zip(fft.frequencies_hz(dt_s)) {
@@ -242,14 +221,5 @@ mod tests {
         assert_eq!(fast_len(1001), 1024);
         assert_eq!(fast_len(1025), 1080);
         assert_eq!(fast_len(7), 8);
-    }
-
-    #[test]
-    fn tukey_window() {
-        let w = tukey(11, 0.4);
-        assert_eq!(w[0], 0.0);
-        assert_eq!(w[5], 1.0);
-        assert!((w[1] - w[9]).abs() < 1e-15);
-        assert!(tukey(8, 0.0).iter().all(|&v| v == 1.0));
     }
 }

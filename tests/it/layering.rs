@@ -33,10 +33,6 @@ const CORE_FILE_READS: &[(&str, &str)] = &[
         "Model::load reads the spec; [[components]] files are read while parsing",
     ),
     (
-        "response/forcing.rs",
-        "TimeHistory::load reads a torque CSV",
-    ),
-    (
         "synthesis/component.rs",
         "Component::load reads a component file",
     ),

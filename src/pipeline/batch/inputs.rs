@@ -7,6 +7,7 @@ use crate::flight::csv::parse_seconds_ns;
 use crate::flight::RecordFormat;
 pub use crate::io::absolute;
 use crate::io::FileId;
+use crate::io::csv::Reader;
 use sha2::{Digest, Sha256};
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::fs;
@@ -50,15 +51,9 @@ pub fn is_manifest(path: &Path) -> bool {
     let Ok(text) = fs::read_to_string(path) else {
         return false;
     };
-    let header = text
-        .lines()
-        .map(str::trim)
-        .find(|l| !l.is_empty() && !l.starts_with('#'));
-    header.is_some_and(|h| {
-        split_csv_line(h)
-            .first()
-            .is_some_and(|f| f.trim().eq_ignore_ascii_case("path"))
-    })
+    let mut rows = Reader::new(text.as_bytes()).skip_comments();
+    let header = rows.next_row().ok().flatten();
+    header.is_some_and(|h| h.get(0).is_some_and(|f| f.eq_ignore_ascii_case("path")))
 }
 
 /// The records of `inputs`: files as given; directories searched recursively for
@@ -272,18 +267,17 @@ pub fn read_manifest(
     let problem = |line: usize, message: String| {
         BatchError::Usage(format!("{}: line {line}: {message}", path.display()))
     };
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .map(|(i, l)| (i + 1, l.trim_end_matches('\r')))
-        .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-    let Some((_, header)) = lines.next() else {
+    let mut lines = Reader::new(text.as_bytes()).skip_comments();
+    let next = |lines: &mut Reader<&[u8]>| -> Result<Option<(usize, Vec<String>)>, BatchError> {
+        let row = lines
+            .next_row()
+            .map_err(|e| BatchError::Usage(format!("{}: {e}", path.display())))?;
+        Ok(row.map(|r| (r.line, r.iter().map(String::from).collect())))
+    };
+    let Some((_, header)) = next(&mut lines)? else {
         return Err(problem(1, "empty manifest".into()));
     };
-    let columns: Vec<String> = split_csv_line(header)
-        .iter()
-        .map(|c| c.trim().to_ascii_lowercase())
-        .collect();
+    let columns: Vec<String> = header.iter().map(|c| c.to_ascii_lowercase()).collect();
     const KNOWN: [&str; 5] = ["path", "map", "channels", "full_scale_g", "start_time_s"];
     if let Some(unknown) = columns.iter().find(|c| !KNOWN.contains(&c.as_str())) {
         return Err(problem(
@@ -292,8 +286,7 @@ pub fn read_manifest(
         ));
     }
     let mut rows = Vec::new();
-    for (number, line) in lines {
-        let fields = split_csv_line(line);
+    while let Some((number, fields)) = next(&mut lines)? {
         if fields.len() > columns.len() {
             return Err(problem(
                 number,
@@ -367,27 +360,6 @@ pub fn parse_map(text: &str) -> Result<Vec<(String, String)>, String> {
         .collect()
 }
 
-/// Fields of one CSV line: `"` quotes a field, `""` inside quotes is a quote.
-pub(crate) fn split_csv_line(line: &str) -> Vec<String> {
-    let mut fields = Vec::new();
-    let mut field = String::new();
-    let mut quoted = false;
-    let mut chars = line.chars().peekable();
-    while let Some(c) = chars.next() {
-        match (c, quoted) {
-            ('"', true) if chars.peek() == Some(&'"') => {
-                field.push('"');
-                chars.next();
-            }
-            ('"', _) => quoted = !quoted,
-            (',', false) => fields.push(std::mem::take(&mut field)),
-            _ => field.push(c),
-        }
-    }
-    fields.push(field);
-    fields
-}
-
 fn relative_key(file: &Path, root: &Path) -> String {
     let relative = file.strip_prefix(root).unwrap_or(file);
     relative
@@ -454,7 +426,6 @@ mod tests {
 
     #[test]
     fn csv_fields_and_maps() {
-        assert_eq!(split_csv_line(r#"a,"b,c","d""e""#), ["a", "b,c", "d\"e"]);
         assert_eq!(
             parse_map("ch11=/x/a; ch12=/x/b").unwrap(),
             [

@@ -5,11 +5,11 @@
 //! shard summaries.
 
 use super::BatchError;
+use crate::io::csv::Writer;
 use crate::model::JointId;
 use crate::pipeline::identify::ModelCheckSummary;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
-use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
 
@@ -226,42 +226,42 @@ impl Summary {
                 header.push(format!("srs_target_theta{t}_{f:.3}hz_rad_s2"));
             }
         }
-        let mut text = header.join(",") + "\n";
-        let number = |v: Option<f64>| v.map_or_else(String::new, |v| format!("{v:?}"));
+        let mut w = Writer::new(header);
         for row in &self.records {
-            let mut fields = vec![
-                quote(&row.record),
-                row.status.name().to_string(),
-                quote(row.error.as_deref().unwrap_or("")),
-                quote(row.flight.as_deref().unwrap_or("")),
-                row.samples.map_or_else(String::new, |n| n.to_string()),
-                number(row.dt_s),
-                number(row.bias_rad_s2),
-                number(row.measured_peak_rad_s2),
-                number(row.predicted_peak_rad_s2),
-                number(row.torque_peak_in_lb),
-                number(row.torque_std_in_lb),
-                number(row.lambda_relative),
-                quote(row.criterion.as_deref().unwrap_or("")),
-                number(row.residual_rms_rad_s2),
-                number(row.noise_rms_rad_s2),
-            ];
-            if self.target_joint.is_some() {
-                fields.push(number(row.target_peak_rad_s2));
-            }
-            fields.push(quote(&row.notes.join("; ")));
-            let spectrum = |values: &[f64]| {
-                (0..self.srs.freq_hz.len())
-                    .map(|k| number(values.get(k).copied()))
-                    .collect::<Vec<_>>()
+            w.text(&row.record)
+                .text(row.status.name())
+                .text(row.error.as_deref().unwrap_or(""))
+                .text(row.flight.as_deref().unwrap_or(""));
+            match row.samples {
+                Some(n) => w.value(n),
+                None => w.text(""),
             };
-            fields.extend(spectrum(&row.srs_rad_s2));
+            w.optional(row.dt_s)
+                .optional(row.bias_rad_s2)
+                .optional(row.measured_peak_rad_s2)
+                .optional(row.predicted_peak_rad_s2)
+                .optional(row.torque_peak_in_lb)
+                .optional(row.torque_std_in_lb)
+                .optional(row.lambda_relative)
+                .text(row.criterion.as_deref().unwrap_or(""))
+                .optional(row.residual_rms_rad_s2)
+                .optional(row.noise_rms_rad_s2);
             if self.target_joint.is_some() {
-                fields.extend(spectrum(&row.target_srs_rad_s2));
+                w.optional(row.target_peak_rad_s2);
             }
-            let _ = writeln!(text, "{}", fields.join(","));
+            w.text(&row.notes.join("; "));
+            let spectrum = |w: &mut Writer, values: &[f64]| {
+                for k in 0..self.srs.freq_hz.len() {
+                    w.optional(values.get(k).copied());
+                }
+            };
+            spectrum(&mut w, &row.srs_rad_s2);
+            if self.target_joint.is_some() {
+                spectrum(&mut w, &row.target_srs_rad_s2);
+            }
+            w.end_row();
         }
-        text
+        w.finish()
     }
 
     /// Writes `summary.json` and `summary.csv` into `dir`, each atomically.
@@ -285,15 +285,6 @@ impl Summary {
 
 pub const SUMMARY_JSON: &str = "summary.json";
 pub const SUMMARY_CSV: &str = "summary.csv";
-
-/// A CSV field, quoted when it holds a comma, a quote or a line break.
-pub(crate) fn quote(text: &str) -> String {
-    if text.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", text.replace('"', "\"\""))
-    } else {
-        text.to_string()
-    }
-}
 
 /// Combines the summaries of the batch output folders `dirs` into `out`: the rows of
 /// all, sorted by key, in a summary equal byte for byte to that of the unsharded run.

@@ -1,10 +1,15 @@
-//! Output files are written atomically: to a temporary file beside the target, then
-//! renamed over it, so a failure never leaves a half-written result that looks whole.
+//! Files in and out: output files are written atomically (to a temporary file beside
+//! the target, then renamed over it, so a failure never leaves a half-written result
+//! that looks whole), and [`csv`] is the one CSV dialect every table is read and written
+//! in.
 //!
 //! Outputs are checked before any work ([`check_output_file`], [`check_distinct`],
 //! [`OutputLock`]): the folder exists and takes files, no output is an input (the same
 //! file by device and inode, whatever the path), no two outputs share a path, and an
 //! output folder is used by one run at a time.
+
+pub mod csv;
+mod history;
 
 use std::collections::HashMap;
 use std::fs::{self, File, OpenOptions};

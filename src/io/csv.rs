@@ -1,0 +1,321 @@
+//! The one CSV dialect of beco, read and written here: records (`time_s,...`), torque
+//! histories, batch manifests, and every table beco writes.
+//!
+//! Reading: a byte-order mark is skipped, lines end in `\n` or `\r\n`, blank lines are
+//! skipped (and, when asked, lines starting with `#`), cells are separated by commas and
+//! trimmed, `"` quotes a cell (`""` inside quotes is a quote). Rows are read one at a
+//! time into reused buffers, so a record of any length streams.
+//!
+//! Writing: one header line, then one line per row; numbers in the shortest form that
+//! reads back to the same `f64` (`{:?}`), text quoted only when it needs to be.
+
+use std::fmt::Write as _;
+use std::io::{self, BufRead};
+
+/// A streaming CSV reader over lines of `input`.
+#[derive(Debug)]
+pub struct Reader<R> {
+    input: R,
+    comments: bool,
+    line: Vec<u8>,
+    number: usize,
+    text: String,
+    cells: Vec<(usize, usize)>,
+}
+
+/// One row: its line number (from 1) and its cells.
+#[derive(Debug, Clone, Copy)]
+pub struct Row<'a> {
+    pub line: usize,
+    text: &'a str,
+    cells: &'a [(usize, usize)],
+}
+
+impl<'a> Row<'a> {
+    pub fn len(&self) -> usize {
+        self.cells.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.cells.is_empty()
+    }
+
+    /// Cell `i`, trimmed and unquoted.
+    pub fn get(&self, i: usize) -> Option<&'a str> {
+        self.cells.get(i).map(|&(a, b)| &self.text[a..b])
+    }
+
+    pub fn iter(&self) -> impl Iterator<Item = &'a str> + 'a {
+        let text = self.text;
+        self.cells.iter().map(move |&(a, b)| &text[a..b])
+    }
+}
+
+impl<R: BufRead> Reader<R> {
+    pub fn new(input: R) -> Reader<R> {
+        Reader {
+            input,
+            comments: false,
+            line: Vec::new(),
+            number: 0,
+            text: String::new(),
+            cells: Vec::new(),
+        }
+    }
+
+    /// Skips lines whose first non-blank character is `#`.
+    pub fn skip_comments(mut self) -> Reader<R> {
+        self.comments = true;
+        self
+    }
+
+    /// The number of the last line read (0 before the first).
+    pub fn line_number(&self) -> usize {
+        self.number
+    }
+
+    /// The next row that is not blank (nor a comment, when skipped); `None` at the end.
+    /// A line that is not UTF-8 is an [`io::ErrorKind::InvalidData`] error naming it.
+    pub fn next_row(&mut self) -> io::Result<Option<Row<'_>>> {
+        loop {
+            self.line.clear();
+            if self.input.read_until(b'\n', &mut self.line)? == 0 {
+                return Ok(None);
+            }
+            self.number += 1;
+            while let Some(b'\n' | b'\r') = self.line.last() {
+                self.line.pop();
+            }
+            let mut bytes = self.line.as_slice();
+            if self.number == 1 {
+                bytes = bytes.strip_prefix("\u{feff}".as_bytes()).unwrap_or(bytes);
+            }
+            let line = std::str::from_utf8(bytes).map_err(|_| {
+                let problem = format!("line {}: not UTF-8 text", self.number);
+                io::Error::new(io::ErrorKind::InvalidData, problem)
+            })?;
+            let content = line.trim();
+            if content.is_empty() || (self.comments && content.starts_with('#')) {
+                continue;
+            }
+            split(line, &mut self.text, &mut self.cells);
+            return Ok(Some(Row {
+                line: self.number,
+                text: &self.text,
+                cells: &self.cells,
+            }));
+        }
+    }
+}
+
+/// Splits `line` into trimmed, unquoted cells: their text in `text`, their ranges in
+/// `cells`.
+fn split(line: &str, text: &mut String, cells: &mut Vec<(usize, usize)>) {
+    text.clear();
+    cells.clear();
+    if !line.contains('"') {
+        text.push_str(line);
+        let mut start = 0;
+        for cell in line.split(',') {
+            let lead = cell.len() - cell.trim_start().len();
+            let a = start + lead;
+            cells.push((a, a + cell.trim().len()));
+            start += cell.len() + 1;
+        }
+        return;
+    }
+    // Blanks outside quotes at a cell's edges are dropped; inside quotes they count.
+    let mut chars = line.chars().peekable();
+    let (mut quoted, mut began) = (false, false);
+    let (mut start, mut end) = (0, 0);
+    while let Some(c) = chars.next() {
+        match (c, quoted) {
+            ('"', true) if chars.peek() == Some(&'"') => {
+                text.push('"');
+                chars.next();
+            }
+            ('"', _) => quoted = !quoted,
+            (',', false) => {
+                cells.push((start, end.max(start)));
+                (start, end, began) = (text.len(), text.len(), false);
+                continue;
+            }
+            (c, false) if c.is_whitespace() => {
+                if began {
+                    text.push(c);
+                }
+                continue;
+            }
+            _ => text.push(c),
+        }
+        began = true;
+        end = text.len();
+    }
+    cells.push((start, end.max(start)));
+}
+
+/// The cells of one line (for a line already in hand, such as a header).
+pub fn fields(line: &str) -> Vec<String> {
+    let (mut text, mut cells) = (String::new(), Vec::new());
+    split(line, &mut text, &mut cells);
+    cells.iter().map(|&(a, b)| text[a..b].to_string()).collect()
+}
+
+/// `text` as a cell: quoted when it holds a comma, a quote, a line break or edge
+/// blanks (which a reader trims), else as it is.
+pub fn quote(text: &str) -> std::borrow::Cow<'_, str> {
+    if text.contains([',', '"', '\n', '\r']) || text.trim() != text {
+        format!("\"{}\"", text.replace('"', "\"\"")).into()
+    } else {
+        text.into()
+    }
+}
+
+/// Builds CSV text: the header, then rows cell by cell.
+#[derive(Debug, Clone)]
+pub struct Writer {
+    text: String,
+    fresh: bool,
+}
+
+impl Writer {
+    /// A table with these column names.
+    pub fn new<S: AsRef<str>>(header: impl IntoIterator<Item = S>) -> Writer {
+        let mut writer = Writer {
+            text: String::new(),
+            fresh: true,
+        };
+        for name in header {
+            writer.text(name.as_ref());
+        }
+        writer.end_row();
+        writer
+    }
+
+    fn separate(&mut self) {
+        if !self.fresh {
+            self.text.push(',');
+        }
+        self.fresh = false;
+    }
+
+    /// A text cell, quoted when needed.
+    pub fn text(&mut self, text: &str) -> &mut Writer {
+        self.separate();
+        self.text.push_str(&quote(text));
+        self
+    }
+
+    /// A number, in the shortest form that reads back to the same `f64`.
+    pub fn number(&mut self, value: f64) -> &mut Writer {
+        self.separate();
+        let _ = write!(self.text, "{value:?}");
+        self
+    }
+
+    /// A number, or an empty cell.
+    pub fn optional(&mut self, value: Option<f64>) -> &mut Writer {
+        match value {
+            Some(v) => self.number(v),
+            None => self.text(""),
+        }
+    }
+
+    /// A value as it displays (integers, booleans, exact times).
+    pub fn value(&mut self, value: impl std::fmt::Display) -> &mut Writer {
+        self.separate();
+        let _ = write!(self.text, "{value}");
+        self
+    }
+
+    pub fn end_row(&mut self) {
+        self.text.push('\n');
+        self.fresh = true;
+    }
+
+    pub fn finish(self) -> String {
+        self.text
+    }
+}
+
+/// A numeric table: the column `index_name` with `index`, then one column per
+/// `(name, values)`, one row per index value (a column shorter than the index leaves
+/// its cells empty).
+pub fn table<S: AsRef<str>>(index_name: &str, index: &[f64], columns: &[(S, &[f64])]) -> String {
+    let names = std::iter::once(index_name).chain(columns.iter().map(|(n, _)| n.as_ref()));
+    let mut writer = Writer::new(names);
+    for (k, x) in index.iter().enumerate() {
+        writer.number(*x);
+        for (_, values) in columns {
+            writer.optional(values.get(k).copied());
+        }
+        writer.end_row();
+    }
+    writer.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rows(text: &str, comments: bool) -> Vec<(usize, Vec<String>)> {
+        let mut reader = Reader::new(text.as_bytes());
+        if comments {
+            reader = reader.skip_comments();
+        }
+        let mut out = Vec::new();
+        while let Some(row) = reader.next_row().unwrap() {
+            out.push((row.line, row.iter().map(String::from).collect()));
+        }
+        out
+    }
+
+    #[test]
+    fn reads_the_dialect() {
+        let text = "\u{feff}a, b ,c\r\n\n# note\n 1,\"x, \"\"y\"\"\",  \n";
+        let cells = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        assert_eq!(
+            rows(text, true),
+            vec![
+                (1, cells(&["a", "b", "c"])),
+                (4, cells(&["1", "x, \"y\"", ""]))
+            ]
+        );
+        assert_eq!(rows(text, false)[1], (3, cells(&["# note"])));
+        assert_eq!(fields(r#"a,"b,c","d""e""#), ["a", "b,c", "d\"e"]);
+        let bad = Reader::new(&b"a\n\xff\n"[..]).next_row().map(|_| ());
+        assert!(bad.is_ok());
+        let mut reader = Reader::new(&b"a\n\xff\n"[..]);
+        reader.next_row().unwrap();
+        let error = reader.next_row().unwrap_err();
+        assert!(error.to_string().contains("line 2"), "{error}");
+    }
+
+    /// Oracle: the reader. What the writer writes reads back cell for cell, numbers bit
+    /// for bit.
+    #[test]
+    fn writes_what_reads_back() {
+        let values = [0.1, -1e-300, 1.0 / 3.0, 12345678.9, f64::MAX];
+        let text = table(
+            "frequency_hz",
+            &[1.0, 2.0, 4.0],
+            &[("a", &values[..2]), ("b", &values[2..])],
+        );
+        assert_eq!(text.lines().next(), Some("frequency_hz,a,b"));
+        let back = rows(&text, false);
+        let cell = |row: usize, column: usize| back[row].1[column].parse::<f64>().unwrap();
+        assert_eq!((cell(1, 1), cell(2, 1)), (0.1, -1e-300));
+        assert_eq!(
+            (cell(1, 2), cell(2, 2), cell(3, 2)),
+            (1.0 / 3.0, 12345678.9, f64::MAX)
+        );
+        // The short column `a` leaves its last cell empty.
+        assert_eq!(back[3].1[1], "");
+        let mut w = Writer::new(["name", "n"]);
+        w.text("a, \"b\"").value(3).end_row();
+        w.text(" edge").optional(None).end_row();
+        let back = rows(&w.finish(), false);
+        assert_eq!(back[1].1, ["a, \"b\"", "3"]);
+        assert_eq!(back[2].1, [" edge", ""]);
+    }
+}

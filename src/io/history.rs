@@ -1,0 +1,138 @@
+//! Torque histories from CSV files ([`TimeHistory::load`]): `time_s`, then one column
+//! per input, read with the one CSV [`Reader`].
+
+use super::csv::Reader;
+use crate::response::{ResponseError, TimeHistory};
+use std::io::BufRead;
+use std::path::Path;
+
+/// Relative deviation of a time step from the first step beyond which the time is not
+/// uniform: loose enough for times printed with few digits (1/3000 s to 6 decimals is off
+/// by 0.3 %), tight enough to catch a missing or doubled sample.
+const UNIFORM_TOLERANCE: f64 = 0.01;
+
+impl TimeHistory {
+    /// Reads a CSV file.
+    pub fn load(path: &Path) -> Result<TimeHistory, ResponseError> {
+        let shown = path.display().to_string();
+        let file = std::fs::File::open(path).map_err(|source| ResponseError::Read {
+            path: shown.clone(),
+            source,
+        })?;
+        TimeHistory::from_csv(std::io::BufReader::new(file), &shown)
+    }
+
+    /// Parses CSV text; `origin` names it in errors.
+    pub fn from_csv_str(text: &str, origin: &str) -> Result<TimeHistory, ResponseError> {
+        TimeHistory::from_csv(text.as_bytes(), origin)
+    }
+
+    /// Parses CSV; `origin` names it in errors. A byte-order mark, blank lines and lines
+    /// starting with `#` are skipped. Time must be finite, increasing and uniform; values
+    /// finite.
+    pub fn from_csv(input: impl BufRead, origin: &str) -> Result<TimeHistory, ResponseError> {
+        let error = |line: usize, problem: String| ResponseError::Csv {
+            path: origin.to_string(),
+            line,
+            problem,
+        };
+        let read = |source| ResponseError::Read {
+            path: origin.to_string(),
+            source,
+        };
+        let mut rows = Reader::new(input).skip_comments();
+        let header = rows.next_row().map_err(read)?.ok_or_else(|| {
+            error(
+                1,
+                "the file is empty; expected a header `time_s,...`".into(),
+            )
+        })?;
+        let header_line = header.line;
+        let names: Vec<String> = header.iter().map(String::from).collect();
+        if names[0] != "time_s" {
+            return Err(error(
+                header_line,
+                format!("the first column is `{}`; it must be `time_s`", names[0]),
+            ));
+        }
+        if names.len() < 2 {
+            return Err(error(header_line, "no torque column after `time_s`".into()));
+        }
+        let mut time = Vec::new();
+        let mut columns = vec![Vec::new(); names.len() - 1];
+        let mut last_line = header_line;
+        while let Some(row) = rows.next_row().map_err(read)? {
+            let line = row.line;
+            last_line = line;
+            if row.len() != names.len() {
+                return Err(error(
+                    line,
+                    format!(
+                        "{} field(s), but the header has {} columns",
+                        row.len(),
+                        names.len()
+                    ),
+                ));
+            }
+            for (c, field) in row.iter().enumerate() {
+                let value: f64 = field.parse().map_err(|_| {
+                    error(
+                        line,
+                        format!("column `{}`: `{field}` is not a number", names[c]),
+                    )
+                })?;
+                if !value.is_finite() {
+                    return Err(error(
+                        line,
+                        format!(
+                            "column `{}`: the value is {value}; values must be finite",
+                            names[c]
+                        ),
+                    ));
+                }
+                if c == 0 {
+                    check_time(&time, value).map_err(|p| error(line, p))?;
+                    time.push(value);
+                } else {
+                    columns[c - 1].push(value);
+                }
+            }
+        }
+        if time.len() < 2 {
+            return Err(error(
+                last_line,
+                format!("{} sample(s); a time history needs at least 2", time.len()),
+            ));
+        }
+        let dt_s = (time[time.len() - 1] - time[0]) / (time.len() - 1) as f64;
+        Ok(TimeHistory {
+            start_s: time[0],
+            dt_s,
+            names: names[1..].to_vec(),
+            columns,
+        })
+    }
+}
+
+/// Checks that `t` continues the increasing, uniform time `previous`.
+fn check_time(previous: &[f64], t: f64) -> Result<(), String> {
+    let Some(&last) = previous.last() else {
+        return Ok(());
+    };
+    if t <= last {
+        return Err(format!(
+            "time {t} s does not follow {last} s; time must increase"
+        ));
+    }
+    if previous.len() >= 2 {
+        let first_step = previous[1] - previous[0];
+        let step = t - last;
+        if (step - first_step).abs() > UNIFORM_TOLERANCE * first_step {
+            return Err(format!(
+                "time step {step} s (from {last} s to {t} s) differs from the first step \
+                 {first_step} s; the time must be uniformly sampled"
+            ));
+        }
+    }
+    Ok(())
+}
