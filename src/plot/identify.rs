@@ -3,11 +3,10 @@
 //! beside the model's in frequency and damping and in amplitude, and the Hankel
 //! matrix's singular values.
 
-use super::figures::{draw_panels, log_tick_label, DynBackend};
+use super::figures::{draw_panels, log_tick_label, Area};
 use super::PlotError;
 use crate::modal::pairing::{Pairing, PredictedMode};
 use crate::signal::identify::{Identification, PoleStatus};
-use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -16,8 +15,6 @@ const MODEL: RGBColor = RGBColor(200, 30, 30);
 const PARTIAL: RGBColor = RGBColor(40, 150, 60);
 const FREQUENCY_ONLY: RGBColor = RGBColor(220, 110, 20);
 const NEW: RGBColor = RGBColor(170, 170, 170);
-
-type Area<'a, 'b> = DrawingArea<DynBackend<'b>, Shift>;
 
 /// Draws a chart's legend at its upper right.
 macro_rules! legend {
@@ -67,7 +64,7 @@ fn stabilization(
     identification: &Identification,
     predicted: &[PredictedMode],
     title: &str,
-    area: &Area<'_, '_>,
+    area: &Area<'_>,
 ) -> Result<(), String> {
     let (f_lo, f_hi) = frequency_range(identification, predicted);
     let top = identification.orders.last().copied().unwrap_or(2) as f64 + 2.0;
@@ -142,7 +139,7 @@ fn damping(
     identification: &Identification,
     predicted: &[PredictedMode],
     pairing: &Pairing,
-    area: &Area<'_, '_>,
+    area: &Area<'_>,
 ) -> Result<(), String> {
     let (f_lo, f_hi) = frequency_range(identification, predicted);
     let percent = |z: f64| 100.0 * z;
@@ -230,7 +227,7 @@ fn damping(
 fn amplitudes(
     identification: &Identification,
     predicted: &[PredictedMode],
-    area: &Area<'_, '_>,
+    area: &Area<'_>,
 ) -> Result<(), String> {
     let (f_lo, f_hi) = frequency_range(identification, predicted);
     let values = identification
@@ -315,7 +312,7 @@ fn amplitudes(
     legend!(chart)
 }
 
-fn singular_values(identification: &Identification, area: &Area<'_, '_>) -> Result<(), String> {
+fn singular_values(identification: &Identification, area: &Area<'_>) -> Result<(), String> {
     let values: Vec<f64> = identification
         .singular_values
         .iter()

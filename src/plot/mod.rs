@@ -31,8 +31,7 @@ pub use shock::{plot_spec, plot_srs};
 #[cfg(not(feature = "plot"))]
 pub use disabled::{
     mode_shapes, plot_frf, plot_identification, plot_placement, plot_spec, plot_srs,
-    plot_time_histories,
-    plot_time_panels,
+    plot_time_histories, plot_time_panels,
 };
 
 use crate::model::Model;
@@ -358,7 +357,10 @@ mod disabled {
     ) -> Result<(), PlotError> {
         disabled(figure)
     }
-    pub fn plot_placement(_: &PlacementFigure<'_>, path: &std::path::Path) -> Result<(), PlotError> {
+    pub fn plot_placement(
+        _: &PlacementFigure<'_>,
+        path: &std::path::Path,
+    ) -> Result<(), PlotError> {
         disabled(path)
     }
 }
