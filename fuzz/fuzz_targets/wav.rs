@@ -10,6 +10,7 @@ fuzz_target!(|data: &[u8]| {
         channel_names: vec!["ch12".into(), "ch11".into()],
         full_scale_g: Some(0.25),
         start_time_ns: 0,
+        ..ReadOptions::default()
     };
     if let Ok(record) = beco::flight::read_record(&path, &options) {
         beco_fuzz::check_record(&record);
