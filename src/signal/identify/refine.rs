@@ -153,14 +153,8 @@ pub(crate) fn refine(data: &Data<'_>, initial: &[Pole]) -> Option<Fit> {
     }
     // Amplitudes by linear least squares for the initial poles, then the weights.
     let mut theta = vec![0.0; parameters];
-    let poles_at = |theta: &[f64]| -> Vec<Pole> {
-        (0..m)
-            .map(|k| Pole {
-                alpha: theta[q + 2 * m * q + 2 * k],
-                omega: theta[q + 2 * m * q + 2 * k + 1],
-            })
-            .collect()
-    };
+    let poles_at =
+        |theta: &[f64]| -> Vec<Pole> { (0..m).map(|k| pole_at(theta, m, q, k)).collect() };
     for (k, p) in initial.iter().enumerate() {
         theta[q + 2 * m * q + 2 * k] = p.alpha;
         theta[q + 2 * m * q + 2 * k + 1] = p.omega;
@@ -265,15 +259,21 @@ fn basis(pole: Pole, tau: f64) -> (f64, f64) {
     (envelope * c, envelope * s)
 }
 
+/// Pole `k` of `theta`, laid out as `q` offsets, then `2·m·q` amplitudes (cosine and
+/// sine per mode and output), then `α, ω` per mode.
+fn pole_at(theta: &[f64], m: usize, q: usize, k: usize) -> Pole {
+    let at = q + 2 * m * q + 2 * k;
+    Pole {
+        alpha: theta[at],
+        omega: theta[at + 1],
+    }
+}
+
 /// The model's value at one output and time.
 fn model_value(theta: &[f64], m: usize, q: usize, output: usize, tau: f64) -> f64 {
     let mut v = theta[output];
     for k in 0..m {
-        let pole = Pole {
-            alpha: theta[q + 2 * m * q + 2 * k],
-            omega: theta[q + 2 * m * q + 2 * k + 1],
-        };
-        let (c, s) = basis(pole, tau);
+        let (c, s) = basis(pole_at(theta, m, q, k), tau);
         let i = q + 2 * (k * q + output);
         v += theta[i] * c + theta[i + 1] * s;
     }
@@ -341,10 +341,7 @@ fn normal_equations(
             j[(row, 0)] = sqrt_w;
             let mut value = theta[a];
             for k in 0..m {
-                let pole = Pole {
-                    alpha: theta[q + 2 * m * q + 2 * k],
-                    omega: theta[q + 2 * m * q + 2 * k + 1],
-                };
+                let pole = pole_at(theta, m, q, k);
                 let (c, s) = basis(pole, tau);
                 let i = q + 2 * (k * q + a);
                 let (b, cc) = (theta[i], theta[i + 1]);
