@@ -475,20 +475,14 @@ pub struct ReadOptions {
 /// Reads a record by its extension (`.mcap`, `.wav`, `.csv`, `.uff`/`.unv`) and checks
 /// its channels.
 pub fn read_record(path: &Path, options: &ReadOptions) -> Result<FlightRecord, FlightError> {
-    let metadata = std::fs::metadata(path).map_err(|e| FlightError::io(path, e))?;
-    if !metadata.is_file() {
-        // A FIFO or a device would be read for ever (or block), a folder not at all.
-        return Err(FlightError::malformed(
-            path,
-            "file",
-            "not a regular file (a folder, FIFO, device or socket)",
-        ));
-    }
-    let mut record = match RecordFormat::from_path(path) {
-        Some(RecordFormat::Mcap) => mcap_read::read_mcap(path)?,
-        Some(RecordFormat::Wav) => wav::read_wav(path, options)?,
-        Some(RecordFormat::Csv) => csv::read_csv(path)?,
-        Some(RecordFormat::Uff) => uff::read_uff_record(path, options)?,
+    // The name is checked first: a file beco cannot read is refused for what it is,
+    // whether or not it exists.
+    type Reader = fn(&Path, &ReadOptions) -> Result<FlightRecord, FlightError>;
+    let read: Reader = match RecordFormat::from_path(path) {
+        Some(RecordFormat::Mcap) => |path, _| mcap_read::read_mcap(path),
+        Some(RecordFormat::Wav) => wav::read_wav,
+        Some(RecordFormat::Csv) => |path, _| csv::read_csv(path),
+        Some(RecordFormat::Uff) => uff::read_uff_record,
         // No file name says "memory".
         Some(RecordFormat::Memory) | None => {
             return Err(FlightError::malformed(
@@ -498,6 +492,16 @@ pub fn read_record(path: &Path, options: &ReadOptions) -> Result<FlightRecord, F
             ))
         }
     };
+    let metadata = std::fs::metadata(path).map_err(|e| FlightError::io(path, e))?;
+    if !metadata.is_file() {
+        // A FIFO or a device would be read for ever (or block), a folder not at all.
+        return Err(FlightError::malformed(
+            path,
+            "file",
+            "not a regular file (a folder, FIFO, device or socket)",
+        ));
+    }
+    let mut record = read(path, options)?;
     let full_scale_g = options
         .full_scale_g
         .filter(|_| !wav::is_integer_pcm(&record));
