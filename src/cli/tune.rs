@@ -4,7 +4,6 @@
 use super::{load_model, UsageError};
 use anyhow::{Context, Result};
 use beco::modal;
-use beco::model::Model;
 use beco::synthesis::tune::{tune_model, Vary};
 use std::path::PathBuf;
 
@@ -32,7 +31,7 @@ pub fn run(args: Args) -> Result<()> {
         return Err(UsageError("--mode is 1-based and --target-hz must be positive".into()).into());
     }
     let vary = match (&args.vary, &args.vary_inertia) {
-        (Some(spring), None) => Vary::Spring(find_spring(&model, spring)?),
+        (Some(spring), None) => Vary::Spring(beco::pipeline::update::find_spring(&model, spring)?),
         (None, Some(joint)) => Vary::Inertia(model.resolve_point(joint)?),
         _ => return Err(UsageError("give --vary A-B or --vary-inertia JOINT".into()).into()),
     };
@@ -78,23 +77,4 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     Ok(())
-}
-
-/// The index of the spring `A-B` (either order).
-pub(super) fn find_spring(model: &Model, text: &str) -> Result<usize> {
-    let (a, b) = text
-        .split_once('-')
-        .ok_or_else(|| UsageError(format!("spring `{text}` is not of the form A-B")))?;
-    let (a, b) = (model.resolve_point(a)?, model.resolve_point(b)?);
-    model
-        .springs
-        .iter()
-        .position(|s| (s.a, s.b) == (a, b) || (s.a, s.b) == (b, a))
-        .ok_or_else(|| {
-            UsageError(format!(
-                "{}: no spring between joints {} and {}",
-                model.origin, model.joints[a].id, model.joints[b].id
-            ))
-            .into()
-        })
 }

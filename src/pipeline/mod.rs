@@ -17,6 +17,7 @@ pub mod recover;
 pub mod report;
 pub mod report_html;
 pub mod stages;
+pub mod update;
 
 pub use cache::PlanCache;
 pub use carry::{Carried, Carrier};
@@ -46,6 +47,8 @@ pub enum PipelineError {
     Shock(#[from] ShockError),
     #[error(transparent)]
     Plot(#[from] crate::plot::PlotError),
+    #[error(transparent)]
+    Update(#[from] crate::update::UpdateError),
     #[error("{path}: {source}")]
     Io {
         path: String,
@@ -70,6 +73,7 @@ impl PipelineError {
         match self {
             PipelineError::Response(e) => e.is_usage(),
             PipelineError::Shock(e) => e.is_usage(),
+            PipelineError::Update(e) => e.is_usage(),
             PipelineError::Model(ModelError::UnknownPoint { .. }) => true,
             _ => false,
         }

@@ -124,6 +124,11 @@ pub enum UpdateError {
         "mode tracking lost elastic mode {mode}: its shape overlap fell to {overlap:.2} at the spec's values"
     )]
     TrackingLost { mode: usize, overlap: f64 },
+    /// What to vary was asked for in a way the model cannot meet.
+    #[error("{origin}: {problem}")]
+    Request { origin: String, problem: String },
+    #[error(transparent)]
+    Write(#[from] write::WriteError),
     #[error(transparent)]
     Modal(#[from] ModalError),
     #[error(transparent)]
@@ -135,7 +140,10 @@ impl UpdateError {
     pub fn is_usage(&self) -> bool {
         matches!(
             self,
-            UpdateError::NoParameters | UpdateError::BadParameter { .. }
+            UpdateError::NoParameters
+                | UpdateError::BadParameter { .. }
+                | UpdateError::Request { .. }
+                | UpdateError::Model(ModelError::UnknownPoint { .. })
         )
     }
 }

@@ -1,0 +1,435 @@
+//! Model updating as `beco update` and `qualify --update-model` run it: what to vary
+//! (named parameters, or what the spec's `[uncertainty]` lists), measured modes paired
+//! with the model's, the update ([`crate::update`]), the updated spec written as an
+//! edit of the original, and the report.
+//!
+//! An [`Updater`] is built once for a model and a choice of parameters, then run on
+//! targets: a measured-mode table ([`Updater::pair_measured`]) or the modes identified
+//! in flight records, pooled over the flights ([`targets_from_pooled`]).
+
+use super::PipelineError;
+use crate::modal::pairing::PooledMode;
+use crate::modal::{self, Modes};
+use crate::model::{DampingScope, Model, Parameter, RecordHash};
+use crate::update::measured::{self, MeasuredMode};
+use crate::update::write::{self, Provenance};
+use crate::update::{self, ModalTarget, Prior, Update, UpdateError, UpdateOptions};
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// A measured mode pairs with the nearest model mode only within this distance, %.
+pub const PAIRING_DISTANCE_PCT: f64 = 15.0;
+
+/// What to do with the damping ratios.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DampingChoice {
+    /// As the spec's `[uncertainty]` says; not varied if it gives no damping σ.
+    #[default]
+    FromSpec,
+    /// Not varied.
+    Fixed,
+    /// Varied: one factor, or each measured mode its own.
+    Vary(DampingScope),
+}
+
+impl DampingChoice {
+    /// `uniform`, `per-mode` or `none`.
+    pub fn parse(text: &str) -> Option<DampingChoice> {
+        match text.trim() {
+            "none" => Some(DampingChoice::Fixed),
+            other => DampingScope::parse(other).map(DampingChoice::Vary),
+        }
+    }
+}
+
+/// What an update varies, as the user names it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Vary {
+    /// Springs `A-B` (joint ids or point names). With no springs and no inertias:
+    /// every spring and inertia of the spec's `[uncertainty]`.
+    pub springs: Vec<String>,
+    /// Joints (ids or point names) whose inertia to vary.
+    pub inertias: Vec<String>,
+    pub damping: DampingChoice,
+    /// Prior 1σ in percent for varied parameters the spec's `[uncertainty]` does not
+    /// list.
+    pub prior_pct: Option<f64>,
+}
+
+impl Vary {
+    /// The springs and inertias from comma-separated lists (`44-45,43-44`, `45,46`).
+    pub fn from_lists(springs: Option<&str>, inertias: Option<&str>) -> Vary {
+        let split = |list: Option<&str>| -> Vec<String> {
+            list.unwrap_or("")
+                .split(',')
+                .map(str::trim)
+                .filter(|s| !s.is_empty())
+                .map(String::from)
+                .collect()
+        };
+        Vary {
+            springs: split(springs),
+            inertias: split(inertias),
+            ..Vary::default()
+        }
+    }
+}
+
+/// The spring `A-B` of `model` (either order), by joint ids or point names.
+pub fn find_spring(model: &Model, text: &str) -> Result<usize, PipelineError> {
+    let request = |problem: String| UpdateError::Request {
+        origin: model.origin().to_string(),
+        problem,
+    };
+    let (a, b) = text
+        .split_once('-')
+        .ok_or_else(|| request(format!("spring `{text}` is not of the form A-B")))?;
+    let (a, b) = (model.resolve_point(a)?, model.resolve_point(b)?);
+    model
+        .springs()
+        .iter()
+        .position(|s| (s.a, s.b) == (a, b) || (s.a, s.b) == (b, a))
+        .ok_or_else(|| {
+            request(format!(
+                "no spring between joints {} and {}",
+                model.joints()[a].id,
+                model.joints()[b].id
+            ))
+            .into()
+        })
+}
+
+/// A model, its modes and the parameters to vary, ready to update against targets.
+pub struct Updater {
+    model: Model,
+    modes: Modes,
+    /// The springs and inertias to vary, and uniform damping if chosen.
+    parameters: Vec<Parameter>,
+    /// Whether each measured mode with a damping ratio gets its own damping parameter.
+    per_mode_damping: bool,
+    prior_pct: Option<f64>,
+    options: UpdateOptions,
+}
+
+impl Updater {
+    /// Resolves `vary` on `model` and solves its modes once.
+    pub fn new(
+        model: &Model,
+        vary: &Vary,
+        options: UpdateOptions,
+    ) -> Result<Updater, PipelineError> {
+        let request = |problem: String| UpdateError::Request {
+            origin: model.origin().to_string(),
+            problem,
+        };
+        if let Some(p) = vary.prior_pct {
+            if !(p.is_finite() && p > 0.0 && p <= 100.0) {
+                return Err(request(format!("--prior-pct {p}: give 0 < PCT ≤ 100")).into());
+            }
+        }
+        let mut parameters: Vec<Parameter> = Vec::new();
+        if vary.springs.is_empty() && vary.inertias.is_empty() {
+            let u = model.uncertainty();
+            parameters.extend(u.springs().iter().map(|s| Parameter::Stiffness(s.index)));
+            parameters.extend(u.inertias().iter().map(|s| Parameter::Inertia(s.index)));
+        }
+        for text in &vary.springs {
+            parameters.push(Parameter::Stiffness(find_spring(model, text)?));
+        }
+        for text in &vary.inertias {
+            parameters.push(Parameter::Inertia(model.resolve_point(text)?));
+        }
+        let damping = match vary.damping {
+            DampingChoice::FromSpec => model
+                .uncertainty()
+                .damping_sigma_pct()
+                .map(|_| model.uncertainty().damping_scope()),
+            DampingChoice::Fixed => None,
+            DampingChoice::Vary(scope) => Some(scope),
+        };
+        if damping == Some(DampingScope::Uniform) {
+            parameters.push(Parameter::DampingUniform);
+        }
+        let per_mode_damping = damping == Some(DampingScope::PerMode);
+        if parameters.is_empty() && !per_mode_damping {
+            return Err(request(
+                "nothing to vary: the spec's [uncertainty] lists nothing; name springs, inertias or the damping to vary".into(),
+            )
+            .into());
+        }
+        Ok(Updater {
+            modes: modal::solve(model)?,
+            model: model.clone(),
+            parameters,
+            per_mode_damping,
+            prior_pct: vary.prior_pct,
+            options,
+        })
+    }
+
+    /// The model being updated.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// Pairs a measured-mode table with the model's modes (the mode the table names,
+    /// else the nearest within [`PAIRING_DISTANCE_PCT`]); the modes left out, with why.
+    pub fn pair_measured(
+        &self,
+        measured: &[MeasuredMode],
+    ) -> (Vec<ModalTarget>, Vec<(MeasuredMode, String)>) {
+        measured::pair(measured, &self.modes, PAIRING_DISTANCE_PCT)
+    }
+
+    /// The parameters to vary with their priors; per-mode damping covers the modes
+    /// that `targets` measure a damping ratio of.
+    pub fn priors(&self, targets: &[ModalTarget]) -> Result<Vec<Prior>, UpdateError> {
+        let mut parameters = self.parameters.clone();
+        if self.per_mode_damping {
+            let mut modes: Vec<usize> = targets
+                .iter()
+                .filter(|t| t.damping_ratio.is_some())
+                .map(|t| t.elastic_mode)
+                .collect();
+            modes.sort_unstable();
+            modes.dedup();
+            parameters.extend(modes.into_iter().map(Parameter::DampingMode));
+        }
+        parameters
+            .into_iter()
+            .map(|parameter| {
+                let sigma_pct = parameter
+                    .prior_sigma_pct(&self.model)
+                    .or(self.prior_pct)
+                    .ok_or_else(|| UpdateError::Request {
+                        origin: self.model.origin().to_string(),
+                        problem: format!(
+                            "{} has no prior σ: list it in the spec's [uncertainty] or give --prior-pct",
+                            parameter.name(&self.model)
+                        ),
+                    })?;
+                Ok(Prior {
+                    parameter,
+                    sigma_pct,
+                })
+            })
+            .collect()
+    }
+
+    /// Updates the model against `targets`.
+    pub fn update(&self, targets: &[ModalTarget]) -> Result<Update, UpdateError> {
+        let priors = self.priors(targets)?;
+        update::update(&self.model, &priors, targets, &self.options)
+    }
+}
+
+/// The pooled modes of several flights as update targets: each mode paired with a
+/// model mode, at its pooled value, its σ the larger of the pooled σ and the spread
+/// between the flights (so that a scatter from flight to flight larger than each
+/// identification's σ says is the measurement's uncertainty).
+pub fn targets_from_pooled(pooled: &[PooledMode], source: &str) -> Vec<ModalTarget> {
+    pooled
+        .iter()
+        .filter_map(|m| {
+            let elastic_mode = m.elastic_index?;
+            let sigma = |e: &crate::signal::identify::PooledEstimate| e.std.max(e.spread);
+            let damping_known = m.damping.value.is_finite() && m.damping.value >= 0.0;
+            Some(ModalTarget {
+                source: source.to_string(),
+                elastic_mode,
+                frequency_hz: m.frequency.value,
+                frequency_std_hz: sigma(&m.frequency),
+                damping_ratio: damping_known.then_some(m.damping.value),
+                damping_std: damping_known.then(|| sigma(&m.damping)),
+            })
+        })
+        .collect()
+}
+
+/// Writes the updated spec (atomically) and checks that it loads
+/// back; returns its text. `spec_path` is recorded as where it came from, `records` as
+/// what it was updated from.
+pub fn write_spec(
+    model: &Model,
+    spec_path: &Path,
+    result: &Update,
+    records: Vec<RecordHash>,
+    out: &Path,
+) -> Result<String, PipelineError> {
+    let provenance = Provenance {
+        by: format!("beco {}", env!("CARGO_PKG_VERSION")),
+        date: crate::io::utc_date(),
+        from_spec: spec_path.display().to_string(),
+        from_spec_sha256: crate::io::sha256_hex(model.spec_text().as_bytes()),
+        records,
+    };
+    let text = write::updated_spec(model.spec_text(), model, result, &provenance)
+        .map_err(UpdateError::from)?;
+    // A spec that does not load back is a bug of the writer, reported as such.
+    crate::model::Model::from_spec_str(&text, &out.display().to_string(), Default::default())
+        .map_err(|e| {
+            UpdateError::from(write::WriteError::Layout {
+                origin: out.display().to_string(),
+                message: format!("the updated spec does not load back (a bug in beco update): {e}"),
+            })
+        })?;
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| PipelineError::io(dir, e))?;
+    }
+    crate::io::write_bytes(out, text.as_bytes()).map_err(|e| PipelineError::io(out, e))?;
+    Ok(text)
+}
+
+/// The update as a readable report.
+pub fn report(model: &Model, u: &Update) -> String {
+    let mut out = String::new();
+    let sources: std::collections::BTreeSet<&str> =
+        u.matches.iter().map(|m| m.source.as_str()).collect();
+    let _ =
+        writeln!(
+        out,
+        "Update of {} against {} measured modes from {} source(s): {} parameters, {} iterations{}",
+        model.origin(),
+        u.matches.len(),
+        sources.len(),
+        u.parameters.len(),
+        u.iterations,
+        if u.converged { " (converged)" } else { " (NOT converged)" }
+    );
+    let _ = writeln!(
+        out,
+        "\n{:<18} {:>13} {:>13} {:>9} {:>9} {:>11}  seen",
+        "parameter", "before", "after", "change_%", "prior_σ%", "posterior_σ%"
+    );
+    for p in &u.parameters {
+        let _ = writeln!(
+            out,
+            "{:<18} {:>13} {:>13} {:>+9.2} {:>9.1} {:>11.2}  {}{}",
+            p.name,
+            format!("{:.5e}", p.before),
+            format!("{:.5e}", p.after),
+            p.change_pct,
+            p.prior_sigma_pct,
+            p.posterior_sigma_pct,
+            if p.seen { "yes" } else { "NO" },
+            if p.at_bound { " (at bound)" } else { "" }
+        );
+    }
+    if let Some(unit) = u.parameters.iter().map(|p| p.unit).find(|u| !u.is_empty()) {
+        let _ = writeln!(
+            out,
+            "(stiffness in {unit}; inertia in the spec's unit; σ of the logarithm)"
+        );
+    }
+    if u.parameters.len() > 1 {
+        let _ = writeln!(out, "\nposterior correlation");
+        let _ = write!(out, "{:<18}", "");
+        for i in 0..u.parameters.len() {
+            let _ = write!(out, " {:>7}", format!("[{}]", i + 1));
+        }
+        let _ = writeln!(out);
+        for (i, row) in u.correlation.iter().enumerate() {
+            let _ = write!(
+                out,
+                "{:<18}",
+                format!("[{}] {}", i + 1, u.parameters[i].name)
+            );
+            for c in row {
+                let _ = write!(out, " {c:>+7.3}");
+            }
+            let _ = writeln!(out);
+        }
+    }
+    let id = &u.identifiability;
+    let values: Vec<String> = id
+        .scaled_singular_values
+        .iter()
+        .map(|s| format!("{s:.3}"))
+        .collect();
+    let _ = writeln!(
+        out,
+        "\nidentifiability: the data determine {} of {} parameter combinations better than the prior \
+         (prior-scaled singular values {}); condition number of the sensitivity {:.3e}",
+        id.data_rank,
+        u.parameters.len(),
+        values.join(", "),
+        id.condition_number
+    );
+    if id.unseen.is_empty() {
+        let _ = writeln!(
+            out,
+            "every parameter is seen by the data (posterior σ below 0.9 of the prior σ)"
+        );
+    } else {
+        let _ = writeln!(
+            out,
+            "not seen by the data (posterior σ ≈ prior σ; they stay near the spec's values): {}",
+            id.unseen.join(", ")
+        );
+    }
+    let _ = writeln!(
+        out,
+        "\n{:<14} {:>4} {:>4} {:>16} {:>10} {:>7} {:>10} {:>7} {:>13} {:>8} {:>8}",
+        "source",
+        "mode",
+        "→",
+        "measured_hz",
+        "before_hz",
+        "Δ%",
+        "after_hz",
+        "Δ%",
+        "measured_ζ",
+        "before_ζ",
+        "after_ζ"
+    );
+    for m in &u.matches {
+        let (before, after) = m.frequency_error_pct();
+        let zeta = match (m.measured_zeta, m.measured_zeta_std) {
+            (Some(z), Some(s)) => format!("{z:.4}±{s:.4}"),
+            (Some(z), None) => format!("{z:.4}"),
+            _ => "-".into(),
+        };
+        let _ = writeln!(
+            out,
+            "{:<14} {:>4} {:>4} {:>16} {:>10.3} {:>+7.2} {:>10.3} {:>+7.2} {:>13} {:>8.4} {:>8.4}",
+            m.source,
+            m.elastic_mode_before,
+            m.elastic_mode_after,
+            format!("{:.3}±{:.3}", m.measured_hz, m.measured_std_hz),
+            m.before_hz,
+            before,
+            m.after_hz,
+            after,
+            zeta,
+            m.before_zeta,
+            m.after_zeta
+        );
+    }
+    let _ = writeln!(
+        out,
+        "\nχ² of the measurements {:.1} → {:.1} for {} values; posterior σ scaled by {:.2}",
+        u.chi2_before,
+        u.chi2_after,
+        u.data_count,
+        u.variance_scale.sqrt()
+    );
+    out
+}
+
+/// The update as JSON (every number of the report).
+pub fn to_json(u: &Update) -> serde_json::Value {
+    serde_json::json!({
+        "parameters": u.parameters,
+        "correlation": u.correlation,
+        "identifiability": u.identifiability,
+        "matches": u.matches,
+        "chi2_before": u.chi2_before,
+        "chi2_after": u.chi2_after,
+        "data_count": u.data_count,
+        "variance_scale": u.variance_scale,
+        "iterations": u.iterations,
+        "converged": u.converged,
+        "mode_map": u.mode_map,
+        "warnings": u.warnings,
+    })
+}
