@@ -4,7 +4,9 @@
 //! Reading: a byte-order mark is skipped, lines end in `\n` or `\r\n`, blank lines are
 //! skipped (and, when asked, lines starting with `#`), cells are separated by commas and
 //! trimmed, `"` quotes a cell (`""` inside quotes is a quote). Rows are read one at a
-//! time into reused buffers, so a record of any length streams.
+//! time into reused buffers, so a record of any length streams. Rows of plain numbers
+//! can be parsed straight from the input's buffer ([`Reader::next_numbers`]), which is
+//! what makes a 10⁶-row record read in tens of milliseconds.
 //!
 //! Writing: one header line, then one line per row; numbers in the shortest form that
 //! reads back to the same `f64` (`{:?}`), text quoted only when it needs to be.
@@ -74,6 +76,25 @@ impl<R: BufRead> Reader<R> {
         self.number
     }
 
+    /// The next line when it is a row of plain numbers (`1.5, -2e-3,7` — ASCII blanks
+    /// around cells, `\n` or `\r\n` at the end), parsed in place from the input's buffer
+    /// into `values` (cleared first) with no copy; its line number. `None` when the next
+    /// line is anything else (blank, a comment, text, quotes, a line that crosses the
+    /// end of the buffer, the end of the input): nothing is consumed, and
+    /// [`Reader::next_row`] reads it. The numbers are the ones `str::parse::<f64>` gives
+    /// for the same cells (`fast-float2` rounds correctly too).
+    pub fn next_numbers(&mut self, values: &mut Vec<f64>) -> io::Result<Option<usize>> {
+        values.clear();
+        let buffer = self.input.fill_buf()?;
+        let Some(length) = numbers(buffer, values) else {
+            values.clear();
+            return Ok(None);
+        };
+        self.input.consume(length);
+        self.number += 1;
+        Ok(Some(self.number))
+    }
+
     /// The next row that is not blank (nor a comment, when skipped); `None` at the end.
     /// A line that is not UTF-8 is an [`io::ErrorKind::InvalidData`] error naming it.
     pub fn next_row(&mut self) -> io::Result<Option<Row<'_>>> {
@@ -104,6 +125,31 @@ impl<R: BufRead> Reader<R> {
                 text: &self.text,
                 cells: &self.cells,
             }));
+        }
+    }
+}
+
+/// Parses one line `number (, number)* [\r]\n` (ASCII blanks around each number) at the
+/// start of `bytes` into `values`; the line's length with its end, or `None` when the
+/// line is not that or does not end within `bytes`.
+fn numbers(bytes: &[u8], values: &mut Vec<f64>) -> Option<usize> {
+    let blanks = |at: usize| {
+        at + bytes[at..]
+            .iter()
+            .take_while(|&&b| b == b' ' || b == b'\t')
+            .count()
+    };
+    let mut at = 0;
+    loop {
+        at = blanks(at);
+        let (value, length) = fast_float2::parse_partial::<f64, _>(&bytes[at..]).ok()?;
+        values.push(value);
+        at = blanks(at + length);
+        match *bytes.get(at)? {
+            b',' => at += 1,
+            b'\n' => return Some(at + 1),
+            b'\r' if bytes.get(at + 1) == Some(&b'\n') => return Some(at + 2),
+            _ => return None,
         }
     }
 }
@@ -289,6 +335,63 @@ mod tests {
         reader.next_row().unwrap();
         let error = reader.next_row().unwrap_err();
         assert!(error.to_string().contains("line 2"), "{error}");
+    }
+
+    /// Oracle: `next_row` and `str::parse`. Rows read through `next_numbers` (falling
+    /// back to `next_row`) give the same lines and the same numbers bit for bit, over
+    /// lines of every kind and a buffer so small that lines cross its end.
+    #[test]
+    fn numbers_read_as_rows_parse() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(15);
+        let cells = [
+            "0.30010000000000003",
+            "-1.5e-7",
+            " 2 ",
+            "\t+3.25",
+            "1e",
+            ".5",
+            "5.",
+            "nan",
+            "-inf",
+            "0x10",
+            "",
+            "\"4\"",
+            "1e308",
+            "4.9e-324",
+            "123456789012345678901234",
+        ];
+        let mut text = String::from("time_s,a\n");
+        for _ in 0..400 {
+            let n = rng.random_range(1..4);
+            let line: Vec<&str> = (0..n)
+                .map(|_| cells[rng.random_range(0..cells.len())])
+                .collect();
+            text.push_str(&line.join(","));
+            text.push_str(["\n", "\r\n", "\n\n", "\n# c\n"][rng.random_range(0..4)]);
+        }
+        let parse = |cell: &str| cell.parse::<f64>().map_or(u64::MAX, f64::to_bits);
+        let mut slow = Reader::new(text.as_bytes()).skip_comments();
+        let mut expected = Vec::new();
+        while let Some(row) = slow.next_row().unwrap() {
+            expected.push((row.line, row.iter().map(parse).collect::<Vec<_>>()));
+        }
+        let mut fast =
+            Reader::new(std::io::BufReader::with_capacity(64, text.as_bytes())).skip_comments();
+        let (mut got, mut values, mut fast_rows) = (Vec::new(), Vec::new(), 0);
+        loop {
+            if let Some(line) = fast.next_numbers(&mut values).unwrap() {
+                got.push((line, values.iter().map(|v| v.to_bits()).collect()));
+                fast_rows += 1;
+                continue;
+            }
+            let Some(row) = fast.next_row().unwrap() else {
+                break;
+            };
+            got.push((row.line, row.iter().map(parse).collect::<Vec<_>>()));
+        }
+        assert_eq!(got, expected);
+        assert!(fast_rows > 50, "{fast_rows} rows through the fast path");
     }
 
     /// Oracle: the reader. What the writer writes reads back cell for cell, numbers bit

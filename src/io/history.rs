@@ -19,7 +19,7 @@ impl TimeHistory {
             path: shown.clone(),
             source,
         })?;
-        TimeHistory::from_csv(std::io::BufReader::new(file), &shown)
+        TimeHistory::from_csv(std::io::BufReader::with_capacity(1 << 16, file), &shown)
     }
 
     /// Parses CSV text; `origin` names it in errors.
@@ -60,20 +60,52 @@ impl TimeHistory {
         }
         let mut time = Vec::new();
         let mut columns = vec![Vec::new(); names.len() - 1];
-        let mut last_line = header_line;
-        while let Some(row) = rows.next_row().map_err(read)? {
-            let line = row.line;
-            last_line = line;
-            if row.len() != names.len() {
+        let mut accept = |line: usize, c: usize, value: f64| {
+            if !value.is_finite() {
                 return Err(error(
                     line,
                     format!(
-                        "{} field(s), but the header has {} columns",
-                        row.len(),
-                        names.len()
+                        "column `{}`: the value is {value}; values must be finite",
+                        names[c]
                     ),
                 ));
             }
+            if c == 0 {
+                check_time(&time, value).map_err(|p| error(line, p))?;
+                time.push(value);
+            } else {
+                columns[c - 1].push(value);
+            }
+            Ok(())
+        };
+        let count = |line: usize, cells: usize| {
+            if cells == names.len() {
+                return Ok(());
+            }
+            let problem = format!(
+                "{cells} field(s), but the header has {} columns",
+                names.len()
+            );
+            Err(error(line, problem))
+        };
+        let mut last_line = header_line;
+        let mut values = Vec::with_capacity(names.len());
+        loop {
+            // Rows of plain numbers straight from the buffer; anything else as a row.
+            if let Some(line) = rows.next_numbers(&mut values).map_err(read)? {
+                last_line = line;
+                count(line, values.len())?;
+                for (c, &value) in values.iter().enumerate() {
+                    accept(line, c, value)?;
+                }
+                continue;
+            }
+            let Some(row) = rows.next_row().map_err(read)? else {
+                break;
+            };
+            let line = row.line;
+            last_line = line;
+            count(line, row.len())?;
             for (c, field) in row.iter().enumerate() {
                 let value: f64 = field.parse().map_err(|_| {
                     error(
@@ -81,21 +113,7 @@ impl TimeHistory {
                         format!("column `{}`: `{field}` is not a number", names[c]),
                     )
                 })?;
-                if !value.is_finite() {
-                    return Err(error(
-                        line,
-                        format!(
-                            "column `{}`: the value is {value}; values must be finite",
-                            names[c]
-                        ),
-                    ));
-                }
-                if c == 0 {
-                    check_time(&time, value).map_err(|p| error(line, p))?;
-                    time.push(value);
-                } else {
-                    columns[c - 1].push(value);
-                }
+                accept(line, c, value)?;
             }
         }
         if time.len() < 2 {
