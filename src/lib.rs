@@ -37,6 +37,7 @@
 //!   at its first sample. Test specifications are maximax absolute-acceleration SRS of
 //!   the target's field-joint angular acceleration (rad/s²), enveloped over flights.
 
+pub mod error;
 pub mod flight;
 pub mod io;
 pub mod modal;

@@ -118,6 +118,11 @@ pub fn flight_torque(seed: u64, onset_s: f64) -> BecoTorque {
     }
 }
 
+/// Most samples per channel of a synthesized record (80 MB of `f64` each; the sensors,
+/// the truth and the transient's outputs are each one), so that a mistyped `--rate` is
+/// refused up front instead of failing an allocation.
+pub const MAX_SAMPLES_PER_CHANNEL: usize = 10_000_000;
+
 /// Synthesizes a record of `model`'s sensors with the torque at its `gimbal_block`.
 pub fn synthesize(model: &Model, options: &SynthOptions) -> Result<Synthetic, SynthError> {
     check(model, options)?;
@@ -288,6 +293,17 @@ fn check(model: &Model, options: &SynthOptions) -> Result<(), SynthError> {
     if let Some((name, value)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
         return Err(SynthError::Options(format!(
             "{name} must be positive, not {value}"
+        )));
+    }
+    let samples = options.sample_rate_hz * options.duration_s;
+    if samples > MAX_SAMPLES_PER_CHANNEL as f64 {
+        return Err(SynthError::Options(format!(
+            "--rate {} Hz × --duration {} s is {samples:.3e} samples per channel, more than the \
+             {MAX_SAMPLES_PER_CHANNEL} a record may have here ({} MB a channel); lower the rate or \
+             the duration (rate × duration ≤ {MAX_SAMPLES_PER_CHANNEL})",
+            options.sample_rate_hz,
+            options.duration_s,
+            MAX_SAMPLES_PER_CHANNEL * 8 / 1_000_000
         )));
     }
     if !(options.onset_s >= 0.0 && options.onset_s < options.duration_s) {

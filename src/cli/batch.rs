@@ -5,10 +5,10 @@
 //! ([`super::slurm`]); an explicit `--shard K/N` that disagrees with it is a usage error
 //! (every task would run the same shard), and `--shard all` runs every record there.
 //!
-//! Exit codes: 0 every record recovered; 4 ([`super::EXIT_PARTIAL`]) the batch ran but some
-//! records failed (the summary lists them with their reasons); 2 usage (the output
-//! folder included: an input, a file, unwritable, or in use by another run); 3 a spec
-//! or a summary that cannot be used.
+//! Exit codes ([`beco::error::ErrorKind`]): 0 every record recovered; 4 the batch ran
+//! but some records failed (the summary lists them with their reasons); 2 usage (the
+//! output folder an input, or in use by another run); 3 a spec or a summary that cannot
+//! be used; 5 an output folder that cannot be written (a file, read-only).
 
 use super::{load_model, slurm, UsageError};
 use anyhow::{Context, Result};

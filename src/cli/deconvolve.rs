@@ -121,9 +121,10 @@ pub fn run(args: Args) -> Result<()> {
         )?)
     };
     let several = args.records.len() > 1;
+    let files = output_files(&args)?;
     let mut rows = Vec::new();
     let mut failures = 0usize;
-    for path in &args.records {
+    for (path, files) in args.records.iter().zip(&files) {
         match recover_one(
             &args,
             &model,
@@ -131,7 +132,7 @@ pub fn run(args: Args) -> Result<()> {
             monte_carlo.as_ref(),
             checker.as_ref(),
             path,
-            several,
+            files,
         ) {
             Ok(row) => rows.push(row),
             Err(error) => {
@@ -139,10 +140,10 @@ pub fn run(args: Args) -> Result<()> {
                     return Err(error);
                 }
                 failures += 1;
-                eprintln!("beco: error: {error:#}");
+                eprintln!("beco: error: {}", super::message(&error));
                 rows.push(json!({
                     "record": path.display().to_string(),
-                    "error": format!("{error:#}"),
+                    "error": super::message(&error),
                 }));
             }
         }
@@ -157,6 +158,36 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
+/// The files of one record: its torque (`--out`) and its plot (`--plot`).
+type RecordFiles = (Option<PathBuf>, Option<PathBuf>);
+
+/// Each record's files, checked before any record is read: every folder exists and
+/// takes files, no output is an input (a record or the spec), and no two outputs are
+/// one file (records of one name in two folders get distinct names).
+fn output_files(args: &Args) -> Result<Vec<RecordFiles>> {
+    let names = record_names(&args.records);
+    let files: Vec<RecordFiles> = names
+        .iter()
+        .map(|name| {
+            let name = name.as_deref();
+            (
+                args.out.as_ref().map(|out| per_record(out, name)),
+                args.plot.as_ref().map(|plot| per_record(plot, name)),
+            )
+        })
+        .collect();
+    let mut outputs = Vec::new();
+    for (record, (out, plot)) in args.records.iter().zip(&files) {
+        let what = |flag: &str| format!("{flag} of {}", record.display());
+        outputs.extend(out.iter().map(|p| (p.clone(), what("--out"))));
+        outputs.extend(plot.iter().map(|p| (p.clone(), what("--plot"))));
+    }
+    let mut inputs = args.records.clone();
+    inputs.push(args.spec.clone());
+    super::check_outputs(&outputs, &inputs)?;
+    Ok(files)
+}
+
 /// Recovers one record, writes its files, and returns its summary row.
 fn recover_one(
     args: &Args,
@@ -165,7 +196,7 @@ fn recover_one(
     monte_carlo: Option<&(Distribution, MonteCarloOptions)>,
     checker: Option<&ModelChecker>,
     path: &Path,
-    several: bool,
+    (out, plot): &RecordFiles,
 ) -> Result<Value> {
     let record = read_record(path, &ReadOptions::default())?;
     let recovery = recoverer
@@ -205,19 +236,17 @@ fn recover_one(
         }
         spread
     });
-    if let Some(out) = &args.out {
-        let out = per_record(out, path, several);
-        if extension(&out) == "mcap" {
-            write_mcap(&out, model, &record, &recovery)?;
+    if let Some(out) = out {
+        if extension(out) == "mcap" {
+            write_mcap(out, model, &record, &recovery)?;
         } else {
-            write_csv(&out, &recovery, spread.as_ref())?;
+            write_csv(out, &recovery, spread.as_ref())?;
         }
         eprintln!("beco: wrote {}", out.display());
     }
-    if let Some(plot) = &args.plot {
-        let plot = per_record(plot, path, several);
+    if let Some(plot) = plot {
         let title = record.flight.flight.clone().unwrap_or_else(|| stem(path));
-        recovery.plot(&title, args.resolution.figure(&plot))?;
+        recovery.plot(&title, args.resolution.figure(plot))?;
         eprintln!("beco: wrote {}", plot.display());
     }
     let mut row = summary_row(path, &recovery);
@@ -474,11 +503,23 @@ pub(super) fn stem(path: &Path) -> String {
         .unwrap_or_else(|| "record".into())
 }
 
-/// `out.csv` for one record; `out_RECORD.csv` for each of several.
-pub(super) fn per_record(out: &Path, record: &Path, several: bool) -> PathBuf {
-    if !several {
-        return out.to_path_buf();
+/// Each record's name in its outputs' file names: none for one record; for several,
+/// its file stem, or where two share one, its path below their common folder
+/// (`a/r.mcap`, `b/r.mcap` → `a_r`, `b_r`; [`beco::io::unique_stems`]).
+pub(super) fn record_names(records: &[PathBuf]) -> Vec<Option<String>> {
+    if records.len() < 2 {
+        return vec![None; records.len()];
     }
-    let name = format!("{}_{}.{}", stem(out), stem(record), extension(out));
-    out.with_file_name(name)
+    beco::io::unique_stems(records)
+        .into_iter()
+        .map(Some)
+        .collect()
+}
+
+/// `out.csv` for one record (`name` none); `out_NAME.csv` for each of several.
+pub(super) fn per_record(out: &Path, name: Option<&str>) -> PathBuf {
+    match name {
+        None => out.to_path_buf(),
+        Some(name) => out.with_file_name(format!("{}_{name}.{}", stem(out), extension(out))),
+    }
 }

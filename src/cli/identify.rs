@@ -2,7 +2,7 @@
 //! (frequency, damping ratio and amplitude, each with its standard deviation), paired
 //! with the model's, per record and pooled over the records.
 
-use super::deconvolve::{extension, per_record, stem};
+use super::deconvolve::{extension, per_record, record_names, stem};
 use super::{load_model, parse_band, Format, UsageError};
 use anyhow::{Context, Result};
 use beco::flight::{read_record, ReadOptions};
@@ -74,17 +74,28 @@ pub fn run(args: Args) -> Result<()> {
     };
     let identifier = Identifier::new(&model, recovery, options)?;
     let several = args.records.len() > 1;
+    let plots: Vec<Option<PathBuf>> = record_names(&args.records)
+        .iter()
+        .map(|name| args.plot.as_ref().map(|p| per_record(p, name.as_deref())))
+        .collect();
+    let outputs: Vec<(PathBuf, String)> = plots
+        .iter()
+        .zip(&args.records)
+        .filter_map(|(p, r)| Some((p.clone()?, format!("--plot of {}", r.display()))))
+        .collect();
+    let mut inputs = args.records.clone();
+    inputs.push(args.spec.clone());
+    super::check_outputs(&outputs, &inputs)?;
     let mut flights = Vec::new();
     let mut failures = Vec::new();
-    for path in &args.records {
+    for (path, plot) in args.records.iter().zip(&plots) {
         match identify_one(&identifier, path) {
             Ok(flight) => {
                 for warning in &flight.warnings {
                     eprintln!("beco: warning: {}: {warning}", path.display());
                 }
-                if let Some(plot) = &args.plot {
-                    let plot = per_record(plot, path, several);
-                    flight.plot(&plot)?;
+                if let Some(plot) = plot {
+                    flight.plot(plot)?;
                     eprintln!("beco: wrote {}", plot.display());
                 }
                 flights.push((path.clone(), flight));
@@ -93,8 +104,8 @@ pub fn run(args: Args) -> Result<()> {
                 if !several {
                     return Err(error);
                 }
-                eprintln!("beco: error: {error:#}");
-                failures.push((path.clone(), format!("{error:#}")));
+                eprintln!("beco: error: {}", super::message(&error));
+                failures.push((path.clone(), super::message(&error)));
             }
         }
     }

@@ -1,6 +1,7 @@
-//! Command-line interface. Exit codes: 0 success, 1 internal failure, 2 usage error
-//! (bad flags, unknown point), 3 data error (a spec or record that cannot be used), 4 a
-//! run that completed without some of its inputs (`qualify`, `batch`).
+//! Command-line interface. Exit codes ([`beco::error::ErrorKind`]): 0 success, 1
+//! internal failure, 2 usage error (bad flags, unknown point, an output that is an
+//! input), 3 data error (a spec or record that cannot be used), 4 a run that completed
+//! without some of its inputs (`qualify`, `batch`), 5 an output that cannot be written.
 
 mod batch;
 mod deconvolve;
@@ -20,18 +21,12 @@ mod tune;
 mod update;
 
 use anyhow::Result;
-use beco::model::{LoadOptions, Model, ModelError};
+use beco::error::ErrorKind;
+use beco::model::{LoadOptions, Model};
 use beco::plot::FigureFile;
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 use std::process::ExitCode;
-
-/// Exit code of a usage error (clap's own, too).
-pub const EXIT_USAGE: u8 = 2;
-/// Exit code of a data error: a spec or record that cannot be used.
-pub const EXIT_DATA: u8 = 3;
-/// Exit code of a run that completed without some of its inputs (each is reported).
-pub const EXIT_PARTIAL: u8 = 4;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -117,20 +112,7 @@ pub enum Format {
     Csv,
 }
 
-/// A run that wrote its results but could not use every input.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct PartialFailure(pub String);
-
-/// A result that cannot be accepted as it is (a shaker limit exceeded): a data error.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct DataError(pub String);
-
-/// A usage error found after flag parsing (for example an unknown point name).
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct UsageError(pub String);
+pub use beco::error::{DataError, PartialFailure, UsageError};
 
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -162,85 +144,47 @@ pub fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
-            eprintln!("beco: error: {error:#}");
+            eprintln!("beco: error: {}", message(&error));
             ExitCode::from(exit_code(&error))
         }
     }
 }
 
-/// Classifies an error by the library error it carries.
+/// The exit code of an error: that of the first error of its chain that has a kind
+/// ([`beco::error::ErrorKind`]); 1 for an internal failure (an error of no kind).
 fn exit_code(error: &anyhow::Error) -> u8 {
+    error
+        .chain()
+        .find_map(ErrorKind::of)
+        .map_or(1, ErrorKind::exit_code)
+}
+
+/// The message of an error and its causes, each cause given once: a cause whose text
+/// its parent already shows (`FILE: No such file or directory` over the I/O error
+/// itself) is not repeated.
+pub fn message(error: &anyhow::Error) -> String {
+    let mut text = String::new();
     for cause in error.chain() {
-        if let Some(batch_error) = cause.downcast_ref::<beco::pipeline::batch::BatchError>() {
-            if batch_error.is_usage() {
-                return EXIT_USAGE;
+        let part = cause.to_string();
+        if !text.contains(&part) {
+            if !text.is_empty() {
+                text += ": ";
             }
-            if batch_error.is_data() {
-                return EXIT_DATA;
-            }
-        }
-        if cause.is::<UsageError>() || cause.is::<beco::io::OutputError>() {
-            return EXIT_USAGE;
-        }
-        if cause.is::<PartialFailure>() {
-            return EXIT_PARTIAL;
-        }
-        if cause.is::<DataError>() {
-            return EXIT_DATA;
-        }
-        if let Some(model_error) = cause.downcast_ref::<ModelError>() {
-            return match model_error {
-                ModelError::UnknownPoint { .. } => EXIT_USAGE,
-                _ => EXIT_DATA,
-            };
-        }
-        if cause.is::<beco::synth::SynthError>()
-            || cause.is::<beco::FlightError>()
-            || cause.is::<beco::signal::SignalError>()
-        {
-            return EXIT_DATA;
-        }
-        if let Some(update_error) = cause.downcast_ref::<beco::update::UpdateError>() {
-            return if update_error.is_usage() {
-                EXIT_USAGE
-            } else {
-                EXIT_DATA
-            };
-        }
-        if cause.is::<beco::update::measured::MeasuredError>()
-            || cause.is::<beco::update::write::WriteError>()
-        {
-            return EXIT_DATA;
-        }
-        if cause.is::<beco::ModalError>() || cause.is::<beco::synthesis::SynthesisError>() {
-            return EXIT_DATA;
-        }
-        if let Some(beco::plot::PlotError::Format { .. }) = cause.downcast_ref() {
-            return EXIT_USAGE;
-        }
-        if let Some(shock_error) = cause.downcast_ref::<beco::shock::ShockError>() {
-            return if shock_error.is_usage() {
-                EXIT_USAGE
-            } else {
-                EXIT_DATA
-            };
-        }
-        if let Some(pipeline_error) = cause.downcast_ref::<beco::pipeline::PipelineError>() {
-            return if pipeline_error.is_usage() {
-                EXIT_USAGE
-            } else {
-                EXIT_DATA
-            };
-        }
-        if let Some(response_error) = cause.downcast_ref::<beco::response::ResponseError>() {
-            return if response_error.is_usage() {
-                EXIT_USAGE
-            } else {
-                EXIT_DATA
-            };
+            text += &part;
         }
     }
-    1
+    text
+}
+
+/// Checks, before any work and before anything is printed, that every output (path,
+/// what writes it) can be written: its folder exists and takes files, it is none of
+/// `inputs` (by device and inode), and no two outputs are one file.
+pub fn check_outputs(outputs: &[(PathBuf, String)], inputs: &[PathBuf]) -> Result<()> {
+    beco::io::check_distinct(outputs)?;
+    for (path, _) in outputs {
+        beco::io::check_output_file(path, inputs)?;
+    }
+    Ok(())
 }
 
 /// Loads a spec given on the command line.

@@ -70,7 +70,20 @@ struct Synthesis {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if let Some(plot) = &args.plot {
+        super::check_outputs(
+            &[(plot.clone(), "--plot".into())],
+            std::slice::from_ref(&args.spec),
+        )?;
+    }
     let model = load_model(&args.spec, args.allow_disconnected)?;
+    if args.compare && model.reference.is_none() {
+        return Err(UsageError(format!(
+            "{}: --compare needs a [reference] table in the spec, and it has none",
+            model.origin
+        ))
+        .into());
+    }
     // The modes asked for: what the format lists by default, unless `--count` says.
     let wanted = args
         .count
@@ -111,17 +124,11 @@ pub fn run(args: Args) -> Result<()> {
         None if args.format == Format::Table => default_table_joints(&model),
         None => (0..model.len()).collect(),
     };
-    let comparison = if args.compare {
-        let table = model.reference.as_ref().with_context(|| {
-            format!(
-                "{}: --compare needs a [reference] table in the spec, and it has none",
-                model.origin
-            )
-        })?;
-        Some(modal::compare(&model, &modes, table))
-    } else {
-        None
-    };
+    let comparison = model
+        .reference
+        .as_ref()
+        .filter(|_| args.compare)
+        .map(|table| modal::compare(&model, &modes, table));
 
     let text = match args.format {
         Format::Table => {

@@ -1,7 +1,7 @@
 //! `beco replay RECORD`: what a flight record holds (channels, schema, rates, start,
 //! duration, problems) and, with a spec, the angular acceleration of each sensor joint.
 
-use super::{load_model, Format, UsageError};
+use super::{load_model, UsageError};
 use anyhow::Result;
 use beco::flight::{
     self, csv, format_seconds, FlightRecord, JointSeries, McapWriter, ReadOptions, RecordFormat,
@@ -19,9 +19,9 @@ pub struct Args {
     /// Model spec whose [[sensors]] convert the channels to joint angular acceleration.
     #[arg(long)]
     spec: Option<PathBuf>,
-    /// Output format of the summary (table or json).
-    #[arg(long, value_enum, default_value_t = Format::Table)]
-    format: Format,
+    /// Output format of the summary (write CSV with --out FILE.csv).
+    #[arg(long, value_enum, default_value_t = SummaryFormat::Table)]
+    format: SummaryFormat,
     /// Write the result: FILE.csv (time_s, then θ̈ of each joint; without a spec, the
     /// channels), FILE.mcap (the channels as beco.Sample, and θ̈ on /derived/thetaN_ddot)
     /// or FILE.uff (universal file dataset 58: θ̈ of each joint, or the channels).
@@ -49,11 +49,19 @@ pub struct Args {
     start_time: String,
 }
 
+/// The formats of the summary (a record's samples are written with `--out`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SummaryFormat {
+    Table,
+    Json,
+}
+
 pub fn run(args: Args) -> Result<()> {
-    if args.format == Format::Csv {
-        return Err(
-            UsageError("--format is table or json (write CSV with --out FILE.csv)".into()).into(),
-        );
+    if let Some(out) = &args.out {
+        let inputs: Vec<PathBuf> = std::iter::once(args.record.clone())
+            .chain(args.spec.clone())
+            .collect();
+        super::check_outputs(&[(out.clone(), "--out".into())], &inputs)?;
     }
     let model = args
         .spec
@@ -70,8 +78,8 @@ pub fn run(args: Args) -> Result<()> {
         write_output(out, &record, model.as_ref(), &series, args.binary_uff)?;
     }
     let text = match args.format {
-        Format::Json => serde_json::to_string_pretty(&to_json(&record, &series))? + "\n",
-        _ => table(&record, &series),
+        SummaryFormat::Json => serde_json::to_string_pretty(&to_json(&record, &series))? + "\n",
+        SummaryFormat::Table => table(&record, &series),
     };
     print!("{text}");
     if let Some(out) = &args.out {

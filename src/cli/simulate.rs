@@ -78,6 +78,11 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(out) = &args.out {
         check_out_path(out)?;
     }
+    let files: Vec<(PathBuf, String)> = [(&args.out, "--out"), (&args.plot, "--plot")]
+        .into_iter()
+        .filter_map(|(path, flag)| Some((path.clone()?, flag.to_string())))
+        .collect();
+    super::check_outputs(&files, &[args.spec.clone(), PathBuf::from(&args.force)])?;
     let model = load_model(&args.spec, args.allow_disconnected)?;
     let modes = modal::solve(&model)?;
     let inputs = resolve_points(&model, &args.input)?;

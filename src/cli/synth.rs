@@ -49,6 +49,10 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    super::check_outputs(
+        &[(args.out.clone(), "--out".into())],
+        std::slice::from_ref(&args.spec),
+    )?;
     let model = load_model(&args.spec, false)?;
     let block = match args.schema.as_str() {
         "block" => true,

@@ -166,6 +166,10 @@ pub fn spring_torque(
     })
 }
 
+/// Largest accelerometer reading taken as a measurement, g: shock accelerometers
+/// read up to 10⁵ g; a sample beyond this is a damaged record or a wrong unit.
+pub const MAX_READING_G: f64 = 1e6;
+
 /// The mean over `sensors` of `sign · gain · reading`, on a common time base.
 struct Combined {
     names: Vec<String>,
@@ -200,7 +204,7 @@ fn combine(
         )
     };
     let count = gains.len() as f64;
-    let values = (0..times_ns.len())
+    let values: Vec<f64> = (0..times_ns.len())
         .map(|i| {
             gains
                 .iter()
@@ -210,8 +214,21 @@ fn combine(
                 / count
         })
         .collect();
+    let names: Vec<String> = channels.iter().map(|c| c.name.clone()).collect();
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        return Err(FlightError::Channel {
+            file: record.source.clone(),
+            channel: names.join(" + "),
+            time_ns: Some(times_ns[i]),
+            problem: format!(
+                "the converted value is {} (the readings times the sensors' gains overflow): \
+                 not converted",
+                values[i]
+            ),
+        });
+    }
     Ok(Combined {
-        names: channels.iter().map(|c| c.name.clone()).collect(),
+        names,
         resampled,
         times_ns,
         values,
@@ -323,6 +340,18 @@ fn usable_channel<'a>(
             None,
             format!("{} sample(s): too few to convert", channel.len()),
         ));
+    }
+    if matches!(sensor.kind, SensorKind::Accelerometer { .. }) {
+        if let Some(i) = channel.values.iter().position(|v| v.abs() > MAX_READING_G) {
+            return Err(refuse(
+                Some(channel.times_ns[i]),
+                format!(
+                    "a sample of {:e} g, beyond any accelerometer's range ({MAX_READING_G:e} g): \
+                     the record is damaged or not in g (not converted)",
+                    channel.values[i]
+                ),
+            ));
+        }
     }
     if let Some(p) = record
         .channel_problems(&channel.name)

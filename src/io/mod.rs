@@ -133,8 +133,9 @@ pub fn check_output_file(path: &Path, inputs: &[PathBuf]) -> Result<(), OutputEr
     Ok(())
 }
 
-/// Checks, before any work, that `dir` can be an output folder: it is no file, and none
-/// of `inputs` (files or folders, by device and inode). It need not exist yet.
+/// Checks, before any work, that `dir` can be an output folder: it is no file, takes
+/// new files, and is none of `inputs` (files or folders, by device and inode). It need
+/// not exist yet.
 pub fn check_output_folder(dir: &Path, inputs: &[PathBuf]) -> Result<(), OutputError> {
     if !dir.exists() {
         return Ok(());
@@ -149,6 +150,14 @@ pub fn check_output_folder(dir: &Path, inputs: &[PathBuf]) -> Result<(), OutputE
     if !dir.is_dir() {
         return Err(OutputError::unwritable(dir, "it is a file, not a folder"));
     }
+    // Writable: create and remove a file in it, as the run will.
+    let probe = dir.join(format!(".beco-probe-{}", std::process::id()));
+    OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+        .map_err(|e| OutputError::unwritable(dir, e))?;
+    let _ = fs::remove_file(&probe);
     Ok(())
 }
 

@@ -1163,9 +1163,22 @@ fn build_sensors(
                 format!("/accel/{}", spec.name),
             )
         };
+        let topic = spec.topic.clone().unwrap_or(default_topic);
+        if let Some(other) = sensors.iter().find(|other| other.topic == topic) {
+            return Err((
+                s.span(),
+                Problem::BadSensor {
+                    name: spec.name.clone(),
+                    message: format!(
+                        "its topic {topic} is also sensor `{}`'s: one channel would be counted twice",
+                        other.name
+                    ),
+                },
+            ));
+        }
         sensors.push(Sensor {
             name: spec.name.clone(),
-            topic: spec.topic.clone().unwrap_or(default_topic),
+            topic,
             polarity,
             kind,
         });

@@ -405,7 +405,8 @@ impl Recoverer {
         use rand::SeedableRng;
         use rand_distr::{Distribution as _, Normal};
         let m = recovery.times_ns.len();
-        let plan = self.plan(m, recovery.dt_s)?;
+        let (band_hz, _) = self.usable_band(recovery.dt_s, "the recovery")?;
+        let plan = self.plan(m, recovery.dt_s, band_hz)?;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(stream);
         let sigmas = &recovery.deconvolution.noise_rms_outputs;
@@ -509,7 +510,8 @@ impl Recoverer {
             });
         }
         let dt_s = (times_ns[m - 1] - times_ns[0]) as f64 / (m - 1) as f64 * 1e-9;
-        let mut warnings = Vec::new();
+        let (band_hz, band_warning) = self.usable_band(dt_s, &name)?;
+        let mut warnings: Vec<String> = band_warning.into_iter().collect();
 
         // The onset: metadata and data (the earliest over the outputs: an accelerometer
         // sees the cutoff at once, a strain gauge's quasi-static torque rises later).
@@ -556,7 +558,7 @@ impl Recoverer {
             .clamp(1, m);
         let bias_of = |x: &[f64]| x[..quiet].iter().sum::<f64>() / quiet as f64;
 
-        let plan = self.plan(m, dt_s)?;
+        let plan = self.plan(m, dt_s, band_hz)?;
         let fit_modes = self.fit_modes();
         let mut prepared = Vec::with_capacity(outputs.len());
         let mut biases = Vec::with_capacity(outputs.len());
@@ -713,8 +715,66 @@ impl Recoverer {
             .collect()
     }
 
-    /// The plan for records of `len` samples every `dt_s`, made on first use.
-    fn plan(&self, len: usize, dt_s: f64) -> Result<Arc<DeconvolutionPlan>, PipelineError> {
+    /// The band recovered from a record sampled every `dt_s`: the options' band, its
+    /// top lowered to [`BAND_NYQUIST_FRACTION`] of the Nyquist frequency (the spectrum's
+    /// top quarter estimates the noise; with no spectrum above the band the noise would
+    /// be taken from the band itself and λ chosen on it, which turned a 100 Hz record's
+    /// 10⁴ in·lb into 0.5), with a warning that gives the numbers; refused when nothing
+    /// of the band is left.
+    fn usable_band(
+        &self,
+        dt_s: f64,
+        record: &str,
+    ) -> Result<((f64, f64), Option<String>), PipelineError> {
+        let (low, high) = self.options.band_hz;
+        let nyquist_hz = 0.5 / dt_s;
+        let top_hz = BAND_NYQUIST_FRACTION * nyquist_hz;
+        let needed_hz = high / BAND_NYQUIST_FRACTION * 2.0;
+        if high <= top_hz {
+            return Ok(((low, high), None));
+        }
+        if low >= top_hz {
+            return Err(PipelineError::Record {
+                record: record.to_string(),
+                problem: format!(
+                    "sampled at {:.4} Hz (Nyquist frequency {nyquist_hz:.4} Hz), it cannot give \
+                     the band {low}–{high} Hz: the band must lie below {top_hz:.4} Hz (3/4 of \
+                     the Nyquist frequency; the rest estimates the noise); give a lower --band \
+                     or a record sampled at {needed_hz:.4} Hz or more",
+                    2.0 * nyquist_hz
+                ),
+            });
+        }
+        let lost: Vec<f64> = (self.modes.rigid_count..self.modes.len())
+            .map(|r| self.modes.frequency_hz[r])
+            .filter(|&f| f > top_hz && f <= high)
+            .collect();
+        let modes = match (lost.first(), lost.last()) {
+            (Some(first), Some(last)) => format!(
+                "; {} elastic mode(s) of the model in the band, {first:.2}–{last:.2} Hz, are \
+                 not recovered",
+                lost.len()
+            ),
+            _ => String::new(),
+        };
+        let warning = format!(
+            "the band's top {high} Hz lies above {top_hz:.4} Hz, 3/4 of the record's Nyquist \
+             frequency {nyquist_hz:.4} Hz (sampled at {:.4} Hz): the torque is recovered in \
+             {low}–{top_hz:.4} Hz only{modes}; for the whole band, sample at {needed_hz:.4} Hz \
+             or more",
+            2.0 * nyquist_hz
+        );
+        Ok(((low, top_hz), Some(warning)))
+    }
+
+    /// The plan for records of `len` samples every `dt_s` in `band_hz` (a function of
+    /// `dt_s`, [`Self::usable_band`]), made on first use.
+    fn plan(
+        &self,
+        len: usize,
+        dt_s: f64,
+        band_hz: (f64, f64),
+    ) -> Result<Arc<DeconvolutionPlan>, PipelineError> {
         let padded = padded_len(self.decay_s, len, dt_s);
         self.plans
             .get_or_make((padded, dt_s.to_bits()), || -> Result<_, PipelineError> {
@@ -737,15 +797,14 @@ impl Recoverer {
                     .collect();
                 let refs: Vec<&dyn Fn(f64) -> faer::c64> =
                     closures.iter().map(|c| c.as_ref()).collect();
-                Ok(DeconvolutionPlan::new_multi(
-                    padded,
-                    dt_s,
-                    &refs,
-                    self.options.band_hz,
-                )?)
+                Ok(DeconvolutionPlan::new_multi(padded, dt_s, &refs, band_hz)?)
             })
     }
 }
+
+/// Most of the Nyquist frequency a recovered band may reach: the spectrum's top quarter
+/// is kept to estimate the noise from.
+pub const BAND_NYQUIST_FRACTION: f64 = 0.75;
 
 /// Time after which the impulse response of the slowest elastic mode (damping at least
 /// 0.1 %) has decayed to 10⁻³, s.

@@ -570,3 +570,340 @@ fn d11_a_second_run_into_a_folder_in_use_is_refused_with_a_clear_message() {
     let rows = summary_rows(&out);
     assert!(rows.iter().all(|r| r["status"] == "ok"), "{rows:?}");
 }
+
+/// The shipped Ranger spec with `edit` applied to its text, written as `DIR/NAME`.
+fn edited_spec(dir: &Path, name: &str, edit: impl Fn(&str) -> String) -> PathBuf {
+    let text = fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(SPEC)).unwrap();
+    let path = dir.join(name);
+    fs::write(&path, edit(&text)).unwrap();
+    path
+}
+
+/// The spec's `[[sensors]]` entry of `name`, as text.
+fn sensor_entry(text: &str, name: &str) -> String {
+    let start = text
+        .find(&format!("[[sensors]]\nname = \"{name}\""))
+        .unwrap();
+    let end = text[start + 1..]
+        .find("\n\n")
+        .map_or(text.len(), |e| start + 1 + e);
+    text[start..end].to_string() + "\n\n"
+}
+
+#[test]
+fn d7_a_duplicated_sensor_entry_is_refused_with_file_line_and_problem() {
+    let dir = fresh_dir("d7");
+    let record = shipped("ranger_vi.mcap");
+    let same_name = edited_spec(&dir, "same_name.toml", |t| {
+        let entry = sensor_entry(t, "ch12");
+        t.replacen(&entry, &(entry.clone() + &entry), 1)
+    });
+    let same_topic = edited_spec(&dir, "same_topic.toml", |t| {
+        let entry = sensor_entry(t, "ch12");
+        let copy = entry.replace("name = \"ch12\"", "name = \"ch12_again\"");
+        t.replacen(&entry, &(entry.clone() + &copy), 1)
+    });
+    for (spec, problem) in [
+        (&same_name, "another sensor has the same name"),
+        (&same_topic, "its topic /accel/ch12 is also sensor `ch12`'s"),
+    ] {
+        let output = beco(&["deconvolve", path_str(&record), "--spec", path_str(spec)]);
+        assert_eq!(code(&output), 3, "{}", stderr(&output));
+        let file = spec.file_name().unwrap().to_str().unwrap();
+        let message = stderr(&output);
+        assert!(
+            message.contains(&format!("{file}:")) && message.contains(problem),
+            "{message}"
+        );
+        assert!(stdout(&output).is_empty(), "no torque printed");
+    }
+}
+
+/// The largest |value| of a CSV record's column.
+fn column_peak(path: &Path, column: &str) -> f64 {
+    let text = fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let at = header.iter().position(|h| *h == column).unwrap();
+    lines
+        .map(|l| l.split(',').nth(at).unwrap().parse::<f64>().unwrap().abs())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn d8_a_band_above_the_records_nyquist_is_lowered_with_numbers_not_turned_into_noise() {
+    let dir = fresh_dir("d8");
+    let record = dir.join("r100.csv");
+    // Another vehicle than the interpreting model (no inverse crime).
+    let synth = beco(&[
+        "synth",
+        "specs/test_vehicles/ranger_perturbed.toml",
+        "--rate",
+        "100",
+        "--duration",
+        "3",
+        "--seed",
+        "8",
+        "--out",
+        path_str(&record),
+    ]);
+    assert_eq!(code(&synth), 0, "{}", stderr(&synth));
+    let truth = column_peak(&record, "truth_torque_in_lb");
+    let output = beco(&[
+        "deconvolve",
+        path_str(&record),
+        "--spec",
+        SPEC,
+        "--format",
+        "json",
+    ]);
+    assert_eq!(code(&output), 0, "{}", stderr(&output));
+    let message = stderr(&output);
+    assert!(
+        message.contains("3/4 of the record's Nyquist frequency 50.0000 Hz")
+            && message.contains("recovered in 0–37.5000 Hz only")
+            && message.contains("sample at 533.3333 Hz or more"),
+        "{message}"
+    );
+    let row: serde_json::Value = serde_json::from_str(&stdout(&output)).unwrap();
+    let peak = row["torque_peak_in_lb"].as_f64().unwrap();
+    // Before: 0.5 in·lb against a truth of 10⁴ (λ chosen on noise taken from the band).
+    assert!(
+        (peak / truth - 1.0).abs() < 0.5,
+        "peak {peak} in·lb against the truth {truth}"
+    );
+    // A band that lies wholly above what the record can give is refused.
+    let output = beco(&[
+        "deconvolve",
+        path_str(&record),
+        "--spec",
+        SPEC,
+        "--band",
+        "40:200",
+    ]);
+    assert_eq!(code(&output), 3, "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains("the band must lie below 37.5000 Hz"),
+        "{}",
+        stderr(&output)
+    );
+}
+
+#[test]
+fn d9_samples_beyond_any_converter_are_refused_not_written_as_inf() {
+    let dir = fresh_dir("d9");
+    let record = dir.join("huge.csv");
+    let mut text = String::from("time_s,ch12,ch11\n");
+    for n in 0..400 {
+        let a = if n == 200 { "1e308" } else { "0.01" };
+        text += &format!("{:.6},{a},0.01\n", n as f64 / 4000.0);
+    }
+    fs::write(&record, text).unwrap();
+    let out = dir.join("theta.csv");
+    let output = beco(&[
+        "replay",
+        path_str(&record),
+        "--spec",
+        SPEC,
+        "--out",
+        path_str(&out),
+    ]);
+    assert_eq!(code(&output), 3, "{}", stderr(&output));
+    let message = stderr(&output);
+    assert!(
+        message.contains("huge.csv") && message.contains("beyond any accelerometer's range"),
+        "{message}"
+    );
+    assert!(!stdout(&output).contains("Problems: none"));
+    assert!(!out.exists(), "nothing written");
+}
+
+#[test]
+fn d12_an_output_that_is_an_input_is_refused_before_anything_is_written() {
+    let dir = fresh_dir("d12");
+    let record = dir.join("r.mcap");
+    fs::copy(shipped("ranger_vi.mcap"), &record).unwrap();
+    let before = fs::read(&record).unwrap();
+    // The same file by another spelling of its path.
+    let spelled = dir.join(".").join("r.mcap");
+    let output = beco(&[
+        "deconvolve",
+        path_str(&record),
+        "--spec",
+        SPEC,
+        "--out",
+        path_str(&spelled),
+    ]);
+    assert_eq!(code(&output), 2, "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains("this output is an input"),
+        "{}",
+        stderr(&output)
+    );
+    assert!(stdout(&output).is_empty());
+    assert_eq!(fs::read(&record).unwrap(), before, "the input is untouched");
+    let csv = dir.join("s.csv");
+    let synth = beco(&["synth", SPEC, "--out", path_str(&csv)]);
+    assert_eq!(code(&synth), 0, "{}", stderr(&synth));
+    let before = fs::read(&csv).unwrap();
+    let output = beco(&["replay", path_str(&csv), "--out", path_str(&csv)]);
+    assert_eq!(code(&output), 2, "{}", stderr(&output));
+    assert_eq!(fs::read(&csv).unwrap(), before, "the input is untouched");
+    // synth --out onto its own spec.
+    let spec = dir.join("spec.toml");
+    fs::copy(SPEC, &spec).unwrap();
+    let output = beco(&["synth", path_str(&spec), "--out", path_str(&spec)]);
+    assert_eq!(code(&output), 2, "{}", stderr(&output));
+}
+
+#[test]
+fn d13_two_records_of_one_name_get_two_outputs() {
+    let dir = fresh_dir("d13");
+    for (folder, flight) in [("a", "ranger_vi.mcap"), ("b", "ranger_vii.mcap")] {
+        fs::create_dir_all(dir.join(folder)).unwrap();
+        fs::copy(shipped(flight), dir.join(folder).join("r.mcap")).unwrap();
+    }
+    let out = dir.join("t.csv");
+    let output = beco(&[
+        "deconvolve",
+        path_str(&dir.join("a/r.mcap")),
+        path_str(&dir.join("b/r.mcap")),
+        "--spec",
+        SPEC,
+        "--out",
+        path_str(&out),
+    ]);
+    assert_eq!(code(&output), 0, "{}", stderr(&output));
+    let a = fs::read(dir.join("t_a_r.csv")).unwrap();
+    let b = fs::read(dir.join("t_b_r.csv")).unwrap();
+    assert_ne!(a, b, "each record has its own torque");
+    assert!(!dir.join("t_r.csv").exists());
+}
+
+#[test]
+fn d14_a_rate_times_duration_beyond_the_limit_is_refused_up_front_with_the_way_around() {
+    let dir = fresh_dir("d14");
+    let output = beco_limited(
+        &[
+            "synth",
+            SPEC,
+            "--rate",
+            "1e9",
+            "--duration",
+            "10",
+            "--out",
+            path_str(&dir.join("big.csv")),
+        ],
+        LIMIT,
+    );
+    assert_eq!(code(&output), 2, "{}", stderr(&output));
+    let message = stderr(&output);
+    assert!(
+        message.contains("1.000e10 samples per channel")
+            && message.contains("rate × duration ≤ 10000000"),
+        "{message}"
+    );
+}
+
+#[test]
+fn d15_outputs_that_cannot_be_written_exit_5_before_any_result_is_printed() {
+    let dir = fresh_dir("d15");
+    let missing = dir.join("missing");
+    let runs: [&[&str]; 4] = [
+        &[
+            "modes",
+            SPEC,
+            "--plot",
+            &format!("{}/m.svg", path_str(&missing)),
+        ],
+        &[
+            "simulate",
+            SPEC,
+            "--input",
+            "41",
+            "--force",
+            "step:1",
+            "--output",
+            "43",
+            "--out",
+            &format!("{}/s.csv", path_str(&missing)),
+        ],
+        &[
+            "deconvolve",
+            "flight_data/ranger_vi.mcap",
+            "--spec",
+            SPEC,
+            "--out",
+            &format!("{}/t.csv", path_str(&missing)),
+        ],
+        &[
+            "batch",
+            "flight_data/ranger_vi.mcap",
+            "--spec",
+            SPEC,
+            "--out",
+            "Cargo.toml",
+        ],
+    ];
+    for args in runs {
+        let output = beco(args);
+        assert_eq!(code(&output), 5, "{args:?}: {}", stderr(&output));
+        assert!(stdout(&output).is_empty(), "{args:?}: {}", stdout(&output));
+    }
+    // A spec without [reference] to compare with: a usage error, nothing printed.
+    let spec = edited_spec(&dir, "no_reference.toml", |t| {
+        t[..t.find("\n[reference]").unwrap()].to_string()
+    });
+    let output = beco(&["modes", path_str(&spec), "--compare"]);
+    assert_eq!(code(&output), 2, "{}", stderr(&output));
+    assert!(stdout(&output).is_empty());
+    assert!(stderr(&output).contains("[reference]"));
+}
+
+#[cfg(unix)]
+#[test]
+fn d15_a_read_only_output_folder_is_refused_before_any_record_is_read() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = fresh_dir("d15-ro");
+    fs::set_permissions(&dir, fs::Permissions::from_mode(0o777)).unwrap();
+    let out = dir.join("out");
+    fs::create_dir_all(&out).unwrap();
+    fs::set_permissions(&out, fs::Permissions::from_mode(0o555)).unwrap();
+    let output = within(
+        unprivileged(&[
+            "batch",
+            "flight_data/ranger_vi.mcap",
+            "--spec",
+            SPEC,
+            "--out",
+            path_str(&out),
+        ]),
+        60,
+    );
+    fs::set_permissions(&out, fs::Permissions::from_mode(0o755)).unwrap();
+    assert_eq!(code(&output), 5, "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains("cannot be written"),
+        "{}",
+        stderr(&output)
+    );
+}
+
+#[test]
+fn d18_a_missing_file_is_named_once_with_its_os_error_once() {
+    let output = beco(&["replay", "no/such/record.mcap"]);
+    assert_eq!(code(&output), 3, "{}", stderr(&output));
+    let message = stderr(&output);
+    assert_eq!(message.matches("os error 2").count(), 1, "{message}");
+    assert_eq!(message.matches("record.mcap").count(), 1, "{message}");
+}
+
+#[test]
+fn replay_offers_only_the_summary_formats_it_has() {
+    let output = beco(&["replay", "--help"]);
+    assert!(
+        stdout(&output).contains("[possible values: table, json]"),
+        "{}",
+        stdout(&output)
+    );
+}

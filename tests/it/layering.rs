@@ -4,7 +4,8 @@
 //!    `update`:
 //!    imports only the core, reads no file, draws no plot, knows no flag, prints nothing;
 //! 2. loading and output — `flight`, `io`, `plot`, `synth`: the core and each other;
-//! 3. pipeline — everything below it;
+//! 3. pipeline — everything below it (and `error`, which classifies every layer's
+//!    errors);
 //! 4. the CLI (`src/cli`, in the binary) on top; no library module names clap.
 //!
 //! Known exceptions are listed with their reason, and the list must be exact: a new
@@ -24,7 +25,7 @@ const CORE: &[&str] = &[
     "update",
 ];
 const LOADING: &[&str] = &["flight", "io", "plot", "synth"];
-const PIPELINE: &[&str] = &["pipeline"];
+const PIPELINE: &[&str] = &["pipeline", "error"];
 
 /// Core files that still read a file, to be moved to the loading layer: (file, what).
 const CORE_FILE_READS: &[(&str, &str)] = &[

@@ -1,0 +1,260 @@
+//! What kind of failure an error is, in one place: every library error type says
+//! whether it is the user's request ([`ErrorKind::Usage`]), the data
+//! ([`ErrorKind::Data`]), a run that completed without some of its inputs
+//! ([`ErrorKind::Partial`]) or an output that cannot be written ([`ErrorKind::Output`]);
+//! the program maps each kind to its exit code (README, "When something goes wrong").
+//!
+//! [`ErrorKind::of_chain`] looks through an error and its sources for the first one
+//! that has a kind, so that a context added on the way up never hides it.
+
+use std::error::Error;
+
+/// The kind of a failure, and so the program's exit code.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ErrorKind {
+    /// A bad flag, an unknown point, an output that is an input: exit 2.
+    Usage,
+    /// A spec, record or table that cannot be used as it is: exit 3.
+    Data,
+    /// A run that wrote its results without some of its inputs (each reported): exit 4.
+    Partial,
+    /// An output that cannot be written (its folder missing, read-only, a file in place
+    /// of a folder): exit 5.
+    Output,
+}
+
+impl ErrorKind {
+    /// The exit code of this kind.
+    pub fn exit_code(self) -> u8 {
+        match self {
+            ErrorKind::Usage => 2,
+            ErrorKind::Data => 3,
+            ErrorKind::Partial => 4,
+            ErrorKind::Output => 5,
+        }
+    }
+
+    /// The kind of the first error of `error`'s chain (itself, then its sources) that
+    /// has one; `None` for an error of no kind (an internal failure).
+    pub fn of_chain(error: &(dyn Error + 'static)) -> Option<ErrorKind> {
+        let mut cause = Some(error);
+        while let Some(e) = cause {
+            if let Some(kind) = ErrorKind::of(e) {
+                return Some(kind);
+            }
+            cause = e.source();
+        }
+        None
+    }
+
+    /// The kind of `error` itself (not its sources), if it is a library error that
+    /// has one.
+    pub fn of(error: &(dyn Error + 'static)) -> Option<ErrorKind> {
+        macro_rules! kinds {
+            ($($t:ty),* $(,)?) => {
+                $(if let Some(e) = error.downcast_ref::<$t>() {
+                    return e.kind();
+                })*
+            };
+        }
+        kinds!(
+            UsageError,
+            DataError,
+            PartialFailure,
+            crate::io::OutputError,
+            crate::pipeline::batch::BatchError,
+            crate::pipeline::PipelineError,
+            crate::model::ModelError,
+            crate::model::AttachError,
+            crate::modal::ModalError,
+            crate::response::ResponseError,
+            crate::signal::SignalError,
+            crate::shock::ShockError,
+            crate::synthesis::SynthesisError,
+            crate::update::UpdateError,
+            crate::update::measured::MeasuredError,
+            crate::update::write::WriteError,
+            crate::flight::FlightError,
+            crate::synth::SynthError,
+            crate::plot::PlotError,
+        );
+        None
+    }
+}
+
+/// An error that knows its kind (`None`: look at its source).
+pub trait Kind {
+    fn kind(&self) -> Option<ErrorKind>;
+}
+
+/// A usage error found after flag parsing (for example an unknown point name).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
+/// A result that cannot be accepted as it is (a shaker limit exceeded): a data error.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct DataError(pub String);
+
+/// A run that wrote its results but could not use every input.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct PartialFailure(pub String);
+
+impl Kind for UsageError {
+    fn kind(&self) -> Option<ErrorKind> {
+        Some(ErrorKind::Usage)
+    }
+}
+
+impl Kind for DataError {
+    fn kind(&self) -> Option<ErrorKind> {
+        Some(ErrorKind::Data)
+    }
+}
+
+impl Kind for PartialFailure {
+    fn kind(&self) -> Option<ErrorKind> {
+        Some(ErrorKind::Partial)
+    }
+}
+
+impl Kind for crate::io::OutputError {
+    fn kind(&self) -> Option<ErrorKind> {
+        use crate::io::OutputError;
+        Some(match self {
+            OutputError::MissingFolder { .. } | OutputError::Unwritable { .. } => ErrorKind::Output,
+            OutputError::IsInput { .. }
+            | OutputError::Collision { .. }
+            | OutputError::Locked { .. } => ErrorKind::Usage,
+        })
+    }
+}
+
+impl Kind for crate::pipeline::batch::BatchError {
+    fn kind(&self) -> Option<ErrorKind> {
+        use crate::pipeline::batch::BatchError;
+        match self {
+            BatchError::Output(e) => e.kind(),
+            _ if self.is_usage() => Some(ErrorKind::Usage),
+            _ if self.is_data() => Some(ErrorKind::Data),
+            _ => None,
+        }
+    }
+}
+
+impl Kind for crate::pipeline::PipelineError {
+    fn kind(&self) -> Option<ErrorKind> {
+        use crate::pipeline::PipelineError;
+        match self {
+            PipelineError::Plot(e) => e.kind(),
+            _ if self.is_usage() => Some(ErrorKind::Usage),
+            _ => Some(ErrorKind::Data),
+        }
+    }
+}
+
+impl Kind for crate::model::ModelError {
+    fn kind(&self) -> Option<ErrorKind> {
+        Some(match self {
+            crate::model::ModelError::UnknownPoint { .. } => ErrorKind::Usage,
+            _ => ErrorKind::Data,
+        })
+    }
+}
+
+impl Kind for crate::response::ResponseError {
+    fn kind(&self) -> Option<ErrorKind> {
+        Some(if self.is_usage() {
+            ErrorKind::Usage
+        } else {
+            ErrorKind::Data
+        })
+    }
+}
+
+impl Kind for crate::shock::ShockError {
+    fn kind(&self) -> Option<ErrorKind> {
+        Some(if self.is_usage() {
+            ErrorKind::Usage
+        } else {
+            ErrorKind::Data
+        })
+    }
+}
+
+impl Kind for crate::update::UpdateError {
+    fn kind(&self) -> Option<ErrorKind> {
+        Some(if self.is_usage() {
+            ErrorKind::Usage
+        } else {
+            ErrorKind::Data
+        })
+    }
+}
+
+impl Kind for crate::plot::PlotError {
+    fn kind(&self) -> Option<ErrorKind> {
+        use crate::plot::PlotError;
+        Some(match self {
+            PlotError::Format { .. } | PlotError::Disabled { .. } => ErrorKind::Usage,
+            PlotError::Io { .. } => ErrorKind::Output,
+            PlotError::Draw { .. } => ErrorKind::Data,
+        })
+    }
+}
+
+/// The errors that are always in the data: a spec, record, table or model that cannot
+/// be used as it is.
+macro_rules! data_errors {
+    ($($t:ty),* $(,)?) => {
+        $(impl Kind for $t {
+            fn kind(&self) -> Option<ErrorKind> {
+                Some(ErrorKind::Data)
+            }
+        })*
+    };
+}
+
+data_errors!(
+    crate::model::AttachError,
+    crate::modal::ModalError,
+    crate::signal::SignalError,
+    crate::synthesis::SynthesisError,
+    crate::update::measured::MeasuredError,
+    crate::update::write::WriteError,
+    crate::flight::FlightError,
+    crate::synth::SynthError,
+);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_kind_is_found_below_a_context() {
+        let failure = PartialFailure("2 of 4 records failed".into());
+        let wrapped = anyhow::Error::new(failure).context("qualify");
+        let kind = wrapped.chain().find_map(ErrorKind::of);
+        assert_eq!(kind, Some(ErrorKind::Partial));
+        let plain = std::io::Error::other("disk on fire");
+        assert_eq!(ErrorKind::of_chain(&plain), None);
+    }
+
+    #[test]
+    fn a_missing_output_folder_is_an_output_error_and_an_input_as_output_usage() {
+        let missing = crate::io::OutputError::MissingFolder {
+            path: "a/b.csv".into(),
+            folder: "a".into(),
+        };
+        assert_eq!(ErrorKind::of_chain(&missing), Some(ErrorKind::Output));
+        assert_eq!(ErrorKind::Output.exit_code(), 5);
+        let collision = crate::io::OutputError::Collision {
+            path: "t.csv".into(),
+            first: "a".into(),
+            second: "b".into(),
+        };
+        assert_eq!(ErrorKind::of_chain(&collision), Some(ErrorKind::Usage));
+    }
+}
