@@ -230,6 +230,9 @@ impl<'a> Cursor<'a> {
     fn sample(&mut self) -> Option<f64> {
         self.skip_space();
         let rest = &self.bytes[self.at..];
+        if rest.first().is_some_and(u8::is_ascii_digit) {
+            return self.number();
+        }
         for token in [&b"null"[..], b"NaN", b"Infinity", b"-Infinity"] {
             if rest.starts_with(token) {
                 self.at += token.len();
@@ -251,6 +254,11 @@ impl<'a> Cursor<'a> {
         values.reserve((self.bytes.len() - self.at) / 24);
         loop {
             values.push(self.sample()?);
+            // The usual separator, right after the number.
+            if self.bytes.get(self.at) == Some(&b',') {
+                self.at += 1;
+                continue;
+            }
             match self.next_non_space()? {
                 b',' => continue,
                 b']' => return Some(()),
@@ -292,6 +300,15 @@ pub fn extend_block_times_ns(
         times_ns.extend((0..count).map(|i| block_sample_time_ns(start_time_ns, sample_rate_hz, i)));
         return;
     }
+    // A whole step `s` with `s · rate = 10⁹` exactly (checked by the exact `mul_add`):
+    // `i · 10⁹ / rate` is then exactly `i · s`, with no division or rounding per sample.
+    // Below 2⁵³ ns, `i · 10⁹` is exact too, so the one rounded division is exact.
+    let step = (1e9 / sample_rate_hz).round();
+    if step.mul_add(sample_rate_hz, -1e9) == 0.0 && (count as f64) * 1e9 < 2.0 * EXACT {
+        let step = step as i64;
+        times_ns.extend((0..count as i64).map(|i| start_time_ns.saturating_add(i * step)));
+        return;
+    }
     times_ns.extend((0..count).map(|i| {
         let x = i as f64 * 1e9 / sample_rate_hz;
         let whole = x as i64;
@@ -303,6 +320,7 @@ pub fn extend_block_times_ns(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::strategy::Strategy;
 
     fn block(data: &[u8]) -> Result<(BlockHeader, Vec<f64>), String> {
         let mut values = vec![-7.0];
@@ -368,9 +386,19 @@ mod tests {
             proptest::prop_assert_eq!(out, values);
         }
 
-        /// Oracle: `block_sample_time_ns`, sample by sample.
+        /// Oracle: `block_sample_time_ns`, sample by sample; rates of any value, and the
+        /// ones with a whole step in ns (10⁹ / (2ᵃ 5ᵇ), 10⁹ · 2ᵃ).
         #[test]
-        fn block_times_are_exact(start in -1_000_000_000_000i64..1_000_000_000_000, rate in 1e-3f64..1e9, count in 0usize..3000) {
+        fn block_times_are_exact(
+            start in -1_000_000_000_000i64..1_000_000_000_000,
+            rate in proptest::prop_oneof![
+                1e-3f64..1e9,
+                (0i32..10, 0i32..10, -3i32..3).prop_map(|(a, b, c)| {
+                    1e9 / (2f64.powi(a) * 5f64.powi(b)) * 2f64.powi(c)
+                }),
+            ],
+            count in 0usize..3000,
+        ) {
             let mut fast = Vec::new();
             extend_block_times_ns(&mut fast, start, rate, count);
             let slow: Vec<i64> = (0..count).map(|i| block_sample_time_ns(start, rate, i)).collect();

@@ -705,10 +705,15 @@ fn read_at(path: &Path, file: &mut File, offset: u64, length: u64) -> Result<Vec
         );
         return Err(FlightError::malformed(path, "summary", problem));
     }
-    let mut buffer = vec![0u8; length as usize];
+    // Read into spare capacity: no zeroing of a buffer the read overwrites.
+    let mut buffer = Vec::with_capacity(length as usize);
     file.seek(SeekFrom::Start(offset))
-        .and_then(|_| file.read_exact(&mut buffer))
+        .and_then(|_| file.by_ref().take(length).read_to_end(&mut buffer))
         .map_err(|e| FlightError::io(path, e))?;
+    if buffer.len() as u64 != length {
+        let error = std::io::Error::from(std::io::ErrorKind::UnexpectedEof);
+        return Err(FlightError::io(path, error));
+    }
     Ok(buffer)
 }
 

@@ -268,17 +268,28 @@ impl Channel {
 }
 
 /// The median of the positive intervals between successive time stamps.
+///
+/// Uniformly sampled times (the usual record) have one interval for more than half of
+/// them; that value is then the median, found by counting in one pass with no copy. Only
+/// other times are copied and partly sorted.
 pub fn median_interval_ns(times_ns: &[i64]) -> Option<i64> {
-    let mut intervals: Vec<i64> = times_ns
-        .windows(2)
-        .map(|w| w[1] - w[0])
-        .filter(|&dt| dt > 0)
-        .collect();
-    if intervals.is_empty() {
-        return None;
+    let intervals = || {
+        times_ns
+            .iter()
+            .zip(&times_ns[1.min(times_ns.len())..])
+            .map(|(a, b)| b - a)
+    };
+    let first = intervals().find(|&dt| dt > 0)?;
+    let (positive, equal) = intervals().fold((0usize, 0usize), |(p, e), dt| {
+        (p + usize::from(dt > 0), e + usize::from(dt == first))
+    });
+    if equal > positive / 2 {
+        // A value that fills more than half of a sorted list fills its middle.
+        return Some(first);
     }
-    let middle = intervals.len() / 2;
-    Some(*intervals.select_nth_unstable(middle).1)
+    let mut positives: Vec<i64> = intervals().filter(|&dt| dt > 0).collect();
+    let middle = positives.len() / 2;
+    Some(*positives.select_nth_unstable(middle).1)
 }
 
 /// A channel of the file that is not a `beco` sample channel (other schema or encoding).
@@ -538,43 +549,50 @@ fn problem(kind: ProblemKind, channel: &Channel, time_ns: i64, message: String) 
 
 fn check_times(channel: &Channel, problems: &mut Vec<Problem>) {
     let times = &channel.times_ns;
-    let first_bad = |predicate: &dyn Fn(i64) -> bool| {
-        let mut hits = times.windows(2).filter(|w| predicate(w[1] - w[0]));
-        hits.next().map(|w| (w[1], 1 + hits.count()))
+    let steps = || times.iter().zip(&times[1.min(times.len())..]);
+    // Counted in one pass; the first place looked for only where there is one.
+    let (earlier, same) = steps().fold((0usize, 0usize), |(e, s), (a, b)| {
+        (e + usize::from(b < a), s + usize::from(b == a))
+    });
+    let first_time = |predicate: fn(i64, i64) -> bool| {
+        let (_, b) = steps().find(|(a, b)| predicate(**a, **b)).expect("counted");
+        *b
     };
-    if let Some((t, count)) = first_bad(&|dt| dt < 0) {
-        let message = format!("{count} time stamp(s) earlier than the one before");
+    if earlier > 0 {
+        let message = format!("{earlier} time stamp(s) earlier than the one before");
+        let t = first_time(|a, b| b < a);
         problems.push(problem(ProblemKind::NonMonotonicTime, channel, t, message));
     }
-    if let Some((t, count)) = first_bad(&|dt| dt == 0) {
-        let message = format!("{count} sample(s) at the same time as the one before");
+    if same > 0 {
+        let message = format!("{same} sample(s) at the same time as the one before");
+        let t = first_time(|a, b| b == a);
         problems.push(problem(ProblemKind::DuplicateTime, channel, t, message));
     }
     let Some(dt_ns) = median_interval_ns(times) else {
         return;
     };
     let limit = (dt_ns as f64 * GAP_FACTOR) as i64;
-    let gaps: Vec<&[i64]> = times.windows(2).filter(|w| w[1] - w[0] > limit).collect();
-    if let Some(first) = gaps.first() {
-        let missing_s = (first[1] - first[0]) as f64 / 1e9;
+    let gaps = steps().filter(|(a, b)| *b - *a > limit).count();
+    if gaps > 0 {
+        let (start, end) = steps().find(|(a, b)| *b - *a > limit).expect("a gap");
+        let missing_s = (end - start) as f64 / 1e9;
         let message = format!(
-            "{} gap(s); the first lasts {missing_s:.6} s (usual interval {:.6} s), from {}",
-            gaps.len(),
+            "{gaps} gap(s); the first lasts {missing_s:.6} s (usual interval {:.6} s), from {}",
             dt_ns as f64 / 1e9,
-            format_time_ns(first[0]),
+            format_time_ns(*start),
         );
-        problems.push(problem(ProblemKind::Gap, channel, first[0], message));
+        problems.push(problem(ProblemKind::Gap, channel, *start, message));
     }
 }
 
 fn check_values(channel: &Channel, full_scale_g: Option<f64>, problems: &mut Vec<Problem>) {
-    let mut non_finite = channel
-        .values
-        .iter()
-        .enumerate()
-        .filter(|(_, v)| !v.is_finite());
-    if let Some((i, _)) = non_finite.next() {
-        let count = 1 + non_finite.count();
+    let count = channel.values.iter().filter(|v| !v.is_finite()).count();
+    if count > 0 {
+        let i = channel
+            .values
+            .iter()
+            .position(|v| !v.is_finite())
+            .expect("one");
         let message = format!("{count} NaN or infinite sample(s)");
         problems.push(problem(
             ProblemKind::NonFinite,
@@ -615,18 +633,29 @@ fn saturation(values: &[f64], full_scale_g: Option<f64>) -> Option<(usize, usize
             ));
         }
     }
+    // The largest finite |value|, as the largest bit pattern with the sign cleared
+    // (finite doubles order as their bits do; infinities and NaN are counted as 0): an
+    // integer maximum, which vectorizes.
+    const MAGNITUDE: u64 = !(1 << 63);
     let extreme = values
         .iter()
-        .filter(|v| v.is_finite())
-        .fold(0.0_f64, |m, v| m.max(v.abs()));
+        .map(|v| v.to_bits() & MAGNITUDE)
+        .map(|bits| {
+            if bits < f64::INFINITY.to_bits() {
+                bits
+            } else {
+                0
+            }
+        })
+        .max()
+        .map_or(0.0, f64::from_bits);
     let varies = values.iter().any(|v| v.abs() < 0.5 * extreme);
     if extreme == 0.0 || !varies {
         return None; // a constant signal is not clipped
     }
-    let at_extreme: Vec<bool> = values.iter().map(|v| v.abs() == extreme).collect();
     let mut first = None;
     let mut count = 0;
-    for (start, run) in runs(&at_extreme) {
+    for (start, run) in runs(values, |v| v.abs() == extreme) {
         if run >= SATURATION_RUN {
             first.get_or_insert(start);
             count += run;
@@ -641,21 +670,18 @@ fn saturation(values: &[f64], full_scale_g: Option<f64>) -> Option<(usize, usize
     })
 }
 
-/// Runs of `true`: (start, length).
-fn runs(flags: &[bool]) -> Vec<(usize, usize)> {
-    let mut result = Vec::new();
-    let mut start = None;
-    for (i, &flag) in flags.iter().chain(std::iter::once(&false)).enumerate() {
-        match (flag, start) {
-            (true, None) => start = Some(i),
-            (false, Some(s)) => {
-                result.push((s, i - s));
-                start = None;
-            }
-            _ => {}
-        }
-    }
-    result
+/// The runs of values that satisfy `flag`: (start, length), in order.
+fn runs<'a>(
+    values: &'a [f64],
+    flag: impl Fn(f64) -> bool + 'a,
+) -> impl Iterator<Item = (usize, usize)> + 'a {
+    let mut at = 0;
+    std::iter::from_fn(move || {
+        let start = at + values[at..].iter().position(|&v| flag(v))?;
+        let length = values[start..].iter().take_while(|&&v| flag(v)).count();
+        at = start + length;
+        Some((start, length))
+    })
 }
 
 #[cfg(test)]
@@ -700,6 +726,24 @@ mod tests {
         assert_eq!(r.problems[2].time_ns, Some(20));
     }
 
+    proptest::proptest! {
+        /// Oracle: every positive interval sorted, the middle one taken. Times mostly
+        /// uniform (where the counting shortcut answers) and not (where it must not).
+        #[test]
+        fn median_interval_is_the_sorted_middle(
+            steps in proptest::collection::vec(proptest::prop_oneof![
+                4 => proptest::strategy::Just(100i64),
+                1 => -5i64..300,
+            ], 0..60),
+        ) {
+            let times: Vec<i64> = steps.iter().scan(0i64, |t, dt| { *t += dt; Some(*t) }).collect();
+            let mut positive: Vec<i64> = times.windows(2).map(|w| w[1] - w[0]).filter(|&d| d > 0).collect();
+            positive.sort_unstable();
+            let expected = positive.get(positive.len() / 2).copied();
+            proptest::prop_assert_eq!(median_interval_ns(&times), expected);
+        }
+    }
+
     #[test]
     fn finds_clipping() {
         let mut r = channel(
@@ -709,6 +753,14 @@ mod tests {
         check_channels(&mut r, None);
         assert_eq!(kinds(&r), [ProblemKind::Saturated]);
         assert_eq!(r.problems[0].time_ns, Some(1));
+        // The extreme is the largest finite |value|: NaN and infinities are not clipping.
+        let mut r = channel(
+            (0..8).collect(),
+            vec![f64::INFINITY, -3.0, -3.0, 3.0, f64::NAN, 0.1, 0.0, 1.0],
+        );
+        check_channels(&mut r, None);
+        let saturated = r.problems.iter().find(|p| p.kind == ProblemKind::Saturated);
+        assert_eq!(saturated.and_then(|p| p.time_ns), Some(1));
         let mut r = channel((0..3).collect(), vec![0.1, 0.9, 0.2]);
         check_channels(&mut r, Some(0.8));
         assert_eq!(r.problems[0].time_ns, Some(1));
