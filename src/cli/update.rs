@@ -1,13 +1,15 @@
-//! `beco update SPEC --modes MODES.csv --vary 44-45,43-44 --out updated.toml`: the
-//! spec's stiffnesses, inertias and damping adjusted so that its modes match measured
-//! ones (see `beco::update`), reported, and written as an updated spec.
+//! `beco update SPEC --modes MODES.csv --vary 44-45,43-44 --out updated.toml`, or
+//! `--records RECORD...`: the spec's stiffnesses, inertias and damping adjusted so that
+//! its modes match measured ones, or the ones identified in flight records (see
+//! `beco::pipeline::update`), reported, and written as an updated spec.
 
 use super::{load_model, Format, UsageError};
 use anyhow::{Context, Result};
 use beco::model::RecordHash;
+use beco::pipeline::identify::{IdentificationOptions, Identifier};
 use beco::pipeline::update::{self, DampingChoice, Updater, Vary};
-use beco::update::measured;
-use beco::update::UpdateOptions;
+use beco::pipeline::RecoveryOptions;
+use beco::update::{measured, Update, UpdateOptions};
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, clap::Args)]
@@ -17,8 +19,14 @@ pub struct Args {
     /// Measured modes: a CSV table with columns source, mode, frequency_hz,
     /// frequency_std_hz, damping_ratio, damping_std (only frequency_hz is required; a
     /// mode left empty is paired with the model mode nearest in frequency).
-    #[arg(long, value_name = "CSV")]
-    modes: PathBuf,
+    #[arg(long, value_name = "CSV", required_unless_present = "records")]
+    modes: Option<PathBuf>,
+    /// Flight records (MCAP, CSV) of the vehicle: their modes are identified as
+    /// `beco identify` does (the records' free response after the forcing, paired with
+    /// the spec's modes), pooled over the records, their spread between records taken as
+    /// the measurement's σ.
+    #[arg(long, value_name = "RECORD", num_args = 1.., conflicts_with = "modes")]
+    records: Vec<PathBuf>,
     #[command(flatten)]
     vary: VaryArgs,
     /// Write the updated spec here (.toml): the original's text with the new values,
@@ -73,28 +81,13 @@ pub fn run(args: Args) -> Result<()> {
         check_output(&args.spec, out)?;
     }
     let updater = Updater::new(&model, &args.vary.vary()?, UpdateOptions::default())?;
-    let text = std::fs::read_to_string(&args.modes)
-        .with_context(|| format!("{}: cannot read the measured modes", args.modes.display()))?;
-    let measured = measured::read_csv(&text, &args.modes.display().to_string())?;
-    let (targets, unpaired) = updater.pair_measured(&measured);
-    for (m, reason) in &unpaired {
-        eprintln!(
-            "beco: warning: {}: measured mode {:.3} Hz ({}) is left out: {reason}",
-            args.modes.display(),
-            m.frequency_hz,
-            m.source
-        );
-    }
-    let result = updater
-        .update(&targets)
-        .with_context(|| format!("{}: update", model.origin()))?;
+    let (result, records) = match &args.modes {
+        Some(modes) => from_table(&updater, modes)?,
+        None => from_records(&updater, &args.records)?,
+    };
     for warning in &result.warnings {
         eprintln!("beco: warning: {warning}");
     }
-    let records = vec![RecordHash {
-        path: args.modes.display().to_string(),
-        sha256: beco::io::sha256_hex(text.as_bytes()),
-    }];
     match args.format {
         Format::Json => println!(
             "{}",
@@ -107,6 +100,72 @@ pub fn run(args: Args) -> Result<()> {
         eprintln!("beco: wrote {}", out.display());
     }
     Ok(())
+}
+
+/// The update against a measured-mode table, and the table's hash.
+fn from_table(updater: &Updater, modes: &Path) -> Result<(Update, Vec<RecordHash>)> {
+    let text = std::fs::read_to_string(modes)
+        .with_context(|| format!("{}: cannot read the measured modes", modes.display()))?;
+    let measured = measured::read_csv(&text, &modes.display().to_string())?;
+    let (targets, unpaired) = updater.pair_measured(&measured);
+    for (m, reason) in &unpaired {
+        eprintln!(
+            "beco: warning: {}: measured mode {:.3} Hz ({}) is left out: {reason}",
+            modes.display(),
+            m.frequency_hz,
+            m.source
+        );
+    }
+    let result = updater
+        .update(&targets)
+        .with_context(|| format!("{}: update", updater.model().origin()))?;
+    let hash = RecordHash {
+        path: modes.display().to_string(),
+        sha256: beco::io::sha256_hex(text.as_bytes()),
+    };
+    Ok((result, vec![hash]))
+}
+
+/// The update against the modes identified in flight records, and their hashes.
+fn from_records(updater: &Updater, paths: &[PathBuf]) -> Result<(Update, Vec<RecordHash>)> {
+    let model = updater.model();
+    let identifier = Identifier::new(
+        model,
+        RecoveryOptions::default(),
+        IdentificationOptions::default(),
+    )?;
+    let mut flights = Vec::new();
+    for (path, flight) in paths.iter().zip(identifier.identify_files(paths)) {
+        let flight = flight?;
+        eprintln!(
+            "beco: {}: {} modes identified in {:.3}–{:.3} s, {} paired with the spec's",
+            path.display(),
+            flight.identification.modes.len(),
+            flight.window_s.0,
+            flight.window_s.1,
+            flight.pairing.pairs.len()
+        );
+        flights.push(flight);
+    }
+    let update = updater
+        .update_from_flights(flights)
+        .with_context(|| format!("{}: update", model.origin()))?;
+    for why in &update.left_out {
+        eprintln!("beco: warning: {why}");
+    }
+    let result = update.update;
+    let hashes = paths
+        .iter()
+        .map(|path| {
+            let bytes =
+                std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+            Ok(RecordHash {
+                path: path.display().to_string(),
+                sha256: beco::io::sha256_hex(&bytes),
+            })
+        })
+        .collect::<Result<_>>()?;
+    Ok((result, hashes))
 }
 
 /// Refuses to overwrite the input spec, and output that is not `.toml`.

@@ -163,6 +163,31 @@ impl Identifier {
         let recovery = self.recoverer.recover(record)?;
         self.checker.check(record, &recovery)
     }
+
+    /// Reads and identifies each record file, in parallel, in the order given; a
+    /// record without a flight name is named by its file stem.
+    pub fn identify_files(
+        &self,
+        paths: &[std::path::PathBuf],
+    ) -> Vec<Result<FlightIdentification, PipelineError>> {
+        use rayon::prelude::*;
+        paths
+            .par_iter()
+            .map(|path| {
+                let record = crate::flight::read_record(path, &Default::default())?;
+                let mut flight = self.identify(&record).map_err(|e| PipelineError::Record {
+                    record: path.display().to_string(),
+                    problem: e.to_string(),
+                })?;
+                if record.flight.flight.is_none() {
+                    if let Some(stem) = path.file_stem() {
+                        flight.record = stem.to_string_lossy().into_owned();
+                    }
+                }
+                Ok(flight)
+            })
+            .collect()
+    }
 }
 
 impl ModelChecker {

@@ -7,10 +7,12 @@
 //! targets: a measured-mode table ([`Updater::pair_measured`]) or the modes identified
 //! in flight records, pooled over the flights ([`targets_from_pooled`]).
 
+use super::identify::FlightIdentification;
 use super::PipelineError;
-use crate::modal::pairing::PooledMode;
+use crate::modal::pairing::{self, Pairing, PooledMode, PredictedMode};
 use crate::modal::{self, Modes};
 use crate::model::{DampingScope, Model, Parameter, RecordHash};
+use crate::signal::identify::{Identification, PooledEstimate};
 use crate::update::measured::{self, MeasuredMode};
 use crate::update::write::{self, Provenance};
 use crate::update::{self, ModalTarget, Prior, Update, UpdateError, UpdateOptions};
@@ -223,19 +225,93 @@ impl Updater {
     }
 }
 
+/// An update from flight records: the records' identifications, their modes pooled,
+/// the targets those give, and the update.
+#[derive(Debug, Clone)]
+pub struct FlightUpdate {
+    pub flights: Vec<FlightIdentification>,
+    /// The modes the update used, pooled over the flights (paired ones only, those a
+    /// record does not separate from a neighbouring model mode left out).
+    pub pooled: Vec<PooledMode>,
+    pub targets: Vec<ModalTarget>,
+    /// The identified modes left out, and why.
+    pub left_out: Vec<String>,
+    pub update: Update,
+}
+
+impl Updater {
+    /// Updates the model against the modes of `flights` (identified with this
+    /// model), pooled over them ([`targets_from_pooled`]). An identified mode that the
+    /// record does not separate from another model mode (two model modes inside its
+    /// half-power band) cannot say which of them it is, nor pin either's frequency: it
+    /// is left out.
+    pub fn update_from_flights(
+        &self,
+        flights: Vec<FlightIdentification>,
+    ) -> Result<FlightUpdate, UpdateError> {
+        let mut left_out = Vec::new();
+        let resolved: Vec<Pairing> = flights
+            .iter()
+            .map(|f| {
+                let mut pairing = f.pairing.clone();
+                pairing.pairs.retain(|p| {
+                    if p.unresolved.is_empty() {
+                        return true;
+                    }
+                    let hz: Vec<String> = std::iter::once(p.model)
+                        .chain(p.unresolved.iter().copied())
+                        .map(|m| format!("{:.2}", f.predicted[m].frequency_hz))
+                        .collect();
+                    left_out.push(format!(
+                        "{}: the mode at {:.2} Hz is not separated from the model's modes at {} Hz; left out of the update",
+                        f.record,
+                        f.identification.modes[p.identified].frequency_hz,
+                        hz.join(" and ")
+                    ));
+                    false
+                });
+                pairing.unpaired_identified.clear();
+                pairing
+            })
+            .collect();
+        let records: Vec<(&Identification, &[PredictedMode], &Pairing)> = flights
+            .iter()
+            .zip(&resolved)
+            .map(|(f, p)| (&f.identification, f.predicted.as_slice(), p))
+            .collect();
+        let pooled = pairing::pool(&records);
+        let names: Vec<&str> = flights.iter().map(|f| f.record.as_str()).collect();
+        let targets = targets_from_pooled(&pooled, &names);
+        let update = self.update(&targets)?;
+        Ok(FlightUpdate {
+            flights,
+            pooled,
+            targets,
+            left_out,
+            update,
+        })
+    }
+}
+
 /// The pooled modes of several flights as update targets: each mode paired with a
 /// model mode, at its pooled value, its σ the larger of the pooled σ and the spread
 /// between the flights (so that a scatter from flight to flight larger than each
-/// identification's σ says is the measurement's uncertainty).
-pub fn targets_from_pooled(pooled: &[PooledMode], source: &str) -> Vec<ModalTarget> {
+/// identification's σ says is the measurement's uncertainty). `flights` names the
+/// records the modes were pooled from; a target's source is the one flight that shows
+/// it, or how many do.
+pub fn targets_from_pooled(pooled: &[PooledMode], flights: &[&str]) -> Vec<ModalTarget> {
     pooled
         .iter()
         .filter_map(|m| {
             let elastic_mode = m.elastic_index?;
-            let sigma = |e: &crate::signal::identify::PooledEstimate| e.std.max(e.spread);
+            let source = match m.records.as_slice() {
+                [(r, _)] => flights.get(*r).copied().unwrap_or("a flight").to_string(),
+                many => format!("{} flights", many.len()),
+            };
+            let sigma = |e: &PooledEstimate| e.std.max(e.spread);
             let damping_known = m.damping.value.is_finite() && m.damping.value >= 0.0;
             Some(ModalTarget {
-                source: source.to_string(),
+                source,
                 elastic_mode,
                 frequency_hz: m.frequency.value,
                 frequency_std_hz: sigma(&m.frequency),

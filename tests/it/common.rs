@@ -99,3 +99,25 @@ pub fn perturbed_ranger_text() -> String {
     );
     replace(text, "default_zeta = 0.01", "default_zeta = 0.02")
 }
+
+/// A synthetic MCAP flight of `model` (`beco synth`'s defaults but the seed and SNR),
+/// written into `dir` and read back, with its true torque.
+pub fn synthetic_flight(
+    model: &beco::model::Model,
+    dir: &std::path::Path,
+    seed: u64,
+    snr_db: f64,
+) -> (PathBuf, beco::flight::FlightRecord, Vec<f64>) {
+    let options = beco::synth::SynthOptions {
+        flight: format!("flight {seed}"),
+        seed,
+        snr_db,
+        ..beco::synth::SynthOptions::default()
+    };
+    let synthetic = beco::synth::synthesize(model, &options).unwrap();
+    let path = dir.join(format!("flight_{seed}.mcap"));
+    let flight = beco::synth::metadata(&options, &synthetic, "test");
+    beco::synth::write_mcap(&path, model, &synthetic, &flight, true).unwrap();
+    let record = beco::flight::read_record(&path, &Default::default()).unwrap();
+    (path, record, synthetic.truth_torque)
+}

@@ -5,7 +5,7 @@
 
 use crate::common;
 
-use beco::flight::{read_record, FlightRecord, ReadOptions};
+use beco::flight::FlightRecord;
 use beco::modal;
 use beco::modal::pairing::{Disagreement, ModePair};
 use beco::model::{LoadOptions, Model};
@@ -14,7 +14,6 @@ use beco::pipeline::identify::{
 };
 use beco::pipeline::RecoveryOptions;
 use beco::signal::identify::IdentifiedMode;
-use beco::synth::{synthesize, SynthOptions};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -44,17 +43,7 @@ fn scratch(name: &str) -> PathBuf {
 
 /// A synthetic MCAP record of `model` (seeded, `snr_db`), written and read back.
 fn record(model: &Model, dir: &Path, seed: u64, snr_db: f64) -> (PathBuf, FlightRecord) {
-    let options = SynthOptions {
-        flight: format!("flight {seed}"),
-        seed,
-        snr_db,
-        ..SynthOptions::default()
-    };
-    let synthetic = synthesize(model, &options).unwrap();
-    let path = dir.join(format!("flight_{seed}.mcap"));
-    let flight = beco::synth::metadata(&options, &synthetic, "test");
-    beco::synth::write_mcap(&path, model, &synthetic, &flight, true).unwrap();
-    let record = read_record(&path, &ReadOptions::default()).unwrap();
+    let (path, record, _) = common::synthetic_flight(model, dir, seed, snr_db);
     (path, record)
 }
 

@@ -38,3 +38,4 @@ mod synth;
 mod synthesis;
 mod transcription;
 mod uff;
+mod update_records;

@@ -1,0 +1,233 @@
+//! Model updating from flight records (`pipeline::update`, `beco update --records`), on
+//! records of a vehicle that is not the nominal one (no inverse crime): flights of the
+//! perturbed Ranger (`common::perturbed_ranger_text`: payload spring −15 %, adapter
+//! +8 %, first engine branch −10 %, ζ 2 %), identified and updated with the shipped
+//! nominal spec, checked against the perturbed spec's parameters and true torques.
+
+use crate::common;
+use beco::model::{LoadOptions, Model};
+use beco::pipeline::identify::{IdentificationOptions, Identifier};
+use beco::pipeline::update::{Updater, Vary};
+use beco::pipeline::{Recoverer, RecoveryOptions};
+use beco::signal::relative_band_error;
+use beco::update::UpdateOptions;
+use std::path::PathBuf;
+use std::process::Command;
+
+fn nominal() -> Model {
+    Model::load(
+        common::spec_path("ranger_final.toml"),
+        LoadOptions::default(),
+    )
+    .unwrap()
+}
+
+fn perturbed() -> Model {
+    Model::from_spec_str(
+        &common::perturbed_ranger_text(),
+        "true.toml",
+        LoadOptions::default(),
+    )
+    .unwrap()
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir =
+        std::env::temp_dir().join(format!("beco-update-records-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// The true change of a parameter of the perturbed vehicle, as `ln(true/nominal)`.
+fn true_theta(name: &str) -> f64 {
+    match name {
+        "k 44-45" => 0.85f64.ln(),
+        "k 43-44" => 1.08f64.ln(),
+        "k 41-46" => 0.90f64.ln(),
+        n if n.starts_with("zeta") => 2.0f64.ln(),
+        _ => 0.0,
+    }
+}
+
+#[test]
+fn flights_of_a_perturbed_vehicle_update_the_nominal_model_towards_it() {
+    let dir = scratch("library");
+    let (nominal, truth) = (nominal(), perturbed());
+    let flights: Vec<_> = (1..=4)
+        .map(|seed| common::synthetic_flight(&truth, &dir, seed, 30.0))
+        .collect();
+    let identifier = Identifier::new(
+        &nominal,
+        RecoveryOptions::default(),
+        IdentificationOptions::default(),
+    )
+    .unwrap();
+    let identified = flights
+        .iter()
+        .map(|(_, record, _)| identifier.identify(record).unwrap())
+        .collect();
+    // What the spec's [uncertainty] lists: five springs and per-mode damping.
+    let updater = Updater::new(&nominal, &Vary::default(), UpdateOptions::default()).unwrap();
+    let result = updater.update_from_flights(identified).unwrap();
+    let update = &result.update;
+    assert!(update.converged, "{:?}", update.warnings);
+    // The merged 79–80 Hz pair is left out (the records do not separate the two
+    // model modes), and said so.
+    assert!(
+        result.left_out.iter().any(|w| w.contains("not separated")),
+        "{:?}",
+        result.left_out
+    );
+    assert!(result
+        .targets
+        .iter()
+        .all(|t| t.elastic_mode != 5 && t.elastic_mode != 6));
+    for p in &update.parameters {
+        let (theta, truth_theta) = (p.theta, true_theta(&p.name));
+        let sigma = p.posterior_sigma_pct / 100.0;
+        eprintln!(
+            "{:<16} {:+7.2} % ± {:5.2} % (truth {:+6.1} %)",
+            p.name,
+            p.change_pct,
+            p.posterior_sigma_pct,
+            100.0 * truth_theta.exp_m1()
+        );
+        if p.seen {
+            assert!(
+                (theta - truth_theta).abs() <= 2.0 * sigma,
+                "{}: θ {theta:.4} against the truth {truth_theta:.4}, 2σ = {:.4}",
+                p.name,
+                2.0 * sigma
+            );
+        }
+        // Every perturbed parameter moves towards its true value, the ones the data
+        // pin (σ well below the change) most of the way.
+        if truth_theta != 0.0 {
+            assert!(theta * truth_theta > 0.0, "{p:?}");
+            if sigma < 0.5 * truth_theta.abs() {
+                assert!(
+                    (theta - truth_theta).abs() < 0.5 * truth_theta.abs(),
+                    "{p:?}"
+                );
+            }
+        }
+    }
+    for name in ["k 44-45", "k 41-46", "zeta mode 1", "zeta mode 4"] {
+        let p = update.parameters.iter().find(|p| p.name == name).unwrap();
+        assert!(p.seen, "{p:?}");
+    }
+    // Frequencies matched within 0.5 %, damping within 20 %, of the truth's.
+    let true_modes = beco::modal::solve(&truth).unwrap();
+    let updated_modes = beco::modal::solve(&update.model).unwrap();
+    for t in &result.targets {
+        let r = true_modes.rigid_count + t.elastic_mode - 1;
+        let after = updated_modes.frequency_hz[r];
+        assert!(
+            (after / true_modes.frequency_hz[r] - 1.0).abs() < 0.005,
+            "mode {}: {after} Hz against the true {}",
+            t.elastic_mode,
+            true_modes.frequency_hz[r]
+        );
+        let zeta = update.model.damping().zeta(t.elastic_mode);
+        assert!(
+            (zeta / 0.02 - 1.0).abs() < 0.2,
+            "mode {}: ζ {zeta}",
+            t.elastic_mode
+        );
+    }
+
+    // The torque recovered with the updated model against the truth, beside the nominal
+    // and the true models: relative L2 in the recovery's band, mean over the flights.
+    let options = RecoveryOptions::default();
+    let errors: Vec<f64> = [&nominal, &update.model, &truth]
+        .iter()
+        .map(|model| {
+            let recoverer = Recoverer::new(model, options.clone()).unwrap();
+            flights
+                .iter()
+                .map(|(_, record, torque)| {
+                    let r = recoverer.recover(record).unwrap();
+                    relative_band_error(&r.torque_in_lb, torque, options.band_hz, r.dt_s)
+                })
+                .sum::<f64>()
+                / flights.len() as f64
+        })
+        .collect();
+    eprintln!(
+        "torque error (band-L2, mean of 4 flights at 30 dB): nominal {:.4}, updated {:.4}, true {:.4}",
+        errors[0], errors[1], errors[2]
+    );
+    assert!(errors[1] < 0.5 * errors[0], "{errors:?}");
+    assert!(errors[1] < 2.0 * errors[2], "{errors:?}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn beco_update_records_writes_the_updated_spec() {
+    let dir = scratch("cli");
+    let truth = perturbed();
+    let paths: Vec<String> = (5..=6)
+        .map(|seed| {
+            let (path, _, _) = common::synthetic_flight(&truth, &dir, seed, 30.0);
+            path.display().to_string()
+        })
+        .collect();
+    let out = dir.join("updated.toml");
+    let mut args = vec![
+        "update",
+        "specs/ranger_final.toml",
+        "--vary",
+        "44-45,43-44,41-46",
+        "--damping",
+        "uniform",
+        "--format",
+        "json",
+        "--out",
+        out.to_str().unwrap(),
+        "--records",
+    ];
+    args.extend(paths.iter().map(String::as_str));
+    let run = Command::new(env!("CARGO_BIN_EXE_beco"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(&args)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    assert!(stderr.contains("modes identified"), "{stderr}");
+    let json: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    let names: Vec<&str> = json["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["k 44-45", "k 43-44", "k 41-46", "zeta (all modes)"]);
+    let payload = &json["parameters"][0];
+    assert!(payload["change_pct"].as_f64().unwrap() < -5.0, "{payload}");
+    // The written spec loads, names both records with their SHA-256, and its
+    // [reference] holds the identified modes.
+    let text = std::fs::read_to_string(&out).unwrap();
+    for path in &paths {
+        let sha = beco::io::sha256_hex(&std::fs::read(path).unwrap());
+        assert!(text.contains(&sha), "{path} not recorded");
+    }
+    let updated = Model::load(&out, LoadOptions::default()).unwrap();
+    assert_eq!(updated.posterior().unwrap().parameters.len(), 4);
+    assert!((updated.damping().default_zeta / 0.02 - 1.0).abs() < 0.2);
+    // --modes and --records are one or the other.
+    let both = Command::new(env!("CARGO_BIN_EXE_beco"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args([
+            "update",
+            "specs/ranger_final.toml",
+            "--modes",
+            "docs/examples/perturbed_modes.csv",
+            "--records",
+            &paths[0],
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(both.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).ok();
+}
