@@ -86,6 +86,9 @@ pub fn run(args: Args) -> Result<()> {
         Format::Csv => csv(&study),
     };
     print!("{text}");
+    for warning in &study.warnings {
+        eprintln!("beco: warning: {}: {warning}", args.spec.display());
+    }
     if let Some(path) = &args.plot {
         beco::plot::plot_placement(&figure(&study, &model.name), path)?;
         eprintln!("beco: wrote {}", path.display());
@@ -102,6 +105,7 @@ fn figure<'a>(study: &Placement, title: &'a str) -> PlacementFigure<'a> {
             .filter(|c| c.place.kind() == kind)
             .map(|c| PlacementPoint {
                 station: c.station,
+                branch: c.branch,
                 error: c.predicted_error,
                 spread: c.robustness.map(|r| (r.p5, r.p95)),
             })
@@ -259,6 +263,18 @@ fn table(study: &Placement) -> String {
                 .iter()
                 .map(|s| (s - best.station).abs())
                 .fold(f64::INFINITY, f64::min)
+        );
+    }
+    if let Some(floor) = &study.model_floor {
+        let _ = writeln!(
+            text,
+            "With the model uncertain ({} vehicles from the spec's [uncertainty]): {} {:.2}% median, {:.2}% P95, {:.2}% worst, against {:.2}% nominal",
+            floor.vehicles,
+            floor.place.label(),
+            100.0 * floor.spread.median,
+            100.0 * floor.spread.p95,
+            100.0 * floor.spread.worst,
+            100.0 * floor.nominal
         );
     }
     let _ = writeln!(text, "Method: {}.", study.method);

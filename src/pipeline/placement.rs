@@ -25,11 +25,12 @@ use crate::modal::{self, Modes};
 use crate::model::{JointId, Model, Sensor, SensorKind};
 use crate::response::{Output, SpringRef, TransientPlan, Truncation};
 use crate::signal::band_limited_step;
+use crate::signal::deconvolve::DeconvolutionPlan;
 use crate::signal::deconvolve::Lambda;
 use crate::units::TorqueUnit;
 use crate::update::Distribution;
-use std::collections::HashMap;
-use std::sync::{Arc, Mutex};
+use faer::c64;
+use std::sync::Arc;
 
 /// How many of the best single sensors the best pair is searched among.
 pub const PAIR_POOL: usize = 16;
@@ -123,6 +124,9 @@ pub struct CandidateResult {
     pub place: Place,
     /// Station (a spring's: the middle of its joints'), in the spec's station unit.
     pub station: f64,
+    /// Where along the vehicle: 0 on the main line ([`crate::plot::main_line`]), else
+    /// the branch (from 1) off it; stations run monotone along each, not across them.
+    pub branch: usize,
     /// Predicted band-L2 relative error of the recovered torque.
     pub predicted_error: f64,
     /// Its regularization (and end-treatment) part, and its noise part
@@ -220,25 +224,57 @@ pub struct Placement {
     pub method: String,
     /// The spec's sensors, when it has some.
     pub flown: Option<FlownSet>,
+    /// The best single sensor's error over vehicles drawn from the spec's model
+    /// uncertainty (the Monte Carlo's, or [`FLOOR_VEHICLES`] drawn for this when none
+    /// was asked for); `None` when the spec has no `[uncertainty]`.
+    pub model_floor: Option<ModelFloor>,
+    /// What the numbers do not include, with numbers.
+    pub warnings: Vec<String>,
 }
 
-/// Predicts the recovery error of sets of sensors on one model: the recoverer of each
-/// set is made once (the model's transfer functions on the FFT grid), the records are
-/// those of [`Predictor::with_truth`]'s vehicle, replaced by [`Predictor::set_truth`]
-/// (a Monte Carlo draws many vehicles for the one model).
+/// The error of one place over vehicles drawn from the model's uncertainty, the floor
+/// under the nominal prediction that a better SNR cannot lower.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ModelFloor {
+    pub place: Place,
+    pub vehicles: usize,
+    pub nominal: f64,
+    pub spread: Robustness,
+}
+
+/// Vehicles drawn for the model floor when no Monte Carlo was asked for.
+pub const FLOOR_VEHICLES: usize = 16;
+/// The nominal prediction is flagged when the model floor's median exceeds it by this
+/// factor.
+const FLOOR_RATIO: f64 = 1.25;
+
+/// Predicts the recovery error of sets of sensors on one model. The chain is
+/// [`Recoverer::recover_expected`]'s, planned once: one recoverer reads every place (its
+/// transfer functions on the FFT grid computed once), a set's deconvolution is that
+/// plan's [`DeconvolutionPlan::subset`], and each place's noise-free output is prepared
+/// (bias, end continued) and transformed once per vehicle. The records are those of
+/// [`Predictor::with_truth`]'s vehicle, replaced by [`Predictor::set_truth`]; a Monte
+/// Carlo draws many vehicles for the one model ([`Predictor::over_vehicles`]).
 pub struct Predictor {
     model: Model,
     options: PlacementOptions,
     places: Vec<Place>,
+    /// The recoverer of every place, accelerometers first.
+    all: Recoverer,
+    /// Per place, its output in `all`.
+    output_index: Vec<usize>,
     truth: Truth,
-    recoverers: Mutex<HashMap<Vec<usize>, Arc<Recoverer>>>,
 }
 
-/// A vehicle's noise-free response at every place, and the torque as the measure takes it.
+/// A vehicle's noise-free output at every place, as the deconvolution takes it, and
+/// the torque as the measure takes it.
 struct Truth {
-    record: FlightRecord,
+    /// Per place, the half spectrum of its prepared output.
+    spectra: Vec<Vec<c64>>,
     rms: Vec<f64>,
     truth_band: Vec<f64>,
+    recorded: usize,
+    plan: Arc<DeconvolutionPlan>,
 }
 
 impl Predictor {
@@ -261,88 +297,129 @@ impl Predictor {
         places: Vec<Place>,
     ) -> Result<Predictor, PipelineError> {
         check_options(model, options)?;
-        let truth = Truth::of(model, truth, options, &places)?;
+        let mut order: Vec<usize> = (0..places.len()).collect();
+        order.sort_by_key(|&c| matches!(places[c], Place::Strain { .. }));
+        let mut output_index = vec![0; places.len()];
+        for (i, &c) in order.iter().enumerate() {
+            output_index[c] = i;
+        }
+        let sensors: Vec<Sensor> = order
+            .iter()
+            .map(|&c| sensor_at(model, &places[c]))
+            .collect();
+        let recovery = RecoveryOptions {
+            input: options.input.clone(),
+            output: "all".into(),
+            lambda: options.lambda,
+            band_hz: options.band_hz,
+        };
+        let all = Recoverer::new(&model.with_sensors(sensors)?, recovery)?
+            .with_outputs(Outputs::Named(vec!["all".into()]))?;
+        let truth = Truth::of(&all, model, truth, options, &places)?;
         Ok(Predictor {
             model: model.clone(),
             options: options.clone(),
             places,
+            all,
+            output_index,
             truth,
-            recoverers: Mutex::new(HashMap::new()),
         })
     }
 
     /// Predictions from now on for records of `truth`.
     pub fn set_truth(&mut self, truth: &Model) -> Result<(), PipelineError> {
-        self.truth = Truth::of(&self.model, truth, &self.options, &self.places)?;
+        self.truth = Truth::of(&self.all, &self.model, truth, &self.options, &self.places)?;
         Ok(())
-    }
-
-    /// The recoverer of the sensors at `members`, accelerometers first (the order of
-    /// the `all` outputs), and that order.
-    fn recoverer(&self, members: &[usize]) -> Result<(Arc<Recoverer>, Vec<usize>), PipelineError> {
-        let mut order: Vec<usize> = (0..members.len()).collect();
-        order.sort_by_key(|&i| matches!(self.places[members[i]], Place::Strain { .. }));
-        let key: Vec<usize> = order.iter().map(|&i| members[i]).collect();
-        if let Some(r) = self
-            .recoverers
-            .lock()
-            .ok()
-            .and_then(|m| m.get(&key).cloned())
-        {
-            return Ok((r, order));
-        }
-        let sensors: Vec<Sensor> = key
-            .iter()
-            .map(|&c| sensor_at(&self.model, &self.places[c]))
-            .collect();
-        let model = self.model.with_sensors(sensors)?;
-        let options = RecoveryOptions {
-            input: self.options.input.clone(),
-            output: "all".into(),
-            lambda: self.options.lambda,
-            band_hz: self.options.band_hz,
-        };
-        let recoverer = Arc::new(
-            Recoverer::new(&model, options)?.with_outputs(Outputs::Named(vec!["all".into()]))?,
-        );
-        if let Ok(mut map) = self.recoverers.lock() {
-            map.insert(key, recoverer.clone());
-        }
-        Ok((recoverer, order))
     }
 
     /// The predicted (total, bias, noise, λ) of recovering with the sensors at
     /// `members` (indices into the places), each output's noise `rms / 10^(SNR/20)`
     /// over `√count` for `count` sensors on it.
     pub fn predict(&self, members: &[usize], count: &[usize]) -> Result<Prediction, PipelineError> {
-        let (recoverer, order) = self.recoverer(members)?;
-        let truth = &self.truth;
+        self.predict_on(&self.truth, members, count)
+    }
+
+    /// The predicted errors of each set of `sets` (one sensor per member) for records of
+    /// `vehicles` vehicles drawn (seeded by the options' seed) from `distribution`,
+    /// recovered with the model: per set, one error per vehicle, in the order drawn.
+    /// Vehicles run in parallel; the numbers do not depend on the thread count.
+    pub fn over_vehicles(
+        &self,
+        distribution: &Distribution,
+        vehicles: usize,
+        sets: &[Vec<usize>],
+    ) -> Result<Vec<Vec<f64>>, PipelineError> {
+        use rayon::prelude::*;
+        let per_vehicle = distribution
+            .sample(vehicles, self.options.seed)
+            .into_par_iter()
+            .map(|theta| -> Result<Vec<f64>, PipelineError> {
+                let vehicle = distribution.model_at(&theta)?;
+                let truth = Truth::of(
+                    &self.all,
+                    &self.model,
+                    &vehicle,
+                    &self.options,
+                    &self.places,
+                )?;
+                sets.iter()
+                    .map(|set| Ok(self.predict_on(&truth, set, &vec![1; set.len()])?.error))
+                    .collect()
+            })
+            .collect::<Result<Vec<_>, PipelineError>>()?;
+        Ok((0..sets.len())
+            .map(|s| per_vehicle.iter().map(|v| v[s]).collect())
+            .collect())
+    }
+
+    fn predict_on(
+        &self,
+        truth: &Truth,
+        members: &[usize],
+        count: &[usize],
+    ) -> Result<Prediction, PipelineError> {
+        // Accelerometers first, as the recoverer of the set would order its outputs.
+        let mut order: Vec<usize> = (0..members.len()).collect();
+        order.sort_by_key(|&i| matches!(self.places[members[i]], Place::Strain { .. }));
+        let outputs: Vec<usize> = order
+            .iter()
+            .map(|&i| self.output_index[members[i]])
+            .collect();
+        let plan = truth.plan.subset(&outputs)?;
         let snr = 10f64.powf(self.options.snr_db / 20.0);
         let noise: Vec<f64> = order
             .iter()
             .map(|&i| truth.rms[members[i]] / snr / (count[i] as f64).sqrt())
             .collect();
-        let recovery = recoverer.recover_expected(&truth.record, &noise)?;
+        let spectra: Vec<&[c64]> = order
+            .iter()
+            .map(|&i| truth.spectra[members[i]].as_slice())
+            .collect();
+        let expected =
+            plan.expected_forcing(&spectra, truth.recorded, self.options.lambda, &noise)?;
         let norm: f64 = truth.truth_band.iter().map(|t| t * t).sum();
-        let bias: f64 = recovery
-            .torque_in_lb
+        let bias: f64 = expected
+            .forcing
             .iter()
             .zip(&truth.truth_band)
             .map(|(a, b)| (a - b).powi(2))
             .sum();
         let m = truth.truth_band.len() as f64;
-        let noise_energy = m * recovery.deconvolution.forcing_std.powi(2);
+        let noise_energy = m * expected.forcing_std.powi(2);
         Ok(Prediction {
             error: ((bias + noise_energy) / norm).sqrt(),
             bias_error: (bias / norm).sqrt(),
             noise_error: (noise_energy / norm).sqrt(),
-            lambda_relative: recovery.deconvolution.lambda_relative,
+            lambda_relative: expected.lambda_relative,
         })
     }
 }
 
 impl Truth {
+    /// The response of `truth` at every place, prepared by `all` (the recoverer of
+    /// every place on `model`).
     fn of(
+        all: &Recoverer,
         model: &Model,
         truth: &Model,
         options: &PlacementOptions,
@@ -413,10 +490,21 @@ impl Truth {
             event_time_ns: Some((options.onset_s * 1e9).round() as i64),
             ..FlightMetadata::default()
         };
+        let record = FlightRecord::from_channels("noise-free prediction", flight, channels, None);
+        let prepared = all.prepared(&record)?;
+        // The prepared outputs are in `all`'s order: accelerometers, then gauges.
+        let mut order: Vec<usize> = (0..places.len()).collect();
+        order.sort_by_key(|&c| matches!(places[c], Place::Strain { .. }));
+        let mut spectra = vec![Vec::new(); places.len()];
+        for (&c, samples) in order.iter().zip(&prepared.samples) {
+            spectra[c] = prepared.plan.spectrum(samples)?;
+        }
         Ok(Truth {
-            record: FlightRecord::from_channels("noise-free prediction", flight, channels, None),
+            spectra,
             rms,
             truth_band: band_limited_step(&torque, options.band_hz, dt_s),
+            recorded: prepared.recorded,
+            plan: prepared.plan,
         })
     }
 }
@@ -470,6 +558,7 @@ pub fn study(model: &Model, options: &PlacementOptions) -> Result<Placement, Pip
     let predictor = Predictor::new(model, options, all_places.clone())?;
     let modes = modal::solve(model)?;
     let band_modes = band_modes(model, &modes, options.band_hz);
+    let branches = branches(model);
     let candidates = places
         .iter()
         .enumerate()
@@ -478,6 +567,7 @@ pub fn study(model: &Model, options: &PlacementOptions) -> Result<Placement, Pip
             Ok(CandidateResult {
                 place: *place,
                 station: station_of(model, place),
+                branch: branch_of(model, &branches, place),
                 predicted_error: p.error,
                 bias_error: p.bias_error,
                 noise_error: p.noise_error,
@@ -496,32 +586,17 @@ pub fn study(model: &Model, options: &PlacementOptions) -> Result<Placement, Pip
         .collect::<Result<Vec<_>, PipelineError>>()?;
     let mut band_modes = band_modes;
     let mut candidates = candidates;
+    let distribution = Distribution::of_spec(model, modes.len() - modes.rigid_count);
     if options.monte_carlo > 0 {
         let distribution = uncertainty_of(model, &modes)?;
         node_shifts(model, &distribution, &mut band_modes)?;
-        let mut predictor = predictor;
-        let mut errors = vec![Vec::with_capacity(options.monte_carlo); candidates.len()];
-        for theta in distribution.sample(options.monte_carlo, options.seed) {
-            predictor.set_truth(&distribution.model_at(&theta)?)?;
-            for (c, errors) in errors.iter_mut().enumerate() {
-                errors.push(predictor.predict(&[c], &[1])?.error);
-            }
-        }
+        let singles: Vec<Vec<usize>> = (0..candidates.len()).map(|c| vec![c]).collect();
+        let errors = predictor.over_vehicles(&distribution, options.monte_carlo, &singles)?;
         for (candidate, errors) in candidates.iter_mut().zip(errors) {
             candidate.robustness = Some(Robustness::of(errors));
         }
-        predictor.set_truth(model)?;
-        return finish(
-            model,
-            options,
-            band_modes,
-            candidates,
-            &predictor,
-            &flown,
-            &all_places,
-        );
     }
-    finish(
+    let mut study = finish(
         model,
         options,
         band_modes,
@@ -529,7 +604,69 @@ pub fn study(model: &Model, options: &PlacementOptions) -> Result<Placement, Pip
         &predictor,
         &flown,
         &all_places,
-    )
+    )?;
+    study.model_floor = match &distribution {
+        Some(distribution) => Some(model_floor(&predictor, distribution, &study)?),
+        None => None,
+    };
+    study.warnings = floor_warnings(&study);
+    Ok(study)
+}
+
+/// The best single sensor's error over the Monte Carlo's vehicles, or over
+/// [`FLOOR_VEHICLES`] drawn for it.
+fn model_floor(
+    predictor: &Predictor,
+    distribution: &Distribution,
+    study: &Placement,
+) -> Result<ModelFloor, PipelineError> {
+    let best = &study.candidates[study.best_single];
+    let (vehicles, spread) = match best.robustness {
+        Some(r) => (study.options.monte_carlo, r),
+        None => {
+            let errors = predictor.over_vehicles(
+                distribution,
+                FLOOR_VEHICLES,
+                &[vec![study.best_single]],
+            )?;
+            (
+                FLOOR_VEHICLES,
+                Robustness::of(errors.into_iter().flatten().collect()),
+            )
+        }
+    };
+    Ok(ModelFloor {
+        place: best.place,
+        vehicles,
+        nominal: best.predicted_error,
+        spread,
+    })
+}
+
+/// Warnings, with numbers, that the nominal predictions leave the model's error out.
+fn floor_warnings(study: &Placement) -> Vec<String> {
+    let Some(floor) = &study.model_floor else {
+        return vec![
+            "the predicted errors take the model to be the vehicle, and the spec has no [uncertainty] to say how far off it may be: the model's own error (often larger than the noise's at 30 dB) is not in these numbers".into(),
+        ];
+    };
+    if floor.spread.median <= FLOOR_RATIO * floor.nominal {
+        return Vec::new();
+    }
+    let how = if study.options.monte_carlo > 0 {
+        "compare places by the Monte Carlo columns, not by the nominal error"
+    } else {
+        "run with --monte-carlo N to see it at every place"
+    };
+    vec![format!(
+        "the nominal predictions are optimistic: they take the model to be the vehicle. Over {} vehicles drawn from the spec's [uncertainty], the best single sensor ({}) recovers with a median error of {:.2} % (P95 {:.2} %, worst {:.2} %) against its nominal {:.2} %: the model's error sets the floor; {how}",
+        floor.vehicles,
+        floor.place.label(),
+        100.0 * floor.spread.median,
+        100.0 * floor.spread.p95,
+        100.0 * floor.spread.worst,
+        100.0 * floor.nominal,
+    )]
 }
 
 /// The spec's model uncertainty, or why there is none to vary.
@@ -641,6 +778,8 @@ fn finish(
             "predicted error of each set; best pair exhaustive among the {PAIR_POOL} best single sensors; set of N by greedy forward selection from the best single sensor"
         ),
         flown,
+        model_floor: None,
+        warnings: Vec::new(),
     })
 }
 
@@ -768,6 +907,52 @@ pub fn nodal_points(model: &Model, modes: &Modes, r: usize, line: &[bool]) -> Ve
     nodes.sort_by(f64::total_cmp);
     nodes.dedup();
     nodes
+}
+
+/// Per joint: 0 on the main line ([`crate::plot::main_line`]), else its branch, from
+/// 1 (the joints off the main line that springs off it connect).
+fn branches(model: &Model) -> Vec<usize> {
+    let line = crate::plot::main_line(model);
+    let springs = model.springs();
+    let mut branch = vec![usize::MAX; model.joints().len()];
+    for (s, _) in springs.iter().zip(&line).filter(|(_, on)| **on) {
+        branch[s.a] = 0;
+        branch[s.b] = 0;
+    }
+    let mut next = 1;
+    for start in 0..branch.len() {
+        if branch[start] != usize::MAX {
+            continue;
+        }
+        let mut stack = vec![start];
+        branch[start] = next;
+        while let Some(j) = stack.pop() {
+            for s in springs {
+                let other = if s.a == j {
+                    s.b
+                } else if s.b == j {
+                    s.a
+                } else {
+                    continue;
+                };
+                if branch[other] == usize::MAX {
+                    branch[other] = next;
+                    stack.push(other);
+                }
+            }
+        }
+        next += 1;
+    }
+    branch
+}
+
+/// A place's branch: its joint's, a spring's off-line joint's.
+fn branch_of(model: &Model, branches: &[usize], place: &Place) -> usize {
+    let of = |id: JointId| model.joint_index(id).map_or(0, |j| branches[j]);
+    match place {
+        Place::Accelerometer { joint } => of(*joint),
+        Place::Strain { spring: [a, b] } => of(*a).max(of(*b)),
+    }
 }
 
 fn nearest(nodes: &[f64], station: f64) -> Option<f64> {

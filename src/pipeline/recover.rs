@@ -318,6 +318,31 @@ struct Series {
     samples: Vec<f64>,
 }
 
+/// A record's outputs as the deconvolution takes them: the plan for the record's length
+/// and step, each output's samples with its bias removed and its end continued into the
+/// plan's padding (what [`Recoverer::recover`] deconvolves), and the recorded length.
+pub struct Prepared {
+    pub plan: Arc<DeconvolutionPlan>,
+    pub samples: Vec<Vec<f64>>,
+    pub recorded: usize,
+}
+
+/// What [`Recoverer::prepare_record`] gives [`Recoverer::recover_with`].
+struct PreparedRecord {
+    outputs: Vec<Series>,
+    times_ns: Vec<i64>,
+    dt_s: f64,
+    plan: Arc<DeconvolutionPlan>,
+    prepared: Vec<Vec<f64>>,
+    biases: Vec<f64>,
+    end_levels: Vec<f64>,
+    onset_ns: i64,
+    onset_source: OnsetSource,
+    detected_onset_ns: Option<i64>,
+    metadata_onset_ns: Option<i64>,
+    warnings: Vec<String>,
+}
+
 /// Recovers torques from records of one vehicle: the modes and the transfer function
 /// are computed once, the FFT plans once per record length and sampling step.
 pub struct Recoverer {
@@ -333,6 +358,8 @@ pub struct Recoverer {
     /// 1e-3, s: the record is padded by this much so the response does not wrap.
     decay_s: f64,
     plans: PlanCache<(usize, u64), DeconvolutionPlan>,
+    /// The end fits' bases and factorizations, per (tail rows, stride, step, extension).
+    end_bases: PlanCache<(usize, usize, u64, usize), EndBasis>,
 }
 
 impl Recoverer {
@@ -359,6 +386,7 @@ impl Recoverer {
             outputs: Outputs::Joint,
             plans_of_outputs,
             plans: PlanCache::default(),
+            end_bases: PlanCache::default(),
         })
     }
 
@@ -494,11 +522,81 @@ impl Recoverer {
         self.recover_with(noise_free, Some(noise_rms))
     }
 
+    /// The record's outputs as the deconvolution takes them (see [`Prepared`]).
+    pub fn prepared(&self, record: &FlightRecord) -> Result<Prepared, PipelineError> {
+        let p = self.prepare_record(record)?;
+        Ok(Prepared {
+            plan: p.plan,
+            samples: p.prepared,
+            recorded: p.times_ns.len(),
+        })
+    }
+
     fn recover_with(
         &self,
         record: &FlightRecord,
         expected_noise: Option<&[f64]>,
     ) -> Result<Recovery, PipelineError> {
+        let PreparedRecord {
+            outputs,
+            times_ns,
+            dt_s,
+            plan,
+            prepared,
+            biases,
+            end_levels,
+            onset_ns,
+            onset_source,
+            detected_onset_ns,
+            metadata_onset_ns,
+            warnings,
+        } = self.prepare_record(record)?;
+        let m = times_ns.len();
+        let pre = self.preprocessing;
+        let views: Vec<&[f64]> = prepared.iter().map(|v| v.as_slice()).collect();
+        let deconvolution = match expected_noise {
+            Some(noise) => plan.run_expected(&views, m, self.options.lambda, noise)?,
+            None => plan.run_outputs(&views, m, self.options.lambda, None)?,
+        };
+        let recovered = outputs
+            .into_iter()
+            .enumerate()
+            .map(|(i, o)| RecoveredOutput {
+                predicted: deconvolution.predicted_outputs[i]
+                    .iter()
+                    .map(|p| p + biases[i])
+                    .collect(),
+                name: o.name,
+                quantity: o.quantity,
+                joint: o.joint,
+                spring: o.spring,
+                unit: o.unit,
+                sensors: o.sensors,
+                measured: o.samples,
+                bias: biases[i],
+                end_level: end_levels[i],
+            })
+            .collect();
+        Ok(Recovery {
+            dt_s,
+            input_joint: self.model.joints()[self.input].id,
+            outputs: recovered,
+            torque_in_lb: deconvolution.forcing.clone(),
+            times_ns,
+            padded_len: plan.len(),
+            deconvolution,
+            onset_ns,
+            onset_source,
+            detected_onset_ns,
+            metadata_onset_ns,
+            end_treatment: pre.end,
+            warnings,
+        })
+    }
+
+    /// The outputs read, the onset found, each output with its bias removed and its end
+    /// continued.
+    fn prepare_record(&self, record: &FlightRecord) -> Result<PreparedRecord, PipelineError> {
         let name = record_name(record);
         let outputs = self.output_series(record)?;
         let times_ns = outputs[0].times_ns.clone();
@@ -559,7 +657,8 @@ impl Recoverer {
         let bias_of = |x: &[f64]| x[..quiet].iter().sum::<f64>() / quiet as f64;
 
         let plan = self.plan(m, dt_s, band_hz)?;
-        let fit_modes = self.fit_modes();
+        let tail = TailShape::of(m, onset_index);
+        let end_basis = self.end_basis(pre.end, tail, dt_s, plan.len().saturating_sub(m));
         let mut prepared = Vec::with_capacity(outputs.len());
         let mut biases = Vec::with_capacity(outputs.len());
         let mut end_levels = Vec::with_capacity(outputs.len());
@@ -569,11 +668,10 @@ impl Recoverer {
                 &output.samples,
                 bias,
                 quiet,
-                onset_index,
+                tail,
                 plan.len(),
-                dt_s,
                 pre.end,
-                &fit_modes,
+                end_basis.as_deref(),
             );
             warnings.extend(fit.warnings.iter().map(|w| format!("{}: {w}", output.name)));
             if let Some(misfit) = fit.misfit {
@@ -589,43 +687,18 @@ impl Recoverer {
             biases.push(bias);
             end_levels.push(fit.level);
         }
-        let views: Vec<&[f64]> = prepared.iter().map(|v| v.as_slice()).collect();
-        let deconvolution = match expected_noise {
-            Some(noise) => plan.run_expected(&views, m, self.options.lambda, noise)?,
-            None => plan.run_outputs(&views, m, self.options.lambda, None)?,
-        };
-        let recovered = outputs
-            .into_iter()
-            .enumerate()
-            .map(|(i, o)| RecoveredOutput {
-                predicted: deconvolution.predicted_outputs[i]
-                    .iter()
-                    .map(|p| p + biases[i])
-                    .collect(),
-                name: o.name,
-                quantity: o.quantity,
-                joint: o.joint,
-                spring: o.spring,
-                unit: o.unit,
-                sensors: o.sensors,
-                measured: o.samples,
-                bias: biases[i],
-                end_level: end_levels[i],
-            })
-            .collect();
-        Ok(Recovery {
-            dt_s,
-            input_joint: self.model.joints()[self.input].id,
-            outputs: recovered,
-            torque_in_lb: deconvolution.forcing.clone(),
+        Ok(PreparedRecord {
+            outputs,
             times_ns,
-            padded_len: plan.len(),
-            deconvolution,
+            dt_s,
+            plan,
+            prepared,
+            biases,
+            end_levels,
             onset_ns,
             onset_source,
             detected_onset_ns,
             metadata_onset_ns,
-            end_treatment: pre.end,
             warnings,
         })
     }
@@ -713,6 +786,34 @@ impl Recoverer {
                 omega_rad_s: self.modes.omega2[r].sqrt(),
             })
             .collect()
+    }
+
+    /// The free-decay fit for tails of `tail`'s shape, made on first use; `None` where
+    /// the end is not fitted by the modes (another treatment, no mode in the band, too
+    /// short a tail).
+    fn end_basis(
+        &self,
+        end: EndTreatment,
+        tail: TailShape,
+        dt_s: f64,
+        extension: usize,
+    ) -> Option<Arc<EndBasis>> {
+        let modes = self.fit_modes();
+        if end != EndTreatment::FreeDecay || modes.is_empty() || tail.rows <= 2 + 4 * modes.len() {
+            return None;
+        }
+        let key = (tail.rows, tail.stride, dt_s.to_bits(), extension);
+        self.end_bases
+            .get_or_make(key, || {
+                Ok::<_, std::convert::Infallible>(EndBasis::new(
+                    tail.rows,
+                    dt_s,
+                    tail.stride,
+                    &modes,
+                    extension,
+                ))
+            })
+            .ok()
     }
 
     /// The band recovered from a record sampled every `dt_s`: the options' band, its
@@ -1054,19 +1155,41 @@ pub fn detect_onset(samples: &[f64], reference: usize, k_sigma: f64) -> Option<u
     None
 }
 
+/// Where the end fit looks: the last third of the record after the onset, at least 32
+/// samples, fitted on at most [`MAX_FIT_SAMPLES`] of them (every `stride`-th, ending
+/// at the last).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct TailShape {
+    segment: usize,
+    stride: usize,
+    rows: usize,
+}
+
+impl TailShape {
+    fn of(m: usize, onset: usize) -> TailShape {
+        let after = m - onset.min(m - 1);
+        let segment = (after / 3).max(32).min(m);
+        let stride = segment.div_ceil(MAX_FIT_SAMPLES);
+        TailShape {
+            segment,
+            stride,
+            rows: segment.div_ceil(stride),
+        }
+    }
+}
+
 /// Bias removal and the end treatment: returns the samples to deconvolve (the record
 /// continued into `padded` samples, or tapered), the end level (bias removed) and, for
-/// the free-decay fit, its RMS misfit and warnings.
-#[allow(clippy::too_many_arguments)]
+/// the free-decay fit (`end_basis`, where the modes fit the end), its RMS misfit and
+/// warnings.
 fn prepare(
     samples: &[f64],
     bias: f64,
     quiet: usize,
-    onset: usize,
+    tail: TailShape,
     padded: usize,
-    dt_s: f64,
     end: EndTreatment,
-    modes: &[FreeMode],
+    end_basis: Option<&EndBasis>,
 ) -> (Vec<f64>, EndFit) {
     let m = samples.len();
     let mut x: Vec<f64> = samples.iter().map(|v| v - bias).collect();
@@ -1084,24 +1207,17 @@ fn prepare(
     // A raised-cosine start over the quiet part's first half (it is noise about 0).
     let ramp = (quiet / 2).min(m / 20);
     fade_in(&mut x, ramp);
-    // The fitted end: the last third after the onset, at least 32 samples, fitted on
-    // at most 8192 of them (every `stride`-th, ending at the last).
-    let after = m - onset.min(m - 1);
-    let segment = (after / 3).max(32).min(m);
-    let stride = segment.div_ceil(MAX_FIT_SAMPLES);
-    let tail: Vec<f64> = x[m - segment..]
+    let tail: Vec<f64> = x[m - tail.segment..]
         .iter()
         .rev()
-        .step_by(stride)
+        .step_by(tail.stride)
         .rev()
         .copied()
         .collect();
     let extension = padded.saturating_sub(m);
-    let fit = match end {
-        EndTreatment::FreeDecay if !modes.is_empty() && tail.len() > 2 + 4 * modes.len() => {
-            fit_free_decay(&tail, dt_s, stride, modes, extension)
-        }
-        _ => EndFit::level(&tail, extension, Vec::new()),
+    let fit = match end_basis {
+        Some(basis) => basis.fit(&tail),
+        None => EndFit::level(&tail, extension, Vec::new()),
     };
     // Roll off from 40 % to 90 % of the extension; zeros after.
     x.extend(
@@ -1231,13 +1347,9 @@ fn free_basis(modes: &[FreeMode], dt_s: f64, span_s: f64) -> (Vec<Basis>, Option
 
 /// Least-squares fit of `c + Σ` the modes' free responses (each as in [`Basis`], unit at
 /// the last sample) to `tail` (every `stride`-th sample of the record up to its last,
-/// samples `dt_s` apart), continued over `extension` samples past the end.
-///
-/// The basis is built by recurrence (a complex rotation per step, backwards from the
-/// end), the fit is a column-pivoted thin QR on unit-norm columns (dependent columns
-/// dropped). Bounded: a mode that died out within the tail, or lies above the tail's
-/// Nyquist frequency, is not fitted, and a fit whose continuation leaves the tail's
-/// range falls back to the tail's mean level, with a warning.
+/// samples `dt_s` apart), continued over `extension` samples past the end: the fit of
+/// one tail by its [`EndBasis`].
+#[cfg(test)]
 fn fit_free_decay(
     tail: &[f64],
     dt_s: f64,
@@ -1245,134 +1357,217 @@ fn fit_free_decay(
     modes: &[FreeMode],
     extension: usize,
 ) -> EndFit {
-    let rows = tail.len();
-    let dt_fit_s = dt_s * stride as f64;
-    let (basis, aliased) = free_basis(modes, dt_fit_s, (rows - 1) as f64 * dt_fit_s);
-    let mut warnings: Vec<String> = aliased.into_iter().collect();
-    let columns = 1 + basis.iter().map(|b| b.columns()).sum::<usize>();
-    if basis.is_empty() || rows <= columns {
-        return EndFit::level(tail, extension, warnings);
-    }
-    let mut a = faer::Mat::<f64>::zeros(rows, columns);
-    a.col_mut(0).fill(1.0);
-    let mut c = 1;
-    for b in &basis {
-        // z⁻¹ per step backwards.
-        let (back_re, back_im) = b.step(-dt_fit_s);
-        let (mut w_re, mut w_im) = (1.0, 0.0);
-        for n in (0..rows).rev() {
-            a[(n, c)] = w_re;
-            if b.columns() == 2 {
-                a[(n, c + 1)] = w_im;
+    EndBasis::new(tail.len(), dt_s, stride, modes, extension).fit(tail)
+}
+
+/// The free-decay fit of tails of `rows` samples, made once for every output and record
+/// of that shape: the basis functions of the modes (built by recurrence, a complex
+/// rotation per step, backwards from the end), their column-pivoted thin QR on
+/// unit-norm columns (dependent columns dropped), and each function continued past the
+/// end until negligible.
+///
+/// Bounded: a mode that died out within the tail, or lies above the tail's Nyquist
+/// frequency, is not fitted, and a fit whose continuation leaves the tail's range falls
+/// back to the tail's mean level, with a warning.
+#[derive(Debug)]
+pub(crate) struct EndBasis {
+    basis: Vec<Basis>,
+    /// What could not be fitted, said on every fit.
+    warnings: Vec<String>,
+    extension: usize,
+    /// `None`: the level alone (no basis function left, or too few rows).
+    fit: Option<EndFitPlan>,
+}
+
+#[derive(Debug)]
+struct EndFitPlan {
+    a: faer::Mat<f64>,
+    /// `None`: the basis is not finite (every fit falls back, with a warning).
+    solver: Option<LeastSquares>,
+    /// Per basis function, its values past the end (re, im) until negligible.
+    continuations: Vec<Vec<(f64, f64)>>,
+}
+
+impl EndBasis {
+    fn new(rows: usize, dt_s: f64, stride: usize, modes: &[FreeMode], extension: usize) -> Self {
+        let dt_fit_s = dt_s * stride as f64;
+        let (basis, aliased) =
+            free_basis(modes, dt_fit_s, rows.saturating_sub(1) as f64 * dt_fit_s);
+        let warnings: Vec<String> = aliased.into_iter().collect();
+        let columns = 1 + basis.iter().map(|b| b.columns()).sum::<usize>();
+        let fit = (!basis.is_empty() && rows > columns).then(|| {
+            let mut a = faer::Mat::<f64>::zeros(rows, columns);
+            a.col_mut(0).fill(1.0);
+            let mut c = 1;
+            for b in &basis {
+                // z⁻¹ per step backwards.
+                let (back_re, back_im) = b.step(-dt_fit_s);
+                let (mut w_re, mut w_im) = (1.0, 0.0);
+                for n in (0..rows).rev() {
+                    a[(n, c)] = w_re;
+                    if b.columns() == 2 {
+                        a[(n, c + 1)] = w_im;
+                    }
+                    (w_re, w_im) = (
+                        w_re * back_re - w_im * back_im,
+                        w_re * back_im + w_im * back_re,
+                    );
+                }
+                c += b.columns();
             }
-            (w_re, w_im) = (
-                w_re * back_re - w_im * back_im,
-                w_re * back_im + w_im * back_re,
-            );
-        }
-        c += b.columns();
-    }
-    let Some(coefficients) = least_squares(&a, tail) else {
-        warnings.push("the free-decay fit of the record's end failed (non-finite); continued at its final mean level".into());
-        return EndFit::level(tail, extension, warnings);
-    };
-    let fitted = &a * faer::ColRef::from_slice(&coefficients);
-    let misfit = (tail
-        .iter()
-        .zip(fitted.iter())
-        .map(|(y, f)| (y - f).powi(2))
-        .sum::<f64>()
-        / rows as f64)
-        .sqrt();
-    let continuation = continue_free_decay(&basis, &coefficients, dt_s, extension);
-    let (low, high) = tail
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| {
-            (l.min(v), h.max(v))
+            EndFitPlan {
+                solver: LeastSquares::new(&a),
+                a,
+                continuations: basis
+                    .iter()
+                    .map(|b| continuation_of(*b, dt_s, extension))
+                    .collect(),
+            }
         });
-    let mid = 0.5 * (low + high);
-    let allowed = MAX_CONTINUATION_GROWTH * (0.5 * (high - low)).max(f64::MIN_POSITIVE);
-    let worst = continuation
-        .iter()
-        .fold(0.0f64, |m, v| m.max((v - mid).abs()));
-    if !(worst <= allowed && misfit.is_finite()) {
-        warnings.push(format!(
-            "the free-decay fit of the record's end cannot be trusted (its continuation reaches {worst:.3e} from the tail's mid-level, {:.0}× the tail's half-range {:.3e}); continued at its final mean level instead",
-            worst / (0.5 * (high - low)),
-            0.5 * (high - low)
-        ));
-        return EndFit::level(tail, extension, warnings);
+        EndBasis {
+            basis,
+            warnings,
+            extension,
+            fit,
+        }
     }
-    EndFit {
-        level: coefficients[0],
-        continuation,
-        misfit: Some(misfit),
-        warnings,
+
+    fn fit(&self, tail: &[f64]) -> EndFit {
+        let mut warnings = self.warnings.clone();
+        let Some(plan) = &self.fit else {
+            return EndFit::level(tail, self.extension, warnings);
+        };
+        let Some(coefficients) = plan.solver.as_ref().and_then(|s| s.solve(tail)) else {
+            warnings.push("the free-decay fit of the record's end failed (non-finite); continued at its final mean level".into());
+            return EndFit::level(tail, self.extension, warnings);
+        };
+        let rows = tail.len();
+        let fitted = &plan.a * faer::ColRef::from_slice(&coefficients);
+        let misfit = (tail
+            .iter()
+            .zip(fitted.iter())
+            .map(|(y, f)| (y - f).powi(2))
+            .sum::<f64>()
+            / rows as f64)
+            .sqrt();
+        let continuation = self.continue_fit(plan, &coefficients);
+        let (low, high) = tail
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| {
+                (l.min(v), h.max(v))
+            });
+        let mid = 0.5 * (low + high);
+        let allowed = MAX_CONTINUATION_GROWTH * (0.5 * (high - low)).max(f64::MIN_POSITIVE);
+        let worst = continuation
+            .iter()
+            .fold(0.0f64, |m, v| m.max((v - mid).abs()));
+        if !(worst <= allowed && misfit.is_finite()) {
+            warnings.push(format!(
+                "the free-decay fit of the record's end cannot be trusted (its continuation reaches {worst:.3e} from the tail's mid-level, {:.0}× the tail's half-range {:.3e}); continued at its final mean level instead",
+                worst / (0.5 * (high - low)),
+                0.5 * (high - low)
+            ));
+            return EndFit::level(tail, self.extension, warnings);
+        }
+        EndFit {
+            level: coefficients[0],
+            continuation,
+            misfit: Some(misfit),
+            warnings,
+        }
     }
+
+    /// The fitted response past the end: `c + Σ` coefficient × basis function.
+    fn continue_fit(&self, plan: &EndFitPlan, coefficients: &[f64]) -> Vec<f64> {
+        let mut continuation = vec![coefficients[0]; self.extension];
+        let mut c = 1;
+        for (b, values) in self.basis.iter().zip(&plan.continuations) {
+            let ca = coefficients[c];
+            let cb = if b.columns() == 2 {
+                coefficients[c + 1]
+            } else {
+                0.0
+            };
+            for (v, (w_re, w_im)) in continuation.iter_mut().zip(values) {
+                *v += ca * w_re + cb * w_im;
+            }
+            c += b.columns();
+        }
+        continuation
+    }
+}
+
+/// A basis function past the end, advanced by its recurrence until it is negligible.
+fn continuation_of(b: Basis, dt_s: f64, extension: usize) -> Vec<(f64, f64)> {
+    let (re, im) = b.step(dt_s);
+    let mut values = Vec::new();
+    let (mut w_re, mut w_im) = (re, im);
+    for _ in 0..extension {
+        values.push((w_re, w_im));
+        (w_re, w_im) = (w_re * re - w_im * im, w_re * im + w_im * re);
+        if w_re.abs() + w_im.abs() < NEGLIGIBLE {
+            break;
+        }
+    }
+    values
 }
 
 /// The basic least-squares solution of `a x ≈ b` by a column-pivoted QR of `a` with
 /// unit-norm columns; columns dependent on the others (pivot below
-/// [`RANK_TOLERANCE`]) get zero. `None` when it is not finite.
-fn least_squares(a: &faer::Mat<f64>, b: &[f64]) -> Option<Vec<f64>> {
-    let columns = a.ncols();
-    let scale: Vec<f64> = (0..columns).map(|j| a.col(j).norm_l2()).collect();
-    if scale.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
-        return None;
-    }
-    let scaled = faer::Mat::from_fn(a.nrows(), columns, |i, j| a[(i, j)] / scale[j]);
-    let qr = scaled.col_piv_qr();
-    let q = qr.compute_thin_Q();
-    let r = qr.thin_R();
-    let qtb = q.transpose() * faer::ColRef::from_slice(b);
-    let largest = r[(0, 0)].abs();
-    let rank = (0..columns)
-        .take_while(|&k| r[(k, k)].abs() > RANK_TOLERANCE * largest)
-        .count();
-    // Back substitution on the leading rank × rank block.
-    let mut y = vec![0.0; columns];
-    for k in (0..rank).rev() {
-        let sum: f64 = (k + 1..rank).map(|j| r[(k, j)] * y[j]).sum();
-        y[k] = (qtb[k] - sum) / r[(k, k)];
-    }
-    // `a P = Q R`: the k-th pivoted column is column `forward[k]` of `a`.
-    let (forward, _) = qr.P().arrays();
-    let mut x = vec![0.0; columns];
-    for (k, &j) in forward.iter().enumerate() {
-        x[j] = y[k] / scale[j];
-    }
-    x.iter().all(|v| v.is_finite()).then_some(x)
+/// [`RANK_TOLERANCE`]) get zero. Factored once, solved for many `b`.
+#[derive(Debug)]
+struct LeastSquares {
+    scale: Vec<f64>,
+    q: faer::Mat<f64>,
+    r: faer::Mat<f64>,
+    rank: usize,
+    /// `a P = Q R`: the k-th pivoted column is column `forward[k]` of `a`.
+    forward: Vec<usize>,
 }
 
-/// The fitted response past the end: `c + Σ` coefficient × basis, each basis function
-/// advanced by its recurrence until it is negligible.
-fn continue_free_decay(
-    basis: &[Basis],
-    coefficients: &[f64],
-    dt_s: f64,
-    extension: usize,
-) -> Vec<f64> {
-    let mut continuation = vec![coefficients[0]; extension];
-    let mut c = 1;
-    for b in basis {
-        let (re, im) = b.step(dt_s);
-        let ca = coefficients[c];
-        let cb = if b.columns() == 2 {
-            coefficients[c + 1]
-        } else {
-            0.0
-        };
-        let (mut w_re, mut w_im) = (re, im);
-        for v in continuation.iter_mut() {
-            *v += ca * w_re + cb * w_im;
-            (w_re, w_im) = (w_re * re - w_im * im, w_re * im + w_im * re);
-            if w_re.abs() + w_im.abs() < NEGLIGIBLE {
-                break;
-            }
+impl LeastSquares {
+    /// `None` when a column is zero or not finite.
+    fn new(a: &faer::Mat<f64>) -> Option<LeastSquares> {
+        let columns = a.ncols();
+        let scale: Vec<f64> = (0..columns).map(|j| a.col(j).norm_l2()).collect();
+        if scale.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+            return None;
         }
-        c += b.columns();
+        let scaled = faer::Mat::from_fn(a.nrows(), columns, |i, j| a[(i, j)] / scale[j]);
+        let qr = scaled.col_piv_qr();
+        let q = qr.compute_thin_Q();
+        let r = qr.thin_R().to_owned();
+        let largest = r[(0, 0)].abs();
+        let rank = (0..columns)
+            .take_while(|&k| r[(k, k)].abs() > RANK_TOLERANCE * largest)
+            .count();
+        let forward = qr.P().arrays().0.to_vec();
+        Some(LeastSquares {
+            scale,
+            q,
+            r,
+            rank,
+            forward,
+        })
     }
-    continuation
+
+    /// `None` when the solution is not finite.
+    fn solve(&self, b: &[f64]) -> Option<Vec<f64>> {
+        let (r, rank) = (&self.r, self.rank);
+        let columns = self.scale.len();
+        let qtb = self.q.transpose() * faer::ColRef::from_slice(b);
+        // Back substitution on the leading rank × rank block.
+        let mut y = vec![0.0; columns];
+        for k in (0..rank).rev() {
+            let sum: f64 = (k + 1..rank).map(|j| r[(k, j)] * y[j]).sum();
+            y[k] = (qtb[k] - sum) / r[(k, k)];
+        }
+        let mut x = vec![0.0; columns];
+        for (k, &j) in self.forward.iter().enumerate() {
+            x[j] = y[k] / self.scale[j];
+        }
+        x.iter().all(|v| v.is_finite()).then_some(x)
+    }
 }
 
 /// Measured against re-predicted first output (bias included), the recovered torque

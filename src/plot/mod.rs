@@ -224,6 +224,8 @@ pub struct SpecPlot<'a> {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlacementPoint {
     pub station: f64,
+    /// 0 on the main line, else the branch: each is drawn as its own line.
+    pub branch: usize,
     pub error: f64,
     pub spread: Option<(f64, f64)>,
 }

@@ -87,7 +87,13 @@ pub fn plot_placement(figure: &PlacementFigure<'_>, path: &Path) -> Result<(), P
                 continue;
             }
             let mut sorted: Vec<_> = points.iter().filter(|p| p.error > 0.0).collect();
-            sorted.sort_by(|a, b| a.station.total_cmp(&b.station));
+            // One line per branch, along its stations (they run on past the main
+            // line's, and a line across both would zigzag).
+            sorted.sort_by(|a, b| {
+                a.branch
+                    .cmp(&b.branch)
+                    .then(a.station.total_cmp(&b.station))
+            });
             let spread: Vec<(f64, f64, f64)> = sorted
                 .iter()
                 .filter_map(|p| p.spread.map(|(lo, hi)| (p.station, lo, hi)))
@@ -100,12 +106,19 @@ pub fn plot_placement(figure: &PlacementFigure<'_>, path: &Path) -> Result<(), P
                     ))
                     .map_err(|e| e.to_string())?;
             }
-            chart
-                .draw_series(LineSeries::new(
-                    sorted.iter().map(|p| (p.station, p.error)),
-                    color.stroke_width(1),
-                ))
-                .map_err(|e| e.to_string())?;
+            for branch in sorted.chunk_by(|a, b| a.branch == b.branch) {
+                let style = if branch[0].branch == 0 {
+                    color.stroke_width(1)
+                } else {
+                    color.mix(0.6).stroke_width(1)
+                };
+                chart
+                    .draw_series(LineSeries::new(
+                        branch.iter().map(|p| (p.station, p.error)),
+                        style,
+                    ))
+                    .map_err(|e| e.to_string())?;
+            }
             chart
                 .draw_series(
                     sorted

@@ -17,6 +17,7 @@
 
 use super::{RealFft, SignalError};
 use faer::c64;
+use std::sync::Arc;
 
 /// How λ is chosen.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -69,14 +70,14 @@ impl Lambda {
 pub struct DeconvolutionPlan {
     fft: RealFft,
     dt_s: f64,
-    /// H of each output on the half-spectrum bins.
-    h: Vec<Vec<c64>>,
+    /// H of each output on the half-spectrum bins (shared with the plan's subsets).
+    h: Vec<Arc<[c64]>>,
     /// The bins inside the band where some H is non-zero (no forcing is recovered
     /// elsewhere), ascending.
     band_bins: Vec<usize>,
-    weights: Vec<f64>,
+    weights: Arc<[f64]>,
     /// Bins used to estimate the noise (outside the band, above it).
-    noise_bins: Vec<usize>,
+    noise_bins: Arc<[usize]>,
 }
 
 /// The recovered forcing and what it cost.
@@ -113,6 +114,27 @@ pub struct Deconvolution {
     /// [`DeconvolutionPlan::filter_outputs`] applies them to other data.
     #[serde(skip)]
     pub filter: Vec<f64>,
+}
+
+/// The forcing [`DeconvolutionPlan::expected_forcing`] expects.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExpectedForcing {
+    /// Over the recorded samples.
+    pub forcing: Vec<f64>,
+    /// Standard deviation of the noise's part.
+    pub forcing_std: f64,
+    /// λ in units of `max Σ w|H|²`.
+    pub lambda_relative: f64,
+}
+
+/// What λ's choice makes of the outputs.
+struct Chosen {
+    sigmas: Vec<f64>,
+    estimated: bool,
+    output_weights: Vec<f64>,
+    combined: Combined,
+    filter: Vec<f64>,
+    lambda_relative: f64,
 }
 
 /// Points of the λ grid over `LAMBDA_MIN..LAMBDA_MAX` (× max P) for the L-curve.
@@ -172,7 +194,7 @@ impl DeconvolutionPlan {
         }
         let fft = RealFft::new(len);
         let frequencies = fft.frequencies_hz(dt_s);
-        let h: Vec<Vec<c64>> = h
+        let h: Vec<Arc<[c64]>> = h
             .iter()
             .map(|h| frequencies.iter().map(|&f| h(f)).collect())
             .collect();
@@ -195,12 +217,12 @@ impl DeconvolutionPlan {
             noise_bins = (frequencies.len() * 3 / 4..frequencies.len()).collect();
         }
         Ok(DeconvolutionPlan {
-            weights: fft.bin_weights(),
+            weights: fft.bin_weights().into(),
             fft,
             dt_s,
             h,
             band_bins,
-            noise_bins,
+            noise_bins: noise_bins.into(),
         })
     }
 
@@ -328,15 +350,119 @@ impl DeconvolutionPlan {
         }
         let m = recorded;
         let spectra: Vec<Vec<c64>> = measured.iter().map(|x| self.fft.forward(x)).collect();
+        let chosen = self.choose(&spectra, m, lambda, noise_rms, expected);
+        Ok(self.finish(measured, m, &spectra, chosen, lambda))
+    }
+
+    /// The half spectrum of a measurement (at most the plan's length, zero-padded), as
+    /// [`Self::expected_forcing`] takes it.
+    pub fn spectrum(&self, measured: &[f64]) -> Result<Vec<c64>, SignalError> {
+        if measured.len() > self.len() {
+            return Err(SignalError::Lengths(format!(
+                "a record of {} samples does not fit a plan of {}",
+                measured.len(),
+                self.len()
+            )));
+        }
+        Ok(self.fft.forward(measured))
+    }
+
+    /// The plan of some of the outputs (indices, in the order they will be given).
+    pub fn subset(&self, outputs: &[usize]) -> Result<DeconvolutionPlan, SignalError> {
+        if outputs.is_empty() || outputs.iter().any(|&i| i >= self.outputs()) {
+            return Err(SignalError::Lengths(format!(
+                "outputs {outputs:?} of a plan of {}",
+                self.outputs()
+            )));
+        }
+        let h: Vec<Arc<[c64]>> = outputs.iter().map(|&i| self.h[i].clone()).collect();
+        let band_bins: Vec<usize> = self
+            .band_bins
+            .iter()
+            .copied()
+            .filter(|&k| h.iter().any(|hi| hi[k].norm_sqr() > 0.0))
+            .collect();
+        if band_bins.is_empty() {
+            return Err(SignalError::Lengths(
+                "the transfer function vanishes in the band".into(),
+            ));
+        }
+        Ok(DeconvolutionPlan {
+            fft: self.fft.clone(),
+            dt_s: self.dt_s,
+            h,
+            band_bins,
+            weights: self.weights.clone(),
+            noise_bins: self.noise_bins.clone(),
+        })
+    }
+
+    /// What [`Self::run_expected`] gives of the forcing alone, from the outputs' half
+    /// spectra ([`Self::spectrum`] of each noise-free measurement): the forcing over the
+    /// `recorded` samples, `forcing_std` and `lambda_relative`, without re-predicting
+    /// the outputs.
+    pub fn expected_forcing(
+        &self,
+        spectra: &[&[c64]],
+        recorded: usize,
+        lambda: Lambda,
+        noise_rms: &[f64],
+    ) -> Result<ExpectedForcing, SignalError> {
+        let q = self.outputs();
+        let bins = self.len() / 2 + 1;
+        if spectra.len() != q || noise_rms.len() != q || spectra.iter().any(|s| s.len() != bins) {
+            return Err(SignalError::Lengths(format!(
+                "{} spectra and {} noise levels given to a plan of {q} outputs and {bins} bins",
+                spectra.len(),
+                noise_rms.len()
+            )));
+        }
+        if recorded == 0 || recorded > self.len() {
+            return Err(SignalError::Lengths(format!(
+                "{recorded} recorded samples for a plan of {}",
+                self.len()
+            )));
+        }
+        if let Some(bad) = noise_rms.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
+            return Err(SignalError::Value {
+                what: "the expected noise level".into(),
+                value: *bad,
+                requirement: "finite and positive",
+            });
+        }
+        let chosen = self.choose(spectra, recorded, lambda, Some(noise_rms), true);
+        let (spectrum, forcing_std) =
+            self.forcing_spectrum(&chosen.combined, &chosen.filter, recorded);
+        let mut forcing = self.fft.inverse(&spectrum);
+        forcing.truncate(recorded);
+        Ok(ExpectedForcing {
+            forcing,
+            forcing_std,
+            lambda_relative: chosen.lambda_relative,
+        })
+    }
+
+    /// The noise levels, the outputs' weights and combination, and the filter λ makes.
+    fn choose<S: AsRef<[c64]>>(
+        &self,
+        spectra: &[S],
+        m: usize,
+        lambda: Lambda,
+        noise_rms: Option<&[f64]>,
+        expected: bool,
+    ) -> Chosen {
         let (sigmas, estimated) = match noise_rms {
             Some(sigma) => (sigma.to_vec(), false),
             None => (
-                spectra.iter().map(|s| self.estimate_noise(s, m)).collect(),
+                spectra
+                    .iter()
+                    .map(|s| self.estimate_noise(s.as_ref(), m))
+                    .collect(),
                 true,
             ),
         };
         let output_weights = output_weights(&sigmas);
-        let combined = Combined::new(self, &spectra, &output_weights, &sigmas, m, expected);
+        let combined = Combined::new(self, spectra, &output_weights, &sigmas, m, expected);
         let data = &combined.data;
         let scale = data.scale;
         let noise_power = m as f64 * combined.noise_variance;
@@ -356,48 +482,20 @@ impl DeconvolutionPlan {
             }
             Lambda::Wiener => data.wiener(&combined.projected_noise),
         };
-        Ok(self.finish(
-            measured,
-            m,
-            &spectra,
-            &combined,
-            &filter,
-            lambda,
-            lambda_relative,
+        Chosen {
             sigmas,
-            output_weights,
             estimated,
-        ))
+            output_weights,
+            combined,
+            filter,
+            lambda_relative,
+        }
     }
 
-    /// σ from the median power of the noise bins: `|N_k|²` is exponential with mean
-    /// `m σ²`, so its median is `m σ² ln 2`.
-    fn estimate_noise(&self, spectrum: &[c64], m: usize) -> f64 {
-        let mut power: Vec<f64> = self
-            .noise_bins
-            .iter()
-            .map(|&k| spectrum[k].norm_sqr())
-            .collect();
-        let middle = power.len() / 2;
-        let (_, median, _) = power.select_nth_unstable_by(middle, f64::total_cmp);
-        (*median / (m as f64 * std::f64::consts::LN_2)).sqrt()
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn finish(
-        &self,
-        measured: &[&[f64]],
-        m: usize,
-        spectra: &[Vec<c64>],
-        combined: &Combined,
-        filter: &[f64],
-        lambda: Lambda,
-        lambda_relative: f64,
-        sigmas: Vec<f64>,
-        output_weights: Vec<f64>,
-        estimated: bool,
-    ) -> Deconvolution {
-        let bins = spectra[0].len();
+    /// The forcing's half spectrum from the combined outputs and the filter, and the
+    /// standard deviation of its noise over `m` recorded samples.
+    fn forcing_spectrum(&self, combined: &Combined, filter: &[f64], m: usize) -> (Vec<c64>, f64) {
+        let bins = self.len() / 2 + 1;
         let zero = c64::new(0.0, 0.0);
         let mut forcing_spectrum = vec![zero; bins];
         // Noise variance of the forcing (per unit time-domain sample, by Parseval).
@@ -413,7 +511,40 @@ impl DeconvolutionPlan {
                 / (m as f64 * p * p);
         }
         let n = self.len() as f64;
-        let variance = variance / n;
+        (forcing_spectrum, (variance / n).sqrt())
+    }
+
+    /// σ from the median power of the noise bins: `|N_k|²` is exponential with mean
+    /// `m σ²`, so its median is `m σ² ln 2`.
+    fn estimate_noise(&self, spectrum: &[c64], m: usize) -> f64 {
+        let mut power: Vec<f64> = self
+            .noise_bins
+            .iter()
+            .map(|&k| spectrum[k].norm_sqr())
+            .collect();
+        let middle = power.len() / 2;
+        let (_, median, _) = power.select_nth_unstable_by(middle, f64::total_cmp);
+        (*median / (m as f64 * std::f64::consts::LN_2)).sqrt()
+    }
+
+    fn finish(
+        &self,
+        measured: &[&[f64]],
+        m: usize,
+        spectra: &[Vec<c64>],
+        chosen: Chosen,
+        lambda: Lambda,
+    ) -> Deconvolution {
+        let Chosen {
+            sigmas,
+            estimated,
+            output_weights,
+            combined,
+            filter,
+            lambda_relative,
+        } = chosen;
+        debug_assert_eq!(spectra.len(), measured.len());
+        let (forcing_spectrum, forcing_std) = self.forcing_spectrum(&combined, &filter, m);
         let mut forcing = self.fft.inverse(&forcing_spectrum);
         forcing.truncate(m);
         let mut combined_residual = vec![0.0; m];
@@ -424,8 +555,11 @@ impl DeconvolutionPlan {
             .zip(measured)
             .zip(&output_weights)
             .map(|((h, x), w)| {
-                let spectrum: Vec<c64> =
-                    forcing_spectrum.iter().zip(h).map(|(t, h)| t * h).collect();
+                let spectrum: Vec<c64> = forcing_spectrum
+                    .iter()
+                    .zip(h.iter())
+                    .map(|(t, h)| t * h)
+                    .collect();
                 let mut predicted = self.fft.inverse(&spectrum);
                 predicted.truncate(m);
                 let mut squares = 0.0;
@@ -440,7 +574,7 @@ impl DeconvolutionPlan {
         let trace: f64 = self
             .band_bins
             .iter()
-            .zip(filter)
+            .zip(&filter)
             .map(|(&k, f)| self.weights[k] * f)
             .sum();
         Deconvolution {
@@ -455,9 +589,9 @@ impl DeconvolutionPlan {
             noise_rms_outputs: sigmas,
             output_weights,
             noise_estimated: estimated,
-            forcing_std: variance.sqrt(),
+            forcing_std,
             effective_dof: trace,
-            filter: filter.to_vec(),
+            filter,
         }
     }
 
@@ -503,13 +637,7 @@ impl DeconvolutionPlan {
             recorded,
             false,
         );
-        let mut forcing_spectrum = vec![c64::new(0.0, 0.0); spectra[0].len()];
-        for (j, &k) in self.band_bins.iter().enumerate() {
-            let p = combined.data.power[j];
-            if done.filter[j] != 0.0 && p != 0.0 {
-                forcing_spectrum[k] = combined.cross[j] * (done.filter[j] / p);
-            }
-        }
+        let (forcing_spectrum, _) = self.forcing_spectrum(&combined, &done.filter, recorded);
         let mut forcing = self.fft.inverse(&forcing_spectrum);
         forcing.truncate(recorded);
         Ok(forcing)
@@ -540,14 +668,15 @@ struct Combined {
 }
 
 impl Combined {
-    fn new(
+    fn new<S: AsRef<[c64]>>(
         plan: &DeconvolutionPlan,
-        spectra: &[Vec<c64>],
+        spectra: &[S],
         w: &[f64],
         sigmas: &[f64],
         m: usize,
         expected: bool,
     ) -> Combined {
+        let spectra: Vec<&[c64]> = spectra.iter().map(|s| s.as_ref()).collect();
         let nb = plan.band_bins.len();
         let zero = c64::new(0.0, 0.0);
         let mut power = vec![0.0; nb];

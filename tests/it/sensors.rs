@@ -215,6 +215,21 @@ fn the_sensors_command_ranks_places_and_refuses_what_it_cannot_do() {
         10,
         "ten modes below 200 Hz"
     );
+    // The spec's [uncertainty] puts a floor under the nominal numbers, and says so.
+    let floor = &v["model_floor"];
+    let nominal = floor["nominal"].as_f64().unwrap();
+    assert_eq!(nominal, errors[best]);
+    assert!(
+        floor["spread"]["median"].as_f64().unwrap() > 1.25 * nominal,
+        "{floor}"
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("optimistic") && stderr.contains("[uncertainty]"),
+        "{stderr}"
+    );
+    assert_eq!(v["warnings"].as_array().unwrap().len(), 1);
+    assert!(candidates.iter().any(|c| c["branch"].as_u64().unwrap() > 0));
 
     let csv = std::process::Command::new(beco)
         .args([
@@ -252,5 +267,89 @@ fn the_sensors_command_ranks_places_and_refuses_what_it_cannot_do() {
         assert!(!out.status.success(), "{bad:?} accepted");
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert!(!stderr.contains("panicked"), "{stderr}");
+    }
+}
+
+/// The predictor plans once (one recoverer for every place, a set's deconvolution a
+/// subset of its plan, each place prepared and transformed once per vehicle); the
+/// oracle is the chain itself, run the slow way: a `beco synth` record of the sensors
+/// alone (noise 300 dB down), recovered by a recoverer of the set, its error against
+/// the synthetic truth and its noise σ. They agree for single sensors of both kinds, a
+/// pair and a mixed set of three.
+#[test]
+fn the_planned_predictor_is_the_recovery_chain() {
+    let nominal = ranger();
+    let places = places();
+    let options = PlacementOptions::default();
+    let predictor = Predictor::new(&nominal, &options, places.clone()).unwrap();
+    let sets: [&[usize]; 5] = [&[0], &[6], &[5, 2], &[8, 3, 9], &[4]];
+    for set in sets {
+        let sensors: Vec<_> = set
+            .iter()
+            .map(|&i| placement::sensor_at(&nominal, &places[i]))
+            .collect();
+        let model = nominal.with_sensors(sensors).unwrap();
+        let synth_options = SynthOptions {
+            seed: options.seed,
+            snr_db: 300.0,
+            lateral_g: 0.0,
+            bits: 0,
+            full_scale_g: 1e9,
+            ..SynthOptions::default()
+        };
+        let synthetic = synth::synthesize(&model, &synth_options).unwrap();
+        let dir = std::env::temp_dir().join(format!("beco-planned-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(format!("{set:?}.mcap").replace([' ', ',', '[', ']'], "_"));
+        let flight = synth::metadata(&synth_options, &synthetic, "tests/sensors.rs");
+        synth::write_mcap(&path, &model, &synthetic, &flight, true).unwrap();
+        let record = read_record(&path, &ReadOptions::default()).unwrap();
+        let _ = std::fs::remove_file(&path);
+        let recovery_options = RecoveryOptions {
+            output: "all".into(),
+            ..RecoveryOptions::default()
+        };
+        let band = recovery_options.band_hz;
+        let recoverer = Recoverer::new(&model, recovery_options).unwrap();
+        // Noise per output at 30 dB against its own RMS, outputs as `all` orders them.
+        let clean = recoverer.recover(&record).unwrap();
+        let snr = 10f64.powf(options.snr_db / 20.0);
+        let noise: Vec<f64> = clean
+            .outputs
+            .iter()
+            .map(|o| {
+                let rms = (o.measured.iter().map(|x| x * x).sum::<f64>() / o.measured.len() as f64)
+                    .sqrt();
+                rms / snr
+            })
+            .collect();
+        let expected = recoverer.recover_expected(&record, &noise).unwrap();
+        let bias = relative_band_error(
+            &expected.torque_in_lb,
+            &synthetic.truth_torque,
+            band,
+            expected.dt_s,
+        );
+        let truth_band =
+            beco::signal::band_limited_step(&synthetic.truth_torque, band, expected.dt_s);
+        let norm = truth_band.iter().map(|t| t * t).sum::<f64>().sqrt();
+        let noise_error =
+            (truth_band.len() as f64).sqrt() * expected.deconvolution.forcing_std / norm;
+        let predicted = predictor.predict(set, &vec![1; set.len()]).unwrap();
+        let close = |a: f64, b: f64| (a / b - 1.0).abs() < 1e-6;
+        assert!(
+            close(predicted.bias_error, bias) && close(predicted.noise_error, noise_error),
+            "{set:?}: planned bias {} noise {} against the chain's {bias} {noise_error}",
+            predicted.bias_error,
+            predicted.noise_error
+        );
+        // λ at the bottom of a flat GCV moves with the record's round-off (and the
+        // 300 dB noise); the errors above do not.
+        let lambda = expected.deconvolution.lambda_relative;
+        assert!(
+            (predicted.lambda_relative / lambda - 1.0).abs() < 1e-3,
+            "{set:?}: λ {} against {lambda}",
+            predicted.lambda_relative
+        );
     }
 }
