@@ -37,6 +37,10 @@ pub(crate) struct Fit {
 }
 
 const MAX_ITERATIONS: usize = 100;
+/// The iteration stops when a step lowers χ² by less than this, in units of the
+/// residual variance: the parameters then move by about 10⁻³ of their standard
+/// deviations (and on an exact record the cost has reached round-off).
+const STOP_CHI2: f64 = 1e-6;
 /// Relative level below which a residual is round-off, not noise: the noise floor of
 /// an exact record (so that round-off fitted by a spurious pole is not significant).
 const ROUND_OFF: f64 = 1e-12;
@@ -167,6 +171,7 @@ pub(crate) fn refine(data: &Data<'_>, initial: &[Pole]) -> Option<Fit> {
         .collect();
 
     let mut cost = weighted_cost(data, &theta, m, &weights);
+    let dof = (n * q - parameters) as f64;
     let mut mu = 1e-3;
     for _ in 0..MAX_ITERATIONS {
         let (jtj, jtr) = normal_equations(data, &theta, m, &weights);
@@ -190,11 +195,13 @@ pub(crate) fn refine(data: &Data<'_>, initial: &[Pole]) -> Option<Fit> {
                 .collect();
             let trial_cost = weighted_cost(data, &trial, m, &weights);
             if trial_cost.is_finite() && trial_cost < cost {
-                let gain = (cost - trial_cost) / cost;
+                // In units of the residual variance, the fall of χ² is the squared
+                // distance moved in standard deviations: stop when it is negligible.
+                let fall = (cost - trial_cost) / (cost / dof);
                 theta = trial;
                 cost = trial_cost;
                 mu = (mu / 10.0).max(1e-12);
-                improved = gain > 1e-12;
+                improved = fall > STOP_CHI2;
                 break;
             }
             mu *= 10.0;
@@ -252,6 +259,77 @@ fn invert_spd(a: &Mat<f64>) -> Option<Mat<f64>> {
     finite.then_some(result)
 }
 
+/// Samples between exact evaluations of a tabulated basis function; between them it
+/// advances by its recurrence (one complex rotation per sample, whose round-off grows
+/// by about an ulp per step).
+const ANCHOR: usize = 64;
+
+/// Every mode's basis at every sample time, `[mode][sample]`: `e^{−ατ} cos ωτ` and
+/// `e^{−ατ} sin ωτ`. On uniformly spaced times (the decimated record's) by recurrence
+/// from an exact value every [`ANCHOR`] samples, so that a fit costs few
+/// transcendental functions; elsewhere each value directly.
+struct Bases {
+    cos: Vec<Vec<f64>>,
+    sin: Vec<Vec<f64>>,
+}
+
+impl Bases {
+    fn new(times: &[f64], poles: &[Pole]) -> Bases {
+        let n = times.len();
+        let step = uniform_step(times);
+        let (mut cos, mut sin) = (
+            Vec::with_capacity(poles.len()),
+            Vec::with_capacity(poles.len()),
+        );
+        for &pole in poles {
+            let (mut c, mut s) = (vec![0.0; n], vec![0.0; n]);
+            match step {
+                Some(h) => {
+                    let (zr, zi) = basis(pole, h);
+                    for start in (0..n).step_by(ANCHOR) {
+                        let (mut wr, mut wi) = basis(pole, times[start]);
+                        for k in start..(start + ANCHOR).min(n) {
+                            c[k] = wr;
+                            s[k] = wi;
+                            (wr, wi) = (wr * zr - wi * zi, wr * zi + wi * zr);
+                        }
+                    }
+                }
+                None => {
+                    for (k, &tau) in times.iter().enumerate() {
+                        (c[k], s[k]) = basis(pole, tau);
+                    }
+                }
+            }
+            cos.push(c);
+            sin.push(s);
+        }
+        Bases { cos, sin }
+    }
+
+    fn of(data: &Data<'_>, theta: &[f64], m: usize) -> Bases {
+        let q = data.outputs.len();
+        let poles: Vec<Pole> = (0..m).map(|k| pole_at(theta, m, q, k)).collect();
+        Bases::new(data.times_s, &poles)
+    }
+}
+
+/// The step of uniformly spaced times (to round-off), `None` otherwise.
+fn uniform_step(times: &[f64]) -> Option<f64> {
+    let n = times.len();
+    if n < 2 {
+        return None;
+    }
+    let h = (times[n - 1] - times[0]) / (n - 1) as f64;
+    let tolerance = 1e-9 * h.abs().max(times[0].abs());
+    let uniform = h > 0.0
+        && times
+            .iter()
+            .enumerate()
+            .all(|(k, &t)| (t - (times[0] + k as f64 * h)).abs() <= tolerance);
+    uniform.then_some(h)
+}
+
 /// The modal basis at one time: `e^{−ατ} cos ωτ`, `e^{−ατ} sin ωτ`.
 fn basis(pole: Pole, tau: f64) -> (f64, f64) {
     let envelope = (-pole.alpha * tau).exp();
@@ -269,45 +347,47 @@ fn pole_at(theta: &[f64], m: usize, q: usize, k: usize) -> Pole {
     }
 }
 
-/// The model's value at one output and time.
-fn model_value(theta: &[f64], m: usize, q: usize, output: usize, tau: f64) -> f64 {
-    let mut v = theta[output];
+/// The model at output `a` at every sample.
+fn model_values(theta: &[f64], m: usize, q: usize, a: usize, bases: &Bases) -> Vec<f64> {
+    let mut values = vec![theta[a]; bases.cos.first().map_or(0, Vec::len)];
     for k in 0..m {
-        let (c, s) = basis(pole_at(theta, m, q, k), tau);
-        let i = q + 2 * (k * q + output);
-        v += theta[i] * c + theta[i + 1] * s;
+        let i = q + 2 * (k * q + a);
+        let (b, c) = (theta[i], theta[i + 1]);
+        for ((v, x), y) in values.iter_mut().zip(&bases.cos[k]).zip(&bases.sin[k]) {
+            *v += b * x + c * y;
+        }
     }
-    v
+    values
+}
+
+/// Per output, the sum of squared residuals of the model at `theta`.
+fn squared_residuals(data: &Data<'_>, theta: &[f64], m: usize) -> Vec<f64> {
+    let q = data.outputs.len();
+    let bases = Bases::of(data, theta, m);
+    (0..q)
+        .map(|a| {
+            model_values(theta, m, q, a, &bases)
+                .iter()
+                .zip(&data.outputs[a])
+                .map(|(v, y)| (y - v).powi(2))
+                .sum()
+        })
+        .collect()
 }
 
 fn weighted_cost(data: &Data<'_>, theta: &[f64], m: usize, weights: &[f64]) -> f64 {
-    let q = data.outputs.len();
-    (0..q)
-        .map(|a| {
-            let sum: f64 = data
-                .times_s
-                .iter()
-                .zip(&data.outputs[a])
-                .map(|(&t, &y)| (y - model_value(theta, m, q, a, t)).powi(2))
-                .sum();
-            weights[a] * sum
-        })
+    squared_residuals(data, theta, m)
+        .iter()
+        .zip(weights)
+        .map(|(s, w)| w * s)
         .sum()
 }
 
 fn residual_rms(data: &Data<'_>, theta: &[f64], m: usize) -> Vec<f64> {
-    let q = data.outputs.len();
     let n = data.times_s.len() as f64;
-    (0..q)
-        .map(|a| {
-            let sum: f64 = data
-                .times_s
-                .iter()
-                .zip(&data.outputs[a])
-                .map(|(&t, &y)| (y - model_value(theta, m, q, a, t)).powi(2))
-                .sum();
-            (sum / n).sqrt()
-        })
+    squared_residuals(data, theta, m)
+        .iter()
+        .map(|s| (s / n).sqrt())
         .collect()
 }
 
@@ -323,6 +403,7 @@ fn normal_equations(
     let parameters = theta.len();
     let mut jtj = Mat::<f64>::zeros(parameters, parameters);
     let mut jtr = vec![0.0; parameters];
+    let bases = Bases::of(data, theta, m);
     // One output at a time: its Jacobian rows touch its constant, its amplitudes and
     // the shared poles only.
     for a in 0..q {
@@ -341,8 +422,7 @@ fn normal_equations(
             j[(row, 0)] = sqrt_w;
             let mut value = theta[a];
             for k in 0..m {
-                let pole = pole_at(theta, m, q, k);
-                let (c, s) = basis(pole, tau);
+                let (c, s) = (bases.cos[k][row], bases.sin[k][row]);
                 let i = q + 2 * (k * q + a);
                 let (b, cc) = (theta[i], theta[i + 1]);
                 value += b * c + cc * s;
@@ -372,15 +452,14 @@ fn linear_amplitudes(data: &Data<'_>, poles: &[Pole], theta: &mut [f64]) -> Opti
     let m = poles.len();
     let n = data.times_s.len();
     let width = 1 + 2 * m;
+    let bases = Bases::new(data.times_s, poles);
     let x = Mat::from_fn(n, width, |row, col| {
         if col == 0 {
-            return 1.0;
-        }
-        let (c, s) = basis(poles[(col - 1) / 2], data.times_s[row]);
-        if col % 2 == 1 {
-            c
+            1.0
+        } else if col % 2 == 1 {
+            bases.cos[(col - 1) / 2][row]
         } else {
-            s
+            bases.sin[(col - 1) / 2][row]
         }
     });
     let qr = x.qr();
