@@ -336,7 +336,8 @@ fn the_planned_predictor_is_the_recovery_chain() {
         let noise_error =
             (truth_band.len() as f64).sqrt() * expected.deconvolution.forcing_std / norm;
         let predicted = predictor.predict(set, &vec![1; set.len()]).unwrap();
-        let close = |a: f64, b: f64| (a / b - 1.0).abs() < 1e-6;
+        // To 10⁻⁶ of the predicted error (a bias far below the noise is λ's round-off).
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-6 * predicted.error;
         assert!(
             close(predicted.bias_error, bias) && close(predicted.noise_error, noise_error),
             "{set:?}: planned bias {} noise {} against the chain's {bias} {noise_error}",
