@@ -276,33 +276,31 @@ struct Bases {
 impl Bases {
     fn new(times: &[f64], poles: &[Pole]) -> Bases {
         let n = times.len();
-        let step = uniform_step(times);
-        let (mut cos, mut sin) = (
-            Vec::with_capacity(poles.len()),
-            Vec::with_capacity(poles.len()),
-        );
-        for &pole in poles {
-            let (mut c, mut s) = (vec![0.0; n], vec![0.0; n]);
-            match step {
-                Some(h) => {
-                    let (zr, zi) = basis(pole, h);
-                    for start in (0..n).step_by(ANCHOR) {
-                        let (mut wr, mut wi) = basis(pole, times[start]);
-                        for k in start..(start + ANCHOR).min(n) {
-                            c[k] = wr;
-                            s[k] = wi;
-                            (wr, wi) = (wr * zr - wi * zi, wr * zi + wi * zr);
-                        }
-                    }
-                }
-                None => {
-                    for (k, &tau) in times.iter().enumerate() {
-                        (c[k], s[k]) = basis(pole, tau);
-                    }
+        let m = poles.len();
+        let (mut cos, mut sin) = (vec![vec![0.0; n]; m], vec![vec![0.0; n]; m]);
+        let Some(h) = uniform_step(times) else {
+            for (k, &pole) in poles.iter().enumerate() {
+                for (i, &tau) in times.iter().enumerate() {
+                    (cos[k][i], sin[k][i]) = basis(pole, tau);
                 }
             }
-            cos.push(c);
-            sin.push(s);
+            return Bases { cos, sin };
+        };
+        // Every mode advanced together (independent recurrences, no chain of latency).
+        let steps: Vec<(f64, f64)> = poles.iter().map(|&p| basis(p, h)).collect();
+        let mut w = vec![(0.0, 0.0); m];
+        for start in (0..n).step_by(ANCHOR) {
+            for (wk, &pole) in w.iter_mut().zip(poles) {
+                *wk = basis(pole, times[start]);
+            }
+            for i in start..(start + ANCHOR).min(n) {
+                for k in 0..m {
+                    let ((wr, wi), (zr, zi)) = (w[k], steps[k]);
+                    cos[k][i] = wr;
+                    sin[k][i] = wi;
+                    w[k] = (wr * zr - wi * zi, wr * zi + wi * zr);
+                }
+            }
         }
         Bases { cos, sin }
     }
@@ -406,7 +404,7 @@ fn normal_equations(
     let bases = Bases::of(data, theta, m);
     // One output at a time: its Jacobian rows touch its constant, its amplitudes and
     // the shared poles only.
-    for a in 0..q {
+    for (a, weight) in weights.iter().enumerate() {
         let columns: Vec<usize> = std::iter::once(a)
             .chain((0..m).flat_map(|k| {
                 let i = q + 2 * (k * q + a);
@@ -415,23 +413,32 @@ fn normal_equations(
             .chain(q + 2 * m * q..parameters)
             .collect();
         let width = columns.len();
+        let sqrt_w = weight.sqrt();
+        let values = model_values(theta, m, q, a, &bases);
+        let r = Mat::<f64>::from_fn(n, 1, |row, _| sqrt_w * (data.outputs[a][row] - values[row]));
+        // Column by column (contiguous in the column-major J).
         let mut j = Mat::<f64>::zeros(n, width);
-        let mut r = Mat::<f64>::zeros(n, 1);
-        let sqrt_w = weights[a].sqrt();
-        for (row, &tau) in data.times_s.iter().enumerate() {
+        for row in 0..n {
             j[(row, 0)] = sqrt_w;
-            let mut value = theta[a];
-            for k in 0..m {
-                let (c, s) = (bases.cos[k][row], bases.sin[k][row]);
-                let i = q + 2 * (k * q + a);
-                let (b, cc) = (theta[i], theta[i + 1]);
-                value += b * c + cc * s;
-                j[(row, 1 + 2 * k)] = sqrt_w * c;
-                j[(row, 2 + 2 * k)] = sqrt_w * s;
+        }
+        for k in 0..m {
+            let i = q + 2 * (k * q + a);
+            let (b, cc) = (theta[i], theta[i + 1]);
+            let (cos, sin) = (&bases.cos[k], &bases.sin[k]);
+            for row in 0..n {
+                j[(row, 1 + 2 * k)] = sqrt_w * cos[row];
+            }
+            for row in 0..n {
+                j[(row, 2 + 2 * k)] = sqrt_w * sin[row];
+            }
+            for (row, &tau) in data.times_s.iter().enumerate() {
+                let (c, s) = (cos[row], sin[row]);
                 j[(row, 1 + 2 * m + 2 * k)] = sqrt_w * (-tau) * (b * c + cc * s);
+            }
+            for (row, &tau) in data.times_s.iter().enumerate() {
+                let (c, s) = (cos[row], sin[row]);
                 j[(row, 2 + 2 * m + 2 * k)] = sqrt_w * tau * (-b * s + cc * c);
             }
-            r[(row, 0)] = sqrt_w * (data.outputs[a][row] - value);
         }
         let local = j.transpose() * &j;
         let local_r = j.transpose() * &r;
