@@ -1088,13 +1088,17 @@ pub fn robust_sigma(x: &[f64]) -> f64 {
     1.4826 * median(x.iter().map(|v| (v - center).abs()).collect())
 }
 
+/// By selection, not a sort (a record's quiet part is thousands of samples, and every
+/// output of every record needs its median twice).
 fn median(mut x: Vec<f64>) -> f64 {
-    x.sort_by(f64::total_cmp);
     let n = x.len();
+    let (below, middle, _) = x.select_nth_unstable_by(n / 2, f64::total_cmp);
+    let middle = *middle;
     if n % 2 == 1 {
-        x[n / 2]
+        middle
     } else {
-        0.5 * (x[n / 2 - 1] + x[n / 2])
+        let lower = below.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        0.5 * (lower + middle)
     }
 }
 
