@@ -2,7 +2,8 @@
 //! torque `k·(θa − θb)` of the transient (against a direct integration of the physical
 //! equations of motion), records written and read back (MCAP `unit` metadata, CSV by
 //! name), and the BECO torque recovered from them alone and together with the
-//! accelerometers, from records of a perturbed vehicle.
+//! accelerometers, from records of a perturbed vehicle, `beco synth`'s and those of an
+//! independent generator (closed-form torque, direct integration, noise, CSV).
 
 use crate::common;
 
@@ -138,6 +139,17 @@ fn bad_strain_sensors_are_refused_with_their_place() {
 /// the angles at the samples. Independent of the modal transient (exact first-order
 /// hold per mode) that `beco synth` uses.
 fn integrate(model: &Model, torque: &[f64], dt_s: f64, substeps: usize) -> Vec<Vec<f64>> {
+    integrate_with_acceleration(model, torque, dt_s, substeps).0
+}
+
+/// As [`integrate`], with the angular accelerations at the samples (the equations of
+/// motion evaluated at each sample's state).
+fn integrate_with_acceleration(
+    model: &Model,
+    torque: &[f64],
+    dt_s: f64,
+    substeps: usize,
+) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
     let n = model.len();
     let mass: Vec<f64> = model.joints().iter().map(|j| j.mass_inertia).collect();
     let modes = modal::solve(model).unwrap();
@@ -170,6 +182,7 @@ fn integrate(model: &Model, torque: &[f64], dt_s: f64, substeps: usize) -> Vec<V
     let h = dt_s / substeps as f64;
     let (mut theta, mut omega) = (vec![0.0; n], vec![0.0; n]);
     let mut angles = vec![theta.clone()];
+    let mut accelerations = vec![accel(&theta, &omega, 0.0)];
     let axpy = |x: &[f64], a: f64, y: &[f64]| -> Vec<f64> {
         x.iter().zip(y).map(|(x, y)| x + a * y).collect()
     };
@@ -189,9 +202,10 @@ fn integrate(model: &Model, torque: &[f64], dt_s: f64, substeps: usize) -> Vec<V
         }
         if (step + 1) % substeps == 0 {
             angles.push(theta.clone());
+            accelerations.push(accel(&theta, &omega, t + h));
         }
     }
-    angles
+    (angles, accelerations)
 }
 
 /// A short, noise-free, unquantized record.
@@ -439,4 +453,113 @@ fn torque_from_strain_alone_and_with_accelerometers() {
             "onset detected: {detected} against {strain} with the metadata"
         );
     }
+}
+
+/// A vehicle 2–3 % off the nominal in the adapter and payload springs with 25 % more
+/// damping: records made without `beco synth` (the torque in closed form, the motion
+/// by [`integrate_with_acceleration`], Gaussian noise at 30 dB against each channel's
+/// RMS, written as CSV here) with the adapter accelerometer pair and a gauge on the
+/// Agena base. `deconvolve`'s chain recovers the torque from each alone and from both
+/// within the noise, the combination no worse than the better alone.
+#[test]
+fn records_of_an_independent_generator_are_recovered_within_the_noise() {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    let nominal = model(&ranger_with(
+        "[[sensors]]\nname = \"sg_agena\"\nkind = \"strain\"\nspring = [4, 5]\n",
+    ));
+    let mut vehicle = nominal.clone();
+    for (i, spring) in nominal.springs().iter().enumerate() {
+        let ends = (nominal.joints()[spring.a].id, nominal.joints()[spring.b].id);
+        match ends {
+            (44, 45) => vehicle.set_stiffness(i, spring.k * 0.97).unwrap(),
+            (5, 43) => vehicle.set_stiffness(i, spring.k * 1.02).unwrap(),
+            _ => {}
+        }
+    }
+    let mut damping = nominal.damping().clone();
+    damping.default_zeta *= 1.25;
+    vehicle.set_damping(damping).unwrap();
+
+    let (rate_hz, duration_s, onset_s) = (4000.0, 1.5, 0.4);
+    let dt_s = 1.0 / rate_hz;
+    let samples = (duration_s * rate_hz) as usize;
+    // A cutoff: the thrust torque decays with a damped 66 Hz pulsation on it.
+    let torque: Vec<f64> = (0..samples)
+        .map(|n| {
+            let tau = n as f64 * dt_s - onset_s;
+            if tau <= 0.0 {
+                return 0.0;
+            }
+            let pulsation = 0.3 * (-tau / 0.05).exp() * (std::f64::consts::TAU * 66.0 * tau).sin();
+            9000.0 * (1.0 - (-tau / 0.002).exp()) * (-tau / 0.1).exp() * (1.0 + pulsation)
+        })
+        .collect();
+    let (angles, accelerations) = integrate_with_acceleration(&vehicle, &torque, dt_s, 8);
+    let (j4, j5, j43) = (
+        vehicle.joint_index(4).unwrap(),
+        vehicle.joint_index(5).unwrap(),
+        vehicle.joint_index(43).unwrap(),
+    );
+    let k = vehicle
+        .springs()
+        .iter()
+        .find(|s| (s.a, s.b) == (j4, j5) || (s.a, s.b) == (j5, j4))
+        .unwrap()
+        .k;
+    let names: Vec<String> = nominal.sensors().iter().map(|s| s.name.clone()).collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(41);
+    let unit = Normal::new(0.0, 1.0).unwrap();
+    let columns: Vec<Vec<f64>> = vehicle
+        .sensors()
+        .iter()
+        .map(|sensor| {
+            let gain = convert::sensor_gain(&vehicle, sensor);
+            let clean: Vec<f64> = match sensor.kind {
+                SensorKind::Accelerometer { .. } => {
+                    accelerations.iter().map(|a| a[j43] / gain).collect()
+                }
+                SensorKind::Strain { .. } => {
+                    angles.iter().map(|t| k * (t[j4] - t[j5]) / gain).collect()
+                }
+            };
+            let rms = (clean.iter().map(|v| v * v).sum::<f64>() / clean.len() as f64).sqrt();
+            let sigma = rms / 10f64.powf(30.0 / 20.0);
+            clean
+                .iter()
+                .map(|v| v + sigma * unit.sample(&mut rng))
+                .collect()
+        })
+        .collect();
+    let mut text = format!("time_s,{}\n", names.join(","));
+    for n in 0..samples {
+        text += &format!("{:.9}", n as f64 * dt_s);
+        for column in &columns {
+            text += &format!(",{:e}", column[n]);
+        }
+        text.push('\n');
+    }
+    let path = scratch("independent.csv");
+    std::fs::write(&path, text).unwrap();
+    let record = read_record(&path, &ReadOptions::default()).unwrap();
+    let (accel, accel_noise) = recover(&nominal, "43", &record, &torque);
+    let (strain, strain_noise) = recover(&nominal, "sg_agena", &record, &torque);
+    let (both, both_noise) = recover(&nominal, "43,sg_agena", &record, &torque);
+    eprintln!(
+        "independent records: accelerometers {accel:.4} (noise {accel_noise:.4}), strain {strain:.4} (noise {strain_noise:.4}), both {both:.4} (noise {both_noise:.4})"
+    );
+    for (what, error, noise) in [
+        ("accelerometers", accel, accel_noise),
+        ("strain", strain, strain_noise),
+        ("both", both, both_noise),
+    ] {
+        assert!(
+            error < 2.5 * noise + 0.005,
+            "{what}: {error} against noise {noise}"
+        );
+    }
+    assert!(
+        both <= 1.05 * accel.min(strain),
+        "both {both} against accelerometers {accel}, strain {strain}"
+    );
 }
