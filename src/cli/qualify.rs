@@ -7,7 +7,9 @@ use beco::pipeline::batch::record_files;
 use beco::pipeline::monte_carlo::{self, ChainDistributions, ChainSpread};
 use beco::pipeline::qualify::{self, DerivationOptions, FlightChain, SpectrumOptions};
 use beco::pipeline::report::{self, RunInputs};
+use beco::pipeline::update::{self, ModelAgainstFlight, Updater};
 use beco::shock::SpecOptions;
+use beco::update::UpdateOptions;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
@@ -65,11 +67,19 @@ pub struct Args {
     plots: beco::plot::PlotFormat,
     #[command(flatten)]
     resolution: super::Resolution,
+    /// Before the recovery, identify the modes of every record (as `beco identify`),
+    /// update the flown vehicle's model from them (as `beco update --records`; what
+    /// varies: the spec's [uncertainty], or --vary), write it to OUT/updated_spec.toml
+    /// and run the chain with it.
+    #[arg(long)]
+    update_model: bool,
+    #[command(flatten)]
+    vary: super::update::VaryArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
     let started = Instant::now();
-    let (chain, derivation) = plan(&args)?;
+    let (mut chain, derivation) = plan(&args)?;
     // Before any record is read: the output folder is no input, can be made, and no
     // other run is writing into it (the lock is held until the run ends).
     let _lock = beco::io::OutputLock::acquire(&args.out, &args.records)?;
@@ -87,6 +97,13 @@ pub fn run(args: Args) -> Result<()> {
         .into());
     }
     check_derivation(&derivation, paths.len())?;
+    let model_update = if args.update_model {
+        let (updated_chain, update) = update_model(&args, chain, &paths)?;
+        chain = updated_chain;
+        Some(update)
+    } else {
+        None
+    };
     eprintln!(
         "beco: qualify: {} record(s); {} → {}",
         paths.len(),
@@ -144,6 +161,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     let freq_hz = chain.spectrum.frequencies_hz()?;
     let mut qualification = qualify::derive(&freq_hz, &flights, &derivation)?;
+    qualification.model_update = model_update;
     report_progress(&qualification);
     qualification.model_uncertainty =
         model_uncertainty(&args, &chain, &flights, &derivation, &qualification)?;
@@ -181,6 +199,72 @@ pub fn run(args: Args) -> Result<()> {
         .into());
     }
     Ok(())
+}
+
+/// `--update-model`: the flown vehicle's model updated from the records' modes, written
+/// to OUT/updated_spec.toml, and the chain remade with it (read back from that file,
+/// so that a Monte Carlo samples the update's posterior).
+fn update_model(
+    args: &Args,
+    chain: FlightChain,
+    paths: &[PathBuf],
+) -> Result<(FlightChain, ModelAgainstFlight)> {
+    let source = chain.recoverer.model().clone();
+    let updater = Updater::new(&source, &args.vary.vary()?, UpdateOptions::default())?;
+    let update = updater
+        .update_from_files(paths, chain.recoverer.options().clone())
+        .with_context(|| format!("{}: --update-model", args.spec.display()))?;
+    for why in update.left_out.iter().chain(&update.update.warnings) {
+        eprintln!("beco: warning: --update-model: {why}");
+    }
+    for (path, why) in &update.failed {
+        eprintln!(
+            "beco: warning: --update-model: {}: left out: {why}",
+            path.display()
+        );
+    }
+    let hashes = paths
+        .iter()
+        .map(|path| {
+            let bytes =
+                std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+            Ok(beco::model::RecordHash {
+                path: path.display().to_string(),
+                sha256: beco::io::sha256_hex(&bytes),
+            })
+        })
+        .collect::<Result<_>>()?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("{}: cannot create the output folder", args.out.display()))?;
+    let out = args.out.join("updated_spec.toml");
+    let text = update::write_spec(&source, &args.spec, &update.update, hashes, &out)?;
+    let updated =
+        beco::model::Model::from_spec_str(&text, &out.display().to_string(), Default::default())?;
+    let changes: Vec<String> = update
+        .update
+        .parameters
+        .iter()
+        .map(|p| {
+            format!(
+                "{} {:+.1} ± {:.1} %",
+                p.name, p.change_pct, p.posterior_sigma_pct
+            )
+        })
+        .collect();
+    eprintln!(
+        "beco: --update-model: {} flight(s) identified; {}; wrote {}",
+        update.flights.len(),
+        changes.join(", "),
+        out.display()
+    );
+    Ok((
+        chain.with_source(&updated)?,
+        ModelAgainstFlight {
+            spec: args.spec.display().to_string(),
+            updated_spec: out.display().to_string(),
+            update,
+        },
+    ))
 }
 
 /// The derivation options checked for `flights` flights, with the way around too few.
@@ -338,6 +422,9 @@ fn options_table(args: &Args) -> Vec<(String, String)> {
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
     .collect();
+    if args.update_model {
+        rows.push(("update_model".into(), "yes".into()));
+    }
     if args.monte_carlo.monte_carlo > 0 {
         rows.push((
             "monte_carlo".into(),

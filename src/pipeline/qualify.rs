@@ -142,6 +142,21 @@ impl FlightChain {
         })
     }
 
+    /// The same chain with another model of the flown vehicle (an updated one): the
+    /// recovery and the model check remade for it.
+    pub fn with_source(mut self, source: &Model) -> Result<FlightChain, PipelineError> {
+        let options = self.recoverer.options().clone();
+        if let Some(checker) = &self.checker {
+            self.checker = Some(ModelChecker::new(
+                source,
+                &options.input,
+                checker.options().clone(),
+            )?);
+        }
+        self.recoverer = Recoverer::new(source, options)?;
+        Ok(self)
+    }
+
     /// The same chain without the model check.
     pub fn without_model_check(mut self) -> FlightChain {
         self.checker = None;
@@ -285,6 +300,9 @@ pub struct Qualification {
     pub truth: Option<TruthComparison>,
     /// The spread from model uncertainty and from noise (`--monte-carlo`), where run.
     pub model_uncertainty: Option<super::monte_carlo::ChainSpread>,
+    /// The model of the flown vehicle updated from the flights before the recovery
+    /// (`--update-model`), where run.
+    pub model_update: Option<super::update::ModelAgainstFlight>,
 }
 
 /// The specification from true torques against the one from recovered torques.
@@ -353,6 +371,7 @@ pub fn derive(
         transient,
         truth,
         model_uncertainty: None,
+        model_update: None,
     })
 }
 

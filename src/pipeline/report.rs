@@ -611,6 +611,7 @@ fn summary_json(
             "shaker_limits": qualification.limits,
         },
         "monte_carlo": qualification.model_uncertainty.as_ref().map(monte_carlo_json),
+        "model_against_flight": qualification.model_update.as_ref().map(|m| m.json()),
         "truth_comparison": qualification.truth.as_ref().map(|t| json!({
             "worst_db": t.worst_db(),
             "level_difference_db": t.level_difference_db,
@@ -659,6 +660,9 @@ fn report_markdown(
             md,
             "\n![spectra, envelope, specification and test transient](spec.{ext})\n"
         );
+    }
+    if let Some(update) = &qualification.model_update {
+        md.push_str(&update.markdown());
     }
     write_spec_section(&mut md, qualification);
     let _ = writeln!(md, "## Test transient\n");

@@ -7,8 +7,8 @@
 //! targets: a measured-mode table ([`Updater::pair_measured`]) or the modes identified
 //! in flight records, pooled over the flights ([`targets_from_pooled`]).
 
-use super::identify::FlightIdentification;
-use super::PipelineError;
+use super::identify::{FlightIdentification, IdentificationOptions, Identifier};
+use super::{PipelineError, RecoveryOptions};
 use crate::modal::pairing::{self, Pairing, PooledMode, PredictedMode};
 use crate::modal::{self, Modes};
 use crate::model::{DampingScope, Model, Parameter, RecordHash};
@@ -17,7 +17,7 @@ use crate::update::measured::{self, MeasuredMode};
 use crate::update::write::{self, Provenance};
 use crate::update::{self, ModalTarget, Prior, Update, UpdateError, UpdateOptions};
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// A measured mode pairs with the nearest model mode only within this distance, %.
 pub const PAIRING_DISTANCE_PCT: f64 = 15.0;
@@ -230,6 +230,8 @@ impl Updater {
 #[derive(Debug, Clone)]
 pub struct FlightUpdate {
     pub flights: Vec<FlightIdentification>,
+    /// The record files that could not be identified, and why (left out).
+    pub failed: Vec<(PathBuf, String)>,
     /// The modes the update used, pooled over the flights (paired ones only, those a
     /// record does not separate from a neighbouring model mode left out).
     pub pooled: Vec<PooledMode>,
@@ -285,11 +287,189 @@ impl Updater {
         let update = self.update(&targets)?;
         Ok(FlightUpdate {
             flights,
+            failed: Vec::new(),
             pooled,
             targets,
             left_out,
             update,
         })
+    }
+}
+
+impl Updater {
+    /// Identifies the record files with this model, as `beco identify` does (the
+    /// torque recovered with `recovery` finds the end of the forcing), and updates
+    /// against their pooled modes. Records that cannot be identified are left out and
+    /// listed; none identified is an error.
+    pub fn update_from_files(
+        &self,
+        paths: &[PathBuf],
+        recovery: RecoveryOptions,
+    ) -> Result<FlightUpdate, PipelineError> {
+        let identifier = Identifier::new(&self.model, recovery, IdentificationOptions::default())?;
+        let mut flights = Vec::new();
+        let mut failed = Vec::new();
+        for (path, result) in paths.iter().zip(identifier.identify_files(paths)) {
+            match result {
+                Ok(flight) => flights.push(flight),
+                Err(e) => failed.push((path.clone(), e.to_string())),
+            }
+        }
+        if flights.is_empty() {
+            return Err(PipelineError::Record {
+                record: paths
+                    .first()
+                    .map_or_else(|| "no records".into(), |p| p.display().to_string()),
+                problem: match failed.first() {
+                    Some((_, why)) => format!("no record could be identified: {why}"),
+                    None => "no records to identify".into(),
+                },
+            });
+        }
+        let mut update = self.update_from_flights(flights)?;
+        update.failed = failed;
+        Ok(update)
+    }
+}
+
+/// An update of the flown vehicle's model from the flights, as a qualification run
+/// reports it.
+#[derive(Debug, Clone)]
+pub struct ModelAgainstFlight {
+    /// The spec updated, and the updated spec written (as given, e.g. `out/…`).
+    pub spec: String,
+    pub updated_spec: String,
+    pub update: FlightUpdate,
+}
+
+impl ModelAgainstFlight {
+    /// The pooled identification of the mode a match is of: (flights showing it).
+    fn flights_showing(&self, elastic_mode: usize) -> usize {
+        self.update
+            .pooled
+            .iter()
+            .find(|m| m.elastic_index == Some(elastic_mode))
+            .map_or(0, |m| m.records.len())
+    }
+
+    /// The "Model against flight" section of `report.md`.
+    pub fn markdown(&self) -> String {
+        let u = &self.update.update;
+        let mut md = String::new();
+        let _ = writeln!(
+            md,
+            "## Model against flight
+"
+        );
+        let _ = writeln!(
+            md,
+            "Before the torques were recovered, the modes of the {} flight(s)' free response after the forcing were identified with `{}` (as `beco identify`), pooled over the flights, and the model updated to match them (`beco update --records`; the spread between flights is the measurement's σ). The chain used the updated model, written to `{}`.
+",
+            self.update.flights.len(),
+            self.spec,
+            self.updated_spec
+        );
+        let _ = writeln!(
+            md,
+            "| mode | identified Hz | flights | model Hz | Δf % | updated Hz | Δf % | identified ζ | model ζ | Δζ | updated ζ |"
+        );
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
+        for m in &u.matches {
+            let delta = |model_hz: f64| 100.0 * (m.measured_hz / model_hz - 1.0);
+            let zeta = match (m.measured_zeta, m.measured_zeta_std) {
+                (Some(z), Some(s)) => format!("{z:.4} ± {s:.4}"),
+                (Some(z), None) => format!("{z:.4}"),
+                _ => "-".into(),
+            };
+            let delta_zeta = m
+                .measured_zeta
+                .map_or("-".into(), |z| format!("{:+.4}", z - m.before_zeta));
+            let _ = writeln!(
+                md,
+                "| {} | {:.3} ± {:.3} | {} | {:.3} | {:+.2} | {:.3} | {:+.2} | {zeta} | {:.4} | {delta_zeta} | {:.4} |",
+                m.elastic_mode_before,
+                m.measured_hz,
+                m.measured_std_hz,
+                self.flights_showing(m.elastic_mode_before),
+                m.before_hz,
+                delta(m.before_hz),
+                m.after_hz,
+                delta(m.after_hz),
+                m.before_zeta,
+                m.after_zeta
+            );
+        }
+        let _ = writeln!(
+            md,
+            "
+Δf is the identified frequency against the model's, %, Δζ the identified damping ratio less the model's.
+"
+        );
+        let _ = writeln!(
+            md,
+            "| parameter | spec | updated | change % | posterior σ % | prior σ % | seen by the data |"
+        );
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|");
+        for p in &u.parameters {
+            let _ = writeln!(
+                md,
+                "| {} | {:.5e} | {:.5e} | {:+.2} | {:.2} | {:.1} | {}{} |",
+                p.name,
+                p.before,
+                p.after,
+                p.change_pct,
+                p.posterior_sigma_pct,
+                p.prior_sigma_pct,
+                if p.seen { "yes" } else { "no" },
+                if p.at_bound { " (at its bound)" } else { "" }
+            );
+        }
+        let id = &u.identifiability;
+        let _ = writeln!(
+            md,
+            "
+The data determine {} of {} parameter combinations better than the prior (condition number {:.3e}){}. χ² of the modes {:.1} with the spec, {:.1} updated, for {} values.",
+            id.data_rank,
+            u.parameters.len(),
+            id.condition_number,
+            if id.unseen.is_empty() {
+                String::new()
+            } else {
+                format!("; not seen, left near the spec: {}", id.unseen.join(", "))
+            },
+            u.chi2_before,
+            u.chi2_after,
+            u.data_count
+        );
+        for line in self
+            .update
+            .left_out
+            .iter()
+            .chain(&u.warnings)
+            .map(String::as_str)
+            .chain(self.update.failed.iter().map(|(_, why)| why.as_str()))
+        {
+            let _ = writeln!(md, "- {line}");
+        }
+        md.push('\n');
+        md
+    }
+
+    /// The same numbers for `summary.json`.
+    pub fn json(&self) -> serde_json::Value {
+        let mut value = to_json(&self.update.update);
+        value["spec"] = self.spec.clone().into();
+        value["updated_spec"] = self.updated_spec.clone().into();
+        value["flights"] = self.update.flights.len().into();
+        value["identified"] = serde_json::to_value(&self.update.pooled).unwrap_or_default();
+        value["left_out"] = serde_json::to_value(&self.update.left_out).unwrap_or_default();
+        value["failed"] = self
+            .update
+            .failed
+            .iter()
+            .map(|(p, why)| serde_json::json!({"record": p.display().to_string(), "error": why}))
+            .collect();
+        value
     }
 }
 

@@ -231,3 +231,100 @@ fn beco_update_records_writes_the_updated_spec() {
     assert_eq!(both.status.code(), Some(2));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Mean over the flights of summary.json's torque error against the truth.
+fn mean_torque_error(summary: &serde_json::Value) -> f64 {
+    let flights = summary["flights"].as_array().unwrap();
+    flights
+        .iter()
+        .map(|f| f["truth"]["torque_relative_error"].as_f64().unwrap())
+        .sum::<f64>()
+        / flights.len() as f64
+}
+
+#[test]
+fn qualify_update_model_runs_the_chain_with_the_model_the_flights_show() {
+    let dir = scratch("qualify");
+    let truth = perturbed();
+    let records: Vec<String> = (1..=4)
+        .map(|seed| {
+            let (path, _, _) = common::synthetic_flight(&truth, &dir, seed, 30.0);
+            path.display().to_string()
+        })
+        .collect();
+    let qualify = |out: &str, update: bool| {
+        let out = dir.join(out);
+        let mut args: Vec<String> = vec!["qualify".into()];
+        args.extend(records.iter().cloned());
+        args.extend([
+            "--out".into(),
+            out.display().to_string(),
+            "--plots".into(),
+            "none".into(),
+        ]);
+        if update {
+            args.push("--update-model".into());
+        }
+        let run = Command::new(env!("CARGO_BIN_EXE_beco"))
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .args(&args)
+            .output()
+            .unwrap();
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let summary: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+        let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+        (out, summary, report)
+    };
+    let (_, nominal_summary, nominal_report) = qualify("nominal", false);
+    assert!(nominal_summary["model_against_flight"].is_null());
+    assert!(!nominal_report.contains("## Model against flight"));
+    let (out, summary, report) = qualify("updated", true);
+    // The section: identified against model modes, the parameters with their σ.
+    let section: String = report
+        .lines()
+        .skip_while(|l| !l.starts_with("## Model against flight"))
+        .take_while(|l| !l.starts_with("## Specification"))
+        .collect::<Vec<_>>()
+        .join("\n");
+    assert!(section.contains("| 1 | 11.9"), "{section}");
+    assert!(section.contains("| k 44-45 |"), "{section}");
+    assert!(section.contains("not separated"), "{section}");
+    // summary.json: the same numbers.
+    let m = &summary["model_against_flight"];
+    assert_eq!(m["flights"], 4);
+    let payload = m["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "k 44-45")
+        .unwrap();
+    assert!(payload["change_pct"].as_f64().unwrap() < -5.0, "{payload}");
+    assert!(payload["posterior_sigma_pct"].as_f64().unwrap() < 25.0);
+    let first = m["matches"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|x| x["elastic_mode_before"] == 1)
+        .unwrap();
+    let (measured, after) = (
+        first["measured_hz"].as_f64().unwrap(),
+        first["after_hz"].as_f64().unwrap(),
+    );
+    assert!((after / measured - 1.0).abs() < 0.005, "{first}");
+    // The updated spec is written and loads with its posterior.
+    let updated = Model::load(out.join("updated_spec.toml"), LoadOptions::default()).unwrap();
+    assert!(updated.posterior().is_some());
+    // And the chain used it: the torques come closer to the truth.
+    let (before, after) = (
+        mean_torque_error(&nominal_summary),
+        mean_torque_error(&summary),
+    );
+    eprintln!("qualify torque error against the truth: nominal {before:.4}, updated {after:.4}");
+    assert!(after < 0.6 * before, "{before} → {after}");
+    std::fs::remove_dir_all(&dir).ok();
+}
