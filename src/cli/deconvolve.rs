@@ -4,7 +4,7 @@
 
 use super::{load_model, Format, UsageError};
 use anyhow::{Context, Result};
-use beco::flight::{read_record, FlightRecord, ReadOptions};
+use beco::flight::{read_record, FlightRecord};
 use beco::model::Model;
 use beco::pipeline::identify::{IdentificationOptions, ModelChecker};
 use beco::pipeline::monte_carlo::{self, MonteCarloOptions, TorqueSpread};
@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Flight records (MCAP, CSV; WAV with --channels), all of one vehicle.
+    /// Flight records (MCAP, CSV, WAV, universal files), all of one vehicle.
     #[arg(required = true)]
     records: Vec<PathBuf>,
     /// Model spec with the records' sensors.
@@ -27,6 +27,8 @@ pub struct Args {
     deconvolution: super::DeconvolutionArgs,
     #[command(flatten)]
     monte_carlo: super::MonteCarloArgs,
+    #[command(flatten)]
+    reading: super::RecordArgs,
     /// What the record gives, comma-separated, deconvolved together by noise-weighted
     /// least squares: a point name or joint id (its angular acceleration, from its
     /// accelerometers), a spring `A-B` (the torque k·(θA − θB) it carries, from its
@@ -150,10 +152,11 @@ pub fn run(args: Args) -> Result<()> {
     }
     print_summary(&args, &rows, recoverer.options().band_hz)?;
     if failures > 0 {
-        anyhow::bail!(
+        return Err(super::PartialFailure(format!(
             "{failures} of {} records failed (the others are above)",
             args.records.len()
-        );
+        ))
+        .into());
     }
     Ok(())
 }
@@ -198,7 +201,8 @@ fn recover_one(
     path: &Path,
     (out, plot): &RecordFiles,
 ) -> Result<Value> {
-    let record = read_record(path, &ReadOptions::default())?;
+    let record = read_record(path, &args.reading.options(Some(model))?)?;
+    super::warn_problems(&record);
     let recovery = recoverer
         .recover(&record)
         .with_context(|| format!("{}", path.display()))?;

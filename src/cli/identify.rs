@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Flight records (MCAP, CSV; WAV with --channels), all of one vehicle.
+    /// Flight records (MCAP, CSV, WAV, universal files), all of one vehicle.
     #[arg(required = true)]
     records: Vec<PathBuf>,
     /// Model spec with the records' sensors: the modes to pair with, the channel
@@ -51,6 +51,8 @@ pub struct Args {
     /// (.svg or .png); with several records, the record's name is added.
     #[arg(long)]
     plot: Option<PathBuf>,
+    #[command(flatten)]
+    reading: super::RecordArgs,
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
 }
@@ -73,6 +75,7 @@ pub fn run(args: Args) -> Result<()> {
         ..RecoveryOptions::default()
     };
     let identifier = Identifier::new(&model, recovery, options)?;
+    let read_options = args.reading.options(Some(&model))?;
     let several = args.records.len() > 1;
     let plots: Vec<Option<PathBuf>> = record_names(&args.records)
         .iter()
@@ -89,7 +92,7 @@ pub fn run(args: Args) -> Result<()> {
     let mut flights = Vec::new();
     let mut failures = Vec::new();
     for (path, plot) in args.records.iter().zip(&plots) {
-        match identify_one(&identifier, path) {
+        match identify_one(&identifier, path, &read_options) {
             Ok(flight) => {
                 for warning in &flight.warnings {
                     eprintln!("beco: warning: {}: {warning}", path.display());
@@ -139,11 +142,12 @@ pub fn run(args: Args) -> Result<()> {
         }
     }
     if !failures.is_empty() {
-        anyhow::bail!(
+        return Err(super::PartialFailure(format!(
             "{} of {} records failed (the others are above)",
             failures.len(),
             args.records.len()
-        );
+        ))
+        .into());
     }
     Ok(())
 }
@@ -188,8 +192,13 @@ fn options(args: &Args) -> Result<IdentificationOptions> {
     })
 }
 
-fn identify_one(identifier: &Identifier, path: &Path) -> Result<FlightIdentification> {
-    let record = read_record(path, &ReadOptions::default())?;
+fn identify_one(
+    identifier: &Identifier,
+    path: &Path,
+    options: &ReadOptions,
+) -> Result<FlightIdentification> {
+    let record = read_record(path, options)?;
+    super::warn_problems(&record);
     let mut flight = identifier
         .identify(&record)
         .with_context(|| format!("{}", path.display()))?;

@@ -192,6 +192,51 @@ pub fn load_model(path: &PathBuf, allow_disconnected: bool) -> Result<Model> {
     Ok(Model::load(path, LoadOptions { allow_disconnected })?)
 }
 
+/// How to read records whose files do not name their channels or scale (WAV), shared
+/// by `replay`, `deconvolve`, `identify` and `srs`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RecordArgs {
+    /// WAV channel names in file order (default: the spec's sensor names, in order); for
+    /// a universal file, the names of its time histories in file order (default: each
+    /// one's ID line 1, or NODE:DIR).
+    #[arg(long, value_delimiter = ',')]
+    pub channels: Option<Vec<String>>,
+    /// Full scale in g: integer-PCM WAV is scaled to it (code 2^(b−1) = full scale),
+    /// and samples at or beyond it are reported as saturated.
+    #[arg(long, value_name = "G")]
+    pub full_scale: Option<f64>,
+}
+
+impl RecordArgs {
+    /// The read options for records of `model`'s sensors (of no spec: channels named
+    /// only by `--channels`).
+    pub fn options(&self, model: Option<&Model>) -> Result<beco::flight::ReadOptions> {
+        if let Some(fs) = self.full_scale.filter(|fs| !(fs.is_finite() && *fs > 0.0)) {
+            return Err(
+                UsageError(format!("--full-scale {fs}: must be a positive number of g")).into(),
+            );
+        }
+        let mut options = model.map_or_else(
+            beco::flight::ReadOptions::default,
+            beco::flight::ReadOptions::for_sensors,
+        );
+        if let Some(names) = &self.channels {
+            options.channel_names = names.iter().map(|n| n.trim().to_string()).collect();
+            options.dataset_names = options.channel_names.clone();
+        }
+        options.full_scale_g = self.full_scale;
+        Ok(options)
+    }
+}
+
+/// Prints a record's problems (saturation, gaps, a truncated file...) as warnings, as
+/// `replay` lists them and `batch` notes them.
+pub fn warn_problems(record: &beco::flight::FlightRecord) {
+    for problem in &record.problems {
+        eprintln!("beco: warning: {}: {problem}", record.source);
+    }
+}
+
 /// The deconvolution flags that `deconvolve`, `batch` and `qualify` share.
 #[derive(Debug, clap::Args)]
 pub struct DeconvolutionArgs {

@@ -121,6 +121,7 @@ pub fn run(args: Args) -> Result<()> {
                     f.recovery.deconvolution.lambda_relative, f.recovery.deconvolution.criterion,
                     f.carried.accel_peak_rad_s2()
                 );
+                super::warn_problems(&f.record);
                 match &f.model_check {
                     Some(Ok(check)) => {
                         for warning in &check.warnings {

@@ -27,15 +27,8 @@ pub struct Args {
     /// or FILE.uff (universal file dataset 58: θ̈ of each joint, or the channels).
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
-    /// WAV channel names in file order (default: the spec's sensor names, in order); for a
-    /// universal file, the names of its time histories in file order (default: each
-    /// one's ID line 1, or NODE:DIR).
-    #[arg(long, value_delimiter = ',')]
-    channels: Option<Vec<String>>,
-    /// Full scale in g: WAV integer PCM is scaled to it, and samples at or beyond it are
-    /// reported as saturated.
-    #[arg(long, value_name = "G")]
-    full_scale: Option<f64>,
+    #[command(flatten)]
+    reading: super::RecordArgs,
     /// Write universal files as binary 58b (little endian, IEEE 754) rather than ASCII 58.
     #[arg(long)]
     binary_uff: bool,
@@ -95,29 +88,18 @@ fn read_options(args: &Args, model: Option<&Model>) -> Result<ReadOptions> {
             args.start_time
         ))
     })?;
-    if let Some(fs) = args.full_scale.filter(|fs| !(fs.is_finite() && *fs > 0.0)) {
-        return Err(
-            UsageError(format!("--full-scale {fs}: must be a positive number of g")).into(),
-        );
-    }
-    let channel_names = match (&args.channels, model) {
-        (Some(names), _) => names.iter().map(|n| n.trim().to_string()).collect(),
-        (None, Some(model)) => model.sensors.iter().map(|s| s.name.clone()).collect(),
-        (None, None) => Vec::new(),
+    let options = ReadOptions {
+        start_time_ns,
+        ..args.reading.options(model)?
     };
     let is_wav = RecordFormat::from_path(&args.record) == Some(RecordFormat::Wav);
-    if is_wav && channel_names.is_empty() {
+    if is_wav && options.channel_names.is_empty() {
         return Err(UsageError(
             "a WAV record needs its channel names: --channels ch12,ch11 (or --spec)".into(),
         )
         .into());
     }
-    Ok(ReadOptions {
-        channel_names,
-        full_scale_g: args.full_scale,
-        start_time_ns,
-        dataset_names: args.channels.clone().unwrap_or_default(),
-    })
+    Ok(options)
 }
 
 fn write_output(

@@ -29,6 +29,10 @@ pub struct Args {
     /// step:AMP, ramp:AMP:RISE_S, halfsine:AMP:DURATION_S, decaysine:AMP:FREQ_HZ:ZETA, beco.
     #[arg(long, value_name = "FILE.csv|SHAPE")]
     force: String,
+    /// The CSV's columns that act, one per input, in order (default: every column; of a
+    /// torque recovered by `beco deconvolve`, its torque, not its band).
+    #[arg(long, value_name = "NAMES", value_delimiter = ',')]
+    force_columns: Option<Vec<String>>,
     /// Joints whose response to write: point names or joint ids, comma separated.
     #[arg(long, value_name = "POINTS")]
     output: Option<String>,
@@ -234,6 +238,14 @@ fn forcing(args: &Args, inputs: usize) -> Result<(f64, f64, Vec<Vec<f64>>)> {
             .into());
         }
         let history = TimeHistory::load(path)?;
+        let columns = args
+            .force_columns
+            .clone()
+            .or_else(|| recovered_torque(&history.names));
+        let history = match columns {
+            Some(names) => history.select(&names, &args.force)?,
+            None => history,
+        };
         history.check_columns(inputs, &args.force)?;
         return Ok((history.start_s, history.dt_s, history.columns));
     }
@@ -241,6 +253,19 @@ fn forcing(args: &Args, inputs: usize) -> Result<(f64, f64, Vec<Vec<f64>>)> {
     let dt_s = args.dt.unwrap_or(DEFAULT_DT_S);
     let samples = shape.samples(dt_s, args.duration.unwrap_or(DEFAULT_DURATION_S))?;
     Ok((0.0, dt_s, vec![samples; inputs]))
+}
+
+/// The torque column of a history `beco deconvolve` wrote (`torque_UNIT`, then its band
+/// `torque_std_UNIT`, `torque_lo_UNIT`, ...): the torque alone acts.
+fn recovered_torque(names: &[String]) -> Option<Vec<String>> {
+    let (torque, band) = names.split_first()?;
+    let unit = torque.strip_prefix("torque_")?;
+    let is_band = |n: &String| {
+        ["std", "lo", "hi", "model_std", "model_bias", "total_std"]
+            .iter()
+            .any(|part| *n == format!("torque_{part}_{unit}"))
+    };
+    (!band.is_empty() && band.iter().all(is_band)).then(|| vec![torque.clone()])
 }
 
 fn summary(

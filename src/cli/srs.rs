@@ -54,8 +54,10 @@ impl Kind {
 pub struct Args {
     /// Base-acceleration record (CSV: `time_s`, then one column per signal; or a universal
     /// file's time histories, .uff/.unv), or a flight record (.mcap, .uff, or .wav with
-    /// channels in the spec's sensor order) with --spec.
+    /// channels named by --channels or in the spec's sensor order) with --spec.
     file: PathBuf,
+    #[command(flatten)]
+    reading: super::RecordArgs,
     /// Model spec whose sensors convert a flight record into a joint's angular acceleration.
     #[arg(long)]
     spec: Option<PathBuf>,
@@ -167,11 +169,8 @@ fn load(args: &Args) -> Result<TimeHistory> {
     })?;
     let model = load_model(spec, false)?;
     let joint = model.joints[model.resolve_point(&args.joint)?].id;
-    let options = ReadOptions {
-        channel_names: model.sensors.iter().map(|s| s.name.clone()).collect(),
-        ..ReadOptions::default()
-    };
-    let record = read_record(&args.file, &options)?;
+    let record = read_record(&args.file, &args.reading.options(Some(&model))?)?;
+    super::warn_problems(&record);
     let series = convert::joint_acceleration(&record, &model, joint)?;
     let times = &series.times_ns;
     if times.len() < 2 {

@@ -1,7 +1,10 @@
 //! CSV records: a header line `time_s,NAME,...`, then one row per time. `time_s` is read
 //! exactly to the nanosecond when written in plain decimal (it is what [`write_csv`]
 //! writes), values as `f64` (`NaN`, `nan` or an empty cell are non-finite samples). Every
-//! channel shares the `time_s` column; its unit is unknown (taken as g by a conversion).
+//! channel shares the `time_s` column. A column's unit is its name's suffix where that is
+//! one beco writes (`_g`, `_rad_s2`, `_in_lb`, `_ft_lb`, `_n_m`: a truth torque is no
+//! accelerometer, and is neither judged clipped nor written as g), else unknown (taken as
+//! g by a conversion).
 
 use super::{format_seconds, Channel, FlightError, FlightRecord, RecordFormat, NS_PER_S};
 use crate::io::csv::{Reader, Writer};
@@ -33,7 +36,11 @@ pub fn read_csv(path: &Path) -> Result<FlightRecord, FlightError> {
     record.read_mode = "streamed";
     record.channels = names[1..]
         .iter()
-        .map(|name| Channel::new(*name, "csv"))
+        .map(|name| {
+            let mut channel = Channel::new(*name, "csv");
+            channel.unit = unit_of_column(name).map(String::from);
+            channel
+        })
         .collect();
     let columns = names.len();
     while let Some(row) = rows.next_row().map_err(|e| FlightError::io(path, e))? {
@@ -58,6 +65,22 @@ pub fn read_csv(path: &Path) -> Result<FlightRecord, FlightError> {
         }
     }
     Ok(record)
+}
+
+/// The unit a column's name states by the suffix beco gives it, if any.
+fn unit_of_column(name: &str) -> Option<&'static str> {
+    const SUFFIXES: [(&str, &str); 5] = [
+        ("_rad_s2", "rad/s^2"),
+        ("_in_lb", "in*lb"),
+        ("_ft_lb", "ft*lb"),
+        ("_n_m", "N*m"),
+        ("_g", "g"),
+    ];
+    let lower = name.to_ascii_lowercase();
+    SUFFIXES
+        .iter()
+        .find(|(suffix, _)| lower.ends_with(suffix) && lower.len() > suffix.len())
+        .map(|&(_, unit)| unit)
 }
 
 /// A cell's value: a number as `str::parse` reads it (`NaN`, `inf` included), NaN for

@@ -483,6 +483,18 @@ pub struct ReadOptions {
     pub dataset_names: Vec<String>,
 }
 
+impl ReadOptions {
+    /// The options for records of `model`'s sensors: WAV channels named by the spec's
+    /// `[[sensors]]`, in order (what `deconvolve`, `qualify`, `batch` and `srs` assume
+    /// without `--channels`).
+    pub fn for_sensors(model: &crate::model::Model) -> ReadOptions {
+        ReadOptions {
+            channel_names: model.sensors().iter().map(|s| s.name.clone()).collect(),
+            ..ReadOptions::default()
+        }
+    }
+}
+
 /// Reads a record by its extension (`.mcap`, `.wav`, `.csv`, `.uff`/`.unv`) and checks
 /// its channels.
 pub fn read_record(path: &Path, options: &ReadOptions) -> Result<FlightRecord, FlightError> {

@@ -52,15 +52,20 @@ pub enum ModalError {
     NoConvergence { model: String },
     #[error(
         "{model}: connectivity gives {expected} rigid-body mode(s) but the eigen-solution has \
-         {found} eigenvalue(s) at its round-off level (smallest elastic ω² = {first_elastic:.6e}); \
-         a joint with a tiny inertia makes the problem ill-conditioned: give it zero inertia so \
-         that it is condensed out exactly"
+         {found} eigenvalue(s) at its round-off level: the largest ω² is {largest:.3e}, and \
+         below {threshold:.3e} (round-off of it) an ω² cannot be told from zero (the smallest \
+         elastic one is {first_elastic:.6e}). The model is ill-conditioned: a spring many \
+         orders of magnitude stiffer than the others (give a near-rigid connection a stiffness \
+         some 10⁴ times its neighbours', not more) or a joint with a tiny inertia (give it zero \
+         inertia so that it is condensed out exactly)"
     )]
     RigidCount {
         model: String,
         expected: usize,
         found: usize,
         first_elastic: f64,
+        largest: f64,
+        threshold: f64,
     },
     #[error(
         "{model}: the computed rigid-body modes are not the uniform rotation (subspace error {error:.3e})"
@@ -406,6 +411,8 @@ pub(crate) fn check_rigid_count(
             expected: rigid_count,
             found: near_zero,
             first_elastic: omega2.get(rigid_count).copied().unwrap_or(f64::NAN),
+            largest,
+            threshold,
         });
     }
     Ok(())

@@ -521,9 +521,10 @@ impl Batch {
             }
         };
         let model = self.recoverer.model();
+        let sensors = ReadOptions::for_sensors(model);
         let read_options = ReadOptions {
             channel_names: if input.options.channels.is_empty() {
-                model.sensors.iter().map(|s| s.name.clone()).collect()
+                sensors.channel_names
             } else {
                 input.options.channels.clone()
             },

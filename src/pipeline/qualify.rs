@@ -165,7 +165,7 @@ impl FlightChain {
 
     /// Reads, recovers, carries and takes the spectrum of one record.
     pub fn analyze(&self, path: &Path) -> Result<FlightAnalysis, PipelineError> {
-        let record = read_record(path, &ReadOptions::default())?;
+        let record = read_record(path, &ReadOptions::for_sensors(self.recoverer.model()))?;
         let recovery = self.recoverer.recover(&record)?;
         let carried = self.carrier.carry(&recovery.torque_in_lb, recovery.dt_s)?;
         let srs = |accel: &[f64]| self.srs(accel, recovery.dt_s);

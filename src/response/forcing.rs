@@ -197,6 +197,30 @@ pub struct TimeHistory {
 }
 
 impl TimeHistory {
+    /// The columns named `names`, in that order; an unknown name is refused with the
+    /// columns there are (`origin` names the history).
+    pub fn select(mut self, names: &[String], origin: &str) -> Result<TimeHistory, ResponseError> {
+        let mut columns = Vec::with_capacity(names.len());
+        for name in names {
+            let at =
+                self.names
+                    .iter()
+                    .position(|n| n == name)
+                    .ok_or_else(|| ResponseError::Csv {
+                        path: origin.to_string(),
+                        line: 1,
+                        problem: format!(
+                            "no column `{name}`; the columns after `time_s` are {}",
+                            self.names.join(", ")
+                        ),
+                    })?;
+            columns.push(std::mem::take(&mut self.columns[at]));
+        }
+        self.names = names.to_vec();
+        self.columns = columns;
+        Ok(self)
+    }
+
     /// Checks that the history has one column per input; `origin` names it in the error.
     pub fn check_columns(&self, expected: usize, origin: &str) -> Result<(), ResponseError> {
         if self.columns.len() == expected {

@@ -29,8 +29,8 @@
 //! second-order recursions for `ẍ` and `z`, in one state for all three spectra. The
 //! system is at rest at the first sample.
 //!
-//! Peaks between samples are missed by up to `1 − cos(π/p)` at `p` points per cycle (0.5 %
-//! at 10). When a frequency has fewer than [`SrsOptions::min_points_per_cycle`] points
+//! Peaks between samples are missed by up to `1 − cos(π/p)` at `p` points per cycle (4.9 %
+//! at 10, 1.2 % at 20). When a frequency has fewer than [`SrsOptions::min_points_per_cycle`] points
 //! per cycle the input is upsampled by an integer factor, by band-limited FFT
 //! interpolation of the zero-padded record ([`upsample`]), or, with
 //! [`SrsOptions::upsample`] off, the plan is refused.

@@ -907,3 +907,284 @@ fn replay_offers_only_the_summary_formats_it_has() {
         stdout(&output)
     );
 }
+
+#[test]
+fn d17_a_wav_tape_is_read_by_deconvolve_and_qualify_with_the_specs_sensor_names() {
+    let dir = fresh_dir("d17");
+    let tapes = dir.join("tapes");
+    fs::create_dir_all(&tapes).unwrap();
+    for seed in ["6", "7"] {
+        let tape = tapes.join(format!("tape{seed}.wav"));
+        let synth = beco(&[
+            "synth",
+            "specs/test_vehicles/ranger_perturbed.toml",
+            "--seed",
+            seed,
+            "--out",
+            path_str(&tape),
+        ]);
+        assert_eq!(code(&synth), 0, "{}", stderr(&synth));
+    }
+    let tape = tapes.join("tape6.wav");
+    let output = beco(&[
+        "deconvolve",
+        path_str(&tape),
+        "--spec",
+        SPEC,
+        "--format",
+        "json",
+    ]);
+    assert_eq!(code(&output), 0, "{}", stderr(&output));
+    let row: serde_json::Value = serde_json::from_str(&stdout(&output)).unwrap();
+    let peak = row["torque_peak_in_lb"].as_f64().unwrap();
+    assert!(peak.is_finite() && peak > 1000.0, "{row}");
+    // Named otherwise: the names must be the spec's sensors.
+    let output = beco(&[
+        "deconvolve",
+        path_str(&tape),
+        "--spec",
+        SPEC,
+        "--channels",
+        "a,b",
+    ]);
+    assert_eq!(code(&output), 3, "{}", stderr(&output));
+    assert!(stderr(&output).contains("no channel for sensor ch12"));
+    let out = dir.join("q");
+    let output = beco(&[
+        "qualify",
+        path_str(&tapes),
+        "--out",
+        path_str(&out),
+        "--plots",
+        "none",
+    ]);
+    assert_eq!(code(&output), 0, "{}", stderr(&output));
+    assert!(stderr(&output).contains("qualify: 2 record(s)"));
+}
+
+/// A two-channel 16-bit WAV of `frames` samples at 4000 Hz: a decaying 60 Hz tone.
+fn pcm16_wav(path: &Path, frames: usize) {
+    let spec = hound::WavSpec {
+        channels: 2,
+        sample_rate: 4000,
+        bits_per_sample: 16,
+        sample_format: hound::SampleFormat::Int,
+    };
+    let mut writer = hound::WavWriter::create(path, spec).unwrap();
+    for n in 0..frames {
+        let t = n as f64 / 4000.0;
+        let a = 8000.0 * (-4.0 * t).exp() * (2.0 * std::f64::consts::PI * 60.0 * t).sin();
+        writer.write_sample(a as i16).unwrap();
+        writer.write_sample((0.8 * a) as i16).unwrap();
+    }
+    writer.finalize().unwrap();
+}
+
+#[test]
+fn d17_srs_of_a_16_bit_wav_takes_its_full_scale() {
+    let dir = fresh_dir("d17-srs");
+    let wav = dir.join("pcm16.wav");
+    pcm16_wav(&wav, 4000);
+    let args = ["srs", path_str(&wav), "--spec", SPEC, "--format", "json"];
+    let output = beco(&args);
+    assert_eq!(code(&output), 3, "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains("--full-scale"),
+        "{}",
+        stderr(&output)
+    );
+    let mut with_scale = args.to_vec();
+    with_scale.extend(["--full-scale", "0.25"]);
+    let output = beco(&with_scale);
+    assert_eq!(code(&output), 0, "{}", stderr(&output));
+    // Twice the full scale, twice the spectrum (the scale is applied, not ignored).
+    let mut doubled = args.to_vec();
+    doubled.extend(["--full-scale", "0.5"]);
+    let spectrum = |output: &Output| -> f64 {
+        let value: serde_json::Value = serde_json::from_str(&stdout(output)).unwrap();
+        value["signals"][0]["maximax"]
+            .as_array()
+            .map(|a| a.iter().map(|v| v.as_f64().unwrap()).fold(0.0, f64::max))
+            .unwrap_or_else(|| panic!("{value}"))
+    };
+    let twice = beco(&doubled);
+    assert_eq!(code(&twice), 0, "{}", stderr(&twice));
+    let ratio = spectrum(&twice) / spectrum(&output);
+    assert!((ratio - 2.0).abs() < 1e-9, "{ratio}");
+}
+
+#[test]
+fn d18_a_stiffness_of_1e300_is_blamed_on_the_stiffness_spread_too() {
+    let dir = fresh_dir("d18-k");
+    let spec = edited_spec(&dir, "k300.toml", |t| {
+        t.replacen("k = 0.1360e10", "k = 1e300", 1)
+    });
+    let output = beco(&["modes", path_str(&spec)]);
+    assert_eq!(code(&output), 3, "{}", stderr(&output));
+    let message = stderr(&output);
+    assert!(
+        message.contains("k300.toml")
+            && message.contains("the largest ω² is")
+            && message.contains("a spring many orders of magnitude stiffer than the others"),
+        "{message}"
+    );
+}
+
+#[test]
+fn d18_an_output_folder_that_is_the_input_folder_is_named_as_such() {
+    let (dir, recs) = records_folder("d18-out");
+    for command in ["qualify", "batch"] {
+        let mut args = vec![command, path_str(&recs), "--out", path_str(&recs)];
+        if command == "batch" {
+            args.extend(["--spec", SPEC]);
+        }
+        let output = beco(&args);
+        assert_eq!(code(&output), 2, "{}", stderr(&output));
+        assert!(
+            stderr(&output).contains("this output is an input"),
+            "{}",
+            stderr(&output)
+        );
+    }
+    let _ = fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_csv_records_truth_channels_keep_their_units_and_are_not_clipped() {
+    let dir = fresh_dir("truth-units");
+    let csv = dir.join("r.csv");
+    let synth = beco(&["synth", SPEC, "--out", path_str(&csv)]);
+    assert_eq!(code(&synth), 0, "{}", stderr(&synth));
+    let output = beco(&["replay", path_str(&csv), "--format", "json"]);
+    assert_eq!(code(&output), 0, "{}", stderr(&output));
+    let summary: serde_json::Value = serde_json::from_str(&stdout(&output)).unwrap();
+    assert_eq!(summary["problems"], serde_json::json!([]), "{summary}");
+    let mcap = dir.join("r.mcap");
+    let output = beco(&[
+        "replay",
+        path_str(&csv),
+        "--spec",
+        SPEC,
+        "--out",
+        path_str(&mcap),
+    ]);
+    assert_eq!(code(&output), 0, "{}", stderr(&output));
+    let output = beco(&["replay", path_str(&mcap), "--format", "json"]);
+    let summary: serde_json::Value = serde_json::from_str(&stdout(&output)).unwrap();
+    let unit = |name: &str| {
+        summary["channels"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["name"].as_str().unwrap().contains(name))
+            .map(|c| c["unit"].clone())
+    };
+    assert_eq!(unit("truth_torque"), Some(serde_json::json!("in*lb")));
+    assert_eq!(unit("truth_theta43"), Some(serde_json::json!("rad/s^2")));
+    assert_eq!(unit("ch12"), Some(serde_json::json!("g")));
+}
+
+#[test]
+fn qualify_reports_a_records_clipping_as_replay_and_batch_do() {
+    let record = shipped("ranger_ix.mcap");
+    let replay = beco(&["replay", path_str(&record)]);
+    assert!(stdout(&replay).contains("saturated"), "{}", stdout(&replay));
+    let dir = fresh_dir("ix");
+    let output = beco(&[
+        "qualify",
+        path_str(&record),
+        path_str(&shipped("ranger_vi.mcap")),
+        "--out",
+        path_str(&dir.join("q")),
+        "--plots",
+        "none",
+    ]);
+    assert_eq!(code(&output), 0, "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains("ranger_ix.mcap: saturated samples"),
+        "{}",
+        stderr(&output)
+    );
+}
+
+#[test]
+fn simulate_takes_the_torque_deconvolve_wrote() {
+    let dir = fresh_dir("force");
+    let torque = dir.join("torque.csv");
+    let output = beco(&[
+        "deconvolve",
+        path_str(&shipped("ranger_vi.mcap")),
+        "--spec",
+        SPEC,
+        "--out",
+        path_str(&torque),
+    ]);
+    assert_eq!(code(&output), 0, "{}", stderr(&output));
+    let args = [
+        "simulate",
+        "specs/surveyor_final.toml",
+        "--input",
+        "gimbal_block",
+        "--force",
+        path_str(&torque),
+        "--output",
+        "field_joint",
+    ];
+    let output = beco(&args);
+    assert_eq!(code(&output), 0, "{}", stderr(&output));
+    let mut two = args.to_vec();
+    two.extend(["--force-columns", "torque_in_lb,no_such"]);
+    let output = beco(&two);
+    assert_eq!(code(&output), 3, "{}", stderr(&output));
+    assert!(stderr(&output).contains("no column `no_such`"));
+}
+
+#[test]
+fn several_records_with_one_failing_exit_4_with_the_others_done() {
+    let dir = fresh_dir("partial");
+    let bad = dir.join("bad.csv");
+    fs::write(&bad, "time_s,ch12\n0,1\n").unwrap();
+    let output = beco(&[
+        "deconvolve",
+        path_str(&shipped("ranger_vi.mcap")),
+        path_str(&bad),
+        "--spec",
+        SPEC,
+    ]);
+    assert_eq!(code(&output), 4, "{}", stderr(&output));
+    assert!(stdout(&output).contains("ranger_vi.mcap"));
+}
+
+#[test]
+fn d15_qualify_checks_its_options_and_record_count_before_any_record_is_processed() {
+    let dir = fresh_dir("d15-q");
+    let out = path_str(&dir.join("q")).to_string();
+    for (flags, expected) in [
+        (vec!["--q=-1"], "Q"),
+        (vec!["--margin-db", "nan"], "margin NaN dB"),
+        (vec!["--segments", "0"], "segment"),
+        (vec!["flight_data/ranger_vi.mcap"], "--envelope max"),
+    ] {
+        let mut args = vec!["qualify", "--out", &out, "--plots", "none"];
+        args.extend(flags.iter().copied());
+        let output = beco(&args);
+        assert_eq!(code(&output), 2, "{flags:?}: {}", stderr(&output));
+        let message = stderr(&output);
+        assert!(message.contains(expected), "{flags:?}: {message}");
+        assert!(
+            !message.contains("[1/"),
+            "{flags:?}: processed first: {message}"
+        );
+    }
+    let output = beco(&[
+        "qualify",
+        "--out",
+        &out,
+        "--plots",
+        "none",
+        "--shaker-accel",
+        "0.001",
+    ]);
+    assert_eq!(code(&output), 3, "{}", stderr(&output));
+    assert!(stderr(&output).contains("exceeds the shaker limit"));
+}

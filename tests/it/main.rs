@@ -4,6 +4,7 @@
 mod common;
 
 mod batch;
+mod chain_properties;
 mod cli_spec;
 mod cli_synthesis;
 mod deconvolve;
