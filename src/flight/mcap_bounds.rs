@@ -34,7 +34,9 @@ enum Field {
 use Field::{Bytes32, Bytes64, Entries, Fixed, Str, StrMap};
 
 /// The fields of an opcode's record, up to the last one with a length (later fixed fields
-/// are checked by the parser, which fails on a short record without allocating). `None`
+/// are checked by the parser, which fails on a short record without allocating; but the
+/// attachment's CRC is listed: the crate slices up to it unchecked, and a record without
+/// room for it panicked, found by the `mcap` fuzz target). `None`
 /// for records the crate reads without variable fields, or does not know.
 fn layout(opcode: u8) -> Option<&'static [Field]> {
     Some(match opcode {
@@ -52,7 +54,7 @@ fn layout(opcode: u8) -> Option<&'static [Field]> {
             Fixed(8),
             Str,
         ],
-        op::ATTACHMENT => &[Fixed(8), Fixed(8), Str, Str, Bytes64],
+        op::ATTACHMENT => &[Fixed(8), Fixed(8), Str, Str, Bytes64, Fixed(4)],
         op::ATTACHMENT_INDEX => &[Fixed(8), Fixed(8), Fixed(8), Fixed(8), Fixed(8), Str, Str],
         op::STATISTICS => &[
             Fixed(8),

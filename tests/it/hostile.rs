@@ -1188,3 +1188,33 @@ fn d15_qualify_checks_its_options_and_record_count_before_any_record_is_processe
     assert_eq!(code(&output), 3, "{}", stderr(&output));
     assert!(stderr(&output).contains("exceeds the shaker limit"));
 }
+
+/// The input the 20-minute run of the `mcap` fuzz target found (after 107,318
+/// executions): an attachment whose data length leaves no room for its CRC, on which the
+/// mcap crate sliced past the record and panicked (exit 101).
+#[test]
+fn an_attachment_without_room_for_its_crc_is_refused_not_a_panic() {
+    let hex = [
+        "894d434150300d0a010800000000000000000000000000000009410000000000",
+        "000002000000000000000100000000000000060000006d7946696c6518000000",
+        "6170706c69636174696f6e2f6f637465742d73747265616d0300000000000000",
+        "0102082400000000000000001400000000000000000000000000000000000000",
+        "00000000b0c9c46f894d43415000000000100000000000b0c9c46f894d434150",
+        "300d0a",
+    ]
+    .concat();
+    let bytes: Vec<u8> = (0..hex.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap())
+        .collect();
+    let dir = fresh_dir("fuzz-attachment");
+    let path = dir.join("crash.mcap");
+    fs::write(&path, &bytes).unwrap();
+    let output = beco(&["replay", path_str(&path)]);
+    assert_eq!(code(&output), 3, "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains("attachment record"),
+        "{}",
+        stderr(&output)
+    );
+}
