@@ -3,7 +3,7 @@
 //! beside the model's in frequency and damping and in amplitude, and the Hankel
 //! matrix's singular values.
 
-use super::figures::{draw_panels, log_tick_label, Area};
+use super::figures::{chart, draw_panels, log_axis, log_tick_label, style_mesh, tick_label, Area};
 use super::PlotError;
 use crate::modal::pairing::{Pairing, PredictedMode};
 use crate::signal::identify::{Identification, PoleStatus};
@@ -68,20 +68,14 @@ fn stabilization(
 ) -> Result<(), String> {
     let (f_lo, f_hi) = frequency_range(identification, predicted);
     let top = identification.orders.last().copied().unwrap_or(2) as f64 + 2.0;
-    let mut chart = ChartBuilder::on(area)
-        .caption(
-            format!("{title}: stabilization diagram"),
-            ("sans-serif", 15),
-        )
-        .margin(8)
-        .x_label_area_size(36)
-        .y_label_area_size(50)
+    let mut chart = chart(area, format!("{title}: stabilization diagram"))
         .build_cartesian_2d(f_lo..f_hi, 0.0..top)
         .map_err(|e| e.to_string())?;
-    chart
-        .configure_mesh()
+    style_mesh(&mut chart.configure_mesh())
         .x_desc("frequency, Hz")
         .y_desc("model order")
+        .x_label_formatter(&|v| tick_label(*v, f_hi - f_lo))
+        .y_label_formatter(&|v| tick_label(*v, top))
         .light_line_style(WHITE.mix(0.0))
         .draw()
         .map_err(|e| e.to_string())?;
@@ -150,17 +144,14 @@ fn damping(
         .chain(predicted.iter().map(|p| percent(p.damping_ratio)))
         .fold(0.0, f64::max)
         * 1.25;
-    let mut chart = ChartBuilder::on(area)
-        .caption("identified (±1σ) and model modes", ("sans-serif", 15))
-        .margin(8)
-        .x_label_area_size(36)
-        .y_label_area_size(50)
+    let mut chart = chart(area, "identified (±1σ) and model modes")
         .build_cartesian_2d(f_lo..f_hi, 0.0..z_top.max(0.1))
         .map_err(|e| e.to_string())?;
-    chart
-        .configure_mesh()
+    style_mesh(&mut chart.configure_mesh())
         .x_desc("frequency, Hz")
         .y_desc("damping ratio, %")
+        .x_label_formatter(&|v| tick_label(*v, f_hi - f_lo))
+        .y_label_formatter(&|v| tick_label(*v, z_top))
         .draw()
         .map_err(|e| e.to_string())?;
     for pair in &pairing.pairs {
@@ -243,20 +234,13 @@ fn amplitudes(
     } else {
         (1e-6, 1.0)
     };
-    let mut chart = ChartBuilder::on(area)
-        .caption(
-            "amplitude at the first output, window start",
-            ("sans-serif", 15),
-        )
-        .margin(8)
-        .x_label_area_size(36)
-        .y_label_area_size(60)
-        .build_cartesian_2d(f_lo..f_hi, (lo..hi).log_scale())
+    let mut chart = chart(area, "amplitude at the first output, window start")
+        .build_cartesian_2d(f_lo..f_hi, log_axis(lo, hi))
         .map_err(|e| e.to_string())?;
-    chart
-        .configure_mesh()
+    style_mesh(&mut chart.configure_mesh())
         .x_desc("frequency, Hz")
         .y_desc("amplitude (output unit)")
+        .x_label_formatter(&|v| tick_label(*v, f_hi - f_lo))
         .y_label_formatter(&|v| log_tick_label(*v))
         .draw()
         .map_err(|e| e.to_string())?;
@@ -320,16 +304,12 @@ fn singular_values(identification: &Identification, area: &Area<'_>) -> Result<(
         .collect();
     let lo = values.iter().copied().fold(1.0, f64::min) / 2.0;
     let count = values.len().max(1) as f64;
-    let mut chart = ChartBuilder::on(area)
-        .caption("Hankel singular values (relative)", ("sans-serif", 15))
-        .margin(8)
-        .x_label_area_size(36)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..count + 1.0, (lo..2.0).log_scale())
+    let mut chart = chart(area, "Hankel singular values (relative)")
+        .build_cartesian_2d(0.0..count + 1.0, log_axis(lo, 2.0))
         .map_err(|e| e.to_string())?;
-    chart
-        .configure_mesh()
+    style_mesh(&mut chart.configure_mesh())
         .x_desc("index")
+        .x_label_formatter(&|v| tick_label(*v, count))
         .y_label_formatter(&|v| log_tick_label(*v))
         .draw()
         .map_err(|e| e.to_string())?;

@@ -2,7 +2,7 @@
 //! accelerometer and for a strain gauge at each place (log scale), the nodal points of
 //! the in-band modes, and the flown sensors.
 
-use super::figures::{draw_panels, log_tick_label};
+use super::figures::{chart, draw_panels, log_axis, log_tick_label, style_mesh, tick_label};
 use super::{PlacementFigure, PlotError};
 use plotters::prelude::*;
 use std::path::Path;
@@ -42,16 +42,12 @@ pub fn plot_placement(figure: &PlacementFigure<'_>, path: &Path) -> Result<(), P
         (1e-3, 1.0)
     };
     draw_panels(path, 1, |_, area| {
-        let mut chart = ChartBuilder::on(area)
-            .caption(figure.title, ("sans-serif", 16))
-            .margin(8)
-            .x_label_area_size(36)
-            .y_label_area_size(70)
-            .build_cartesian_2d(s_lo..s_hi, (e_lo..e_hi).log_scale())
+        let mut chart = chart(area, figure.title)
+            .build_cartesian_2d(s_lo..s_hi, log_axis(e_lo, e_hi))
             .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
+        style_mesh(&mut chart.configure_mesh())
             .x_desc(figure.station_label.as_str())
+            .x_label_formatter(&|v| tick_label(*v, s_hi - s_lo))
             .y_desc("predicted band-L2 error of the torque")
             .y_label_formatter(&|v| log_tick_label(*v))
             .draw()
