@@ -298,13 +298,7 @@ impl DeconvolutionPlan {
         lambda: Lambda,
         noise_rms: &[f64],
     ) -> Result<Deconvolution, SignalError> {
-        if let Some(bad) = noise_rms.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
-            return Err(SignalError::Value {
-                what: "the expected noise level".into(),
-                value: *bad,
-                requirement: "finite and positive",
-            });
-        }
+        check_expected_noise(noise_rms)?;
         self.solve(noise_free, recorded, lambda, Some(noise_rms), true)
     }
 
@@ -423,13 +417,7 @@ impl DeconvolutionPlan {
                 self.len()
             )));
         }
-        if let Some(bad) = noise_rms.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
-            return Err(SignalError::Value {
-                what: "the expected noise level".into(),
-                value: *bad,
-                requirement: "finite and positive",
-            });
-        }
+        check_expected_noise(noise_rms)?;
         let chosen = self.choose(spectra, recorded, lambda, Some(noise_rms), true);
         let (spectrum, forcing_std) =
             self.forcing_spectrum(&chosen.combined, &chosen.filter, recorded);
@@ -641,6 +629,18 @@ impl DeconvolutionPlan {
         let mut forcing = self.fft.inverse(&forcing_spectrum);
         forcing.truncate(recorded);
         Ok(forcing)
+    }
+}
+
+/// The noise levels an expected deconvolution is given: each finite and positive.
+fn check_expected_noise(noise_rms: &[f64]) -> Result<(), SignalError> {
+    match noise_rms.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
+        Some(bad) => Err(SignalError::Value {
+            what: "the expected noise level".into(),
+            value: *bad,
+            requirement: "finite and positive",
+        }),
+        None => Ok(()),
     }
 }
 

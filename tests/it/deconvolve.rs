@@ -530,4 +530,8 @@ fn expected_recovery_is_the_mean_over_noise_realizations() {
     assert!(plan
         .run_expected(&[&clean], m, Lambda::Gcv, &[0.0])
         .is_err());
+    let spectrum = plan.spectrum(&clean).unwrap();
+    assert!(plan
+        .expected_forcing(&[&spectrum], m, Lambda::Gcv, &[f64::NAN])
+        .is_err());
 }
