@@ -3,7 +3,8 @@
 The Python face of the Rust library ``beco`` (NASA/JPL TM 33-277): free-free modes of
 lumped torsional spring-mass models, frequency responses and exact modal transients,
 flight records (MCAP, WAV, CSV), the regularized FFT deconvolution that recovers the
-BECO torque, and shock response spectra. numpy arrays in and out; the numerical work
+BECO torque, the modes records show against the model's (:func:`identify`), the model
+updated to them (:func:`update`), and shock response spectra. numpy arrays in and out; the numerical work
 runs with the GIL released.
 
 Conventions are the library's: the memorandum's units unless a spec says otherwise
@@ -40,22 +41,53 @@ from ._beco import (
 
 __version__ = _beco.__version__
 
+from ._identify import (
+    FreeDecay,
+    Identifiability,
+    IdentifiedModes,
+    Identification,
+    Matches,
+    ModelModesNotShown,
+    Pairing,
+    Parameters,
+    PooledModes,
+    RecordIdentification,
+    Update,
+    identify,
+    identify_free_decay,
+    update,
+)
+
 __all__ = [
     "BecoError",
     "Deconvolution",
     "FlightError",
+    "FreeDecay",
+    "Identifiability",
+    "IdentifiedModes",
+    "Identification",
+    "Matches",
     "ModalError",
     "Model",
     "ModelError",
+    "ModelModesNotShown",
     "Modes",
+    "Pairing",
+    "Parameters",
     "PipelineError",
+    "PooledModes",
     "Record",
+    "RecordIdentification",
     "ResponseError",
     "ShockError",
     "SignalError",
+    "Update",
     "deconvolve",
+    "identify",
+    "identify_free_decay",
     "read_record",
     "srs",
+    "update",
 ]
 
 # --------------------------------------------------------------------------- SRS

@@ -80,3 +80,17 @@ def read_record(path: _Path, channels: Optional[Sequence[str]] = None,
                 full_scale: Optional[float] = None, start_time: float = 0.0) -> Record: ...
 def deconvolve(record: Record, model: Model, input: str, output: Sequence[str], lam: str,
                band: Tuple[float, float], end: str, per_channel: bool, onset_sigma: float) -> dict: ...
+def identify(records: Sequence[Union[str, Record]], model: Model, input: str,
+             window: Optional[Tuple[float, float]], band: Tuple[float, float], per_channel: bool,
+             max_order: int, min_significance: float, channels: Optional[Sequence[str]],
+             full_scale: Optional[float]) -> Tuple[List[Tuple[str, Optional[str], Optional[BecoError]]], str]:
+    """Per record (name, the JSON of ``beco identify`` for it or None, the error or None),
+    and the JSON of the modes pooled over the records identified."""
+def identify_free_decay(signals: npt.NDArray[np.float64], sr: float, band: Tuple[float, float],
+                        max_order: int, min_significance: float) -> str:
+    """The JSON of the identification of a free decay (columns: outputs)."""
+def update(model: Model, records: Sequence[Union[str, Record]], modes: Optional[Tuple[str, str]],
+           vary_springs: Optional[str], vary_inertia: Optional[str], damping: Optional[str],
+           prior_pct: Optional[float]) -> Tuple[str, str]:
+    """(the JSON of ``beco update --format json`` with the identifications, pooled modes,
+    targets, modes left out and record hashes; the updated spec's text)."""

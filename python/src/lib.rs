@@ -1,7 +1,8 @@
 //! `beco._beco`: the native layer of the Python package `beco`.
 //!
 //! A thin layer over the library's entry points (spec loading, the modal solve, FRF and
-//! transient plans, record reading, the recovery chain, SRS plans): it converts numpy
+//! transient plans, record reading, the recovery chain, SRS plans, identification and
+//! updating (`identify.rs`)): it converts numpy
 //! arrays in and out, releases the GIL for the numerical work, and raises the library's
 //! errors as Python exceptions with the same messages. The Python-facing signatures,
 //! option names and docs live in `beco/__init__.py`.
@@ -23,6 +24,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+
+mod identify;
 
 create_exception!(
     beco,
@@ -114,15 +117,59 @@ raise_as! {
 impl Raise for PipelineError {
     fn raise(self) -> PyErr {
         let text = message(&self);
-        match self {
-            PipelineError::Model(_) => ModelError::new_err(text),
-            PipelineError::Modal(_) => ModalError::new_err(text),
-            PipelineError::Response(_) => ResponseError::new_err(text),
-            PipelineError::Flight(_) => FlightError::new_err(text),
-            PipelineError::Signal(_) => SignalError::new_err(text),
-            PipelineError::Shock(_) => ShockError::new_err(text),
-            _ => PipelineError_::new_err(text),
+        pipeline_error(&self, text)
+    }
+}
+
+/// `error` as the exception class of its kind, with `text`.
+fn pipeline_error(error: &PipelineError, text: String) -> PyErr {
+    match error {
+        PipelineError::Model(_) => ModelError::new_err(text),
+        PipelineError::Modal(_) => ModalError::new_err(text),
+        PipelineError::Response(_) => ResponseError::new_err(text),
+        PipelineError::Flight(_) => FlightError::new_err(text),
+        PipelineError::Signal(_) => SignalError::new_err(text),
+        PipelineError::Shock(_) => ShockError::new_err(text),
+        _ => PipelineError_::new_err(text),
+    }
+}
+
+/// An error of one record, named by it as the command line names it (`path: ...`).
+struct InRecord {
+    source: String,
+    error: Box<PipelineError>,
+}
+
+impl InRecord {
+    fn new(source: String, error: PipelineError) -> InRecord {
+        InRecord {
+            source,
+            error: Box::new(error),
         }
+    }
+}
+
+impl Raise for InRecord {
+    fn raise(self) -> PyErr {
+        let text = message(&self.error);
+        let text = if text.starts_with(&self.source) {
+            text
+        } else {
+            format!("{}: {text}", self.source)
+        };
+        pipeline_error(&self.error, text)
+    }
+}
+
+impl Raise for beco::update::UpdateError {
+    fn raise(self) -> PyErr {
+        PipelineError::from(self).raise()
+    }
+}
+
+impl Raise for beco::update::measured::MeasuredError {
+    fn raise(self) -> PyErr {
+        PipelineError_::new_err(message(&self))
     }
 }
 
@@ -769,5 +816,8 @@ fn _beco(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(srs_peaks, m)?)?;
     m.add_function(wrap_pyfunction!(read_record, m)?)?;
     m.add_function(wrap_pyfunction!(deconvolve, m)?)?;
+    m.add_function(wrap_pyfunction!(identify::identify_records, m)?)?;
+    m.add_function(wrap_pyfunction!(identify::identify_free_decay, m)?)?;
+    m.add_function(wrap_pyfunction!(identify::update_model, m)?)?;
     Ok(())
 }

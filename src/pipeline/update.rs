@@ -502,9 +502,38 @@ pub fn targets_from_pooled(pooled: &[PooledMode], flights: &[&str]) -> Vec<Modal
         .collect()
 }
 
-/// Writes the updated spec (atomically) and checks that it loads
-/// back; returns its text. `spec_path` is recorded as where it came from, `records` as
-/// what it was updated from.
+/// The updated spec's text: the original's with the new values, the measured modes as
+/// `[reference]` and the provenance and posterior as `[update]` (`spec_path` recorded as
+/// where it came from, `records` as what it was updated from), checked to load back
+/// (named `origin` in the error if it does not).
+pub fn updated_spec_text(
+    model: &Model,
+    spec_path: &str,
+    result: &Update,
+    records: Vec<RecordHash>,
+    origin: &str,
+) -> Result<String, PipelineError> {
+    let provenance = Provenance {
+        by: format!("beco {}", env!("CARGO_PKG_VERSION")),
+        date: crate::io::utc_date(),
+        from_spec: spec_path.to_string(),
+        from_spec_sha256: crate::io::sha256_hex(model.spec_text().as_bytes()),
+        records,
+    };
+    let text = write::updated_spec(model.spec_text(), model, result, &provenance)
+        .map_err(UpdateError::from)?;
+    // A spec that does not load back is a bug of the writer, reported as such.
+    crate::model::Model::from_spec_str(&text, origin, Default::default()).map_err(|e| {
+        UpdateError::from(write::WriteError::Layout {
+            origin: origin.to_string(),
+            message: format!("the updated spec does not load back (a bug in beco update): {e}"),
+        })
+    })?;
+    Ok(text)
+}
+
+/// Writes the updated spec ([`updated_spec_text`]) to `out`, atomically; returns its
+/// text.
 pub fn write_spec(
     model: &Model,
     spec_path: &Path,
@@ -512,23 +541,13 @@ pub fn write_spec(
     records: Vec<RecordHash>,
     out: &Path,
 ) -> Result<String, PipelineError> {
-    let provenance = Provenance {
-        by: format!("beco {}", env!("CARGO_PKG_VERSION")),
-        date: crate::io::utc_date(),
-        from_spec: spec_path.display().to_string(),
-        from_spec_sha256: crate::io::sha256_hex(model.spec_text().as_bytes()),
+    let text = updated_spec_text(
+        model,
+        &spec_path.display().to_string(),
+        result,
         records,
-    };
-    let text = write::updated_spec(model.spec_text(), model, result, &provenance)
-        .map_err(UpdateError::from)?;
-    // A spec that does not load back is a bug of the writer, reported as such.
-    crate::model::Model::from_spec_str(&text, &out.display().to_string(), Default::default())
-        .map_err(|e| {
-            UpdateError::from(write::WriteError::Layout {
-                origin: out.display().to_string(),
-                message: format!("the updated spec does not load back (a bug in beco update): {e}"),
-            })
-        })?;
+        &out.display().to_string(),
+    )?;
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| PipelineError::io(dir, e))?;
     }

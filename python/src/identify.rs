@@ -1,0 +1,402 @@
+//! `beco.identify`, `beco.identify_free_decay` and `beco.update`: the modes records
+//! show, paired with a model's, and the model updated to them, driven as `beco identify`
+//! and `beco update` drive the library. Results cross to Python as the JSON the command
+//! line prints (`beco/__init__.py` makes numpy arrays of them).
+
+use super::{raise, InRecord, Model, Raise, Record};
+use beco::flight::{self, FlightRecord, ReadOptions};
+use beco::model::RecordHash;
+use beco::pipeline::identify::{
+    pool, FlightIdentification, IdentificationOptions, Identifier, IdentifyOutputs, Window,
+};
+use beco::pipeline::update::{to_json, updated_spec_text, DampingChoice, Updater, Vary};
+use beco::pipeline::{PipelineError, RecoveryOptions};
+use beco::signal::identify::IdentifyOptions;
+use beco::update::{measured, UpdateOptions};
+use numpy::PyReadonlyArray2;
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+
+/// A record to identify: a file to read, or a record read (or built) already.
+enum Source<'a> {
+    File(PathBuf),
+    Read(&'a FlightRecord),
+}
+
+/// Each item a `Record` or a path.
+fn sources<'a>(items: &'a [Bound<'_, PyAny>]) -> PyResult<Vec<Source<'a>>> {
+    items
+        .iter()
+        .map(|item| match item.cast::<Record>() {
+            Ok(record) => Ok(Source::Read(&record.get().record)),
+            Err(_) => Ok(Source::File(item.extract::<PathBuf>()?)),
+        })
+        .collect()
+}
+
+impl Source<'_> {
+    /// The path, or the record's source, as errors and results name it.
+    fn name(&self) -> String {
+        match self {
+            Source::File(path) => path.display().to_string(),
+            Source::Read(record) => record.source.clone(),
+        }
+    }
+
+    /// Reads (if a file) and identifies the record; a record without a flight name is
+    /// named by its file stem, as `beco identify` names it.
+    fn identify(
+        &self,
+        identifier: &Identifier,
+        options: &ReadOptions,
+    ) -> Result<FlightIdentification, InRecord> {
+        let in_record = |error: PipelineError| InRecord::new(self.name(), error);
+        let owned;
+        let record = match self {
+            Source::File(path) => {
+                owned = flight::read_record(path, options).map_err(|e| in_record(e.into()))?;
+                &owned
+            }
+            Source::Read(record) => *record,
+        };
+        let mut flight = identifier.identify(record).map_err(in_record)?;
+        if record.flight.flight.is_none() {
+            flight.record = Path::new(&record.source)
+                .file_stem()
+                .map_or_else(|| "record".into(), |s| s.to_string_lossy().into_owned());
+        }
+        Ok(flight)
+    }
+
+    /// The SHA-256 of the file (a record read from a file still there: of that file;
+    /// a record built in memory: of its samples, each channel's f64 little-endian in
+    /// channel order), for the updated spec's provenance.
+    fn hash(&self) -> Result<RecordHash, PipelineError> {
+        let bytes = match self {
+            Source::File(path) => std::fs::read(path).map_err(|e| PipelineError::io(path, e))?,
+            Source::Read(record) => std::fs::read(&record.source).unwrap_or_else(|_| {
+                record
+                    .channels
+                    .iter()
+                    .flat_map(|c| c.values.iter().flat_map(|v| v.to_le_bytes()))
+                    .collect()
+            }),
+        };
+        Ok(RecordHash {
+            path: self.name(),
+            sha256: beco::io::sha256_hex(&bytes),
+        })
+    }
+}
+
+/// One record's identification as `beco identify --format json` prints it, with the
+/// table of identified against model modes beside.
+fn flight_json(flight: &FlightIdentification, path: String) -> Value {
+    let mut value = serde_json::to_value(flight).unwrap_or_default();
+    value["path"] = json!(path);
+    value["comparisons"] = serde_json::to_value(flight.comparisons()).unwrap_or_default();
+    value
+}
+
+fn check_band(name: &str, (lo, hi): (f64, f64)) -> PyResult<()> {
+    if lo >= 0.0 && hi > lo && !hi.is_nan() {
+        Ok(())
+    } else {
+        Err(PyValueError::new_err(format!(
+            "{name} ({lo}, {hi}): give (lo, hi), 0 ≤ lo < hi"
+        )))
+    }
+}
+
+/// The options of `beco identify`, checked as it checks its flags.
+fn identification_options(
+    window: Option<(f64, f64)>,
+    band: (f64, f64),
+    per_channel: bool,
+    max_order: usize,
+    min_significance: f64,
+) -> PyResult<IdentificationOptions> {
+    check_band("band", band)?;
+    let window = match window {
+        None => Window::Detected,
+        Some(w) => {
+            check_band("window", w)?;
+            Window::Given {
+                start_s: w.0,
+                end_s: w.1,
+            }
+        }
+    };
+    if max_order < 2 {
+        return Err(PyValueError::new_err(format!(
+            "max_order {max_order}: at least 2"
+        )));
+    }
+    if !(min_significance.is_finite() && min_significance >= 0.0) {
+        return Err(PyValueError::new_err(format!(
+            "min_significance {min_significance}: a number, 0 or more"
+        )));
+    }
+    Ok(IdentificationOptions {
+        window,
+        outputs: if per_channel {
+            IdentifyOutputs::PerChannel
+        } else {
+            IdentifyOutputs::Joints
+        },
+        identify: IdentifyOptions {
+            band_hz: band,
+            max_order,
+            min_significance,
+            ..IdentifyOptions::default()
+        },
+        ..IdentificationOptions::default()
+    })
+}
+
+/// The read options of `beco identify`: the spec's sensors, `channels`, `full_scale`.
+fn read_options(
+    model: &beco::Model,
+    channels: Option<Vec<String>>,
+    full_scale: Option<f64>,
+) -> PyResult<ReadOptions> {
+    if let Some(fs) = full_scale.filter(|fs| !(fs.is_finite() && *fs > 0.0)) {
+        return Err(PyValueError::new_err(format!(
+            "full_scale {fs}: must be a positive number of g"
+        )));
+    }
+    let mut options = ReadOptions::for_sensors(model);
+    if let Some(names) = channels {
+        options.channel_names = names.iter().map(|n| n.trim().to_string()).collect();
+        options.dataset_names = options.channel_names.clone();
+    }
+    options.full_scale_g = full_scale;
+    Ok(options)
+}
+
+/// A record's name, and its identification (JSON) or its error.
+type RecordResult = (String, Option<String>, Option<PyErr>);
+
+/// Identifies each record with `model` as `beco identify` does: for each record its
+/// name and either its identification (JSON) or the error; and the modes pooled over
+/// the records identified (JSON).
+#[pyfunction]
+#[pyo3(name = "identify", signature = (records, model, input, window, band, per_channel, max_order, min_significance, channels, full_scale))]
+#[allow(clippy::too_many_arguments)]
+pub fn identify_records(
+    py: Python<'_>,
+    records: Vec<Bound<'_, PyAny>>,
+    model: &Model,
+    input: &str,
+    window: Option<(f64, f64)>,
+    band: (f64, f64),
+    per_channel: bool,
+    max_order: usize,
+    min_significance: f64,
+    channels: Option<Vec<String>>,
+    full_scale: Option<f64>,
+) -> PyResult<(Vec<RecordResult>, String)> {
+    let options = identification_options(window, band, per_channel, max_order, min_significance)?;
+    let reading = read_options(&model.model, channels, full_scale)?;
+    let sources = sources(&records)?;
+    let recovery = RecoveryOptions {
+        input: input.to_string(),
+        ..RecoveryOptions::default()
+    };
+    let (results, pooled) = py
+        .detach(|| {
+            let identifier = Identifier::new(&model.model, recovery, options)?;
+            let results: Vec<_> = sources
+                .iter()
+                .map(|s| s.identify(&identifier, &reading))
+                .collect();
+            let flights: Vec<FlightIdentification> = results
+                .iter()
+                .filter_map(|r| r.as_ref().ok())
+                .cloned()
+                .collect();
+            let pooled = serde_json::to_string(&pool(&flights)).unwrap_or_default();
+            Ok::<_, PipelineError>((results, pooled))
+        })
+        .map_err(Raise::raise)?;
+    let rows = sources
+        .iter()
+        .zip(results)
+        .map(|(source, result)| match result {
+            Ok(flight) => (
+                source.name(),
+                Some(flight_json(&flight, source.name()).to_string()),
+                None,
+            ),
+            Err(error) => (source.name(), None, Some(error.raise())),
+        })
+        .collect();
+    Ok((rows, pooled))
+}
+
+/// The modes of a free decay, each column of `signals` an output sampled at `sr` Hz
+/// (`beco::signal::identify`), as JSON.
+#[pyfunction]
+#[pyo3(signature = (signals, sr, band, max_order, min_significance))]
+pub fn identify_free_decay(
+    py: Python<'_>,
+    signals: PyReadonlyArray2<'_, f64>,
+    sr: f64,
+    band: (f64, f64),
+    max_order: usize,
+    min_significance: f64,
+) -> PyResult<String> {
+    if !(sr.is_finite() && sr > 0.0) {
+        return Err(PyValueError::new_err(format!(
+            "sr {sr}: the sample rate must be finite and positive, Hz"
+        )));
+    }
+    let options = identification_options(None, band, false, max_order, min_significance)?;
+    let columns = super::columns(&signals);
+    let identification = py
+        .detach(|| {
+            let views: Vec<&[f64]> = columns.iter().map(Vec::as_slice).collect();
+            beco::signal::identify::identify(&views, 1.0 / sr, &options.identify)
+        })
+        .map_err(Raise::raise)?;
+    Ok(serde_json::to_string(&identification).unwrap_or_default())
+}
+
+/// What `update` varies, as `beco update`'s flags give it.
+fn vary(
+    springs: Option<&str>,
+    inertias: Option<&str>,
+    damping: Option<&str>,
+    prior_pct: Option<f64>,
+) -> PyResult<Vary> {
+    let damping = match damping {
+        None => DampingChoice::FromSpec,
+        Some(text) => DampingChoice::parse(text).ok_or_else(|| {
+            PyValueError::new_err(format!("damping `{text}`: uniform, per-mode or none"))
+        })?,
+    };
+    Ok(Vary {
+        damping,
+        prior_pct,
+        ..Vary::from_lists(springs, inertias)
+    })
+}
+
+/// Updates `model` against a measured-mode table (`modes`: its CSV text and where it
+/// came from) or the modes identified in `records`, as `beco update` does: the update
+/// (JSON, as `beco update --format json` prints it, with the identifications, pooled
+/// modes, targets, what was left out and the records' hashes) and the updated spec's
+/// text.
+#[pyfunction]
+#[pyo3(name = "update", signature = (model, records, modes, vary_springs, vary_inertia, damping, prior_pct))]
+#[allow(clippy::too_many_arguments)]
+pub fn update_model(
+    py: Python<'_>,
+    model: &Model,
+    records: Vec<Bound<'_, PyAny>>,
+    modes: Option<(String, String)>,
+    vary_springs: Option<&str>,
+    vary_inertia: Option<&str>,
+    damping: Option<&str>,
+    prior_pct: Option<f64>,
+) -> PyResult<(String, String)> {
+    let vary = vary(vary_springs, vary_inertia, damping, prior_pct)?;
+    let sources = sources(&records)?;
+    let updater = py
+        .detach(|| Updater::new(&model.model, &vary, UpdateOptions::default()))
+        .map_err(Raise::raise)?;
+    let (extra, result, hashes) = match &modes {
+        Some((text, origin)) => from_table(py, &updater, text, origin)?,
+        None => from_records(py, &updater, &sources)?,
+    };
+    let spec = &model.model;
+    let text = raise(updated_spec_text(
+        spec,
+        spec.origin(),
+        &result,
+        hashes.clone(),
+        &format!("{} (updated)", spec.origin()),
+    ))?;
+    let mut value = to_json(&result);
+    if let Value::Object(extra) = extra {
+        for (key, v) in extra {
+            value[key] = v;
+        }
+    }
+    value["records"] = serde_json::to_value(&hashes).unwrap_or_default();
+    Ok((value.to_string(), text))
+}
+
+type Updated = (Value, beco::update::Update, Vec<RecordHash>);
+
+/// The update against a measured-mode table; the modes left out (`left_out`).
+fn from_table(py: Python<'_>, updater: &Updater, text: &str, origin: &str) -> PyResult<Updated> {
+    let measured = raise(measured::read_csv(text, origin))?;
+    let (targets, unpaired) = updater.pair_measured(&measured);
+    let left_out: Vec<String> = unpaired
+        .iter()
+        .map(|(m, reason)| {
+            format!(
+                "{origin}: measured mode {:.3} Hz ({}) is left out: {reason}",
+                m.frequency_hz, m.source
+            )
+        })
+        .collect();
+    let result = py
+        .detach(|| updater.update(&targets))
+        .map_err(Raise::raise)?;
+    let hash = RecordHash {
+        path: origin.to_string(),
+        sha256: beco::io::sha256_hex(text.as_bytes()),
+    };
+    let value = json!({"targets": targets, "left_out": left_out});
+    Ok((value, result, vec![hash]))
+}
+
+/// The update against the modes identified in the records (identified as `beco update
+/// --records` does, with the default options); the identifications, pooled modes,
+/// targets and what was left out.
+fn from_records(py: Python<'_>, updater: &Updater, sources: &[Source<'_>]) -> PyResult<Updated> {
+    if sources.is_empty() {
+        return Err(PyValueError::new_err(
+            "give records (paths, beco.Record objects or arrays) or modes (a measured-mode table)",
+        ));
+    }
+    let model = updater.model();
+    let done = py.detach(|| {
+        let identifier = Identifier::new(
+            model,
+            RecoveryOptions::default(),
+            IdentificationOptions::default(),
+        )
+        .map_err(|error| InRecord::new(model.origin().to_string(), error))?;
+        let flights = sources
+            .iter()
+            .map(|s| s.identify(&identifier, &ReadOptions::default()))
+            .collect::<Result<Vec<_>, InRecord>>()?;
+        let update = updater
+            .update_from_flights(flights)
+            .map_err(|e| InRecord::new(format!("{}: update", model.origin()), e.into()))?;
+        let hashes = sources
+            .iter()
+            .map(|s| s.hash().map_err(|error| InRecord::new(s.name(), error)))
+            .collect::<Result<Vec<_>, InRecord>>()?;
+        Ok::<_, InRecord>((update, hashes))
+    });
+    let (update, hashes) = done.map_err(Raise::raise)?;
+    let flights: Vec<Value> = update
+        .flights
+        .iter()
+        .zip(sources)
+        .map(|(f, s)| flight_json(f, s.name()))
+        .collect();
+    let value = json!({
+        "flights": flights,
+        "pooled": update.pooled,
+        "targets": update.targets,
+        "left_out": update.left_out,
+    });
+    Ok((value, update.update, hashes))
+}
