@@ -47,7 +47,7 @@ fn write_signal(x: &[f64]) {
 /// compare its values with.
 fn write_spectrum(srs: &Srs) {
     let mut text = String::from("frequency_hz,absacc\n");
-    for (f, v) in srs.freq_hz.iter().zip(srs.absacc.overall.maximax()) {
+    for (f, v) in srs.frequency_hz.iter().zip(srs.absacc.overall.maximax()) {
         let _ = writeln!(text, "{f},{v:e}");
     }
     beco::io::write_bytes(&target_file("srs_bench_rust.csv"), text.as_bytes())
@@ -57,14 +57,14 @@ fn write_spectrum(srs: &Srs) {
 fn srs(c: &mut Criterion) {
     let x = signal();
     write_signal(&x);
-    let freq_hz = octave_frequencies(10.0, 2000.0, 12).expect("frequencies");
+    let frequency_hz = octave_frequencies(10.0, 2000.0, 12).expect("frequencies");
     // 2 kHz has 5 points per cycle at 10 kHz: accept it without upsampling, as the
     // per-frequency lfilter loop it is compared with does.
     let options = SrsOptions {
         min_points_per_cycle: 5.0,
         ..SrsOptions::default()
     };
-    let plan = SrsPlan::new(&freq_hz, DT_S, &options).expect("plan");
+    let plan = SrsPlan::new(&frequency_hz, DT_S, &options).expect("plan");
     assert_eq!(plan.upsampling(), 1);
     write_spectrum(&plan.run(&x).expect("run"));
     let one_thread = rayon::ThreadPoolBuilder::new()
@@ -73,7 +73,7 @@ fn srs(c: &mut Criterion) {
         .expect("thread pool");
     let mut group = c.benchmark_group("srs");
     group.sample_size(10);
-    group.throughput(Throughput::Elements((SAMPLES * freq_hz.len()) as u64));
+    group.throughput(Throughput::Elements((SAMPLES * frequency_hz.len()) as u64));
     group.bench_function("1e6_samples_92_freqs_all_cores", |b| {
         b.iter(|| black_box(plan.run(black_box(&x)).expect("run")))
     });

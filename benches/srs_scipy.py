@@ -40,9 +40,9 @@ def smallwood_absacc(q, dt, wn):
     return np.array([1.0 - sp, 2.0 * (sp - c), e * e - sp]), np.array([1.0, -2.0 * c, e * e])
 
 
-def scipy_loop(x, dt, freq_hz):
-    out = np.empty(len(freq_hz))
-    for j, f in enumerate(freq_hz):
+def scipy_loop(x, dt, frequency_hz):
+    out = np.empty(len(frequency_hz))
+    for j, f in enumerate(frequency_hz):
         b, a = smallwood_absacc(Q, dt, 2.0 * np.pi * f)
         y = sps.lfilter(b, a, x)
         out[j] = max(y.max(), -y.min())
@@ -71,15 +71,15 @@ def main():
     data = np.loadtxt(TARGET / "srs_bench_signal.csv", delimiter=",", skiprows=1)
     t, x = data[:, 0], data[:, 1]
     dt = (t[-1] - t[0]) / (len(t) - 1)
-    freq_hz = 10.0 * 2.0 ** (np.arange(92) / 12.0)
+    frequency_hz = 10.0 * 2.0 ** (np.arange(92) / 12.0)
     rust = np.loadtxt(TARGET / "srs_bench_rust.csv", delimiter=",", skiprows=1)
-    assert np.allclose(rust[:, 0], freq_hz)
+    assert np.allclose(rust[:, 0], frequency_hz)
     rust_all = criterion_median_s("1e6_samples_92_freqs_all_cores")
     rust_one = criterion_median_s("1e6_samples_92_freqs_one_core")
-    print(f"signal: {len(x)} samples, dt {dt:g} s; {len(freq_hz)} frequencies, Q {Q:g}")
+    print(f"signal: {len(x)} samples, dt {dt:g} s; {len(frequency_hz)} frequencies, Q {Q:g}")
     print(f"rust (criterion median): all cores {rust_all * 1e3:.1f} ms, one core {rust_one * 1e3:.1f} ms")
 
-    scipy_s, scipy_srs = best_of(lambda: scipy_loop(x, dt, freq_hz))
+    scipy_s, scipy_srs = best_of(lambda: scipy_loop(x, dt, frequency_hz))
     print(
         f"scipy lfilter loop (absacc, one core): {scipy_s * 1e3:.0f} ms; "
         f"rust is {scipy_s / rust_one:.1f}x faster on one core, {scipy_s / rust_all:.1f}x on all; "
@@ -91,7 +91,7 @@ def main():
         print("pyyeti not installed: skipped")
         return
     for parallel in ("no", "yes"):
-        run = lambda: yeti.srs(x, 1.0 / dt, freq_hz, Q, rolloff=None, time="total", parallel=parallel)
+        run = lambda: yeti.srs(x, 1.0 / dt, frequency_hz, Q, rolloff=None, time="total", parallel=parallel)
         yeti_s, yeti_srs = best_of(run)
         print(
             f"pyyeti srs.srs (parallel={parallel!r}): {yeti_s * 1e3:.0f} ms; "

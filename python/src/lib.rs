@@ -210,7 +210,7 @@ fn srs_peaks<'py>(
     min_points_per_cycle: f64,
     upsample: bool,
 ) -> PyResult<(Matrix<'py>, Matrix<'py>, usize)> {
-    let freq_hz = freq.as_slice()?.to_vec();
+    let frequency_hz = freq.as_slice()?.to_vec();
     let mut signals = columns(&signals);
     if prepend_zero {
         for s in &mut signals {
@@ -231,7 +231,7 @@ fn srs_peaks<'py>(
     let interval = interval.to_string();
     let (positive, negative, upsampling) = py
         .detach(move || {
-            let plan = SrsPlan::new(&freq_hz, 1.0 / sr, &options)?;
+            let plan = SrsPlan::new(&frequency_hz, 1.0 / sr, &options)?;
             let mut positive = Vec::with_capacity(signals.len());
             let mut negative = Vec::with_capacity(signals.len());
             for signal in &signals {
@@ -447,9 +447,9 @@ impl Model {
         let output = self.output(output, quantity)?;
         let damping = damping(&self.model, zeta);
         let frf = raise(Frf::new(&self.model, &self.modes, input, output, &damping))?;
-        let freq_hz = freq.as_slice()?.to_vec();
+        let frequency_hz = freq.as_slice()?.to_vec();
         let values = py
-            .detach(move || frf.eval_many(&freq_hz))
+            .detach(move || frf.eval_many(&frequency_hz))
             .map_err(Raise::raise)?;
         let values: Vec<numpy::Complex64> = values
             .into_iter()

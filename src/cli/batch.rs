@@ -123,10 +123,10 @@ pub fn run(args: Args) -> Result<()> {
         .as_ref()
         .map(|p| load_model(p, false))
         .transpose()?;
-    let srs_freq_hz = octave_frequencies(args.srs_fmin, args.srs_fmax, args.srs_octave)?;
+    let srs_frequency_hz = octave_frequencies(args.srs_fmin, args.srs_fmax, args.srs_octave)?;
     let options = BatchOptions {
         recovery: args.deconvolution.options(&args.output)?,
-        srs_freq_hz,
+        srs_frequency_hz,
         srs_q: args.q,
         target_input: args.target_input.clone(),
         target_field: args.target_field.clone(),

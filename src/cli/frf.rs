@@ -68,8 +68,8 @@ pub fn run(args: Args) -> Result<()> {
     let output = resolve_output(&model, &args.output, args.quantity)?;
     let damping = damping_with_override(&model, args.zeta);
     let frf = Frf::new(&model, &modes, input, output, &damping)?;
-    let freq_hz = grid(&args, frf.is_finite_at_zero())?;
-    let values = frf.eval_many(&freq_hz)?;
+    let frequency_hz = grid(&args, frf.is_finite_at_zero())?;
+    let values = frf.eval_many(&frequency_hz)?;
     let unit = frf_unit(&model, output);
     let title = format!(
         "{} {} per torque at {}",
@@ -78,17 +78,17 @@ pub fn run(args: Args) -> Result<()> {
         model.joints[input].id
     );
     let text = match args.format {
-        Format::Table => table(&model, &title, &unit, &damping, &freq_hz, &values),
+        Format::Table => table(&model, &title, &unit, &damping, &frequency_hz, &values),
         Format::Json => {
-            let value = to_json(&model, &args, output, &unit, &damping, &freq_hz, &values);
+            let value = to_json(&model, &args, output, &unit, &damping, &frequency_hz, &values);
             serde_json::to_string_pretty(&value)? + "\n"
         }
-        Format::Csv => csv(&freq_hz, &values),
+        Format::Csv => csv(&frequency_hz, &values),
     };
     print!("{text}");
     if let Some(path) = &args.plot {
         beco::plot::plot_frf(
-            &freq_hz,
+            &frequency_hz,
             &values,
             &title,
             &unit,
@@ -195,7 +195,7 @@ fn table(
     title: &str,
     unit: &str,
     damping: &Damping,
-    freq_hz: &[f64],
+    frequency_hz: &[f64],
     values: &[c64],
 ) -> String {
     let mut out = String::new();
@@ -208,9 +208,9 @@ fn table(
     let _ = writeln!(
         out,
         "{:>10} {:>14} {:>14} {:>14} {:>10}",
-        "freq_hz", "real", "imag", "magnitude", "phase_deg"
+        "frequency_hz", "real", "imag", "magnitude", "phase_deg"
     );
-    for (f, v) in freq_hz.iter().zip(values) {
+    for (f, v) in frequency_hz.iter().zip(values) {
         let _ = writeln!(
             out,
             "{f:>10.3} {:>14.6e} {:>14.6e} {:>14.6e} {:>10.2}",
@@ -223,9 +223,9 @@ fn table(
     out
 }
 
-fn csv(freq_hz: &[f64], values: &[c64]) -> String {
-    let mut out = String::from("freq_hz,real,imag,magnitude,phase_deg\n");
-    for (f, v) in freq_hz.iter().zip(values) {
+fn csv(frequency_hz: &[f64], values: &[c64]) -> String {
+    let mut out = String::from("frequency_hz,real,imag,magnitude,phase_deg\n");
+    for (f, v) in frequency_hz.iter().zip(values) {
         let _ = writeln!(
             out,
             "{f},{:e},{:e},{:e},{}",
@@ -244,15 +244,15 @@ fn to_json(
     output: Output,
     unit: &str,
     damping: &Damping,
-    freq_hz: &[f64],
+    frequency_hz: &[f64],
     values: &[c64],
 ) -> serde_json::Value {
-    let points: Vec<serde_json::Value> = freq_hz
+    let points: Vec<serde_json::Value> = frequency_hz
         .iter()
         .zip(values)
         .map(|(f, v)| {
             json!({
-                "freq_hz": f,
+                "frequency_hz": f,
                 "real": v.re,
                 "imag": v.im,
                 "magnitude": v.norm(),

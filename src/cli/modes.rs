@@ -232,7 +232,7 @@ fn table(
     let _ = write!(
         out,
         "{:>5} {:>8} {:>11} {:>10}",
-        "mode", "elastic", "freq_hz", "gen_mass"
+        "mode", "elastic", "frequency_hz", "gen_mass"
     );
     for (h, width) in headings.iter().zip(&widths) {
         let _ = write!(out, "  {h:>width$}");

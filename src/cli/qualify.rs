@@ -160,8 +160,8 @@ pub fn run(args: Args) -> Result<()> {
             problem: format!("{} record(s) failed, leaving too few: {e}", failures.len())
         });
     }
-    let freq_hz = chain.spectrum.frequencies_hz()?;
-    let mut qualification = qualify::derive(&freq_hz, &flights, &derivation)?;
+    let frequency_hz = chain.spectrum.frequencies_hz()?;
+    let mut qualification = qualify::derive(&frequency_hz, &flights, &derivation)?;
     qualification.model_update = model_update;
     report_progress(&qualification);
     qualification.model_uncertainty =

@@ -101,13 +101,13 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let history = load(&args)?;
-    let freq_hz = frequencies(&args, history.dt_s)?;
+    let frequency_hz = frequencies(&args, history.dt_s)?;
     let options = SrsOptions {
         q: args.q,
         min_points_per_cycle: args.min_points_per_cycle,
         upsample: !args.no_upsample,
     };
-    let plan = SrsPlan::new(&freq_hz, history.dt_s, &options)?;
+    let plan = SrsPlan::new(&frequency_hz, history.dt_s, &options)?;
     let spectra = history
         .columns
         .iter()
@@ -138,7 +138,7 @@ pub fn run(args: Args) -> Result<()> {
             })
             .collect();
         beco::plot::plot_srs(
-            plan.freq_hz(),
+            plan.frequency_hz(),
             &lines,
             args.kind.axis_label(),
             args.resolution.figure(path),
@@ -256,7 +256,7 @@ fn maximax(args: &Args, srs: &Srs) -> Vec<f64> {
 
 /// What was computed, for the table's heading.
 fn describe(args: &Args, plan: &SrsPlan) -> String {
-    let f = plan.freq_hz();
+    let f = plan.frequency_hz();
     let grid = match &args.freqs {
         Some(_) => format!("{} given frequencies", f.len()),
         None => format!(
@@ -288,7 +288,7 @@ fn table(args: &Args, plan: &SrsPlan, names: &[String], spectra: &[Srs]) -> Stri
     }
     out.push('\n');
     let columns: Vec<Vec<f64>> = spectra.iter().map(|s| maximax(args, s)).collect();
-    for (i, f) in plan.freq_hz().iter().enumerate() {
+    for (i, f) in plan.frequency_hz().iter().enumerate() {
         let _ = write!(out, "{f:>14.4}");
         for column in &columns {
             let _ = write!(out, " {:>14.6e}", column[i]);
@@ -305,7 +305,7 @@ fn csv(args: &Args, plan: &SrsPlan, names: &[String], spectra: &[Srs]) -> String
         .zip(&columns)
         .map(|(name, column)| (name.as_str(), column.as_slice()))
         .collect();
-    beco::io::csv::table("frequency_hz", plan.freq_hz(), &columns)
+    beco::io::csv::table("frequency_hz", plan.frequency_hz(), &columns)
 }
 
 fn peaks_json(peaks: &Peaks) -> serde_json::Value {
@@ -339,7 +339,7 @@ fn to_json(args: &Args, plan: &SrsPlan, names: &[String], spectra: &[Srs]) -> se
         "dt_s": plan.dt_s(),
         "upsampling": plan.upsampling(),
         "negative_is": "the magnitude of the most negative value",
-        "frequency_hz": plan.freq_hz(),
+        "frequency_hz": plan.frequency_hz(),
         "signals": signals,
     })
 }

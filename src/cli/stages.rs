@@ -213,7 +213,7 @@ pub fn breakpoints_text(line: &LogLogLine, unit: &LevelUnit) -> String {
     let slopes = line.slopes_db_per_octave();
     for (i, b) in line.breakpoints.iter().enumerate() {
         let slope = slopes.get(i).map_or(String::new(), |s| format!("{s:+.2}"));
-        let _ = writeln!(text, "{:>14.2} {:>16.6e} {slope:>22}", b.freq_hz, b.level);
+        let _ = writeln!(text, "{:>14.2} {:>16.6e} {slope:>22}", b.frequency_hz, b.level);
     }
     text
 }
@@ -241,7 +241,7 @@ pub fn envelope(args: EnvelopeCommand) -> Result<()> {
     let mut table = stages::read_spectrum_tables(&args.inputs)?;
     sort_flights(&mut table);
     let envelope = Envelope::new(
-        &table.freq_hz,
+        &table.frequency_hz,
         &table.spectra,
         kind,
         args.envelope.margin_db,
@@ -252,9 +252,9 @@ pub fn envelope(args: EnvelopeCommand) -> Result<()> {
         envelope.flights,
         table.names.join(", "),
         envelope.margin_db,
-        table.freq_hz.len(),
-        table.freq_hz[0],
-        table.freq_hz[table.freq_hz.len() - 1],
+        table.frequency_hz.len(),
+        table.frequency_hz[0],
+        table.frequency_hz[table.frequency_hz.len() - 1],
     );
     if let Some(k) = envelope.tolerance_factor {
         let _ = write!(
@@ -271,10 +271,10 @@ pub fn envelope(args: EnvelopeCommand) -> Result<()> {
         table.unit.column("envelope"),
         table.unit.column("level")
     );
-    for k in 0..envelope.freq_hz.len() {
+    for k in 0..envelope.frequency_hz.len() {
         println!(
             "{:>14.4} {:>16.6e} {:>16.6e} {:>16.6e}",
-            envelope.freq_hz[k], envelope.maximum[k], envelope.envelope[k], envelope.level[k]
+            envelope.frequency_hz[k], envelope.maximum[k], envelope.envelope[k], envelope.level[k]
         );
     }
     if let Some(out) = &args.out {
@@ -309,7 +309,7 @@ fn write_envelope(out: &Path, table: &SpectrumTable, envelope: &Envelope) -> Res
             columns.push((unit.column("envelope"), &envelope.envelope));
             columns.push((unit.column("level"), &envelope.level));
             let functions =
-                stages::spectrum_functions(&envelope.freq_hz, &columns, unit, 0, f64::NAN);
+                stages::spectrum_functions(&envelope.frequency_hz, &columns, unit, 0, f64::NAN);
             beco::flight::uff::write_uff(out, &functions, beco::flight::uff::Encoding::Ascii)?;
         }
         _ => {
@@ -354,14 +354,14 @@ pub struct SpecCommand {
 }
 
 pub fn spec(args: SpecCommand) -> Result<()> {
-    let (freq_hz, level, unit) = stages::read_envelope_level(&args.input)?;
-    let (first, last) = (freq_hz[0], freq_hz[freq_hz.len() - 1]);
+    let (frequency_hz, level, unit) = stages::read_envelope_level(&args.input)?;
+    let (first, last) = (frequency_hz[0], frequency_hz[frequency_hz.len() - 1]);
     let fmin = args.fmin.unwrap_or(first);
     let fmax = args.fmax.unwrap_or(last);
     if !(fmin > 0.0 && fmax > fmin && fmin.is_finite() && fmax.is_finite()) {
         return Err(UsageError(format!("--fmin {fmin} --fmax {fmax}: 0 < fmin < fmax")).into());
     }
-    let (band_f, band_l) = band_of(&freq_hz, &level, fmin, fmax).ok_or_else(|| {
+    let (band_f, band_l) = band_of(&frequency_hz, &level, fmin, fmax).ok_or_else(|| {
         UsageError(format!(
             "--fmin {fmin} --fmax {fmax}: the envelope covers {first} to {last} Hz"
         ))
@@ -417,7 +417,7 @@ pub fn spec(args: SpecCommand) -> Result<()> {
     }
     if let Some(path) = &args.plot {
         let envelope = Envelope::new(
-            &freq_hz,
+            &frequency_hz,
             std::slice::from_ref(&level),
             EnvelopeKind::Maximum,
             0.0,
@@ -513,11 +513,11 @@ fn write_transient_srs(path: &Path, transient: &Synthesis, unit: &LevelUnit) -> 
         unit.column("spec_high"),
         unit.column("transient_srs")
     );
-    for k in 0..transient.freq_hz.len() {
+    for k in 0..transient.frequency_hz.len() {
         let _ = writeln!(
             text,
             "{:?},{:?},{:?},{:?},{:?},{:?}",
-            transient.freq_hz[k],
+            transient.frequency_hz[k],
             transient.spec[k],
             low[k],
             high[k],

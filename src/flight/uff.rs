@@ -236,12 +236,12 @@ impl Function {
     pub fn shock_spectrum(
         name: &str,
         ordinate_axis: Axis,
-        freq_hz: &[f64],
+        frequency_hz: &[f64],
         values: Vec<f64>,
     ) -> Function {
         Function {
             function_type: FUNCTION_SHOCK_SPECTRUM,
-            abscissa: Abscissa::Uneven(freq_hz.to_vec()),
+            abscissa: Abscissa::Uneven(frequency_hz.to_vec()),
             abscissa_axis: Axis::new(DATA_FREQUENCY, "frequency", "Hz"),
             ..Function::real(name, ordinate_axis, values)
         }
@@ -1321,7 +1321,7 @@ fn channel(function: &Function, encoding: Encoding, name: String) -> Channel {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Spectrum {
     pub name: String,
-    pub freq_hz: Vec<f64>,
+    pub frequency_hz: Vec<f64>,
     pub values: Vec<f64>,
     /// The ordinate's units label, when the file gives one.
     pub unit: Option<String>,
@@ -1337,7 +1337,7 @@ pub fn read_spectra(path: &Path) -> Result<Vec<Spectrum>, FlightError> {
         .filter_map(|(f, _)| match &f.ordinate {
             Ordinate::Real(values) => Some(Spectrum {
                 name: f.name(),
-                freq_hz: (0..f.len()).map(|i| f.abscissa_at(i)).collect(),
+                frequency_hz: (0..f.len()).map(|i| f.abscissa_at(i)).collect(),
                 values: values.clone(),
                 unit: f.ordinate_axis.units_label().map(str::to_string),
             }),

@@ -10,7 +10,7 @@
 //! OUT/records/KEY/          one folder per record (KEY: its path relative to the inputs' root)
 //!     torque.csv            time_s, torque_in_lb, torque_lo_in_lb, torque_hi_in_lb (±1σ band)
 //!     accel.csv             time_s, thetaJ_measured_rad_s2, thetaJ_predicted_rad_s2
-//!     srs.csv               freq_hz, thetaJ_{pos,neg,maximax}_rad_s2 [, target_thetaF_...]
+//!     srs.csv               frequency_hz, thetaJ_{pos,neg,maximax}_rad_s2 [, target_thetaF_...]
 //!     target.csv            time_s, thetaF_ddot_rad_s2, torque in each field-joint spring (--target)
 //!     record.json           the record's summary row, its hash, its files (written last)
 //! ```
@@ -130,7 +130,7 @@ impl BatchError {
 pub struct BatchOptions {
     pub recovery: RecoveryOptions,
     /// Natural frequencies of the spectra, Hz.
-    pub srs_freq_hz: Vec<f64>,
+    pub srs_frequency_hz: Vec<f64>,
     pub srs_q: f64,
     /// Where the torque acts on the target, and its field joint (point names or ids).
     pub target_input: String,
@@ -169,7 +169,7 @@ impl Default for BatchOptions {
         let (fmin, fmax, per_octave) = DEFAULT_SRS;
         BatchOptions {
             recovery: RecoveryOptions::default(),
-            srs_freq_hz: octave_frequencies(fmin, fmax, per_octave)
+            srs_frequency_hz: octave_frequencies(fmin, fmax, per_octave)
                 .expect("the default frequencies are valid"),
             srs_q: 10.0,
             target_input: "gimbal_block".into(),
@@ -229,7 +229,7 @@ impl Batch {
     ) -> Result<Batch, BatchError> {
         // Checked here, so that a bad Q or frequency is a usage error, not every record's.
         SrsPlan::new(
-            &options.srs_freq_hz,
+            &options.srs_frequency_hz,
             1e-6,
             &SrsOptions {
                 q: options.srs_q,
@@ -262,7 +262,7 @@ impl Batch {
             env!("CARGO_PKG_VERSION"),
             serde_json::to_string(&options_json).expect("options serialize")
         );
-        for f in &options.srs_freq_hz {
+        for f in &options.srs_frequency_hz {
             let _ = write!(seed, "{:016x} ", f.to_bits());
         }
         seed += "\nspec\n";
@@ -334,7 +334,7 @@ impl Batch {
             srs: SrsInfo {
                 kind: "absolute acceleration, maximax over primary and residual".into(),
                 q: self.options.srs_q,
-                freq_hz: self.options.srs_freq_hz.clone(),
+                frequency_hz: self.options.srs_frequency_hz.clone(),
             },
             shard: None,
             counts: Counts::default(),
@@ -503,7 +503,7 @@ impl Batch {
                 q: self.options.srs_q,
                 ..SrsOptions::default()
             };
-            SrsPlan::new(&self.options.srs_freq_hz, dt_s, &options)
+            SrsPlan::new(&self.options.srs_frequency_hz, dt_s, &options)
         })
     }
 
@@ -696,7 +696,7 @@ impl Batch {
             .iter()
             .map(|(n, v)| (n.as_str(), v.as_slice()))
             .collect();
-        let srs_csv = crate::io::csv::table("freq_hz", &srs.freq_hz, &srs_columns);
+        let srs_csv = crate::io::csv::table("frequency_hz", &srs.frequency_hz, &srs_columns);
         let mut files = vec![
             ("torque.csv".to_string(), torque.into_bytes()),
             ("accel.csv".to_string(), accel.into_bytes()),

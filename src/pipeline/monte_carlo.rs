@@ -316,7 +316,7 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ChainSpread {
     /// SRS frequencies, Hz.
-    pub freq_hz: Vec<f64>,
+    pub frequency_hz: Vec<f64>,
     /// Per flight (as given), the spread of its recovered torque over model samples.
     pub torque: Vec<TorqueSpread>,
     /// The specification level over model samples (the flown vehicle's and, where given,
@@ -386,7 +386,7 @@ pub fn chain_spread(
     options: MonteCarloOptions,
     progress: Progress,
 ) -> Result<ChainSpread, PipelineError> {
-    let freq_hz = chain.spectrum.frequencies_hz()?;
+    let frequency_hz = chain.spectrum.frequencies_hz()?;
     let ChainDistributions { source, target } = distributions;
     let draws = source.sample(options.samples, options.seed);
     let target_draws = target.map(|t| t.sample(options.samples, options.seed ^ TARGET_STREAM));
@@ -419,7 +419,7 @@ pub fn chain_spread(
         }
         Ok((
             deviations,
-            Specification::new(&freq_hz, &spectra, spec)?.level,
+            Specification::new(&frequency_hz, &spectra, spec)?.level,
         ))
     };
     let gathered = in_chunks(
@@ -468,7 +468,7 @@ pub fn chain_spread(
                 spectrum(chain, &chain.carrier, &torque, f.recovery.dt_s)
             })
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(Specification::new(&freq_hz, &spectra, spec)?.level)
+        Ok(Specification::new(&frequency_hz, &spectra, spec)?.level)
     };
     let (levels, failures) = in_chunks(
         options.samples,
@@ -492,7 +492,7 @@ pub fn chain_spread(
         .map(|(m, n)| m.hypot(*n))
         .collect();
     Ok(ChainSpread {
-        freq_hz,
+        frequency_hz,
         torque,
         model,
         noise,

@@ -292,7 +292,7 @@ impl DerivationOptions {
 /// The test derived from the flights.
 #[derive(Debug, Clone)]
 pub struct Qualification {
-    pub freq_hz: Vec<f64>,
+    pub frequency_hz: Vec<f64>,
     pub specification: Specification,
     pub transient: Synthesis,
     pub limits: Vec<LimitCheck>,
@@ -328,18 +328,18 @@ impl TruthComparison {
 /// The specification over `flights` and a test transient that meets it: the stages of
 /// `beco envelope`, `beco spec` and `beco transient` ([`super::stages`]) chained.
 pub fn derive(
-    freq_hz: &[f64],
+    frequency_hz: &[f64],
     flights: &[FlightAnalysis],
     options: &DerivationOptions,
 ) -> Result<Qualification, PipelineError> {
     let spectra: Vec<Vec<f64>> = flights.iter().map(|f| f.srs_rad_s2.clone()).collect();
     let envelope = Envelope::new(
-        freq_hz,
+        frequency_hz,
         &spectra,
         options.spec.envelope,
         options.spec.margin_db,
     )?;
-    let line = smooth(freq_hz, &envelope.level, &options.spec.smoothing)?;
+    let line = smooth(frequency_hz, &envelope.level, &options.spec.smoothing)?;
     let specification = Specification::from_envelope(envelope, line);
     let transient = super::stages::test_transient(
         &specification.line,
@@ -352,7 +352,7 @@ pub fn derive(
         .collect();
     let truth = match truths {
         Some(spectra) if !spectra.is_empty() => {
-            let truth_spec = Specification::new(freq_hz, &spectra, &options.spec)?;
+            let truth_spec = Specification::new(frequency_hz, &spectra, &options.spec)?;
             Some(TruthComparison {
                 level_difference_db: db_ratio(&specification.level, &truth_spec.level),
                 line_difference_db: db_ratio(
@@ -365,7 +365,7 @@ pub fn derive(
         _ => None,
     };
     Ok(Qualification {
-        freq_hz: freq_hz.to_vec(),
+        frequency_hz: frequency_hz.to_vec(),
         limits: transient.check_limits(&options.shaker),
         specification,
         transient,

@@ -382,7 +382,7 @@ pub(super) fn write_fourier(
         .zip(&spectra)
         .map(|((name, _), s)| (name.as_str(), s.amplitude.as_slice()))
         .collect();
-    let text = csv::table("frequency_hz", &spectra[0].freq_hz, &columns);
+    let text = csv::table("frequency_hz", &spectra[0].frequency_hz, &columns);
     crate::io::write_bytes(path, text.as_bytes()).map_err(|e| PipelineError::io(path, e))
 }
 
@@ -444,7 +444,7 @@ fn write_spec(
         .iter()
         .map(|(name, values)| (name.as_str(), values.as_slice()))
         .collect();
-    let text = csv::table("frequency_hz", &qualification.freq_hz, &table);
+    let text = csv::table("frequency_hz", &qualification.frequency_hz, &table);
     let spec_csv = dir.join("spec.csv");
     crate::io::write_bytes(&spec_csv, text.as_bytes())
         .map_err(|e| PipelineError::io(&spec_csv, e))?;
@@ -489,13 +489,13 @@ fn write_stage_tables(
     let spec = &qualification.specification;
     let unit = LevelUnit::rad_s2();
     let table = SpectrumTable {
-        freq_hz: qualification.freq_hz.clone(),
+        frequency_hz: qualification.frequency_hz.clone(),
         names: flights.iter().map(flight_stem).collect(),
         spectra: flights.iter().map(|f| f.srs_rad_s2.clone()).collect(),
         unit: unit.clone(),
     };
     let envelope = crate::shock::Envelope {
-        freq_hz: spec.freq_hz.clone(),
+        frequency_hz: spec.frequency_hz.clone(),
         flights: spec.flights,
         maximum: spec.maximum.clone(),
         kind: spec.kind,
@@ -515,7 +515,7 @@ fn write_stage_tables(
         .collect();
     let node = i64::from(field_joint);
     let q = qualification.transient.q;
-    let functions = stages::spectrum_functions(&qualification.freq_hz, &named, &unit, node, q);
+    let functions = stages::spectrum_functions(&qualification.frequency_hz, &named, &unit, node, q);
     crate::flight::uff::write_uff(&uff, &functions, crate::flight::uff::Encoding::Ascii)?;
     Ok(vec![srs, envelope_csv, breakpoints, uff])
 }
@@ -582,7 +582,7 @@ fn summary_json(
         "failures": inputs.failures.iter().map(|(path, reason)| json!({
             "record": path.display().to_string(), "error": reason,
         })).collect::<Vec<_>>(),
-        "frequency_hz": qualification.freq_hz,
+        "frequency_hz": qualification.frequency_hz,
         "specification": {
             "envelope": spec.kind.name(),
             "tolerance_factor": spec.tolerance_factor,
@@ -592,7 +592,7 @@ fn summary_json(
             "level_rad_s2": spec.level,
             "spec_rad_s2": spec.line_levels(),
             "breakpoints": spec.line.breakpoints.iter().map(|b| json!({
-                "frequency_hz": b.freq_hz, "level_rad_s2": b.level,
+                "frequency_hz": b.frequency_hz, "level_rad_s2": b.level,
             })).collect::<Vec<_>>(),
         },
         "transient": {
@@ -762,7 +762,7 @@ fn write_spec_section(md: &mut String, qualification: &Qualification) {
     let slopes = spec.line.slopes_db_per_octave();
     for (i, b) in spec.line.breakpoints.iter().enumerate() {
         let slope = slopes.get(i).map_or(String::new(), |s| format!("{s:+.2}"));
-        let _ = writeln!(md, "| {:.2} | {:.4} | {slope} |", b.freq_hz, b.level);
+        let _ = writeln!(md, "| {:.2} | {:.4} | {slope} |", b.frequency_hz, b.level);
     }
     let _ = writeln!(md);
 }
@@ -881,7 +881,7 @@ fn write_monte_carlo_section(md: &mut String, flights: &[FlightAnalysis], spread
     let worst = |values: &[f64]| {
         values
             .iter()
-            .zip(&spread.freq_hz)
+            .zip(&spread.frequency_hz)
             .fold(
                 (0.0f64, f64::NAN),
                 |(a, f), (&v, &g)| if v > a { (v, g) } else { (a, f) },
@@ -906,7 +906,7 @@ fn write_monte_carlo_csv(
     let mut text = String::from(
         "frequency_hz,level_rad_s2,model_mean_db,model_std_db,model_p05_db,model_p95_db,noise_std_db,total_std_db\n",
     );
-    for (j, f) in spread.freq_hz.iter().enumerate() {
+    for (j, f) in spread.frequency_hz.iter().enumerate() {
         let _ = writeln!(
             text,
             "{f:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?}",

@@ -116,7 +116,7 @@ impl LevelUnit {
 /// Spectra at the same frequencies: one per flight, named.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SpectrumTable {
-    pub freq_hz: Vec<f64>,
+    pub frequency_hz: Vec<f64>,
     pub names: Vec<String>,
     pub spectra: Vec<Vec<f64>>,
     pub unit: LevelUnit,
@@ -207,10 +207,10 @@ pub fn read_spectrum_tables(paths: &[PathBuf]) -> Result<SpectrumTable, Pipeline
         match &mut table {
             None => table = Some(next),
             Some(t) => {
-                let same = t.freq_hz.len() == next.freq_hz.len()
-                    && t.freq_hz
+                let same = t.frequency_hz.len() == next.frequency_hz.len()
+                    && t.frequency_hz
                         .iter()
-                        .zip(&next.freq_hz)
+                        .zip(&next.frequency_hz)
                         .all(|(a, b)| (a / b - 1.0).abs() <= 1e-9);
                 if !same {
                     return Err(malformed(
@@ -218,8 +218,8 @@ pub fn read_spectrum_tables(paths: &[PathBuf]) -> Result<SpectrumTable, Pipeline
                         "frequency_hz",
                         format!(
                             "{} frequencies from {} to {} Hz; {} has {} from {} to {} Hz: spectra must share their frequencies",
-                            next.freq_hz.len(), next.freq_hz[0], next.freq_hz[next.freq_hz.len() - 1],
-                            paths[0].display(), t.freq_hz.len(), t.freq_hz[0], t.freq_hz[t.freq_hz.len() - 1]
+                            next.frequency_hz.len(), next.frequency_hz[0], next.frequency_hz[next.frequency_hz.len() - 1],
+                            paths[0].display(), t.frequency_hz.len(), t.frequency_hz[0], t.frequency_hz[t.frequency_hz.len() - 1]
                         ),
                     ));
                 }
@@ -250,7 +250,7 @@ fn read_spectrum_table(path: &Path) -> Result<SpectrumTable, PipelineError> {
     if crate::flight::RecordFormat::from_path(path) == Some(crate::flight::RecordFormat::Uff) {
         let spectra = uff::read_spectra(path)?;
         let first = &spectra[0];
-        if let Some(other) = spectra.iter().find(|s| s.freq_hz != first.freq_hz) {
+        if let Some(other) = spectra.iter().find(|s| s.frequency_hz != first.frequency_hz) {
             return Err(malformed(
                 path,
                 "datasets",
@@ -261,7 +261,7 @@ fn read_spectrum_table(path: &Path) -> Result<SpectrumTable, PipelineError> {
             ));
         }
         return Ok(SpectrumTable {
-            freq_hz: first.freq_hz.clone(),
+            frequency_hz: first.frequency_hz.clone(),
             names: spectra
                 .iter()
                 .map(|s| {
@@ -278,7 +278,7 @@ fn read_spectrum_table(path: &Path) -> Result<SpectrumTable, PipelineError> {
     let csv = read_csv(path, "frequency_hz", &|_| true)?;
     let any_srs = csv.header.iter().any(|h| h.starts_with("srs_"));
     let mut table = SpectrumTable {
-        freq_hz: csv.columns[0].clone(),
+        frequency_hz: csv.columns[0].clone(),
         names: Vec::new(),
         spectra: Vec::new(),
         unit: LevelUnit::default(),
@@ -323,7 +323,7 @@ pub fn write_spectrum_table(path: &Path, table: &SpectrumTable) -> Result<(), Pi
         .zip(&table.spectra)
         .map(|(n, s)| (table.unit.column(&format!("srs_{n}")), s.as_slice()))
         .collect();
-    write_text(path, &csv::table("frequency_hz", &table.freq_hz, &columns))
+    write_text(path, &csv::table("frequency_hz", &table.frequency_hz, &columns))
 }
 
 /// Writes an envelope table (`envelope.csv`): the flights, maximum, envelope, level.
@@ -346,7 +346,7 @@ pub fn write_envelope_table(
     ]);
     write_text(
         path,
-        &csv::table("frequency_hz", &envelope.freq_hz, &columns),
+        &csv::table("frequency_hz", &envelope.frequency_hz, &columns),
     )
 }
 
@@ -389,7 +389,7 @@ pub fn write_breakpoints(
     ]);
     for (i, b) in line.breakpoints.iter().enumerate() {
         writer
-            .number(b.freq_hz)
+            .number(b.frequency_hz)
             .number(b.level)
             .optional(slopes.get(i).copied())
             .end_row();
@@ -411,7 +411,7 @@ pub fn read_breakpoints(path: &Path) -> Result<(LogLogLine, LevelUnit), Pipeline
     let breakpoints = csv.columns[0]
         .iter()
         .zip(&csv.columns[1])
-        .map(|(&freq_hz, &level)| Breakpoint { freq_hz, level })
+        .map(|(&frequency_hz, &level)| Breakpoint { frequency_hz, level })
         .collect();
     let line =
         LogLogLine::from_breakpoints(breakpoints).map_err(|e| malformed(path, "breakpoints", e))?;
@@ -432,9 +432,9 @@ pub fn test_transient(
     octave: u32,
     options: &SynthesisOptions,
 ) -> Result<Synthesis, ShockError> {
-    let freq_hz = transient_frequencies(line, octave)?;
-    let levels: Vec<f64> = freq_hz.iter().map(|&f| line.eval(f)).collect();
-    synthesize(&freq_hz, &levels, options)
+    let frequency_hz = transient_frequencies(line, octave)?;
+    let levels: Vec<f64> = frequency_hz.iter().map(|&f| line.eval(f)).collect();
+    synthesize(&frequency_hz, &levels, options)
 }
 
 /// A transient's histories as written: acceleration, velocity and displacement, with
@@ -501,7 +501,7 @@ pub fn transient_functions(
 
 /// Spectra as dataset 58 shock response spectra at `node`.
 pub fn spectrum_functions(
-    freq_hz: &[f64],
+    frequency_hz: &[f64],
     columns: &[(String, &[f64])],
     unit: &LevelUnit,
     node: i64,
@@ -513,7 +513,7 @@ pub fn spectrum_functions(
             let mut f = Function::shock_spectrum(
                 name,
                 Axis::new(DATA_ACCELERATION, name, unit.ascii()),
-                freq_hz,
+                frequency_hz,
                 values.to_vec(),
             )
             .at(node, DIRECTION_ROLL);

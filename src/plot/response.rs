@@ -37,13 +37,13 @@ pub fn plot_time_histories<'f>(
 
 /// Magnitude (log scale) and phase (degrees) of an FRF against frequency.
 pub fn plot_frf<'f>(
-    freq_hz: &[f64],
+    frequency_hz: &[f64],
     values: &[c64],
     title: &str,
     unit: &str,
     figure: impl Into<FigureFile<'f>>,
 ) -> Result<(), PlotError> {
-    let (f_min, f_max) = match (freq_hz.first(), freq_hz.last()) {
+    let (f_min, f_max) = match (frequency_hz.first(), frequency_hz.last()) {
         (Some(&a), Some(&b)) if b > a => (a, b),
         (Some(&a), _) => (a, a + 1.0),
         _ => (0.0, 1.0),
@@ -75,7 +75,7 @@ pub fn plot_frf<'f>(
                 .y_label_formatter(&|v| log_tick_label(*v))
                 .draw()
                 .map_err(|e| e.to_string())?;
-            let points = freq_hz
+            let points = frequency_hz
                 .iter()
                 .zip(&magnitude)
                 .map(|(&f, &m)| (f, positive(m)));
@@ -93,7 +93,7 @@ pub fn plot_frf<'f>(
                 .y_label_formatter(&|v| tick_label(*v, 360.0))
                 .draw()
                 .map_err(|e| e.to_string())?;
-            let points = freq_hz
+            let points = frequency_hz
                 .iter()
                 .zip(values)
                 .map(|(&f, v)| (f, v.arg().to_degrees()));

@@ -16,12 +16,12 @@ const SYNTHESIZED: RGBColor = RGBColor(200, 30, 30);
 /// One log-log panel per named spectrum, against natural frequency. Values at or below
 /// zero are drawn at the bottom of the axis (a log axis has no zero).
 pub fn plot_srs<'f>(
-    freq_hz: &[f64],
+    frequency_hz: &[f64],
     spectra: &[(String, Vec<f64>)],
     y_label: &str,
     figure: impl Into<FigureFile<'f>>,
 ) -> Result<(), PlotError> {
-    let (f_lo, f_hi) = log_range(freq_hz.iter().copied());
+    let (f_lo, f_hi) = log_range(frequency_hz.iter().copied());
     draw_panels(figure, spectra.len(), |panel, area| {
         let (name, values) = &spectra[panel];
         let (y_lo, y_hi) = log_range(values.iter().copied());
@@ -35,7 +35,7 @@ pub fn plot_srs<'f>(
             .y_label_formatter(&|v| log_tick_label(*v))
             .draw()
             .map_err(|e| e.to_string())?;
-        let points = freq_hz.iter().zip(values).map(|(&f, &v)| (f, v.max(y_lo)));
+        let points = frequency_hz.iter().zip(values).map(|(&f, &v)| (f, v.max(y_lo)));
         chart
             .draw_series(LineSeries::new(points, LINE.stroke_width(2)))
             .map_err(|e| e.to_string())?;
@@ -51,14 +51,14 @@ pub fn plot_spec<'f>(
     plot: &SpecPlot,
     figure: impl Into<FigureFile<'f>>,
 ) -> Result<(), PlotError> {
-    let f = &spec.freq_hz;
+    let f = &spec.frequency_hz;
     let (f_lo, f_hi) = log_range(f.iter().copied());
     let band = |db: f64| -> Vec<(f64, f64)> {
         let gain = 10f64.powf(db / 20.0);
         spec.line
             .breakpoints
             .iter()
-            .map(|b| (b.freq_hz, b.level * gain))
+            .map(|b| (b.frequency_hz, b.level * gain))
             .collect()
     };
     let (low, high) = (band(plot.band_db.0), band(plot.band_db.1));

@@ -65,10 +65,10 @@ impl Frf {
         matches!(self.output, Output::Acceleration(_) | Output::Torque(_)) || self.rigid_gain == 0.0
     }
 
-    /// The complex response at `freq_hz` (infinite at 0 Hz when
+    /// The complex response at `frequency_hz` (infinite at 0 Hz when
     /// [`Frf::is_finite_at_zero`] is false).
-    pub fn eval(&self, freq_hz: f64) -> c64 {
-        let w = 2.0 * PI * freq_hz;
+    pub fn eval(&self, frequency_hz: f64) -> c64 {
+        let w = 2.0 * PI * frequency_hz;
         let w2 = w * w;
         let elastic: c64 = self
             .omega2
@@ -94,10 +94,10 @@ impl Frf {
 
     /// The response at each frequency, Hz; every frequency must be finite and not
     /// negative, and above 0 when the FRF is infinite there.
-    pub fn eval_many(&self, freq_hz: &[f64]) -> Result<Vec<c64>, ResponseError> {
-        for &f in freq_hz {
+    pub fn eval_many(&self, frequency_hz: &[f64]) -> Result<Vec<c64>, ResponseError> {
+        for &f in frequency_hz {
             if !(f.is_finite() && f >= 0.0) {
-                return Err(ResponseError::BadFrequency { freq_hz: f });
+                return Err(ResponseError::BadFrequency { frequency_hz: f });
             }
             if f == 0.0 && !self.is_finite_at_zero() {
                 return Err(ResponseError::ZeroFrequency {
@@ -105,7 +105,7 @@ impl Frf {
                 });
             }
         }
-        Ok(freq_hz.iter().map(|&f| self.eval(f)).collect())
+        Ok(frequency_hz.iter().map(|&f| self.eval(f)).collect())
     }
 }
 

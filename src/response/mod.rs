@@ -66,8 +66,8 @@ pub enum ResponseError {
     },
     #[error("initial conditions give {given} values for a model of {joints} joints")]
     InitialLength { given: usize, joints: usize },
-    #[error("frequency {freq_hz} Hz: it must be finite and not negative")]
-    BadFrequency { freq_hz: f64 },
+    #[error("frequency {frequency_hz} Hz: it must be finite and not negative")]
+    BadFrequency { frequency_hz: f64 },
     #[error(
         "the {quantity} response is infinite at 0 Hz (the rigid-body mode); start the frequency grid above 0"
     )]

@@ -130,7 +130,7 @@ fn check_envelope(kind: EnvelopeKind, margin_db: f64, flights: usize) -> Result<
 /// acceleration).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Specification {
-    pub freq_hz: Vec<f64>,
+    pub frequency_hz: Vec<f64>,
     /// Number of flights enveloped.
     pub flights: usize,
     /// The largest flight value at each frequency.
@@ -152,7 +152,7 @@ pub struct Specification {
 /// first stage of a specification (`beco envelope`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Envelope {
-    pub freq_hz: Vec<f64>,
+    pub frequency_hz: Vec<f64>,
     /// Number of flights enveloped.
     pub flights: usize,
     /// The largest flight value at each frequency.
@@ -168,16 +168,16 @@ pub struct Envelope {
 }
 
 impl Envelope {
-    /// Envelopes the maximax SRS of each flight (`flights[i][j]` at `freq_hz[j]`) and
+    /// Envelopes the maximax SRS of each flight (`flights[i][j]` at `frequency_hz[j]`) and
     /// adds the margin.
     pub fn new(
-        freq_hz: &[f64],
+        frequency_hz: &[f64],
         flights: &[Vec<f64>],
         kind: EnvelopeKind,
         margin_db: f64,
     ) -> Result<Envelope, ShockError> {
         check_envelope(kind, margin_db, flights.len().max(1))?;
-        check_flights(freq_hz, flights)?;
+        check_flights(frequency_hz, flights)?;
         let maximum = maximum_envelope(flights)?;
         let (envelope, tolerance_factor) = match kind {
             EnvelopeKind::Maximum => (maximum.clone(), None),
@@ -192,7 +192,7 @@ impl Envelope {
         let gain = 10f64.powf(margin_db / 20.0);
         let level: Vec<f64> = envelope.iter().map(|v| v * gain).collect();
         Ok(Envelope {
-            freq_hz: freq_hz.to_vec(),
+            frequency_hz: frequency_hz.to_vec(),
             flights: flights.len(),
             maximum,
             kind,
@@ -205,22 +205,22 @@ impl Envelope {
 }
 
 impl Specification {
-    /// Envelopes the maximax SRS of each flight (`flights[i][j]` at `freq_hz[j]`), adds
+    /// Envelopes the maximax SRS of each flight (`flights[i][j]` at `frequency_hz[j]`), adds
     /// the margin and smooths the result into straight lines.
     pub fn new(
-        freq_hz: &[f64],
+        frequency_hz: &[f64],
         flights: &[Vec<f64>],
         options: &SpecOptions,
     ) -> Result<Specification, ShockError> {
-        let envelope = Envelope::new(freq_hz, flights, options.envelope, options.margin_db)?;
-        let line = smooth(freq_hz, &envelope.level, &options.smoothing)?;
+        let envelope = Envelope::new(frequency_hz, flights, options.envelope, options.margin_db)?;
+        let line = smooth(frequency_hz, &envelope.level, &options.smoothing)?;
         Ok(Specification::from_envelope(envelope, line))
     }
 
     /// An envelope and the straight-line spec drawn over it.
     pub fn from_envelope(envelope: Envelope, line: LogLogLine) -> Specification {
         Specification {
-            freq_hz: envelope.freq_hz,
+            frequency_hz: envelope.frequency_hz,
             flights: envelope.flights,
             maximum: envelope.maximum,
             kind: envelope.kind,
@@ -234,7 +234,7 @@ impl Specification {
 
     /// The straight-line spec at each of the spec's frequencies.
     pub fn line_levels(&self) -> Vec<f64> {
-        self.freq_hz.iter().map(|&f| self.line.eval(f)).collect()
+        self.frequency_hz.iter().map(|&f| self.line.eval(f)).collect()
     }
 }
 
@@ -275,14 +275,14 @@ fn tolerance_limit_with(flights: &[Vec<f64>], k: f64) -> Vec<f64> {
         .collect()
 }
 
-fn check_flights(freq_hz: &[f64], flights: &[Vec<f64>]) -> Result<(), ShockError> {
+fn check_flights(frequency_hz: &[f64], flights: &[Vec<f64>]) -> Result<(), ShockError> {
     if flights.is_empty() {
         return Err(ShockError::TooFewFlights {
             count: 0,
             needed: 1,
         });
     }
-    check_lengths(flights, freq_hz.len())?;
+    check_lengths(flights, frequency_hz.len())?;
     check_positive(flights)
 }
 

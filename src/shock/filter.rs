@@ -27,8 +27,8 @@ struct Sdof {
 impl Sdof {
     /// The exact first-order-hold discretization of `z̈ + 2ζωż + ω²z = −u` over `dt_s`:
     /// the modal propagator [`ModeStep`] with the forcing `f = −u`.
-    fn new(freq_hz: f64, dt_s: f64, zeta: f64) -> Sdof {
-        let omega = 2.0 * PI * freq_hz;
+    fn new(frequency_hz: f64, dt_s: f64, zeta: f64) -> Sdof {
+        let omega = 2.0 * PI * frequency_hz;
         let sigma = zeta * omega;
         let step = ModeStep::new(omega * omega, zeta, dt_s);
         Sdof {
@@ -178,8 +178,8 @@ pub(super) struct Bank {
 }
 
 impl Bank {
-    pub fn new(freq_hz: &[f64], dt_s: f64, zeta: f64) -> Bank {
-        let sdofs: Vec<Sdof> = freq_hz.iter().map(|&f| Sdof::new(f, dt_s, zeta)).collect();
+    pub fn new(frequency_hz: &[f64], dt_s: f64, zeta: f64) -> Bank {
+        let sdofs: Vec<Sdof> = frequency_hz.iter().map(|&f| Sdof::new(f, dt_s, zeta)).collect();
         let blocks = sdofs.chunks(LANES).map(Block::new).collect();
         Bank { sdofs, blocks }
     }

@@ -3,10 +3,10 @@
 use super::ShockError;
 use crate::signal::RealFft;
 
-/// The amplitude spectrum of a record: `freq_hz[k] = k/(N·dt)` for `k = 0..=N/2`.
+/// The amplitude spectrum of a record: `frequency_hz[k] = k/(N·dt)` for `k = 0..=N/2`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct FourierSpectrum {
-    pub freq_hz: Vec<f64>,
+    pub frequency_hz: Vec<f64>,
     /// Amplitude, in the signal's unit.
     pub amplitude: Vec<f64>,
 }
@@ -34,7 +34,7 @@ pub fn fourier_amplitude(signal: &[f64], dt_s: f64) -> Result<FourierSpectrum, S
         .map(|(x, weight)| weight * x.norm() / n)
         .collect();
     Ok(FourierSpectrum {
-        freq_hz: fft.frequencies_hz(dt_s),
+        frequency_hz: fft.frequencies_hz(dt_s),
         amplitude,
     })
 }
@@ -52,8 +52,8 @@ mod tests {
             .map(|k| 0.5 + 3.0 * (2.0 * PI * 25.0 * k as f64 * dt + 0.4).sin())
             .collect();
         let s = fourier_amplitude(&x, dt).unwrap();
-        assert_eq!(s.freq_hz.len(), 101);
-        assert!((s.freq_hz[5] - 25.0).abs() < 1e-12);
+        assert_eq!(s.frequency_hz.len(), 101);
+        assert!((s.frequency_hz[5] - 25.0).abs() < 1e-12);
         assert!((s.amplitude[5] - 3.0).abs() < 1e-12);
         assert!((s.amplitude[0] - 0.5).abs() < 1e-12);
         assert!(s.amplitude[7] < 1e-12);

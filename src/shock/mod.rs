@@ -5,7 +5,7 @@
 //!
 //! A mass on a spring and a viscous damper is driven by the acceleration `ÿ(t)` of its
 //! base. With `z = x − y` the motion of the mass relative to the base,
-//! `z̈ + 2ζω ż + ω² z = −ÿ`, `ω = 2π·freq_hz`, `ζ = 1/(2Q)` (Q = 10 by default). The
+//! `z̈ + 2ζω ż + ω² z = −ÿ`, `ω = 2π·frequency_hz`, `ζ = 1/(2Q)` (Q = 10 by default). The
 //! spectra are the extremes over time, one value per natural frequency, of
 //!
 //! - **absolute acceleration** `ẍ = −(2ζω ż + ω² z)` ([`SrsType::AbsAcc`], the input's unit),
@@ -53,9 +53,9 @@
 //! ```
 //! use beco::shock::{self, SpecOptions, Specification, SrsOptions, SrsPlan, SynthesisOptions};
 //!
-//! let freq_hz = shock::octave_frequencies(5.0, 100.0, 6)?;
+//! let frequency_hz = shock::octave_frequencies(5.0, 100.0, 6)?;
 //! // Each flight's maximax absolute-acceleration SRS (here: decaying sines, 1 kHz).
-//! let plan = SrsPlan::new(&freq_hz, 1e-3, &SrsOptions::default())?;
+//! let plan = SrsPlan::new(&frequency_hz, 1e-3, &SrsOptions::default())?;
 //! let flights = [20.0, 25.0, 30.0]
 //!     .iter()
 //!     .map(|&f| {
@@ -68,11 +68,11 @@
 //!         Ok(plan.run(&x)?.absacc.overall.maximax())
 //!     })
 //!     .collect::<Result<Vec<_>, shock::ShockError>>()?;
-//! let spec = Specification::new(&freq_hz, &flights, &SpecOptions::default())?;
+//! let spec = Specification::new(&frequency_hz, &flights, &SpecOptions::default())?;
 //! for b in &spec.line.breakpoints {
-//!     println!("{:8.2} Hz {:10.4}", b.freq_hz, b.level);
+//!     println!("{:8.2} Hz {:10.4}", b.frequency_hz, b.level);
 //! }
-//! let test = shock::synthesize(&freq_hz, &spec.line_levels(), &SynthesisOptions::default())?;
+//! let test = shock::synthesize(&frequency_hz, &spec.line_levels(), &SynthesisOptions::default())?;
 //! assert!(test.within_band);
 //! println!("peak {:.3}, after {} iterations", test.peak_accel, test.iterations);
 //! # Ok::<(), shock::ShockError>(())
@@ -106,8 +106,8 @@ pub enum ShockError {
     BadTimeStep { dt_s: f64 },
     #[error("Q = {q}: it must be finite and above 0.5 (an underdamped system)")]
     BadQ { q: f64 },
-    #[error("natural frequency {freq_hz} Hz: it must be finite and positive")]
-    BadFrequency { freq_hz: f64 },
+    #[error("natural frequency {frequency_hz} Hz: it must be finite and positive")]
+    BadFrequency { frequency_hz: f64 },
     #[error("no natural frequency given")]
     NoFrequencies,
     #[error("frequency range {fmin_hz} Hz to {fmax_hz} Hz: it needs 0 < fmin ≤ fmax, both finite")]
@@ -119,11 +119,11 @@ pub enum ShockError {
     #[error("minimum points per cycle {points}: it must be finite and at least 2")]
     BadPointsPerCycle { points: f64 },
     #[error(
-        "{freq_hz} Hz has {points_per_cycle:.3} points per cycle at the record's time step, \
+        "{frequency_hz} Hz has {points_per_cycle:.3} points per cycle at the record's time step, \
          below the minimum {minimum}; allow upsampling, lower the highest frequency or the minimum"
     )]
     TooFewPointsPerCycle {
-        freq_hz: f64,
+        frequency_hz: f64,
         points_per_cycle: f64,
         minimum: f64,
     },
@@ -160,9 +160,9 @@ pub enum ShockError {
     #[error("margin {margin_db} dB: it must be finite")]
     BadMargin { margin_db: f64 },
     #[error(
-        "frequency {index} ({freq_hz} Hz) is not above the one before; frequencies must increase"
+        "frequency {index} ({frequency_hz} Hz) is not above the one before; frequencies must increase"
     )]
-    UnsortedFrequencies { index: usize, freq_hz: f64 },
+    UnsortedFrequencies { index: usize, frequency_hz: f64 },
     #[error(
         "smoothing with {max_segments} segment(s), lift up to {max_lift_db} dB in steps of \
          {step_db} dB: it needs at least one segment, a step above 0 and at most {limit} levels",
@@ -183,8 +183,8 @@ pub enum ShockError {
          frequency's wavelet, {shortest_s} s"
     )]
     BadDuration { duration_s: f64, shortest_s: f64 },
-    #[error("breakpoint {freq_hz} Hz: {problem}")]
-    BadBreakpoint { freq_hz: f64, problem: String },
+    #[error("breakpoint {frequency_hz} Hz: {problem}")]
+    BadBreakpoint { frequency_hz: f64, problem: String },
     #[error(
         "tolerance band {low_db}/+{high_db} dB with guard {guard_db} dB: it needs low < 0 < high, \
          both finite, and a guard ≥ 0 narrower than half the band"
@@ -269,18 +269,18 @@ pub fn band_frequencies(
     fmax_hz: f64,
     per_octave: u32,
 ) -> Result<Vec<f64>, ShockError> {
-    let mut freq_hz = octave_frequencies(fmin_hz, fmax_hz, per_octave)?;
-    let last = freq_hz[freq_hz.len() - 1];
+    let mut frequency_hz = octave_frequencies(fmin_hz, fmax_hz, per_octave)?;
+    let last = frequency_hz[frequency_hz.len() - 1];
     if fmax_hz > last * (1.0 + 1e-9) {
-        if freq_hz.len() >= MAX_FREQUENCIES {
+        if frequency_hz.len() >= MAX_FREQUENCIES {
             return Err(ShockError::TooManyFrequencies {
-                count: freq_hz.len() + 1,
+                count: frequency_hz.len() + 1,
                 limit: MAX_FREQUENCIES,
             });
         }
-        freq_hz.push(fmax_hz);
+        frequency_hz.push(fmax_hz);
     }
-    Ok(freq_hz)
+    Ok(frequency_hz)
 }
 
 /// Options of an SRS plan.
@@ -381,7 +381,7 @@ impl Spectra {
 /// Shock response spectra of one signal.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Srs {
-    pub freq_hz: Vec<f64>,
+    pub frequency_hz: Vec<f64>,
     pub q: f64,
     /// Integer factor the input was upsampled by (1: not upsampled).
     pub upsampling: usize,
@@ -405,7 +405,7 @@ impl Srs {
 /// Q (the filter coefficients of every frequency), and run on any number of signals.
 #[derive(Debug, Clone)]
 pub struct SrsPlan {
-    freq_hz: Vec<f64>,
+    frequency_hz: Vec<f64>,
     dt_s: f64,
     q: f64,
     upsampling: usize,
@@ -427,30 +427,30 @@ impl SrsOptions {
 }
 
 impl SrsPlan {
-    /// Plans spectra at `freq_hz` for signals sampled every `dt_s` seconds.
-    pub fn new(freq_hz: &[f64], dt_s: f64, options: &SrsOptions) -> Result<SrsPlan, ShockError> {
+    /// Plans spectra at `frequency_hz` for signals sampled every `dt_s` seconds.
+    pub fn new(frequency_hz: &[f64], dt_s: f64, options: &SrsOptions) -> Result<SrsPlan, ShockError> {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return Err(ShockError::BadTimeStep { dt_s });
         }
         options.check()?;
-        if freq_hz.is_empty() {
+        if frequency_hz.is_empty() {
             return Err(ShockError::NoFrequencies);
         }
-        if freq_hz.len() > MAX_FREQUENCIES {
+        if frequency_hz.len() > MAX_FREQUENCIES {
             return Err(ShockError::TooManyFrequencies {
-                count: freq_hz.len(),
+                count: frequency_hz.len(),
                 limit: MAX_FREQUENCIES,
             });
         }
-        if let Some(&bad) = freq_hz.iter().find(|f| !(f.is_finite() && **f > 0.0)) {
-            return Err(ShockError::BadFrequency { freq_hz: bad });
+        if let Some(&bad) = frequency_hz.iter().find(|f| !(f.is_finite() && **f > 0.0)) {
+            return Err(ShockError::BadFrequency { frequency_hz: bad });
         }
-        let highest_hz = freq_hz.iter().copied().fold(0.0, f64::max);
+        let highest_hz = frequency_hz.iter().copied().fold(0.0, f64::max);
         let upsampling = upsampling_factor(highest_hz, dt_s, options)?;
         let zeta = 1.0 / (2.0 * options.q);
-        let bank = filter::Bank::new(freq_hz, dt_s / upsampling as f64, zeta);
+        let bank = filter::Bank::new(frequency_hz, dt_s / upsampling as f64, zeta);
         Ok(SrsPlan {
-            freq_hz: freq_hz.to_vec(),
+            frequency_hz: frequency_hz.to_vec(),
             dt_s,
             q: options.q,
             upsampling,
@@ -458,8 +458,8 @@ impl SrsPlan {
         })
     }
 
-    pub fn freq_hz(&self) -> &[f64] {
-        &self.freq_hz
+    pub fn frequency_hz(&self) -> &[f64] {
+        &self.frequency_hz
     }
 
     /// Time step of the signals the plan takes, s.
@@ -494,7 +494,7 @@ impl SrsPlan {
             self.bank.run(signal)
         };
         let omega: Vec<f64> = self
-            .freq_hz
+            .frequency_hz
             .iter()
             .map(|f| 2.0 * std::f64::consts::PI * f)
             .collect();
@@ -503,7 +503,7 @@ impl SrsPlan {
             raw.reldisp_residual.scaled(&omega),
         );
         Ok(Srs {
-            freq_hz: self.freq_hz.clone(),
+            frequency_hz: self.frequency_hz.clone(),
             q: self.q,
             upsampling: self.upsampling,
             absacc: Spectra::new(raw.absacc_primary, raw.absacc_residual),
@@ -528,7 +528,7 @@ fn upsampling_factor(
     let factor = (minimum / points_per_cycle).ceil();
     if !options.upsample || factor > MAX_UPSAMPLING as f64 {
         return Err(ShockError::TooFewPointsPerCycle {
-            freq_hz: highest_hz,
+            frequency_hz: highest_hz,
             points_per_cycle,
             minimum,
         });

@@ -47,7 +47,7 @@ pub const MAX_LEVELS: usize = 1001;
 /// A corner of a straight-line spec.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Breakpoint {
-    pub freq_hz: f64,
+    pub frequency_hz: f64,
     /// In the unit of the spectrum smoothed.
     pub level: f64,
 }
@@ -63,31 +63,31 @@ pub struct LogLogLine {
 }
 
 impl LogLogLine {
-    /// The level at `freq_hz` (log-log interpolation; extrapolated along the end
+    /// The level at `frequency_hz` (log-log interpolation; extrapolated along the end
     /// segments; a single breakpoint is a constant).
-    pub fn eval(&self, freq_hz: f64) -> f64 {
+    pub fn eval(&self, frequency_hz: f64) -> f64 {
         let b = &self.breakpoints;
         if b.len() == 1 {
             return b[0].level;
         }
         let i = b
             .windows(2)
-            .position(|w| freq_hz <= w[1].freq_hz)
+            .position(|w| frequency_hz <= w[1].frequency_hz)
             .unwrap_or(b.len() - 2);
         let (p, q) = (b[i], b[i + 1]);
-        let u = (freq_hz / p.freq_hz).ln() / (q.freq_hz / p.freq_hz).ln();
+        let u = (frequency_hz / p.frequency_hz).ln() / (q.frequency_hz / p.frequency_hz).ln();
         p.level * (q.level / p.level).powf(u)
     }
 
     /// A line through breakpoints given by hand: at least two, at increasing positive
     /// frequencies, positive finite levels.
     pub fn from_breakpoints(breakpoints: Vec<Breakpoint>) -> Result<LogLogLine, ShockError> {
-        let freq: Vec<f64> = breakpoints.iter().map(|b| b.freq_hz).collect();
+        let freq: Vec<f64> = breakpoints.iter().map(|b| b.frequency_hz).collect();
         let level: Vec<f64> = breakpoints.iter().map(|b| b.level).collect();
         check_spectrum(&freq, &level)?;
         if breakpoints.len() < 2 {
             return Err(ShockError::BadBreakpoint {
-                freq_hz: freq[0],
+                frequency_hz: freq[0],
                 problem: "a spec needs at least two breakpoints".into(),
             });
         }
@@ -105,13 +105,13 @@ impl LogLogLine {
         let end = line.breakpoints.len() - 1;
         if fmin_hz < first {
             line.breakpoints[0] = Breakpoint {
-                freq_hz: fmin_hz,
+                frequency_hz: fmin_hz,
                 level: self.eval(fmin_hz),
             };
         }
         if fmax_hz > last {
             line.breakpoints[end] = Breakpoint {
-                freq_hz: fmax_hz,
+                frequency_hz: fmax_hz,
                 level: self.eval(fmax_hz),
             };
         }
@@ -121,7 +121,7 @@ impl LogLogLine {
     /// The first and last breakpoint frequencies.
     pub fn band_hz(&self) -> (f64, f64) {
         let b = &self.breakpoints;
-        (b[0].freq_hz, b[b.len() - 1].freq_hz)
+        (b[0].frequency_hz, b[b.len() - 1].frequency_hz)
     }
 
     /// Slope of each segment, dB per octave.
@@ -129,26 +129,26 @@ impl LogLogLine {
         self.breakpoints
             .windows(2)
             .map(|w| {
-                20.0 * (w[1].level / w[0].level).log10() / (w[1].freq_hz / w[0].freq_hz).log2()
+                20.0 * (w[1].level / w[0].level).log10() / (w[1].frequency_hz / w[0].frequency_hz).log2()
             })
             .collect()
     }
 }
 
-/// The least-excess straight-line spec at or above `level` (at `freq_hz`, increasing),
+/// The least-excess straight-line spec at or above `level` (at `frequency_hz`, increasing),
 /// with at most `options.max_segments` segments (see the module docs).
 pub fn smooth(
-    freq_hz: &[f64],
+    frequency_hz: &[f64],
     level: &[f64],
     options: &SmoothingOptions,
 ) -> Result<LogLogLine, ShockError> {
-    check(freq_hz, level, options)?;
-    let x: Vec<f64> = freq_hz.iter().map(|f| f.log10()).collect();
+    check(frequency_hz, level, options)?;
+    let x: Vec<f64> = frequency_hz.iter().map(|f| f.log10()).collect();
     let y: Vec<f64> = level.iter().map(|v| 20.0 * v.log10()).collect();
     if x.len() == 1 {
         return Ok(LogLogLine {
             breakpoints: vec![Breakpoint {
-                freq_hz: freq_hz[0],
+                frequency_hz: frequency_hz[0],
                 level: level[0],
             }],
             excess_db_decade: 0.0,
@@ -173,7 +173,7 @@ pub fn smooth(
         breakpoints: knots
             .iter()
             .map(|&(j, l)| Breakpoint {
-                freq_hz: freq_hz[j],
+                frequency_hz: frequency_hz[j],
                 level: 10f64.powf(grid.value(j, l) / 20.0),
             })
             .collect(),
@@ -181,20 +181,20 @@ pub fn smooth(
     })
 }
 
-/// The least-excess straight-line spec at or above `level` (at `freq_hz`, increasing,
+/// The least-excess straight-line spec at or above `level` (at `frequency_hz`, increasing,
 /// the envelope taken as linear in log-log between its points) with its breakpoints at
 /// the frequencies `knots_hz` (increasing, at least two, within the envelope's span;
 /// the first and last are the spec's ends). The levels are found as in [`smooth`], by
 /// dynamic programming over candidate levels `envelope(f_k) + l·step` at each knot.
 pub fn smooth_through(
-    freq_hz: &[f64],
+    frequency_hz: &[f64],
     level: &[f64],
     knots_hz: &[f64],
     options: &SmoothingOptions,
 ) -> Result<LogLogLine, ShockError> {
-    check(freq_hz, level, options)?;
-    check_knots(freq_hz, knots_hz)?;
-    let x: Vec<f64> = freq_hz.iter().map(|f| f.log10()).collect();
+    check(frequency_hz, level, options)?;
+    check_knots(frequency_hz, knots_hz)?;
+    let x: Vec<f64> = frequency_hz.iter().map(|f| f.log10()).collect();
     let y: Vec<f64> = level.iter().map(|v| 20.0 * v.log10()).collect();
     let kx: Vec<f64> = knots_hz.iter().map(|f| f.log10()).collect();
     let base: Vec<f64> = kx.iter().map(|&k| interpolate(&x, &y, k)).collect();
@@ -252,7 +252,7 @@ pub fn smooth_through(
     Ok(LogLogLine {
         breakpoints: (0..m)
             .map(|k| Breakpoint {
-                freq_hz: knots_hz[k],
+                frequency_hz: knots_hz[k],
                 level: 10f64.powf(value(k, chosen[k]) / 20.0),
             })
             .collect(),
@@ -260,10 +260,10 @@ pub fn smooth_through(
     })
 }
 
-fn check_knots(freq_hz: &[f64], knots_hz: &[f64]) -> Result<(), ShockError> {
-    let (lo, hi) = (freq_hz[0], freq_hz[freq_hz.len() - 1]);
-    let bad = |freq_hz: f64, problem: &str| ShockError::BadBreakpoint {
-        freq_hz,
+fn check_knots(frequency_hz: &[f64], knots_hz: &[f64]) -> Result<(), ShockError> {
+    let (lo, hi) = (frequency_hz[0], frequency_hz[frequency_hz.len() - 1]);
+    let bad = |frequency_hz: f64, problem: &str| ShockError::BadBreakpoint {
+        frequency_hz,
         problem: problem.into(),
     };
     if knots_hz.len() < 2 {
@@ -315,35 +315,35 @@ fn integral_between(x: &[f64], y: &[f64], a: f64, b: f64) -> f64 {
 /// `fmax_hz` themselves (log-log interpolated) where they fall between points; `None`
 /// when the band does not overlap the spectrum.
 pub fn band_of(
-    freq_hz: &[f64],
+    frequency_hz: &[f64],
     level: &[f64],
     fmin_hz: f64,
     fmax_hz: f64,
 ) -> Option<(Vec<f64>, Vec<f64>)> {
     let (lo, hi) = (
-        fmin_hz.max(freq_hz[0]),
-        fmax_hz.min(freq_hz[freq_hz.len() - 1]),
+        fmin_hz.max(frequency_hz[0]),
+        fmax_hz.min(frequency_hz[frequency_hz.len() - 1]),
     );
-    if !(lo < hi || (lo == hi && freq_hz.len() == 1)) {
+    if !(lo < hi || (lo == hi && frequency_hz.len() == 1)) {
         return None;
     }
-    let x: Vec<f64> = freq_hz.iter().map(|f| f.log10()).collect();
+    let x: Vec<f64> = frequency_hz.iter().map(|f| f.log10()).collect();
     let y: Vec<f64> = level.iter().map(|v| v.log10()).collect();
     let at = |f: f64| 10f64.powf(interpolate(&x, &y, f.log10()));
     let close = |a: f64, b: f64| (a / b - 1.0).abs() <= 1e-9;
     let mut f_out = Vec::new();
     let mut l_out = Vec::new();
-    if !freq_hz.iter().any(|&f| close(f, lo)) {
+    if !frequency_hz.iter().any(|&f| close(f, lo)) {
         f_out.push(lo);
         l_out.push(at(lo));
     }
-    for (&f, &l) in freq_hz.iter().zip(level) {
+    for (&f, &l) in frequency_hz.iter().zip(level) {
         if f >= lo * (1.0 - 1e-9) && f <= hi * (1.0 + 1e-9) {
             f_out.push(f);
             l_out.push(l);
         }
     }
-    if !freq_hz.iter().any(|&f| close(f, hi)) {
+    if !frequency_hz.iter().any(|&f| close(f, hi)) {
         f_out.push(hi);
         l_out.push(at(hi));
     }
@@ -352,24 +352,24 @@ pub fn band_of(
 
 /// A spectrum to smooth or synthesize: increasing positive frequencies, one finite
 /// positive level each.
-pub(crate) fn check_spectrum(freq_hz: &[f64], level: &[f64]) -> Result<(), ShockError> {
-    if freq_hz.is_empty() {
+pub(crate) fn check_spectrum(frequency_hz: &[f64], level: &[f64]) -> Result<(), ShockError> {
+    if frequency_hz.is_empty() {
         return Err(ShockError::NoFrequencies);
     }
-    if level.len() != freq_hz.len() {
+    if level.len() != frequency_hz.len() {
         return Err(ShockError::FlightLength {
             flight: 0,
             len: level.len(),
-            expected: freq_hz.len(),
+            expected: frequency_hz.len(),
         });
     }
-    if let Some(&bad) = freq_hz.iter().find(|f| !(f.is_finite() && **f > 0.0)) {
-        return Err(ShockError::BadFrequency { freq_hz: bad });
+    if let Some(&bad) = frequency_hz.iter().find(|f| !(f.is_finite() && **f > 0.0)) {
+        return Err(ShockError::BadFrequency { frequency_hz: bad });
     }
-    if let Some(i) = freq_hz.windows(2).position(|w| w[1] <= w[0]) {
+    if let Some(i) = frequency_hz.windows(2).position(|w| w[1] <= w[0]) {
         return Err(ShockError::UnsortedFrequencies {
             index: i + 1,
-            freq_hz: freq_hz[i + 1],
+            frequency_hz: frequency_hz[i + 1],
         });
     }
     if let Some((index, &value)) = level
@@ -386,8 +386,8 @@ pub(crate) fn check_spectrum(freq_hz: &[f64], level: &[f64]) -> Result<(), Shock
     Ok(())
 }
 
-fn check(freq_hz: &[f64], level: &[f64], options: &SmoothingOptions) -> Result<(), ShockError> {
-    check_spectrum(freq_hz, level)?;
+fn check(frequency_hz: &[f64], level: &[f64], options: &SmoothingOptions) -> Result<(), ShockError> {
+    check_spectrum(frequency_hz, level)?;
     options.check()
 }
 

@@ -127,7 +127,7 @@ pub const MAX_SYNTHESIS_SAMPLES: usize = 10_000_000;
 /// One component of the transient: a wavelet, or a damped sine (`zeta` given).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Wavelet {
-    pub freq_hz: f64,
+    pub frequency_hz: f64,
     /// Odd number of half-sines, `N` (0 for a damped sine).
     pub half_sines: u32,
     pub delay_s: f64,
@@ -141,8 +141,8 @@ pub struct Wavelet {
 impl Wavelet {
     fn duration_s(&self) -> f64 {
         match self.zeta {
-            Some(zeta) => DECAY_LOG / (zeta * 2.0 * PI * self.freq_hz),
-            None => self.half_sines as f64 / (2.0 * self.freq_hz),
+            Some(zeta) => DECAY_LOG / (zeta * 2.0 * PI * self.frequency_hz),
+            None => self.half_sines as f64 / (2.0 * self.frequency_hz),
         }
     }
 
@@ -150,7 +150,7 @@ impl Wavelet {
     fn add_to(&self, signal: &mut [f64], dt_s: f64, scale: f64) {
         let first = (self.delay_s / dt_s).ceil() as usize;
         let end = self.delay_s + self.duration_s();
-        let w = 2.0 * PI * self.freq_hz;
+        let w = 2.0 * PI * self.frequency_hz;
         for (k, value) in signal.iter_mut().enumerate().skip(first) {
             let u = k as f64 * dt_s - self.delay_s;
             if k as f64 * dt_s > end {
@@ -180,7 +180,7 @@ pub struct Synthesis {
     pub wavelets: Vec<Wavelet>,
     /// Coefficients of the drift correction `c₁ sin(πt/T) + c₂ sin(2πt/T)`.
     pub correction: [f64; 2],
-    pub freq_hz: Vec<f64>,
+    pub frequency_hz: Vec<f64>,
     /// The spec at each frequency.
     pub spec: Vec<f64>,
     /// Maximax absolute-acceleration SRS of `accel`.
@@ -249,15 +249,15 @@ pub struct LimitCheck {
 }
 
 /// Synthesizes a transient whose maximax absolute-acceleration SRS meets `spec` (at
-/// `freq_hz`, increasing) within the tolerance band (see the module docs).
+/// `frequency_hz`, increasing) within the tolerance band (see the module docs).
 pub fn synthesize(
-    freq_hz: &[f64],
+    frequency_hz: &[f64],
     spec: &[f64],
     options: &SynthesisOptions,
 ) -> Result<Synthesis, ShockError> {
-    check(freq_hz, spec, options)?;
-    let dt_s = 1.0 / sample_rate_hz(freq_hz, options)?;
-    let samples = (duration_s(freq_hz, options)? / dt_s).ceil() + 2.0;
+    check(frequency_hz, spec, options)?;
+    let dt_s = 1.0 / sample_rate_hz(frequency_hz, options)?;
+    let samples = (duration_s(frequency_hz, options)? / dt_s).ceil() + 2.0;
     if samples > MAX_SYNTHESIS_SAMPLES as f64 {
         return Err(ShockError::TooManySamples {
             factor: 1,
@@ -269,10 +269,10 @@ pub fn synthesize(
         q: options.q,
         ..SrsOptions::default()
     };
-    let plan = SrsPlan::new(freq_hz, dt_s, &srs_options)?;
+    let plan = SrsPlan::new(frequency_hz, dt_s, &srs_options)?;
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
     let run = |rng: &mut ChaCha8Rng| {
-        let wavelets = plan_wavelets(freq_hz, spec, options, samples as usize, dt_s, rng);
+        let wavelets = plan_wavelets(frequency_hz, spec, options, samples as usize, dt_s, rng);
         iterate(&plan, wavelets, samples as usize, spec, options)
     };
     let mut best = run(&mut rng)?;
@@ -290,19 +290,19 @@ pub fn synthesize(
 }
 
 /// Length of the lowest frequency's wavelet, s.
-fn lowest_duration_s(freq_hz: &[f64], options: &SynthesisOptions) -> f64 {
-    options.min_half_sines as f64 / (2.0 * freq_hz[0])
+fn lowest_duration_s(frequency_hz: &[f64], options: &SynthesisOptions) -> f64 {
+    options.min_half_sines as f64 / (2.0 * frequency_hz[0])
 }
 
 /// The transient's sample rate: as asked (at least 10 points per cycle of the highest
 /// frequency), or the round default.
-fn sample_rate_hz(freq_hz: &[f64], options: &SynthesisOptions) -> Result<f64, ShockError> {
-    let fmax = freq_hz[freq_hz.len() - 1];
+fn sample_rate_hz(frequency_hz: &[f64], options: &SynthesisOptions) -> Result<f64, ShockError> {
+    let fmax = frequency_hz[frequency_hz.len() - 1];
     match options.sample_rate_hz {
         None => Ok(round_rate_hz(options.points_per_cycle * fmax)),
         Some(rate) if rate.is_finite() && rate >= 10.0 * fmax => Ok(rate),
         Some(rate) => Err(ShockError::TooFewPointsPerCycle {
-            freq_hz: fmax,
+            frequency_hz: fmax,
             points_per_cycle: rate / fmax,
             minimum: 10.0,
         }),
@@ -311,8 +311,8 @@ fn sample_rate_hz(freq_hz: &[f64], options: &SynthesisOptions) -> Result<f64, Sh
 
 /// The transient's length: as asked (long enough for the lowest frequency's wavelet),
 /// or the default of the basis.
-fn duration_s(freq_hz: &[f64], options: &SynthesisOptions) -> Result<f64, ShockError> {
-    let shortest = lowest_duration_s(freq_hz, options);
+fn duration_s(frequency_hz: &[f64], options: &SynthesisOptions) -> Result<f64, ShockError> {
+    let shortest = lowest_duration_s(frequency_hz, options);
     match (options.duration_s, options.basis) {
         (Some(d), _) if d.is_finite() && d >= shortest * (1.0 - 1e-12) => Ok(d),
         (Some(d), _) => Err(ShockError::BadDuration {
@@ -321,7 +321,7 @@ fn duration_s(freq_hz: &[f64], options: &SynthesisOptions) -> Result<f64, ShockE
         }),
         (None, Basis::Wavelets) => Ok(shortest),
         (None, Basis::DampedSines { zeta }) => {
-            Ok(shortest.max(DECAY_LOG / (zeta * 2.0 * PI * freq_hz[0])))
+            Ok(shortest.max(DECAY_LOG / (zeta * 2.0 * PI * frequency_hz[0])))
         }
     }
 }
@@ -352,8 +352,8 @@ fn iterate(
     Ok(best)
 }
 
-fn check(freq_hz: &[f64], spec: &[f64], options: &SynthesisOptions) -> Result<(), ShockError> {
-    super::smooth::check_spectrum(freq_hz, spec)?;
+fn check(frequency_hz: &[f64], spec: &[f64], options: &SynthesisOptions) -> Result<(), ShockError> {
+    super::smooth::check_spectrum(frequency_hz, spec)?;
     options.check()
 }
 
@@ -406,7 +406,7 @@ impl SynthesisOptions {
 /// Half-sines (or damping), delays, signs and first amplitudes (the spec level) of the
 /// components, each fitting in the transient's `samples` at `dt_s`.
 fn plan_wavelets(
-    freq_hz: &[f64],
+    frequency_hz: &[f64],
     spec: &[f64],
     options: &SynthesisOptions,
     samples: usize,
@@ -415,10 +415,10 @@ fn plan_wavelets(
 ) -> Vec<Wavelet> {
     let duration_s = match options.duration_s {
         Some(_) => (samples - 2) as f64 * dt_s,
-        None => lowest_duration_s(freq_hz, options),
+        None => lowest_duration_s(frequency_hz, options),
     };
     let span_s = (samples - 1) as f64 * dt_s;
-    freq_hz
+    frequency_hz
         .iter()
         .zip(spec)
         .map(|(&f, &level)| match options.basis {
@@ -434,7 +434,7 @@ fn plan_wavelets(
                 let delay_s = rng.random::<f64>() * (duration_s - length_s).max(0.0);
                 let sign = if rng.random::<bool>() { 1.0 } else { -1.0 };
                 Wavelet {
-                    freq_hz: f,
+                    frequency_hz: f,
                     half_sines,
                     delay_s,
                     amplitude: sign * level,
@@ -446,7 +446,7 @@ fn plan_wavelets(
                 let zeta = zeta.max(DECAY_LOG / (2.0 * PI * f * (span_s - delay_s)));
                 let sign = if rng.random::<bool>() { 1.0 } else { -1.0 };
                 Wavelet {
-                    freq_hz: f,
+                    frequency_hz: f,
                     half_sines: 0,
                     delay_s,
                     amplitude: sign * level,
@@ -492,7 +492,7 @@ fn evaluate(
         displacement,
         wavelets: wavelets.to_vec(),
         correction,
-        freq_hz: plan.freq_hz().to_vec(),
+        frequency_hz: plan.frequency_hz().to_vec(),
         spec: spec.to_vec(),
         srs,
         error_db,
@@ -570,7 +570,7 @@ mod tests {
     fn a_sampled_wavelet_nearly_has_zero_net_motion_and_drift_removal_makes_it_exact() {
         let dt = 1e-4;
         let w = Wavelet {
-            freq_hz: 50.0,
+            frequency_hz: 50.0,
             half_sines: 5,
             delay_s: 0.00123,
             amplitude: 1.0,

@@ -26,7 +26,7 @@ fn plans_refuse_bad_parameters() {
     );
     assert_eq!(
         SrsPlan::new(&[10.0, -1.0], 1e-3, &ok).unwrap_err(),
-        ShockError::BadFrequency { freq_hz: -1.0 }
+        ShockError::BadFrequency { frequency_hz: -1.0 }
     );
     // 1 kHz at 1 ms is one point per cycle: upsampled by 10; 10 kHz would need 100,
     // beyond MAX_UPSAMPLING.
@@ -63,16 +63,16 @@ fn upsampling_factor_reaches_the_minimum() {
 #[test]
 fn a_bank_of_many_frequencies_equals_single_frequency_plans() {
     // 19 frequencies: two full blocks and a partial one, each lane on its own.
-    let freq_hz = octave_frequencies(10.0, 80.0, 6).unwrap();
+    let frequency_hz = octave_frequencies(10.0, 80.0, 6).unwrap();
     let x: Vec<f64> = (0..500)
         .map(|k| ((k * 37 % 23) as f64 - 11.0) / 7.0)
         .collect();
     let options = SrsOptions::default();
-    let all = SrsPlan::new(&freq_hz, 1e-3, &options)
+    let all = SrsPlan::new(&frequency_hz, 1e-3, &options)
         .unwrap()
         .run(&x)
         .unwrap();
-    for (i, &f) in freq_hz.iter().enumerate() {
+    for (i, &f) in frequency_hz.iter().enumerate() {
         let one = SrsPlan::new(&[f], 1e-3, &options).unwrap().run(&x).unwrap();
         assert_eq!(
             one.absacc.overall.positive[0],

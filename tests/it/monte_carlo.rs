@@ -229,9 +229,9 @@ fn the_chain_spread_separates_the_model_from_the_noise() {
         )
         .unwrap();
         let flights: Vec<_> = paths.iter().map(|p| chain.analyze(p).unwrap()).collect();
-        let freq_hz = chain.spectrum.frequencies_hz().unwrap();
+        let frequency_hz = chain.spectrum.frequencies_hz().unwrap();
         let options = DerivationOptions::default();
-        let q = beco::pipeline::qualify::derive(&freq_hz, &flights, &options).unwrap();
+        let q = beco::pipeline::qualify::derive(&frequency_hz, &flights, &options).unwrap();
         let source = Distribution::of_spec(&nominal, 12).unwrap();
         let spread = monte_carlo::chain_spread(
             &chain,
@@ -268,7 +268,7 @@ fn the_chain_spread_separates_the_model_from_the_noise() {
         "{}",
         spec.model.worst_std_db()
     );
-    for j in 0..spec.freq_hz.len() {
+    for j in 0..spec.frequency_hz.len() {
         let (m, n, t) = (
             spec.model.std_db[j],
             spec.noise.std_db[j],

@@ -55,13 +55,13 @@ fn spec_from_recovered_torques_matches_spec_from_true_torques() {
         .into_iter()
         .map(Result::unwrap)
         .collect();
-    let freq_hz = chain.spectrum.frequencies_hz().unwrap();
-    let q = qualify::derive(&freq_hz, &flights, &DerivationOptions::default()).unwrap();
+    let frequency_hz = chain.spectrum.frequencies_hz().unwrap();
+    let q = qualify::derive(&frequency_hz, &flights, &DerivationOptions::default()).unwrap();
     let truth = q
         .truth
         .as_ref()
         .expect("the shipped records carry their truth");
-    for (k, f) in freq_hz.iter().enumerate() {
+    for (k, f) in frequency_hz.iter().enumerate() {
         for (what, db) in [
             ("envelope + margin", truth.level_difference_db[k]),
             ("straight-line spec", truth.line_difference_db[k]),
@@ -72,14 +72,14 @@ fn spec_from_recovered_torques_matches_spec_from_true_torques() {
             );
         }
     }
-    let plan = SrsPlan::new(&freq_hz, q.transient.dt_s, &SrsOptions::default()).unwrap();
+    let plan = SrsPlan::new(&frequency_hz, q.transient.dt_s, &SrsOptions::default()).unwrap();
     let srs = plan
         .run(&q.transient.accel)
         .unwrap()
         .absacc
         .overall
         .maximax();
-    for ((f, s), spec) in freq_hz.iter().zip(&srs).zip(q.specification.line_levels()) {
+    for ((f, s), spec) in frequency_hz.iter().zip(&srs).zip(q.specification.line_levels()) {
         let db = 20.0 * (s / spec).log10();
         assert!(
             (-1.5..=3.0).contains(&db),

@@ -62,7 +62,7 @@ fn frf_csv_and_json() {
     assert!(csv.status.success(), "{}", stderr(&csv));
     let text = stdout(&csv);
     let lines: Vec<&str> = text.lines().collect();
-    assert_eq!(lines[0], "freq_hz,real,imag,magnitude,phase_deg");
+    assert_eq!(lines[0], "frequency_hz,real,imag,magnitude,phase_deg");
     assert_eq!(lines.len(), 4);
     // At 0 Hz the acceleration per torque is the rigid-body 1/I_total (g / ΣI).
     let at_zero: f64 = lines[1].split(',').nth(1).unwrap().parse().unwrap();

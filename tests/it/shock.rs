@@ -43,12 +43,12 @@ fn half_sine_closed_form(f_t: f64) -> (f64, f64) {
 }
 
 /// The SRS of a unit half-sine of 1 s sampled with `samples_per_t` steps.
-fn half_sine_srs(freq_hz: &[f64], samples_per_t: usize) -> Srs {
+fn half_sine_srs(frequency_hz: &[f64], samples_per_t: usize) -> Srs {
     let dt = 1.0 / samples_per_t as f64;
     let x: Vec<f64> = (0..=samples_per_t)
         .map(|k| (PI * k as f64 * dt).sin())
         .collect();
-    let plan = SrsPlan::new(freq_hz, dt, &options(UNDAMPED_Q)).unwrap();
+    let plan = SrsPlan::new(frequency_hz, dt, &options(UNDAMPED_Q)).unwrap();
     plan.run(&x).unwrap()
 }
 
@@ -97,13 +97,13 @@ fn half_sine_peaks_at_1_7685_near_0_81_and_is_root_3_at_1() {
 #[test]
 fn a_step_doubles_undamped() {
     // 50 Hz at 10 kHz: the peak of 1 − cos ωt falls on a sample (100 steps per half cycle).
-    let (freq_hz, dt, amp) = (50.0, 1e-4, 3.0);
+    let (frequency_hz, dt, amp) = (50.0, 1e-4, 3.0);
     let x = vec![amp; 2001];
-    let srs = SrsPlan::new(&[freq_hz], dt, &options(UNDAMPED_Q))
+    let srs = SrsPlan::new(&[frequency_hz], dt, &options(UNDAMPED_Q))
         .unwrap()
         .run(&x)
         .unwrap();
-    let w = 2.0 * PI * freq_hz;
+    let w = 2.0 * PI * frequency_hz;
     assert!((srs.absacc.primary.positive[0] - 2.0 * amp).abs() < 1e-6);
     assert!(srs.absacc.primary.negative[0] < 1e-6);
     // z = −A(1 − cos ωt)/ω²: the relative displacement reaches −2A/ω².
@@ -114,11 +114,11 @@ fn a_step_doubles_undamped() {
 #[test]
 fn a_steady_sine_at_resonance_gives_q_times_the_amplitude() {
     // Transmissibility at f_n: √(1 + (2ζ)²)/(2ζ) = Q·√(1 + 1/Q²); 1 s is 30 decay times.
-    let (freq_hz, dt, amp, q) = (100.0, 1e-4, 2.0, 10.0);
+    let (frequency_hz, dt, amp, q) = (100.0, 1e-4, 2.0, 10.0);
     let x: Vec<f64> = (0..10_001)
-        .map(|k| amp * (2.0 * PI * freq_hz * k as f64 * dt).sin())
+        .map(|k| amp * (2.0 * PI * frequency_hz * k as f64 * dt).sin())
         .collect();
-    let srs = SrsPlan::new(&[freq_hz], dt, &options(q))
+    let srs = SrsPlan::new(&[frequency_hz], dt, &options(q))
         .unwrap()
         .run(&x)
         .unwrap();
@@ -134,15 +134,15 @@ fn rk4_peaks(
     end_s: f64,
     dt: f64,
     substeps: usize,
-    freq_hz: f64,
+    frequency_hz: f64,
     q: f64,
 ) -> (f64, f64) {
-    let w = 2.0 * PI * freq_hz;
+    let w = 2.0 * PI * frequency_hz;
     let two_sigma = w / q;
     let input = |t: f64| if t <= end_s { u(t) } else { 0.0 };
     let accel = |t: f64, z: f64, v: f64| -input(t) - two_sigma * v - w * w * z;
     let h = dt / substeps as f64;
-    let steps = ((end_s + 3.0 / freq_hz) / h).ceil() as usize;
+    let steps = ((end_s + 3.0 / frequency_hz) / h).ceil() as usize;
     let (mut z, mut v) = (0.0f64, 0.0f64);
     let (mut acc_peak, mut z_peak) = (0.0f64, 0.0f64);
     for s in 0..steps {
@@ -179,15 +179,15 @@ fn random_input_matches_an_rk4_integration() {
         x[k] + (x[k + 1] - x[k]) * frac
     };
     // 40 points per cycle and more (to 250 Hz), then 20 and 10 (1 kHz).
-    let freq_hz = [20.0, 45.0, 80.0, 130.0, 180.0, 250.0, 500.0, 700.0, 1000.0];
-    let srs = SrsPlan::new(&freq_hz, dt, &options(q))
+    let frequency_hz = [20.0, 45.0, 80.0, 130.0, 180.0, 250.0, 500.0, 700.0, 1000.0];
+    let srs = SrsPlan::new(&frequency_hz, dt, &options(q))
         .unwrap()
         .run(&x)
         .unwrap();
     assert_eq!(srs.upsampling, 1);
     let absacc = srs.absacc.overall.maximax();
     let reldisp = srs.reldisp.overall.maximax();
-    for (i, &f) in freq_hz.iter().enumerate() {
+    for (i, &f) in frequency_hz.iter().enumerate() {
         let (acc, z) = rk4_peaks(&linear, end_s, dt, 64, f, q);
         let tolerance_db = if 1.0 / (f * dt) >= 40.0 { 0.1 } else { 0.5 };
         assert!(
@@ -222,17 +222,17 @@ fn upsampling_below_the_minimum_matches_the_continuous_input() {
     };
     let n = 300;
     let x: Vec<f64> = (0..n).map(|k| burst(k as f64 * dt)).collect();
-    let freq_hz = [300.0, 800.0, 1500.0, 2200.0, 2500.0];
-    let plan = SrsPlan::new(&freq_hz, dt, &options(q)).unwrap();
+    let frequency_hz = [300.0, 800.0, 1500.0, 2200.0, 2500.0];
+    let plan = SrsPlan::new(&frequency_hz, dt, &options(q)).unwrap();
     assert_eq!(plan.upsampling(), 3);
     let absacc = plan.run(&x).unwrap().absacc.overall.maximax();
     let end_s = (n - 1) as f64 * dt;
-    for (i, &f) in freq_hz.iter().enumerate() {
+    for (i, &f) in frequency_hz.iter().enumerate() {
         let (acc, _) = rk4_peaks(&burst, end_s, dt, 64, f, q);
         assert!(db(absacc[i], acc) < 0.5, "{f} Hz: {} vs {acc}", absacc[i]);
     }
     let refused = SrsPlan::new(
-        &freq_hz,
+        &frequency_hz,
         dt,
         &SrsOptions {
             upsample: false,
@@ -241,7 +241,7 @@ fn upsampling_below_the_minimum_matches_the_continuous_input() {
     );
     assert!(matches!(
         refused,
-        Err(ShockError::TooFewPointsPerCycle { freq_hz, .. }) if freq_hz == 2500.0
+        Err(ShockError::TooFewPointsPerCycle { frequency_hz, .. }) if frequency_hz == 2500.0
     ));
 }
 
@@ -269,13 +269,13 @@ proptest! {
         let x: Vec<f64> = (0..400).map(|_| StandardNormal.sample(&mut rng)).collect();
         let a = if negate { -scale } else { scale };
         let scaled: Vec<f64> = x.iter().map(|v| a * v).collect();
-        let freq_hz = octave_frequencies(20.0, 1000.0, 3).unwrap();
-        let plan = SrsPlan::new(&freq_hz, 1e-4, &SrsOptions::default()).unwrap();
+        let frequency_hz = octave_frequencies(20.0, 1000.0, 3).unwrap();
+        let plan = SrsPlan::new(&frequency_hz, 1e-4, &SrsOptions::default()).unwrap();
         let (base, other) = (plan.run(&x).unwrap(), plan.run(&scaled).unwrap());
         for (b, o) in [(&base.absacc, &other.absacc), (&base.pvel, &other.pvel), (&base.reldisp, &other.reldisp)] {
             for (before, after) in [(&b.primary, &o.primary), (&b.residual, &o.residual)] {
                 let (pos, neg) = if negate { (&after.negative, &after.positive) } else { (&after.positive, &after.negative) };
-                for i in 0..freq_hz.len() {
+                for i in 0..frequency_hz.len() {
                     let close = |p: f64, q: f64| (p * scale - q).abs() <= 1e-9 * (p * scale).abs().max(1e-300);
                     prop_assert!(close(before.positive[i], pos[i]));
                     prop_assert!(close(before.negative[i], neg[i]));

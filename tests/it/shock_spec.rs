@@ -98,10 +98,10 @@ fn one_flight_has_no_tolerance_limit() {
     assert_eq!(spec.envelope, vec![1.0, 2.0]);
 }
 
-fn bumpy_flights(freq_hz: &[f64]) -> Vec<Vec<f64>> {
+fn bumpy_flights(frequency_hz: &[f64]) -> Vec<Vec<f64>> {
     (0..5)
         .map(|i| {
-            freq_hz
+            frequency_hz
                 .iter()
                 .map(|f| {
                     let x = f.log10();
@@ -167,8 +167,8 @@ fn smoothing_never_lies_below_the_envelope_and_keeps_to_the_segment_limit() {
         for flight in bumpy_flights(&f) {
             let line = smooth(&f, &flight, &options).unwrap();
             assert!(line.breakpoints.len() <= segments + 1);
-            assert_eq!(line.breakpoints[0].freq_hz, f[0]);
-            assert_eq!(line.breakpoints.last().unwrap().freq_hz, f[f.len() - 1]);
+            assert_eq!(line.breakpoints[0].frequency_hz, f[0]);
+            assert_eq!(line.breakpoints.last().unwrap().frequency_hz, f[f.len() - 1]);
             for (&fj, &v) in f.iter().zip(&flight) {
                 // Between grid points both are straight in log-log, so the grid suffices.
                 assert!(line.eval(fj) >= v * (1.0 - 1e-12), "{segments}: {fj} Hz");
@@ -184,7 +184,7 @@ fn a_straight_line_envelope_is_recovered() {
         breakpoints: [(0, 2.0), (20, 50.0), (40, 50.0), (63, 12.0)]
             .iter()
             .map(|&(j, level)| Breakpoint {
-                freq_hz: f[j],
+                frequency_hz: f[j],
                 level,
             })
             .collect(),
@@ -194,7 +194,7 @@ fn a_straight_line_envelope_is_recovered() {
     let line = smooth(&f, &envelope, &SmoothingOptions::default()).unwrap();
     assert_eq!(line.breakpoints.len(), 4, "{:?}", line.breakpoints);
     for (got, want) in line.breakpoints.iter().zip(&truth.breakpoints) {
-        assert_eq!(got.freq_hz, want.freq_hz);
+        assert_eq!(got.frequency_hz, want.frequency_hz);
         assert!(
             (got.level / want.level - 1.0).abs() < 1e-9,
             "{got:?} {want:?}"

@@ -228,7 +228,7 @@ fn line_of(table: &str) -> LogLogLine {
         .map(|l| {
             let c: Vec<&str> = l.split(',').collect();
             beco::shock::Breakpoint {
-                freq_hz: c[0].parse().unwrap(),
+                frequency_hz: c[0].parse().unwrap(),
                 level: c[1].parse().unwrap(),
             }
         })

@@ -113,7 +113,7 @@ fn pyuff_time_histories_are_flight_records_and_spectra_are_spectra() {
     let spectra = uff::read_spectra(&fixture("spectrum_binary.uff")).unwrap();
     assert_eq!(spectra.len(), 2);
     assert_eq!(spectra[1].name, "srs_ranger_vii");
-    assert!((spectra[0].freq_hz[12] - 10.0).abs() < 1e-12);
+    assert!((spectra[0].frequency_hz[12] - 10.0).abs() < 1e-12);
     assert_eq!(spectra[0].unit.as_deref(), Some("rad/s^2"));
 }
 

@@ -119,7 +119,7 @@ pub struct SpecInfo {
 pub struct SrsInfo {
     pub kind: String,
     pub q: f64,
-    pub freq_hz: Vec<f64>,
+    pub frequency_hz: Vec<f64>,
 }
 
 /// Which part of the inputs a shard's summary covers.
@@ -218,11 +218,11 @@ impl Summary {
             header.push(format!("target_theta{t}_peak_rad_s2"));
         }
         header.push("notes".into());
-        for f in &self.srs.freq_hz {
+        for f in &self.srs.frequency_hz {
             header.push(format!("srs_theta{j}_{f:.3}hz_rad_s2"));
         }
         if let Some(t) = self.target_joint {
-            for f in &self.srs.freq_hz {
+            for f in &self.srs.frequency_hz {
                 header.push(format!("srs_target_theta{t}_{f:.3}hz_rad_s2"));
             }
         }
@@ -251,7 +251,7 @@ impl Summary {
             }
             w.text(&row.notes.join("; "));
             let spectrum = |w: &mut Writer, values: &[f64]| {
-                for k in 0..self.srs.freq_hz.len() {
+                for k in 0..self.srs.frequency_hz.len() {
                     w.optional(values.get(k).copied());
                 }
             };
