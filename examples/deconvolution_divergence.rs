@@ -113,7 +113,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "time-domain inverse (diverges)",
         ),
         (
-            &recovery.torque_in_lb,
+            &recovery.torque,
             RGBColor(31, 90, 170),
             "frequency domain, GCV",
         ),
@@ -141,12 +141,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let std = recovery.deconvolution.forcing_std;
     let lo = truth
         .iter()
-        .chain(&recovery.torque_in_lb)
+        .chain(&recovery.torque)
         .fold(f64::INFINITY, |a, v| a.min(*v))
         - std;
     let hi = truth
         .iter()
-        .chain(&recovery.torque_in_lb)
+        .chain(&recovery.torque)
         .fold(f64::NEG_INFINITY, |a, v| a.max(*v))
         + std;
     let span = hi - lo;
@@ -160,7 +160,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .y_label_area_size(60)
         .build_cartesian_2d(0.0..t[t.len() - 1], lo - 0.05 * span..hi + 0.05 * span)?;
     chart.configure_mesh().x_desc("time, s").draw()?;
-    let torque = &recovery.torque_in_lb;
+    let torque = &recovery.torque;
     let band: Vec<(f64, f64)> = (0..t.len())
         .map(|k| (t[k], torque[k] + std))
         .chain((0..t.len()).rev().map(|k| (t[k], torque[k] - std)))

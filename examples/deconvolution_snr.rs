@@ -110,7 +110,7 @@ fn record_error(
         .channel("/truth/torque")
         .ok_or("the record has no /truth/torque")?
         .values;
-    let error = relative_band_error(&recovery.torque_in_lb, truth, band, recovery.dt_s);
+    let error = relative_band_error(&recovery.torque, truth, band, recovery.dt_s);
     Ok((error, recovery.deconvolution.lambda_relative))
 }
 

@@ -61,7 +61,7 @@ fn main() -> Result<(), Error> {
             for (k, r) in recoverers.iter().enumerate() {
                 let recovery = r.recover(&record)?;
                 errors[k] +=
-                    relative_band_error(&recovery.torque_in_lb, &true_torque, band, recovery.dt_s)
+                    relative_band_error(&recovery.torque, &true_torque, band, recovery.dt_s)
                         / 4.0;
                 let reference = band_limited_step(&true_torque, band, recovery.dt_s);
                 torques.push((recovery, reference));
@@ -77,7 +77,7 @@ fn main() -> Result<(), Error> {
                     &|_, _| {},
                 );
                 let inside = recovery
-                    .torque_in_lb
+                    .torque
                     .iter()
                     .zip(reference)
                     .zip(&spread.model_std_in_lb)

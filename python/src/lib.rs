@@ -767,7 +767,7 @@ fn deconvolve<'py>(
         .collect();
     let deconvolution = &recovery.deconvolution;
     d.set_item("time_s", time_s.into_pyarray(py))?;
-    d.set_item("torque", recovery.torque_in_lb.clone().into_pyarray(py))?;
+    d.set_item("torque", recovery.torque.clone().into_pyarray(py))?;
     d.set_item("torque_std", deconvolution.forcing_std)?;
     d.set_item("band_hz", band)?;
     // The first output (an angular acceleration, or a spring's torque from strain

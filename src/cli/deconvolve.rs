@@ -426,7 +426,7 @@ fn write_csv(path: &Path, recovery: &Recovery, spread: Option<&TorqueSpread>) ->
     }
     text += "\n";
     let std = recovery.deconvolution.forcing_std;
-    for (n, torque) in recovery.torque_in_lb.iter().enumerate() {
+    for (n, torque) in recovery.torque.iter().enumerate() {
         text += &format!(
             "{},{torque:?},{std:?},{:?},{:?}",
             beco::flight::format_seconds(recovery.times_ns[n] - recovery.times_ns[0]),

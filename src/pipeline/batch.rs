@@ -606,7 +606,7 @@ impl Batch {
         let carried = match &self.carrier {
             Some(carrier) => Some(
                 carrier
-                    .carry(&recovery.torque_in_lb, recovery.dt_s)
+                    .carry(&recovery.torque, recovery.dt_s)
                     .map_err(|e| message(&e))?,
             ),
             None => None,
@@ -663,10 +663,10 @@ impl Batch {
             .to_csv()
         };
         let std = d.forcing_std;
-        let lo: Vec<f64> = recovery.torque_in_lb.iter().map(|t| t - std).collect();
-        let hi: Vec<f64> = recovery.torque_in_lb.iter().map(|t| t + std).collect();
+        let lo: Vec<f64> = recovery.torque.iter().map(|t| t - std).collect();
+        let hi: Vec<f64> = recovery.torque.iter().map(|t| t + std).collect();
         let torque = table(vec![
-            ("torque_in_lb".into(), &recovery.torque_in_lb),
+            ("torque_in_lb".into(), &recovery.torque),
             ("torque_lo_in_lb".into(), &lo),
             ("torque_hi_in_lb".into(), &hi),
         ]);

@@ -262,7 +262,7 @@ impl ModelChecker {
             self.input,
             &joints,
             Forcing {
-                torque: &recovery.torque_in_lb,
+                torque: &recovery.torque,
                 dt_s: recovery.dt_s,
                 window_start_s,
             },
@@ -420,7 +420,7 @@ fn record_name(record: &FlightRecord) -> String {
 /// onset whose RMS departure from the final level (the median of the last third)
 /// exceeds `max(3σ, 5 % of the largest block's)`, s from the record's start.
 pub fn settle_time(recovery: &Recovery) -> f64 {
-    let torque = &recovery.torque_in_lb;
+    let torque = &recovery.torque;
     let n = torque.len();
     let onset = ((recovery.onset_s() / recovery.dt_s).round().max(0.0) as usize).min(n - 1);
     let block = ((SETTLE_BLOCK_S / recovery.dt_s).round() as usize).max(4);
@@ -444,7 +444,7 @@ pub fn settle_time(recovery: &Recovery) -> f64 {
 /// The recovered torque over samples `first..last`: its RMS departure from its mean
 /// against its 1σ band, and the strongest lines of its spectrum.
 fn torque_after_forcing(recovery: &Recovery, first: usize, last: usize) -> TorqueAfterForcing {
-    let part = &recovery.torque_in_lb[first..last];
+    let part = &recovery.torque[first..last];
     let n = part.len();
     let mean = part.iter().sum::<f64>() / n as f64;
     let rms_in_lb = (part.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64).sqrt();

@@ -170,12 +170,12 @@ pub fn torque_spread(
     progress: Progress,
 ) -> TorqueSpread {
     let draws = distribution.sample(options.samples, options.seed);
-    let len = nominal.torque_in_lb.len();
+    let len = nominal.torque.len();
     let sample = |solver: &mut Solver, i: usize| -> Result<Vec<f64>, PipelineError> {
         let model = distribution.model_at(&draws[i])?;
         let modes = solver.modes(&model)?;
         let recovery = recoverer.with_model(&model, modes)?.recover(record)?;
-        Ok(deviation(&recovery.torque_in_lb, &nominal.torque_in_lb))
+        Ok(deviation(&recovery.torque, &nominal.torque))
     };
     let (moments, failures) = in_chunks(
         options.samples,
@@ -342,7 +342,7 @@ impl ChainSamples {
         ChainSamples {
             torque: flights
                 .iter()
-                .map(|f| Moments::new(f.recovery.torque_in_lb.len()))
+                .map(|f| Moments::new(f.recovery.torque.len()))
                 .collect(),
             levels: Vec::new(),
             failures: Failures::default(),
@@ -412,10 +412,10 @@ pub fn chain_spread(
             spectra.push(spectrum(
                 chain,
                 carrier,
-                &recovery.torque_in_lb,
+                &recovery.torque,
                 recovery.dt_s,
             )?);
-            deviations.push(deviation(&recovery.torque_in_lb, &f.recovery.torque_in_lb));
+            deviations.push(deviation(&recovery.torque, &f.recovery.torque));
         }
         Ok((
             deviations,
@@ -460,7 +460,7 @@ pub fn chain_spread(
                     .noise_realization(&f.recovery, options.seed, stream)?;
                 let torque: Vec<f64> = f
                     .recovery
-                    .torque_in_lb
+                    .torque
                     .iter()
                     .zip(&noise)
                     .map(|(t, n)| t + n)

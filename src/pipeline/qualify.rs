@@ -102,7 +102,7 @@ pub struct FlightAnalysis {
 /// The chain run on a record's true torque.
 #[derive(Debug, Clone)]
 pub struct TruthRun {
-    pub torque_in_lb: Vec<f64>,
+    pub torque: Vec<f64>,
     pub carried: Carried,
     pub srs_rad_s2: Vec<f64>,
     /// Relative L2 error of the recovered torque against the truth, over the record.
@@ -167,17 +167,17 @@ impl FlightChain {
     pub fn analyze(&self, path: &Path) -> Result<FlightAnalysis, PipelineError> {
         let record = read_record(path, &ReadOptions::for_sensors(self.recoverer.model()))?;
         let recovery = self.recoverer.recover(&record)?;
-        let carried = self.carrier.carry(&recovery.torque_in_lb, recovery.dt_s)?;
+        let carried = self.carrier.carry(&recovery.torque, recovery.dt_s)?;
         let srs = |accel: &[f64]| self.srs(accel, recovery.dt_s);
         let srs_rad_s2 = srs(&carried.accel_rad_s2)?;
         let truth = match truth_torque(&record, recovery.times_ns.len()) {
-            Some(torque_in_lb) => {
-                let carried = self.carrier.carry(&torque_in_lb, recovery.dt_s)?;
+            Some(torque) => {
+                let carried = self.carrier.carry(&torque, recovery.dt_s)?;
                 Some(TruthRun {
-                    torque_relative_error: relative_error(&recovery.torque_in_lb, &torque_in_lb),
+                    torque_relative_error: relative_error(&recovery.torque, &torque),
                     srs_rad_s2: srs(&carried.accel_rad_s2)?,
                     carried,
-                    torque_in_lb,
+                    torque,
                 })
             }
             None => None,

@@ -250,8 +250,8 @@ pub struct Recovery {
     /// Every output deconvolved, in order (the first is the one reports show).
     pub outputs: Vec<RecoveredOutput>,
     /// Recovered torque at the input joint (change from the state at the record's
-    /// start), in·lb, one sample per record sample.
-    pub torque_in_lb: Vec<f64>,
+    /// start), in the spec's torque unit (in·lb or N·m), one sample per record sample.
+    pub torque: Vec<f64>,
     /// How the deconvolution went: λ, residual, noise, 1σ band.
     pub deconvolution: Deconvolution,
     /// Padded FFT length.
@@ -287,7 +287,7 @@ impl Recovery {
 
     /// Largest |recovered torque|, in·lb.
     pub fn torque_peak_in_lb(&self) -> f64 {
-        self.torque_in_lb.iter().fold(0.0, |a, v| a.max(v.abs()))
+        self.torque.iter().fold(0.0, |a, v| a.max(v.abs()))
     }
 
     /// The onset, seconds from the record's first sample.
@@ -581,7 +581,7 @@ impl Recoverer {
             dt_s,
             input_joint: self.model.joints()[self.input].id,
             outputs: recovered,
-            torque_in_lb: deconvolution.forcing.clone(),
+            torque: deconvolution.forcing.clone(),
             times_ns,
             padded_len: plan.len(),
             deconvolution,
@@ -1609,7 +1609,7 @@ fn plot_recovery(
             y_label: "torque change, in·lb".into(),
             traces: vec![Trace {
                 band: Some(&band),
-                ..trace("recovered", &recovery.torque_in_lb)
+                ..trace("recovered", &recovery.torque)
             }],
         },
         band_panel(recovery, &times, &band, None),
@@ -1648,7 +1648,7 @@ pub(crate) fn band_panel<'a>(
                 y_label: "torque change, in·lb".into(),
                 traces: vec![Trace {
                     band: Some(&band[from..]),
-                    ..Trace::new("recovered", &times[from..], &recovery.torque_in_lb[from..])
+                    ..Trace::new("recovered", &times[from..], &recovery.torque[from..])
                 }],
             }
         }

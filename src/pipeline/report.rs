@@ -30,9 +30,9 @@ pub struct Column {
 pub fn recovery_columns(recovery: &Recovery) -> Vec<Column> {
     let input = recovery.input_joint;
     let std = recovery.deconvolution.forcing_std;
-    let band = vec![std; recovery.torque_in_lb.len()];
-    let lo: Vec<f64> = recovery.torque_in_lb.iter().map(|t| t - std).collect();
-    let hi: Vec<f64> = recovery.torque_in_lb.iter().map(|t| t + std).collect();
+    let band = vec![std; recovery.torque.len()];
+    let lo: Vec<f64> = recovery.torque.iter().map(|t| t - std).collect();
+    let hi: Vec<f64> = recovery.torque.iter().map(|t| t + std).collect();
     let mut columns = Vec::new();
     for output in &recovery.outputs {
         columns.push(column(
@@ -53,7 +53,7 @@ pub fn recovery_columns(recovery: &Recovery) -> Vec<Column> {
             format!("torque_{input}_in_lb"),
             format!("/derived/torque_{input}_in_lb"),
             "in*lb",
-            &recovery.torque_in_lb,
+            &recovery.torque,
         ),
         column(
             format!("torque_{input}_std_in_lb"),
@@ -111,7 +111,7 @@ pub fn flight_columns(flight: &FlightAnalysis, target_field_joint: u32) -> Vec<C
             format!("truth_torque_{input}_in_lb"),
             format!("/truth/torque_{input}_in_lb"),
             "in*lb",
-            &truth.torque_in_lb,
+            &truth.torque,
         ));
         columns.push(column(
             format!("truth_target_theta{target_field_joint}_ddot_rad_s2"),
@@ -174,7 +174,7 @@ pub fn plot_flight(
     let output = recovery.primary();
     let mut torque = vec![Trace {
         band: Some(&band),
-        ..trace("recovered", &times, &recovery.torque_in_lb)
+        ..trace("recovered", &times, &recovery.torque)
     }];
     let mut target = vec![trace(
         "from recovered torque",
@@ -182,11 +182,11 @@ pub fn plot_flight(
         &flight.carried.accel_rad_s2,
     )];
     let error: Option<Vec<f64>> = flight.truth.as_ref().map(|truth| {
-        let pairs = recovery.torque_in_lb.iter().zip(&truth.torque_in_lb);
+        let pairs = recovery.torque.iter().zip(&truth.torque);
         pairs.map(|(r, t)| r - t).collect()
     });
     if let Some(truth) = &flight.truth {
-        torque.push(trace("true", &times, &truth.torque_in_lb));
+        torque.push(trace("true", &times, &truth.torque));
         target.push(trace(
             "from true torque",
             &times,
@@ -354,7 +354,7 @@ fn write_flight(
             (output.column_name(), &output.measured),
             (
                 format!("torque_{}_in_lb", recovery.input_joint),
-                &recovery.torque_in_lb,
+                &recovery.torque,
             ),
             (
                 format!("target_theta{field_joint}_ddot_rad_s2"),
@@ -735,7 +735,7 @@ fn write_flight_table(md: &mut String, flights: &[FlightAnalysis], ext: &str) {
             d.criterion,
             d.residual_rms,
             d.noise_rms,
-            signed_peak(&flight.recovery.torque_in_lb),
+            signed_peak(&flight.recovery.torque),
             d.forcing_std,
             signed_peak(&flight.carried.accel_rad_s2),
         );

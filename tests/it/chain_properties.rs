@@ -133,7 +133,7 @@ proptest! {
         .and_then(|r| r.recover(&record));
         match recovery {
             Ok(recovery) => {
-                prop_assert!(recovery.torque_in_lb.iter().all(|t| t.is_finite()));
+                prop_assert!(recovery.torque.iter().all(|t| t.is_finite()));
                 prop_assert!(recovery.deconvolution.forcing_std.is_finite());
                 prop_assert!(recovery.deconvolution.lambda_relative.is_finite());
                 for output in &recovery.outputs {

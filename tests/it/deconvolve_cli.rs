@@ -107,7 +107,7 @@ mod recovery {
     fn error(recoverer: &Recoverer, record: &FlightRecord) -> f64 {
         let recovery = recoverer.recover(record).unwrap();
         beco::signal::relative_band_error(
-            &recovery.torque_in_lb,
+            &recovery.torque,
             &record.channel("/truth/torque").unwrap().values,
             recoverer.options().band_hz,
             recovery.dt_s,

@@ -91,7 +91,7 @@ fn noise_realizations_have_the_deconvolutions_sigma() {
     let mut count = 0usize;
     for stream in 0..realizations {
         let noise = recoverer.noise_realization(&recovery, 11, stream).unwrap();
-        assert_eq!(noise.len(), recovery.torque_in_lb.len());
+        assert_eq!(noise.len(), recovery.torque.len());
         squares += noise.iter().map(|n| n * n).sum::<f64>();
         count += noise.len();
     }
@@ -131,7 +131,7 @@ fn the_model_spread_is_the_linear_propagation_for_a_small_sigma() {
             .unwrap()
             .recover(&record)
             .unwrap()
-            .torque_in_lb
+            .torque
     };
     let h = 0.5 * sigma;
     let (plus, minus) = (at(h), at(-h));

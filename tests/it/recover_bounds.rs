@@ -48,7 +48,7 @@ fn recover_within(
     std::thread::spawn(move || {
         let recoverer = Recoverer::new(&interpreter, RecoveryOptions::default()).unwrap();
         let recovery = recoverer.recover(&record).unwrap();
-        assert!(recovery.torque_in_lb.iter().all(|t| t.is_finite()));
+        assert!(recovery.torque.iter().all(|t| t.is_finite()));
         assert!(recovery.outputs.iter().all(|o| o.end_level.is_finite()));
         let _ = send.send(recovery.warnings);
     });
@@ -139,7 +139,7 @@ fn overdamped_interpretation_of_a_shipped_record_completes() {
     let (send, receive) = mpsc::channel();
     std::thread::spawn(move || {
         let recoverer = Recoverer::new(&ranger_with_zeta(3.0), RecoveryOptions::default()).unwrap();
-        let _ = send.send(recoverer.recover(&record).map(|r| r.torque_in_lb));
+        let _ = send.send(recoverer.recover(&record).map(|r| r.torque));
     });
     let torque = receive
         .recv_timeout(BUDGET)

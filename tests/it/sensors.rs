@@ -75,7 +75,7 @@ fn measured(nominal: &Model, truth: &Model, place: &Place, seed: u64) -> f64 {
         .recover(&record)
         .unwrap();
     relative_band_error(
-        &recovery.torque_in_lb,
+        &recovery.torque,
         &synthetic.truth_torque,
         band,
         recovery.dt_s,
@@ -325,7 +325,7 @@ fn the_planned_predictor_is_the_recovery_chain() {
             .collect();
         let expected = recoverer.recover_expected(&record, &noise).unwrap();
         let bias = relative_band_error(
-            &expected.torque_in_lb,
+            &expected.torque,
             &synthetic.truth_torque,
             band,
             expected.dt_s,

@@ -400,7 +400,7 @@ fn recover(nominal: &Model, outputs: &str, record: &FlightRecord, truth: &[f64])
         "{outputs}: {:?}",
         recovery.warnings
     );
-    let error = relative_band_error(&recovery.torque_in_lb, truth, band, recovery.dt_s);
+    let error = relative_band_error(&recovery.torque, truth, band, recovery.dt_s);
     let reference = beco::signal::band_limited_step(truth, band, recovery.dt_s);
     let rms = (reference.iter().map(|v| v * v).sum::<f64>() / reference.len() as f64).sqrt();
     (error, recovery.deconvolution.forcing_std / rms)

@@ -147,7 +147,7 @@ fn flights_of_a_perturbed_vehicle_update_the_nominal_model_towards_it() {
                 .iter()
                 .map(|(_, record, torque)| {
                     let r = recoverer.recover(record).unwrap();
-                    relative_band_error(&r.torque_in_lb, torque, options.band_hz, r.dt_s)
+                    relative_band_error(&r.torque, torque, options.band_hz, r.dt_s)
                 })
                 .sum::<f64>()
                 / flights.len() as f64
