@@ -61,8 +61,7 @@ fn main() -> Result<(), Error> {
             for (k, r) in recoverers.iter().enumerate() {
                 let recovery = r.recover(&record)?;
                 errors[k] +=
-                    relative_band_error(&recovery.torque, &true_torque, band, recovery.dt_s)
-                        / 4.0;
+                    relative_band_error(&recovery.torque, &true_torque, band, recovery.dt_s) / 4.0;
                 let reference = band_limited_step(&true_torque, band, recovery.dt_s);
                 torques.push((recovery, reference));
             }

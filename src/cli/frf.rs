@@ -80,7 +80,15 @@ pub fn run(args: Args) -> Result<()> {
     let text = match args.format {
         Format::Table => table(&model, &title, &unit, &damping, &frequency_hz, &values),
         Format::Json => {
-            let value = to_json(&model, &args, output, &unit, &damping, &frequency_hz, &values);
+            let value = to_json(
+                &model,
+                &args,
+                output,
+                &unit,
+                &damping,
+                &frequency_hz,
+                &values,
+            );
             serde_json::to_string_pretty(&value)? + "\n"
         }
         Format::Csv => csv(&frequency_hz, &values),

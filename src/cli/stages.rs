@@ -213,7 +213,11 @@ pub fn breakpoints_text(line: &LogLogLine, unit: &LevelUnit) -> String {
     let slopes = line.slopes_db_per_octave();
     for (i, b) in line.breakpoints.iter().enumerate() {
         let slope = slopes.get(i).map_or(String::new(), |s| format!("{s:+.2}"));
-        let _ = writeln!(text, "{:>14.2} {:>16.6e} {slope:>22}", b.frequency_hz, b.level);
+        let _ = writeln!(
+            text,
+            "{:>14.2} {:>16.6e} {slope:>22}",
+            b.frequency_hz, b.level
+        );
     }
     text
 }

@@ -409,12 +409,7 @@ pub fn chain_spread(
         let mut spectra = Vec::with_capacity(flights.len());
         for f in flights {
             let recovery = recoverer.recover(&f.record)?;
-            spectra.push(spectrum(
-                chain,
-                carrier,
-                &recovery.torque,
-                recovery.dt_s,
-            )?);
+            spectra.push(spectrum(chain, carrier, &recovery.torque, recovery.dt_s)?);
             deviations.push(deviation(&recovery.torque, &f.recovery.torque));
         }
         Ok((

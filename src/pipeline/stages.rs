@@ -250,7 +250,10 @@ fn read_spectrum_table(path: &Path) -> Result<SpectrumTable, PipelineError> {
     if crate::flight::RecordFormat::from_path(path) == Some(crate::flight::RecordFormat::Uff) {
         let spectra = uff::read_spectra(path)?;
         let first = &spectra[0];
-        if let Some(other) = spectra.iter().find(|s| s.frequency_hz != first.frequency_hz) {
+        if let Some(other) = spectra
+            .iter()
+            .find(|s| s.frequency_hz != first.frequency_hz)
+        {
             return Err(malformed(
                 path,
                 "datasets",
@@ -323,7 +326,10 @@ pub fn write_spectrum_table(path: &Path, table: &SpectrumTable) -> Result<(), Pi
         .zip(&table.spectra)
         .map(|(n, s)| (table.unit.column(&format!("srs_{n}")), s.as_slice()))
         .collect();
-    write_text(path, &csv::table("frequency_hz", &table.frequency_hz, &columns))
+    write_text(
+        path,
+        &csv::table("frequency_hz", &table.frequency_hz, &columns),
+    )
 }
 
 /// Writes an envelope table (`envelope.csv`): the flights, maximum, envelope, level.
@@ -411,7 +417,10 @@ pub fn read_breakpoints(path: &Path) -> Result<(LogLogLine, LevelUnit), Pipeline
     let breakpoints = csv.columns[0]
         .iter()
         .zip(&csv.columns[1])
-        .map(|(&frequency_hz, &level)| Breakpoint { frequency_hz, level })
+        .map(|(&frequency_hz, &level)| Breakpoint {
+            frequency_hz,
+            level,
+        })
         .collect();
     let line =
         LogLogLine::from_breakpoints(breakpoints).map_err(|e| malformed(path, "breakpoints", e))?;

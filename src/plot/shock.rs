@@ -35,7 +35,10 @@ pub fn plot_srs<'f>(
             .y_label_formatter(&|v| log_tick_label(*v))
             .draw()
             .map_err(|e| e.to_string())?;
-        let points = frequency_hz.iter().zip(values).map(|(&f, &v)| (f, v.max(y_lo)));
+        let points = frequency_hz
+            .iter()
+            .zip(values)
+            .map(|(&f, &v)| (f, v.max(y_lo)));
         chart
             .draw_series(LineSeries::new(points, LINE.stroke_width(2)))
             .map_err(|e| e.to_string())?;

@@ -78,7 +78,11 @@ pub enum Shape {
     /// `amp·sin(π t / duration_s)` for `t ≤ duration_s`, then 0 (`halfsine:AMP:DURATION_S`).
     HalfSine { amp: f64, duration_s: f64 },
     /// `amp·e^{−ζ 2π f t}·sin(2π f t)` (`decaysine:AMP:FREQ_HZ:ZETA`).
-    DecaySine { amp: f64, frequency_hz: f64, zeta: f64 },
+    DecaySine {
+        amp: f64,
+        frequency_hz: f64,
+        zeta: f64,
+    },
     /// The BECO torque model with its default parameters (`beco`).
     Beco(BecoTorque),
 }
@@ -154,7 +158,11 @@ impl Shape {
                 amp * (PI * t_s / duration_s).sin()
             }
             Shape::HalfSine { .. } => 0.0,
-            Shape::DecaySine { amp, frequency_hz, zeta } => {
+            Shape::DecaySine {
+                amp,
+                frequency_hz,
+                zeta,
+            } => {
                 let w = 2.0 * PI * frequency_hz;
                 amp * (-zeta * w * t_s).exp() * (w * t_s).sin()
             }

@@ -234,7 +234,10 @@ impl Specification {
 
     /// The straight-line spec at each of the spec's frequencies.
     pub fn line_levels(&self) -> Vec<f64> {
-        self.frequency_hz.iter().map(|&f| self.line.eval(f)).collect()
+        self.frequency_hz
+            .iter()
+            .map(|&f| self.line.eval(f))
+            .collect()
     }
 }
 

@@ -179,7 +179,10 @@ pub(super) struct Bank {
 
 impl Bank {
     pub fn new(frequency_hz: &[f64], dt_s: f64, zeta: f64) -> Bank {
-        let sdofs: Vec<Sdof> = frequency_hz.iter().map(|&f| Sdof::new(f, dt_s, zeta)).collect();
+        let sdofs: Vec<Sdof> = frequency_hz
+            .iter()
+            .map(|&f| Sdof::new(f, dt_s, zeta))
+            .collect();
         let blocks = sdofs.chunks(LANES).map(Block::new).collect();
         Bank { sdofs, blocks }
     }

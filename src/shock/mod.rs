@@ -428,7 +428,11 @@ impl SrsOptions {
 
 impl SrsPlan {
     /// Plans spectra at `frequency_hz` for signals sampled every `dt_s` seconds.
-    pub fn new(frequency_hz: &[f64], dt_s: f64, options: &SrsOptions) -> Result<SrsPlan, ShockError> {
+    pub fn new(
+        frequency_hz: &[f64],
+        dt_s: f64,
+        options: &SrsOptions,
+    ) -> Result<SrsPlan, ShockError> {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return Err(ShockError::BadTimeStep { dt_s });
         }

@@ -129,7 +129,8 @@ impl LogLogLine {
         self.breakpoints
             .windows(2)
             .map(|w| {
-                20.0 * (w[1].level / w[0].level).log10() / (w[1].frequency_hz / w[0].frequency_hz).log2()
+                20.0 * (w[1].level / w[0].level).log10()
+                    / (w[1].frequency_hz / w[0].frequency_hz).log2()
             })
             .collect()
     }
@@ -386,7 +387,11 @@ pub(crate) fn check_spectrum(frequency_hz: &[f64], level: &[f64]) -> Result<(), 
     Ok(())
 }
 
-fn check(frequency_hz: &[f64], level: &[f64], options: &SmoothingOptions) -> Result<(), ShockError> {
+fn check(
+    frequency_hz: &[f64],
+    level: &[f64],
+    options: &SmoothingOptions,
+) -> Result<(), ShockError> {
     check_spectrum(frequency_hz, level)?;
     options.check()
 }

@@ -79,7 +79,11 @@ fn spec_from_recovered_torques_matches_spec_from_true_torques() {
         .absacc
         .overall
         .maximax();
-    for ((f, s), spec) in frequency_hz.iter().zip(&srs).zip(q.specification.line_levels()) {
+    for ((f, s), spec) in frequency_hz
+        .iter()
+        .zip(&srs)
+        .zip(q.specification.line_levels())
+    {
         let db = 20.0 * (s / spec).log10();
         assert!(
             (-1.5..=3.0).contains(&db),

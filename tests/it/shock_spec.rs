@@ -168,7 +168,10 @@ fn smoothing_never_lies_below_the_envelope_and_keeps_to_the_segment_limit() {
             let line = smooth(&f, &flight, &options).unwrap();
             assert!(line.breakpoints.len() <= segments + 1);
             assert_eq!(line.breakpoints[0].frequency_hz, f[0]);
-            assert_eq!(line.breakpoints.last().unwrap().frequency_hz, f[f.len() - 1]);
+            assert_eq!(
+                line.breakpoints.last().unwrap().frequency_hz,
+                f[f.len() - 1]
+            );
             for (&fj, &v) in f.iter().zip(&flight) {
                 // Between grid points both are straight in log-log, so the grid suffices.
                 assert!(line.eval(fj) >= v * (1.0 - 1e-12), "{segments}: {fj} Hz");
