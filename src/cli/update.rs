@@ -47,8 +47,8 @@ pub struct VaryArgs {
     /// Joints whose inertia to vary, `J,K`.
     #[arg(long, value_name = "J,...")]
     pub vary_inertia: Option<String>,
-    /// Damping: uniform (one factor on every mode), per-mode (each measured mode its
-    /// own), or none. Default: as the spec's [uncertainty] says, none if it gives no
+    /// Damping: uniform (one factor on every mode), per-mode (a common factor and each
+    /// measured mode its own on top), or none. Default: as the spec's [uncertainty] says, none if it gives no
     /// damping σ.
     #[arg(long)]
     pub damping: Option<String>,

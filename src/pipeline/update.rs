@@ -183,10 +183,15 @@ impl Updater {
         measured::pair(measured, &self.modes, PAIRING_DISTANCE_PCT)
     }
 
-    /// The parameters to vary with their priors; per-mode damping covers the modes
-    /// that `targets` measure a damping ratio of.
+    /// The parameters to vary with their priors. Per-mode damping is a common factor
+    /// on every mode's ratio and a factor of its own on each mode that `targets`
+    /// measure a damping ratio of, each with the damping σ over √2 (so a measured
+    /// mode's ratio keeps the spec's σ, and the modes' ratios are correlated 0.5): the
+    /// modes the records do not damp (the ones left out, those above the band) then
+    /// move with the ones they do, rather than keep the spec's ratio.
     pub fn priors(&self, targets: &[ModalTarget]) -> Result<Vec<Prior>, UpdateError> {
-        let mut parameters = self.parameters.clone();
+        let mut parameters: Vec<(Parameter, f64)> =
+            self.parameters.iter().map(|&p| (p, 1.0)).collect();
         if self.per_mode_damping {
             let mut modes: Vec<usize> = targets
                 .iter()
@@ -195,15 +200,24 @@ impl Updater {
                 .collect();
             modes.sort_unstable();
             modes.dedup();
-            parameters.extend(modes.into_iter().map(Parameter::DampingMode));
+            if !modes.is_empty() {
+                let share = std::f64::consts::FRAC_1_SQRT_2;
+                parameters.push((Parameter::DampingUniform, share));
+                parameters.extend(
+                    modes
+                        .into_iter()
+                        .map(|e| (Parameter::DampingMode(e), share)),
+                );
+            }
         }
         parameters
             .into_iter()
-            .map(|parameter| {
-                let sigma_pct = parameter
-                    .prior_sigma_pct(&self.model)
-                    .or(self.prior_pct)
-                    .ok_or_else(|| UpdateError::Request {
+            .map(|(parameter, share)| {
+                let sigma_pct = share
+                    * parameter
+                        .prior_sigma_pct(&self.model)
+                        .or(self.prior_pct)
+                        .ok_or_else(|| UpdateError::Request {
                         origin: self.model.origin().to_string(),
                         problem: format!(
                             "{} has no prior σ: list it in the spec's [uncertainty] or give --prior-pct",

@@ -49,6 +49,16 @@ impl Default for BecoTorque {
 }
 
 impl BecoTorque {
+    /// The torque without its pulsation: the step as a ramp between its end values
+    /// (zero, then `−level_in_lb` after the decay). What is left of the torque once
+    /// this is taken out is its dynamic part.
+    pub fn ramp(&self) -> BecoTorque {
+        BecoTorque {
+            pulsation_fraction: 0.0,
+            ..*self
+        }
+    }
+
     /// The torque change at time `t_s`, in·lb (see the type's docs).
     pub fn sample(&self, t_s: f64) -> f64 {
         let tau = t_s - self.onset_s;

@@ -184,6 +184,24 @@ pub fn relative_band_error(estimate: &[f64], truth: &[f64], band_hz: (f64, f64),
     (error / norm).sqrt()
 }
 
+/// The relative L2 error in a band of the dynamic part of a recovered step-like history:
+/// [`relative_band_error`] of the estimate and the truth each less `quasi_static` (the
+/// step without its dynamics, e.g. [`crate::response::BecoTorque::ramp`]), the estimate
+/// limited to the band as the truth is. With `band_hz` from the lowest frequency a
+/// shock spectrum looks at, it is the error of what drives the spectrum, which the
+/// whole-record error (dominated by the step) hides.
+pub fn relative_dynamic_error(
+    estimate: &[f64],
+    truth: &[f64],
+    quasi_static: &[f64],
+    band_hz: (f64, f64),
+    dt_s: f64,
+) -> f64 {
+    let less = |x: &[f64]| -> Vec<f64> { x.iter().zip(quasi_static).map(|(a, b)| a - b).collect() };
+    let estimate = band_limited_step(&less(estimate), band_hz, dt_s);
+    relative_band_error(&estimate, &less(truth), band_hz, dt_s)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -213,6 +231,29 @@ mod tests {
             .map(|(n, v)| c64::from_polar(*v, -2.0 * std::f64::consts::PI * (k * n) as f64 / 30.0))
             .sum();
         assert!((dft - spectrum[k]).norm() < 1e-12);
+    }
+
+    #[test]
+    fn the_dynamic_error_sees_the_pulsation_not_the_step() {
+        // A ramp-down step with a 60 Hz burst on it; the estimate has the step exactly, a
+        // burst 10 % too large and a 1 Hz drift (below the band). Band-limiting is linear,
+        // so the dynamic error is 0.1 whatever the band does to the burst, and the drift
+        // counts only by the little of it the record's end leaks into the band.
+        let dt_s = 1.0 / 2000.0;
+        let t = |n: usize| n as f64 * dt_s;
+        let ramp: Vec<f64> = (0..3000).map(|n| -(t(n) / 0.1).min(1.0)).collect();
+        let burst: Vec<f64> = (0..3000)
+            .map(|n| 0.05 * (-t(n) / 0.05).exp() * (2.0 * std::f64::consts::PI * 60.0 * t(n)).sin())
+            .collect();
+        let truth: Vec<f64> = ramp.iter().zip(&burst).map(|(r, b)| r + b).collect();
+        let estimate: Vec<f64> = (0..3000)
+            .map(|n| ramp[n] + 1.1 * burst[n] + 0.01 * (2.0 * std::f64::consts::PI * t(n)).sin())
+            .collect();
+        let dynamic = relative_dynamic_error(&estimate, &truth, &ramp, (5.0, 200.0), dt_s);
+        assert!((dynamic - 0.1).abs() < 0.01, "{dynamic}");
+        // The whole-record error is the step's: far smaller.
+        let whole = relative_band_error(&estimate, &truth, (0.0, 200.0), dt_s);
+        assert!(whole < 0.3 * dynamic, "{whole}");
     }
 
     #[test]

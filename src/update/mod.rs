@@ -14,7 +14,11 @@
 //! **Method.** Levenberg–Marquardt on `‖r(θ)‖² + ‖θ/s‖²`, `r` the data residuals in
 //! units of their σ, with the analytic sensitivities of the unit-generalized-mass modes:
 //! `∂ω²/∂k = (φ_a − φ_b)²` for a spring, `∂ω²/∂m_j = −ω² φ_j²` for an inertia, and
-//! `∂f/∂θ = p ∂ω²/∂p / (4π ω)`; a damping ratio is its mode's ratio times the factor.
+//! `∂f/∂θ = p ∂ω²/∂p / (4π ω)`; a damping ratio is its mode's ratio times the factors
+//! on it: the common one ([`Parameter::DampingUniform`]) and the mode's own
+//! ([`Parameter::DampingMode`]), either or both. With both, a mode no measurement
+//! damps takes the common factor the measured modes share, instead of staying at the
+//! spec's ratio.
 //! Modes are followed through the iterations by mass-weighted shape overlap
 //! ([`track`]), not by their order, so a target stays on its mode when a change makes
 //! two modes swap places.
@@ -160,7 +164,9 @@ pub struct ParameterResult {
     pub after: f64,
     /// `100·(after/before − 1)`.
     pub change_pct: f64,
-    /// The updated `θ = ln(after/before)`.
+    /// The updated `θ`: `ln(after/before)`, except for a mode's damping when the
+    /// common damping factor is varied too, where it is the mode's own factor on top
+    /// of the common one (`after` and `change_pct` are the mode's ratio, both factors).
     pub theta: f64,
     pub prior_sigma_pct: f64,
     /// Posterior 1σ of `θ`, percent.
@@ -671,15 +677,6 @@ fn check_priors(model: &Model, priors: &[Prior], elastic: usize) -> Result<(), U
             Parameter::DampingMode(e) if e == 0 || e > elastic => {
                 return Err(bad(format!("the model has {elastic} elastic modes")))
             }
-            Parameter::DampingUniform
-                if priors
-                    .iter()
-                    .any(|p| matches!(p.parameter, Parameter::DampingMode(_))) =>
-            {
-                return Err(bad(
-                    "give the damping either as one factor or per mode, not both".into(),
-                ))
-            }
             _ => {}
         }
     }
@@ -802,6 +799,10 @@ fn finish(
         .map(|(i, p)| {
             let before = p.value(model);
             let theta = state.theta[i];
+            let factor = match *p {
+                Parameter::DampingMode(e) => problem.damping_factor(&state.theta, e),
+                _ => theta.exp(),
+            };
             let posterior = covariance[(i, i)].max(0.0).sqrt();
             let at_bound = (theta.abs() - bound).abs() < 1e-9;
             ParameterResult {
@@ -809,8 +810,8 @@ fn finish(
                 parameter: *p,
                 unit: p.unit(model),
                 before,
-                after: before * theta.exp(),
-                change_pct: 100.0 * theta.exp_m1(),
+                after: before * factor,
+                change_pct: 100.0 * (factor - 1.0),
                 theta,
                 prior_sigma_pct: 100.0 * problem.sigma[i],
                 posterior_sigma_pct: 100.0 * posterior,

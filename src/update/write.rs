@@ -417,15 +417,15 @@ fn update_table(original: &Model, update: &Update, provenance: &Provenance) -> T
         "from_spec_sha256",
         toml_edit::value(provenance.from_spec_sha256.as_str()),
     );
-    let damping = update
-        .parameters
-        .iter()
-        .find_map(|p| match p.parameter {
-            Parameter::DampingUniform => Some("uniform"),
-            Parameter::DampingMode(_) => Some("per-mode"),
-            _ => None,
-        })
-        .unwrap_or("none");
+    let varied =
+        |damping: fn(&Parameter) -> bool| update.parameters.iter().any(|p| damping(&p.parameter));
+    let damping = if varied(|p| matches!(p, Parameter::DampingMode(_))) {
+        "per-mode"
+    } else if varied(|p| *p == Parameter::DampingUniform) {
+        "uniform"
+    } else {
+        "none"
+    };
     table.insert("damping", toml_edit::value(damping));
     table.insert("chi2_before", Item::Value(number(update.chi2_before)));
     table.insert("chi2_after", Item::Value(number(update.chi2_after)));

@@ -100,6 +100,36 @@ pub fn perturbed_ranger_text() -> String {
     replace(text, "default_zeta = 0.01", "default_zeta = 0.02")
 }
 
+/// The shipped nominal Ranger spec, `specs/ranger_final.toml`.
+pub fn nominal_ranger() -> beco::model::Model {
+    beco::model::Model::load(spec_path("ranger_final.toml"), Default::default()).unwrap()
+}
+
+/// The "true" vehicle of [`perturbed_ranger_text`].
+pub fn perturbed_ranger() -> beco::model::Model {
+    beco::model::Model::from_spec_str(&perturbed_ranger_text(), "true.toml", Default::default())
+        .unwrap()
+}
+
+/// A scratch folder of one test (`group`, e.g. the test file, and `name`), of this
+/// process.
+pub fn scratch(group: &str, name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("beco-{group}-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A synthetic flight written and read back, with its truth.
+pub struct SyntheticFlight {
+    pub path: PathBuf,
+    pub record: beco::flight::FlightRecord,
+    /// The true torque at the gimbal block, in·lb.
+    pub truth_torque: Vec<f64>,
+    /// The true torque's step without its pulsation ([`beco::response::BecoTorque::ramp`]),
+    /// sampled as the truth is: what the dynamic part of the torque is taken from.
+    pub truth_ramp: Vec<f64>,
+}
+
 /// A synthetic MCAP flight of `model` (`beco synth`'s defaults but the seed and SNR),
 /// written into `dir` and read back, with its true torque.
 pub fn synthetic_flight(
@@ -107,7 +137,7 @@ pub fn synthetic_flight(
     dir: &std::path::Path,
     seed: u64,
     snr_db: f64,
-) -> (PathBuf, beco::flight::FlightRecord, Vec<f64>) {
+) -> SyntheticFlight {
     let options = beco::synth::SynthOptions {
         flight: format!("flight {seed}"),
         seed,
@@ -119,5 +149,14 @@ pub fn synthetic_flight(
     let flight = beco::synth::metadata(&options, &synthetic, "test");
     beco::synth::write_mcap(&path, model, &synthetic, &flight, true).unwrap();
     let record = beco::flight::read_record(&path, &Default::default()).unwrap();
-    (path, record, synthetic.truth_torque)
+    let ramp = synthetic.torque.ramp();
+    let truth_ramp = (0..synthetic.truth_torque.len())
+        .map(|n| ramp.sample(n as f64 * synthetic.dt_s))
+        .collect();
+    SyntheticFlight {
+        path,
+        record,
+        truth_torque: synthetic.truth_torque,
+        truth_ramp,
+    }
 }

@@ -8,7 +8,7 @@ use crate::common;
 use beco::flight::FlightRecord;
 use beco::modal;
 use beco::modal::pairing::{Disagreement, ModePair};
-use beco::model::{LoadOptions, Model};
+use beco::model::Model;
 use beco::pipeline::identify::{
     pool, FlightIdentification, IdentificationOptions, Identifier, Window, WindowSource,
 };
@@ -17,34 +17,10 @@ use beco::signal::identify::IdentifiedMode;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn nominal() -> Model {
-    Model::load(
-        common::spec_path("ranger_final.toml"),
-        LoadOptions::default(),
-    )
-    .unwrap()
-}
-
-fn perturbed() -> Model {
-    Model::from_spec_str(
-        &common::perturbed_ranger_text(),
-        "true.toml",
-        LoadOptions::default(),
-    )
-    .unwrap()
-}
-
-/// A scratch folder of this test.
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("beco-identify-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
 /// A synthetic MCAP record of `model` (seeded, `snr_db`), written and read back.
 fn record(model: &Model, dir: &Path, seed: u64, snr_db: f64) -> (PathBuf, FlightRecord) {
-    let (path, record, _) = common::synthetic_flight(model, dir, seed, snr_db);
-    (path, record)
+    let flight = common::synthetic_flight(model, dir, seed, snr_db);
+    (flight.path, flight.record)
 }
 
 /// Elastic modes of `model` up to `fmax`: (frequency, damping ratio).
@@ -63,7 +39,7 @@ fn modes(model: &Model, fmax: f64) -> Vec<(f64, f64)> {
 
 fn identifier(window: Window) -> Identifier {
     Identifier::new(
-        &nominal(),
+        &common::nominal_ranger(),
         RecoveryOptions::default(),
         IdentificationOptions {
             window,
@@ -84,13 +60,13 @@ fn paired(f: &FlightIdentification, number: usize) -> Option<(&IdentifiedMode, &
 
 #[test]
 fn perturbed_flights_show_the_true_modes_and_disagree_with_the_nominal_model() {
-    let dir = scratch("library");
-    let truth = modes(&perturbed(), 200.0);
-    let nominal_modes = modes(&nominal(), 200.0);
+    let dir = common::scratch("identify", "library");
+    let truth = modes(&common::perturbed_ranger(), 200.0);
+    let nominal_modes = modes(&common::nominal_ranger(), 200.0);
     let identifier = identifier(Window::Detected);
     let flights: Vec<FlightIdentification> = (1..=4)
         .map(|seed| {
-            let (_, record) = record(&perturbed(), &dir, seed, 30.0);
+            let (_, record) = record(&common::perturbed_ranger(), &dir, seed, 30.0);
             identifier.identify(&record).unwrap()
         })
         .collect();
@@ -176,10 +152,10 @@ fn perturbed_flights_show_the_true_modes_and_disagree_with_the_nominal_model() {
 fn the_model_that_made_the_record_agrees_with_it() {
     // The check must not cry wolf: on records of the nominal vehicle itself the
     // frequencies and damping ratios agree, and the torque settles to its band.
-    let dir = scratch("agree");
+    let dir = common::scratch("identify", "agree");
     let identifier = identifier(Window::Detected);
     for seed in 11..=13 {
-        let (_, record) = record(&nominal(), &dir, seed, 30.0);
+        let (_, record) = record(&common::nominal_ranger(), &dir, seed, 30.0);
         let f = identifier.identify(&record).unwrap();
         assert!(f.pairing.pairs.len() >= 4, "{:#?}", f.pairing);
         let about_pairs: Vec<&Disagreement> = f
@@ -202,9 +178,9 @@ fn predicted_amplitudes_match_what_a_record_of_that_model_shows() {
     // On a record of the model itself the predicted amplitude (the recovered torque
     // through the modes) is the identified one within the recovery's error: the
     // strong modes 2 and 4 within 15 %.
-    let dir = scratch("amplitude");
+    let dir = common::scratch("identify", "amplitude");
     let identifier = identifier(Window::Detected);
-    let (_, record) = record(&nominal(), &dir, 21, 40.0);
+    let (_, record) = record(&common::nominal_ranger(), &dir, 21, 40.0);
     let f = identifier.identify(&record).unwrap();
     for number in [2, 4] {
         let (found, pair) = paired(&f, number).unwrap();
@@ -220,8 +196,8 @@ fn predicted_amplitudes_match_what_a_record_of_that_model_shows() {
 
 #[test]
 fn a_given_window_is_used_and_one_outside_the_record_refused() {
-    let dir = scratch("window");
-    let (_, record) = record(&perturbed(), &dir, 4, 30.0);
+    let dir = common::scratch("identify", "window");
+    let (_, record) = record(&common::perturbed_ranger(), &dir, 4, 30.0);
     let f = identifier(Window::Given {
         start_s: 0.8,
         end_s: 1.4,
@@ -253,7 +229,7 @@ fn beco(args: &[&str]) -> std::process::Output {
 
 #[test]
 fn cli_identifies_flights_of_a_perturbed_vehicle_per_flight_and_pooled() {
-    let dir = scratch("cli");
+    let dir = common::scratch("identify", "cli");
     let spec = dir.join("true.toml");
     std::fs::write(&spec, common::perturbed_ranger_text()).unwrap();
     let mut records = Vec::new();
@@ -300,7 +276,7 @@ fn cli_identifies_flights_of_a_perturbed_vehicle_per_flight_and_pooled() {
     );
     let json: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
     assert_eq!(json["records"].as_array().unwrap().len(), 2);
-    let truth = modes(&perturbed(), 200.0);
+    let truth = modes(&common::perturbed_ranger(), 200.0);
     let pooled = json["pooled"].as_array().unwrap();
     for (number, &(f, _)) in truth.iter().enumerate().take(4) {
         let m = pooled

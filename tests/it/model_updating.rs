@@ -416,17 +416,51 @@ mod updating {
         nan[1].frequency_hz = f64::NAN;
         assert!(message(update::update(&nominal, &[prior], &nan, &options))
             .contains("finite and positive"));
-        let both = [
-            Prior {
-                parameter: Parameter::DampingUniform,
-                sigma_pct: 10.0,
-            },
-            Prior {
-                parameter: Parameter::DampingMode(1),
-                sigma_pct: 10.0,
-            },
+    }
+
+    #[test]
+    fn a_common_damping_factor_carries_to_the_modes_no_measurement_damps() {
+        // Damping twice the spec's, measured (near exactly) on modes 1 and 2 only; the
+        // frequencies are the spec's. A common factor (θ_u, σ_u) and each measured mode's
+        // own (θ_e, σ_e): with data this sharp θ_u + θ_e = ln 2, and the prior's minimum
+        // is the closed form θ_u = n·ln 2·σ_u² / (σ_e² + n·σ_u²), n = 2: ⅔ ln 2 at equal σ.
+        let nominal = ranger();
+        let mut truth = nominal.clone();
+        let mut damping = nominal.damping().clone();
+        damping.default_zeta *= 2.0;
+        truth.set_damping(damping).unwrap();
+        let targets = measured(&truth, 2, 1, 1e-7, 1e-7, 5);
+        let prior = |parameter| Prior {
+            parameter,
+            sigma_pct: 10.0,
+        };
+        let priors = [
+            prior(Parameter::DampingUniform),
+            prior(Parameter::DampingMode(1)),
+            prior(Parameter::DampingMode(2)),
         ];
-        assert!(message(update::update(&nominal, &both, &targets, &options)).contains("not both"));
+        let options = UpdateOptions {
+            damping_floor_pct: 1e-4,
+            ..UpdateOptions::default()
+        };
+        let result = update::update(&nominal, &priors, &targets, &options).unwrap();
+        let ln2 = 2f64.ln();
+        let common = result.parameters[0].theta;
+        assert!(
+            (common / (2.0 / 3.0 * ln2) - 1.0).abs() < 1e-3,
+            "θ_u {common}"
+        );
+        for p in &result.parameters[1..] {
+            assert!((p.theta / (ln2 / 3.0) - 1.0).abs() < 1e-3, "{p:?}");
+            // Reported: the mode's ratio with both factors.
+            assert!((p.after / (2.0 * p.before) - 1.0).abs() < 1e-5, "{p:?}");
+            assert!((p.change_pct - 100.0).abs() < 1e-3, "{p:?}");
+        }
+        let zeta = |e| result.model.damping().zeta(e);
+        assert!((zeta(1) / 0.02 - 1.0).abs() < 1e-5, "{}", zeta(1));
+        // An unmeasured mode takes the common factor, not the spec's ratio.
+        let expected = 0.01 * (2.0 / 3.0 * ln2).exp();
+        assert!((zeta(3) / expected - 1.0).abs() < 1e-3, "{}", zeta(3));
     }
 
     #[test]

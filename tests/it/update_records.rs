@@ -4,71 +4,121 @@
 //! +8 %, first engine branch −10 %, ζ 2 %), identified and updated with the shipped
 //! nominal spec, checked against the perturbed spec's parameters and true torques.
 
-use crate::common;
+use crate::common::{self, SyntheticFlight};
 use beco::model::{LoadOptions, Model};
 use beco::pipeline::identify::{IdentificationOptions, Identifier};
-use beco::pipeline::update::{Updater, Vary};
+use beco::pipeline::update::{FlightUpdate, Updater, Vary};
 use beco::pipeline::{Recoverer, RecoveryOptions};
-use beco::signal::relative_band_error;
+use beco::signal::{relative_band_error, relative_dynamic_error};
 use beco::update::UpdateOptions;
-use std::path::PathBuf;
+use std::path::Path;
 use std::process::Command;
 
-fn nominal() -> Model {
-    Model::load(
-        common::spec_path("ranger_final.toml"),
-        LoadOptions::default(),
-    )
-    .unwrap()
+fn scratch(name: &str) -> std::path::PathBuf {
+    common::scratch("update-records", name)
 }
 
-fn perturbed() -> Model {
-    Model::from_spec_str(
-        &common::perturbed_ranger_text(),
-        "true.toml",
-        LoadOptions::default(),
-    )
-    .unwrap()
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("beco-update-records-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-/// The true change of a parameter of the perturbed vehicle, as `ln(true/nominal)`.
+/// The true change of a spring of the perturbed vehicle, as `ln(true/nominal)`.
 fn true_theta(name: &str) -> f64 {
     match name {
         "k 44-45" => 0.85f64.ln(),
         "k 43-44" => 1.08f64.ln(),
         "k 41-46" => 0.90f64.ln(),
-        n if n.starts_with("zeta") => 2.0f64.ln(),
         _ => 0.0,
     }
 }
 
-#[test]
-fn flights_of_a_perturbed_vehicle_update_the_nominal_model_towards_it() {
-    let dir = scratch("library");
-    let (nominal, truth) = (nominal(), perturbed());
+/// Four flights (seeds 1–4) of the perturbed vehicle at `snr_db`, written into `dir`,
+/// identified with the nominal spec and the nominal model updated from them (what the
+/// spec's [uncertainty] lists: five springs and per-mode damping).
+fn four_flights_updated(
+    nominal: &Model,
+    dir: &Path,
+    snr_db: f64,
+) -> (Vec<SyntheticFlight>, FlightUpdate) {
+    let truth = common::perturbed_ranger();
     let flights: Vec<_> = (1..=4)
-        .map(|seed| common::synthetic_flight(&truth, &dir, seed, 30.0))
+        .map(|seed| common::synthetic_flight(&truth, dir, seed, snr_db))
         .collect();
     let identifier = Identifier::new(
-        &nominal,
+        nominal,
         RecoveryOptions::default(),
         IdentificationOptions::default(),
     )
     .unwrap();
     let identified = flights
         .iter()
-        .map(|(_, record, _)| identifier.identify(record).unwrap())
+        .map(|f| identifier.identify(&f.record).unwrap())
         .collect();
-    // What the spec's [uncertainty] lists: five springs and per-mode damping.
-    let updater = Updater::new(&nominal, &Vary::default(), UpdateOptions::default()).unwrap();
-    let result = updater.update_from_flights(identified).unwrap();
+    let updater = Updater::new(nominal, &Vary::default(), UpdateOptions::default()).unwrap();
+    (flights, updater.update_from_flights(identified).unwrap())
+}
+
+/// The band of the dynamic part of the torque: from the lowest frequency the shock
+/// spectra look at to the recovery's upper edge.
+const DYNAMIC_BAND_HZ: (f64, f64) = (5.0, 200.0);
+
+/// Torque errors against the truth, flight by flight, with each of `models`: the
+/// whole-record band-L2 error and that of the dynamic part
+/// ([`relative_dynamic_error`]: the step taken out as the ramp between its end values).
+fn torque_errors(models: &[&Model], flights: &[SyntheticFlight]) -> Vec<Vec<(f64, f64)>> {
+    let options = RecoveryOptions::default();
+    models
+        .iter()
+        .map(|model| {
+            let recoverer = Recoverer::new(model, options.clone()).unwrap();
+            flights
+                .iter()
+                .map(|f| {
+                    let r = recoverer.recover(&f.record).unwrap();
+                    let (torque, truth) = (&r.torque, &f.truth_torque);
+                    (
+                        relative_band_error(torque, truth, options.band_hz, r.dt_s),
+                        relative_dynamic_error(
+                            torque,
+                            truth,
+                            &f.truth_ramp,
+                            DYNAMIC_BAND_HZ,
+                            r.dt_s,
+                        ),
+                    )
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// The criterion on the dynamic part: with the updated model the error within
+/// twice the true model's, flight by flight (a factor 2, no further tolerance), and the
+/// nominal model's at least 2.5 times the updated one's (the update matters).
+fn assert_dynamic_within_twice_the_truth(errors: &[Vec<(f64, f64)>], snr_db: f64) {
+    for (flight, ((nominal, updated), truth)) in
+        errors[0].iter().zip(&errors[1]).zip(&errors[2]).enumerate()
+    {
+        let (nominal, updated, truth) = (nominal.1, updated.1, truth.1);
+        eprintln!(
+            "{snr_db} dB flight {}: dynamic torque error nominal {nominal:.3}, updated {updated:.3}, true {truth:.3} ({:.2}× true)",
+            flight + 1,
+            updated / truth
+        );
+        assert!(
+            updated <= 2.0 * truth,
+            "flight {}: {updated} against {truth}",
+            flight + 1
+        );
+        assert!(
+            nominal >= 2.5 * updated,
+            "flight {}: {nominal} against {updated}",
+            flight + 1
+        );
+    }
+}
+
+#[test]
+fn flights_of_a_perturbed_vehicle_update_the_nominal_model_towards_it() {
+    let dir = scratch("library");
+    let (nominal, truth) = (common::nominal_ranger(), common::perturbed_ranger());
+    let (flights, result) = four_flights_updated(&nominal, &dir, 30.0);
     let update = &result.update;
     assert!(update.converged, "{:?}", update.warnings);
     // The merged 79–80 Hz pair is left out (the records do not separate the two
@@ -82,7 +132,13 @@ fn flights_of_a_perturbed_vehicle_update_the_nominal_model_towards_it() {
         .targets
         .iter()
         .all(|t| t.elastic_mode != 5 && t.elastic_mode != 6));
-    for p in &update.parameters {
+    // The springs (the damping, a common factor and each measured mode's own on top,
+    // is checked mode by mode below).
+    for p in update
+        .parameters
+        .iter()
+        .filter(|p| !p.parameter.is_damping())
+    {
         let (theta, truth_theta) = (p.theta, true_theta(&p.name));
         let sigma = p.posterior_sigma_pct / 100.0;
         eprintln!(
@@ -112,7 +168,13 @@ fn flights_of_a_perturbed_vehicle_update_the_nominal_model_towards_it() {
             }
         }
     }
-    for name in ["k 44-45", "k 41-46", "zeta mode 1", "zeta mode 4"] {
+    for name in [
+        "k 44-45",
+        "k 41-46",
+        "zeta (all modes)",
+        "zeta mode 1",
+        "zeta mode 4",
+    ] {
         let p = update.parameters.iter().find(|p| p.name == name).unwrap();
         assert!(p.seen, "{p:?}");
     }
@@ -128,48 +190,48 @@ fn flights_of_a_perturbed_vehicle_update_the_nominal_model_towards_it() {
             t.elastic_mode,
             true_modes.frequency_hz[r]
         );
-        let zeta = update.model.damping().zeta(t.elastic_mode);
-        assert!(
-            (zeta / 0.02 - 1.0).abs() < 0.2,
-            "mode {}: ζ {zeta}",
-            t.elastic_mode
-        );
+    }
+    // Damping within 20 % in every mode up to 200 Hz, the ones no record damps (the
+    // merged pair left out, 147 and 175 Hz) by the common factor.
+    for e in 1..=10 {
+        let zeta = update.model.damping().zeta(e);
+        assert!((zeta / 0.02 - 1.0).abs() < 0.2, "mode {e}: ζ {zeta}");
     }
 
     // The torque recovered with the updated model against the truth, beside the nominal
     // and the true models: relative L2 in the recovery's band, mean over the flights.
-    let options = RecoveryOptions::default();
-    let errors: Vec<f64> = [&nominal, &update.model, &truth]
-        .iter()
-        .map(|model| {
-            let recoverer = Recoverer::new(model, options.clone()).unwrap();
-            flights
-                .iter()
-                .map(|(_, record, torque)| {
-                    let r = recoverer.recover(record).unwrap();
-                    relative_band_error(&r.torque, torque, options.band_hz, r.dt_s)
-                })
-                .sum::<f64>()
-                / flights.len() as f64
-        })
-        .collect();
+    let errors = torque_errors(&[&nominal, &update.model, &truth], &flights);
+    let mean = |k: usize| errors[k].iter().map(|e| e.0).sum::<f64>() / flights.len() as f64;
+    let whole = [mean(0), mean(1), mean(2)];
     eprintln!(
         "torque error (band-L2, mean of 4 flights at 30 dB): nominal {:.4}, updated {:.4}, true {:.4}",
-        errors[0], errors[1], errors[2]
+        whole[0], whole[1], whole[2]
     );
-    assert!(errors[1] < 0.5 * errors[0], "{errors:?}");
-    assert!(errors[1] < 2.0 * errors[2], "{errors:?}");
+    assert!(whole[1] < 0.5 * whole[0], "{whole:?}");
+    assert!(whole[1] < 2.0 * whole[2], "{whole:?}");
+    assert_dynamic_within_twice_the_truth(&errors, 30.0);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn at_40_db_the_updated_model_recovers_the_dynamic_torque_within_twice_the_true_error() {
+    let dir = scratch("forty");
+    let nominal = common::nominal_ranger();
+    let (flights, result) = four_flights_updated(&nominal, &dir, 40.0);
+    let truth = common::perturbed_ranger();
+    let errors = torque_errors(&[&nominal, &result.update.model, &truth], &flights);
+    assert_dynamic_within_twice_the_truth(&errors, 40.0);
     std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
 fn beco_update_records_writes_the_updated_spec() {
     let dir = scratch("cli");
-    let truth = perturbed();
+    let truth = common::perturbed_ranger();
     let paths: Vec<String> = (5..=6)
         .map(|seed| {
-            let (path, _, _) = common::synthetic_flight(&truth, &dir, seed, 30.0);
-            path.display().to_string()
+            let flight = common::synthetic_flight(&truth, &dir, seed, 30.0);
+            flight.path.display().to_string()
         })
         .collect();
     let out = dir.join("updated.toml");
@@ -245,11 +307,11 @@ fn mean_torque_error(summary: &serde_json::Value) -> f64 {
 #[test]
 fn qualify_update_model_runs_the_chain_with_the_model_the_flights_show() {
     let dir = scratch("qualify");
-    let truth = perturbed();
+    let truth = common::perturbed_ranger();
     let records: Vec<String> = (1..=4)
         .map(|seed| {
-            let (path, _, _) = common::synthetic_flight(&truth, &dir, seed, 30.0);
-            path.display().to_string()
+            let flight = common::synthetic_flight(&truth, &dir, seed, 30.0);
+            flight.path.display().to_string()
         })
         .collect();
     let qualify = |out: &str, update: bool| {
