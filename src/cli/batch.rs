@@ -75,14 +75,14 @@ pub struct Args {
     #[arg(long, default_value_t = 10.0)]
     q: f64,
     /// SRS frequencies per octave.
-    #[arg(long, value_name = "N", default_value_t = batch::DEFAULT_SRS.2)]
-    srs_octave: u32,
+    #[arg(long, alias = "srs-octave", value_name = "N", default_value_t = batch::DEFAULT_SRS.2)]
+    octave: u32,
     /// Lowest SRS frequency, Hz.
-    #[arg(long, value_name = "F", default_value_t = batch::DEFAULT_SRS.0)]
-    srs_fmin: f64,
+    #[arg(long, alias = "srs-fmin", value_name = "F", default_value_t = batch::DEFAULT_SRS.0)]
+    fmin: f64,
     /// Highest SRS frequency, Hz.
-    #[arg(long, value_name = "F", default_value_t = batch::DEFAULT_SRS.1)]
-    srs_fmax: f64,
+    #[arg(long, alias = "srs-fmax", value_name = "F", default_value_t = batch::DEFAULT_SRS.1)]
+    fmax: f64,
     /// Where the torque is applied on the target.
     #[arg(long, default_value = "gimbal_block")]
     target_input: String,
@@ -123,7 +123,7 @@ pub fn run(args: Args) -> Result<()> {
         .as_ref()
         .map(|p| load_model(p, false))
         .transpose()?;
-    let srs_frequency_hz = octave_frequencies(args.srs_fmin, args.srs_fmax, args.srs_octave)?;
+    let srs_frequency_hz = octave_frequencies(args.fmin, args.fmax, args.octave)?;
     let options = BatchOptions {
         recovery: args.deconvolution.options(&args.output)?,
         srs_frequency_hz,

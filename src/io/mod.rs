@@ -10,6 +10,7 @@
 
 pub mod csv;
 mod history;
+mod spec;
 
 use std::collections::HashMap;
 use std::fs::{self, File, OpenOptions};

@@ -12,7 +12,6 @@ use crate::units::{InertiaUnit, LengthUnit, StiffnessUnit, System, TorqueUnit};
 use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 use std::ops::Range;
-use std::path::Path;
 use toml::Spanned;
 
 pub use components::{AttachError, Form};
@@ -369,6 +368,10 @@ pub enum ModelError {
     Change { model: String, problem: String },
 }
 
+/// What gives a `[[components]]` entry's component from its `file` (as the spec writes
+/// it), or says why it cannot.
+pub type ComponentFiles<'a> = dyn Fn(&str) -> Result<crate::synthesis::Component, String> + 'a;
+
 /// Options for turning a spec into a model.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct LoadOptions {
@@ -377,22 +380,14 @@ pub struct LoadOptions {
 }
 
 impl Model {
-    /// Reads and validates a spec file.
-    pub fn load(path: impl AsRef<Path>, options: LoadOptions) -> Result<Model, ModelError> {
-        let path = path.as_ref();
-        let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Read {
-            path: shown.clone(),
-            source,
-        })?;
-        Model::from_spec_str(&text, &shown, options)
-    }
-
-    /// Parses and validates spec text; `origin` names it in errors.
-    pub fn from_spec_str(
+    /// Parses and validates spec text; `origin` names it in errors, and `components`
+    /// gives each `[[components]]` entry's component from its `file` as the spec writes
+    /// it (the loading layer reads it: `Model::load`, `Model::from_spec_str`).
+    pub fn parse_spec(
         text: &str,
         origin: &str,
         options: LoadOptions,
+        components: &ComponentFiles,
     ) -> Result<Model, ModelError> {
         let located = |span: Range<usize>, problem: Problem| {
             let (line, column) = line_column(text, span.start);
@@ -405,7 +400,8 @@ impl Model {
         };
         let raw: spec::SpecFile = toml::from_str(text)
             .map_err(|e| located(e.span().unwrap_or(0..0), problem_from_toml(e.message())))?;
-        build(raw, text, origin, options).map_err(|(span, problem)| located(span, problem))
+        build(raw, text, origin, options, components)
+            .map_err(|(span, problem)| located(span, problem))
     }
 
     /// The spec's `name`.
@@ -793,6 +789,7 @@ fn build(
     text: &str,
     origin: &str,
     options: LoadOptions,
+    components: &ComponentFiles,
 ) -> Result<Model, Located> {
     let units = build_units(raw.units.as_ref())?;
     let g_in_s2 = units.g / LengthUnit::Inch.to_system(units.system);
@@ -897,7 +894,7 @@ fn build(
         spec_text: text.to_string(),
         origin: origin.to_string(),
     };
-    attach_components(&mut model, &raw.components)?;
+    attach_components(&mut model, &raw.components, components)?;
 
     let index_of = |id: JointId| model.joint_index(id);
     let mut points = BTreeMap::new();
@@ -936,20 +933,16 @@ fn build(
     Ok(model)
 }
 
-/// Loads each `[[components]]` file (relative to the spec) and attaches it.
+/// Attaches each `[[components]]` entry's component (given by `components`).
 fn attach_components(
     model: &mut Model,
     refs: &[Spanned<spec::ComponentRef>],
+    components: &ComponentFiles,
 ) -> Result<(), Located> {
-    let base = Path::new(&model.origin)
-        .parent()
-        .map(Path::to_path_buf)
-        .unwrap_or_default();
     for entry in refs {
         let r = entry.get_ref();
         let bad = |message: String| (entry.span(), Problem::BadComponent(message));
-        let component = crate::synthesis::Component::load(&base.join(&r.file))
-            .map_err(|e| bad(e.to_string()))?;
+        let component = components(&r.file).map_err(bad)?;
         model
             .attach(&component, r.attach, r.form, r.count.max(1), &r.branch_ids)
             .map_err(|e| bad(e.to_string()))?;

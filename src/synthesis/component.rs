@@ -10,7 +10,6 @@ use faer::Mat;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
-use std::path::Path;
 
 /// A component read from a file, in the inertia unit it declares.
 #[derive(Debug, Clone)]
@@ -234,16 +233,6 @@ fn default_weight_factor() -> f64 {
 }
 
 impl Component {
-    /// Reads and derives a component file.
-    pub fn load(path: &Path) -> Result<Component, ModelError> {
-        let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Read {
-            path: shown.clone(),
-            source,
-        })?;
-        Component::from_str(&text, &shown)
-    }
-
     /// Parses and derives component text; `origin` names it in errors.
     pub fn from_str(text: &str, origin: &str) -> Result<Component, ModelError> {
         let invalid = |offset: usize, problem: Problem| {

@@ -13,6 +13,7 @@
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
+use std::process::Command;
 
 const CORE: &[&str] = &[
     "units",
@@ -26,18 +27,6 @@ const CORE: &[&str] = &[
 ];
 const LOADING: &[&str] = &["flight", "io", "plot", "synth"];
 const PIPELINE: &[&str] = &["pipeline", "error"];
-
-/// Core files that still read a file, to be moved to the loading layer: (file, what).
-const CORE_FILE_READS: &[(&str, &str)] = &[
-    (
-        "model/mod.rs",
-        "Model::load reads the spec; [[components]] files are read while parsing",
-    ),
-    (
-        "synthesis/component.rs",
-        "Component::load reads a component file",
-    ),
-];
 
 /// The core in import order: each module imports only those before it (no circle).
 const CORE_ORDER: &[&str] = &[
@@ -210,30 +199,18 @@ fn the_core_reads_no_file_draws_nothing_and_knows_no_flag() {
         "eprintln!",
         "std::process",
     ];
-    let mut reads = BTreeSet::new();
     let mut wrong = Vec::new();
     for module in CORE {
         for file in files_of(module) {
             let code = code(&file);
             for word in forbidden {
                 if code.contains(word) {
-                    let name = relative(&file);
-                    let is_read = matches!(word, "std::fs" | "File::open" | "read_to_string(");
-                    if is_read && CORE_FILE_READS.iter().any(|(f, _)| *f == name) {
-                        reads.insert(name);
-                    } else {
-                        wrong.push(format!("{name}: {word}"));
-                    }
+                    wrong.push(format!("{}: {word}", relative(&file)));
                 }
             }
         }
     }
     assert!(wrong.is_empty(), "{wrong:#?}");
-    let listed: BTreeSet<String> = CORE_FILE_READS.iter().map(|(f, _)| f.to_string()).collect();
-    assert_eq!(
-        reads, listed,
-        "the list of known file reads in the core is not exact"
-    );
 }
 
 #[test]
@@ -258,4 +235,36 @@ fn no_library_code_names_clap_or_catches_panics_but_the_batch_boundary() {
         }
     }
     assert!(wrong.is_empty(), "{wrong:#?}");
+}
+
+/// Figures need no system library: the library's and the binary's dependencies (every
+/// feature) name no fontconfig, freetype or expat crate.
+#[test]
+fn the_dependencies_need_no_system_font_library() {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let output = Command::new(cargo)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["tree", "-p", "beco", "-e", "normal", "--all-features"])
+        .args(["--prefix", "none", "--offline"])
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let tree = String::from_utf8(output.stdout).unwrap();
+    assert!(
+        tree.contains("plotters") && tree.contains("resvg"),
+        "{tree}"
+    );
+    let system: Vec<&str> = tree
+        .lines()
+        .filter(|l| {
+            ["fontconfig", "freetype", "expat"]
+                .iter()
+                .any(|n| l.contains(n))
+        })
+        .collect();
+    assert!(system.is_empty(), "system libraries: {system:?}");
 }
