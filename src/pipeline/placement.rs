@@ -13,6 +13,19 @@
 //! `√(‖T̂₀ − T_band‖² + m·σ_T²) / ‖T_band‖` ([`crate::signal::relative_band_error`]'s
 //! measure, `m` recorded samples).
 //!
+//! A vehicle other than the model (the Monte Carlo's, the model floor's) is predicted
+//! in the in-band form ([`Predictor::predict_vehicle`]): no record is made or
+//! transformed. On the plan's in-band bins its noise-free data is the model's prepared
+//! spectrum plus `(H_vehicle − H_model)·T̃` (`T̃` the BECO torque held at its last value
+//! and rolled off as a record's end is continued, `H_vehicle` from the vehicle's modes
+//! through [`Frf::eval_factored`]); λ is chosen by the same criterion on those bins
+//! (GCV: a golden-section search from the model's λ at that place,
+//! [`DeconvolutionPlan::expected_in_band`]) with the residual outside the band and the
+//! noise level of the model's record; the error is summed over the recorded samples
+//! from one short inverse transform of the band (every `step`-th sample, the band's
+//! top at most 0.4 of that rate, so the squared error aliases nothing). The nominal figures, the sets and the flown
+//! channels are the chain's own (above).
+//!
 //! Sets are chosen by error, not by a proxy: the best pair is searched exhaustively
 //! among the [`PAIR_POOL`] best single sensors, the best set of `N` by greedy forward
 //! selection (start from the best single sensor, add the one that lowers the predicted
@@ -21,12 +34,11 @@
 use super::recover::{Outputs, Recoverer, RecoveryOptions};
 use super::PipelineError;
 use crate::flight::{Channel, FlightMetadata, FlightRecord};
-use crate::modal::{self, Modes};
+use crate::modal::{self, ModalPlan, Modes};
 use crate::model::{JointId, Model, Sensor, SensorKind};
-use crate::response::{Output, SpringRef, TransientPlan, Truncation};
-use crate::signal::band_limited_step;
-use crate::signal::deconvolve::DeconvolutionPlan;
-use crate::signal::deconvolve::Lambda;
+use crate::response::{Frf, Output, SpringRef, TransientPlan, Truncation};
+use crate::signal::deconvolve::{BandForcing, DeconvolutionPlan, Lambda};
+use crate::signal::{band_limited_step, RealFft};
 use crate::units::TorqueUnit;
 use crate::update::Distribution;
 use faer::c64;
@@ -253,8 +265,10 @@ const FLOOR_RATIO: f64 = 1.25;
 /// transfer functions on the FFT grid computed once), a set's deconvolution is that
 /// plan's [`DeconvolutionPlan::subset`], and each place's noise-free output is prepared
 /// (bias, end continued) and transformed once per vehicle. The records are those of
-/// [`Predictor::with_truth`]'s vehicle, replaced by [`Predictor::set_truth`]; a Monte
-/// Carlo draws many vehicles for the one model ([`Predictor::over_vehicles`]).
+/// [`Predictor::with_truth`]'s vehicle, replaced by [`Predictor::set_truth`]. Other
+/// vehicles, one sensor at a time, are predicted in the in-band form from the model's
+/// own records ([`Predictor::predict_vehicle`]; a Monte Carlo draws many,
+/// [`Predictor::over_vehicles`]).
 pub struct Predictor {
     model: Model,
     options: PlacementOptions,
@@ -264,6 +278,41 @@ pub struct Predictor {
     /// Per place, its output in `all`.
     output_index: Vec<usize>,
     truth: Truth,
+    /// The model's own records in the in-band form, for other vehicles.
+    band: BandForm,
+}
+
+/// The in-band form of every place (see the module's doc), made from the model's own
+/// noise-free records.
+struct BandForm {
+    /// The frequencies of the plan's in-band bins (every place's are among them), Hz.
+    frequency_hz: Vec<f64>,
+    /// The torque `T̃` on those bins.
+    torque: Vec<c64>,
+    places: Vec<BandPlace>,
+    recorded: usize,
+    /// The error is summed over every `step`-th recorded sample (times `step`).
+    step: usize,
+    /// The inverse transform of `plan.len() / step` samples.
+    inverse: RealFft,
+    /// The band-limited truth at every `step`-th recorded sample, and its energy over
+    /// every recorded sample.
+    truth: Vec<f64>,
+    truth_energy: f64,
+}
+
+/// One place's one-output plan and the model's record there, on the plan's bins.
+struct BandPlace {
+    plan: DeconvolutionPlan,
+    /// Per in-band bin of `plan`, its index in [`BandForm::frequency_hz`].
+    at: Vec<usize>,
+    /// The model's prepared record's spectrum, and the model's FRF.
+    data: Vec<c64>,
+    model_frf: Vec<c64>,
+    /// The residual outside the band, the noise level and the λ of the model's record.
+    outside: f64,
+    noise_rms: f64,
+    lambda_relative: f64,
 }
 
 /// A vehicle's noise-free output at every place, as the deconvolution takes it, and
@@ -315,7 +364,13 @@ impl Predictor {
         };
         let all = Recoverer::new(&model.with_sensors(sensors)?, recovery)?
             .with_outputs(Outputs::Named(vec!["all".into()]))?;
-        let truth = Truth::of(&all, model, truth, options, &places)?;
+        let own = Truth::of(&all, model, model, options, &places)?;
+        let band = BandForm::new(&own, options, &output_index)?;
+        let truth = if std::ptr::eq(model, truth) {
+            own
+        } else {
+            Truth::of(&all, model, truth, options, &places)?
+        };
         Ok(Predictor {
             model: model.clone(),
             options: options.clone(),
@@ -323,6 +378,7 @@ impl Predictor {
             all,
             output_index,
             truth,
+            band,
         })
     }
 
@@ -339,37 +395,101 @@ impl Predictor {
         self.predict_on(&self.truth, members, count)
     }
 
-    /// The predicted errors of each set of `sets` (one sensor per member) for records of
-    /// `vehicles` vehicles drawn (seeded by the options' seed) from `distribution`,
-    /// recovered with the model: per set, one error per vehicle, in the order drawn.
-    /// Vehicles run in parallel; the numbers do not depend on the thread count.
+    /// The predicted error of one sensor at each place of `which` (indices into the
+    /// places) for records of `vehicles` vehicles drawn (seeded by the options' seed)
+    /// from `distribution`, recovered with the model, in the in-band form: per place,
+    /// one error per vehicle, in the order drawn. Vehicles run in parallel, each
+    /// worker's modes from one [`ModalPlan`]; the numbers do not depend on the thread
+    /// count.
     pub fn over_vehicles(
         &self,
         distribution: &Distribution,
         vehicles: usize,
-        sets: &[Vec<usize>],
+        which: &[usize],
     ) -> Result<Vec<Vec<f64>>, PipelineError> {
         use rayon::prelude::*;
         let per_vehicle = distribution
             .sample(vehicles, self.options.seed)
             .into_par_iter()
-            .map(|theta| -> Result<Vec<f64>, PipelineError> {
-                let vehicle = distribution.model_at(&theta)?;
-                let truth = Truth::of(
-                    &self.all,
-                    &self.model,
-                    &vehicle,
-                    &self.options,
-                    &self.places,
-                )?;
-                sets.iter()
-                    .map(|set| Ok(self.predict_on(&truth, set, &vec![1; set.len()])?.error))
-                    .collect()
-            })
+            .map_init(
+                || ModalPlan::new(&self.model).ok(),
+                |plan, theta| -> Result<Vec<f64>, PipelineError> {
+                    let vehicle = distribution.model_at(&theta)?;
+                    let modes = match plan {
+                        Some(plan) => plan.solve_model(&vehicle)?.clone(),
+                        None => modal::solve(&vehicle)?,
+                    };
+                    self.vehicle_errors(&vehicle, &modes, which)
+                },
+            )
             .collect::<Result<Vec<_>, PipelineError>>()?;
-        Ok((0..sets.len())
+        Ok((0..which.len())
             .map(|s| per_vehicle.iter().map(|v| v[s]).collect())
             .collect())
+    }
+
+    /// The predicted error of one sensor at each place of `which` for records of
+    /// `vehicle` (same joints and springs as the model, other values) recovered with
+    /// the model, in the in-band form (see the module's doc).
+    pub fn predict_vehicle(
+        &self,
+        vehicle: &Model,
+        which: &[usize],
+    ) -> Result<Vec<f64>, PipelineError> {
+        self.vehicle_errors(vehicle, &modal::solve(vehicle)?, which)
+    }
+
+    fn vehicle_errors(
+        &self,
+        vehicle: &Model,
+        modes: &Modes,
+        which: &[usize],
+    ) -> Result<Vec<f64>, PipelineError> {
+        check_vehicle(&self.model, vehicle)?;
+        let band = &self.band;
+        let input = vehicle.resolve_point(&self.options.input)?;
+        let places = which
+            .iter()
+            .map(|&c| {
+                band.places.get(c).ok_or_else(|| PipelineError::Record {
+                    record: vehicle.origin().to_string(),
+                    problem: format!("no place {c} among {}", band.places.len()),
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let frfs = which
+            .iter()
+            .map(|&c| {
+                let output = output_of(vehicle, &self.places[c])?;
+                Ok(Frf::new(vehicle, modes, input, output, vehicle.damping())?)
+            })
+            .collect::<Result<Vec<_>, PipelineError>>()?;
+        let Some(first) = frfs.first() else {
+            return Ok(Vec::new());
+        };
+        let frf_of = Frf::eval_factored(&frfs, &first.pole_factors(&band.frequency_hz))
+            .expect("the outputs of one model share its poles");
+        places
+            .iter()
+            .zip(&frf_of)
+            .map(|(place, h)| {
+                let data: Vec<c64> = place
+                    .at
+                    .iter()
+                    .zip(place.data.iter().zip(&place.model_frf))
+                    .map(|(&i, (x, h0))| x + (h[i] - h0) * band.torque[i])
+                    .collect();
+                let forcing = place.plan.expected_in_band(
+                    &data,
+                    place.outside,
+                    band.recorded,
+                    self.options.lambda,
+                    place.noise_rms,
+                    Some(place.lambda_relative),
+                )?;
+                Ok(band.error(place, &forcing))
+            })
+            .collect()
     }
 
     fn predict_on(
@@ -425,20 +545,7 @@ impl Truth {
         options: &PlacementOptions,
         places: &[Place],
     ) -> Result<Truth, PipelineError> {
-        if truth.joints().len() != model.joints().len()
-            || truth.springs().len() != model.springs().len()
-        {
-            return Err(PipelineError::Record {
-                record: truth.origin().to_string(),
-                problem: format!(
-                    "the vehicle's {} joints and {} springs are not the model's {} and {}",
-                    truth.joints().len(),
-                    truth.springs().len(),
-                    model.joints().len(),
-                    model.springs().len()
-                ),
-            });
-        }
+        check_vehicle(model, truth)?;
         let modes = modal::solve(truth)?;
         let input = truth.resolve_point(&options.input)?;
         let dt_s = 1.0 / options.sample_rate_hz;
@@ -506,6 +613,110 @@ impl Truth {
             recorded: prepared.recorded,
             plan: prepared.plan,
         })
+    }
+}
+
+/// A vehicle must have the model's joints and springs (other values).
+fn check_vehicle(model: &Model, vehicle: &Model) -> Result<(), PipelineError> {
+    if vehicle.joints().len() != model.joints().len()
+        || vehicle.springs().len() != model.springs().len()
+    {
+        return Err(PipelineError::Record {
+            record: vehicle.origin().to_string(),
+            problem: format!(
+                "the vehicle's {} joints and {} springs are not the model's {} and {}",
+                vehicle.joints().len(),
+                vehicle.springs().len(),
+                model.joints().len(),
+                model.springs().len()
+            ),
+        });
+    }
+    Ok(())
+}
+
+impl BandForm {
+    /// From the model's own records (`truth` of the model), one place per output index.
+    fn new(
+        truth: &Truth,
+        options: &PlacementOptions,
+        output_index: &[usize],
+    ) -> Result<BandForm, PipelineError> {
+        let plan = &truth.plan;
+        let (n, m) = (plan.len(), truth.recorded);
+        let all_bins = plan.band_bins();
+        let dt_s = 1.0 / options.sample_rate_hz;
+        let shape = crate::synth::flight_torque(options.seed, options.onset_s);
+        let mut torque: Vec<f64> = (0..m).map(|i| shape.sample(i as f64 * dt_s)).collect();
+        let last = torque[m - 1];
+        torque.extend((0..n - m).map(|j| last * super::recover::roll_off(j, n - m)));
+        let spectrum = plan.spectrum(&torque)?;
+        // The error (band-limited) squared has content up to twice the band's top bin:
+        // summed at every `step`-th sample it aliases nothing while that stays below
+        // the decimated rate, kept above 2.5 times the top.
+        let top = all_bins.last().copied().unwrap_or(0);
+        let step = (1..=n)
+            .rev()
+            .find(|d| n % d == 0 && n / d >= 5 * top / 2 + 2)
+            .unwrap_or(1);
+        let snr = 10f64.powf(options.snr_db / 20.0);
+        let places = output_index
+            .iter()
+            .enumerate()
+            .map(|(c, &output)| -> Result<BandPlace, PipelineError> {
+                let plan = plan.subset(&[output])?;
+                let bins = plan.band_bins();
+                let data: Vec<c64> = bins.iter().map(|&k| truth.spectra[c][k]).collect();
+                let noise_rms = truth.rms[c] / snr;
+                let outside = plan.outside_residual(&truth.spectra[c], m, noise_rms)?;
+                let lambda_relative = plan
+                    .expected_in_band(&data, outside, m, options.lambda, noise_rms, None)?
+                    .lambda_relative;
+                Ok(BandPlace {
+                    at: bins
+                        .iter()
+                        .map(|k| all_bins.binary_search(k).unwrap_or_default())
+                        .collect(),
+                    model_frf: bins.iter().map(|&k| plan.transfer()[k]).collect(),
+                    data,
+                    outside,
+                    noise_rms,
+                    lambda_relative,
+                    plan,
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(BandForm {
+            frequency_hz: plan.band_frequencies_hz(),
+            torque: all_bins.iter().map(|&k| spectrum[k]).collect(),
+            places,
+            recorded: m,
+            step,
+            inverse: RealFft::new(n / step),
+            truth: truth.truth_band.iter().step_by(step).copied().collect(),
+            truth_energy: truth.truth_band.iter().map(|t| t * t).sum(),
+        })
+    }
+
+    /// The band-L2 relative error of `forcing` recovered at `place`: its bias summed
+    /// over every `step`-th recorded sample (times `step`), its noise `m·σ²`.
+    fn error(&self, place: &BandPlace, forcing: &BandForcing) -> f64 {
+        let mut spectrum = vec![c64::new(0.0, 0.0); self.inverse.bins()];
+        for (&k, &t) in place.plan.band_bins().iter().zip(&forcing.spectrum) {
+            spectrum[k] = t;
+        }
+        // The short transform of the band gives every `step`-th sample, times `step`.
+        let step = self.step as f64;
+        let bias = step
+            * self
+                .inverse
+                .inverse(&spectrum)
+                .iter()
+                .zip(&self.truth)
+                .map(|(t, b)| (t / step - b).powi(2))
+                .sum::<f64>();
+        let noise = self.recorded as f64 * forcing.forcing_std.powi(2);
+        ((bias + noise) / self.truth_energy).sqrt()
     }
 }
 
@@ -590,7 +801,7 @@ pub fn study(model: &Model, options: &PlacementOptions) -> Result<Placement, Pip
     if options.monte_carlo > 0 {
         let distribution = uncertainty_of(model, &modes)?;
         node_shifts(model, &distribution, &mut band_modes)?;
-        let singles: Vec<Vec<usize>> = (0..candidates.len()).map(|c| vec![c]).collect();
+        let singles: Vec<usize> = (0..candidates.len()).collect();
         let errors = predictor.over_vehicles(&distribution, options.monte_carlo, &singles)?;
         for (candidate, errors) in candidates.iter_mut().zip(errors) {
             candidate.robustness = Some(Robustness::of(errors));
@@ -624,11 +835,8 @@ fn model_floor(
     let (vehicles, spread) = match best.robustness {
         Some(r) => (study.options.monte_carlo, r),
         None => {
-            let errors = predictor.over_vehicles(
-                distribution,
-                FLOOR_VEHICLES,
-                &[vec![study.best_single]],
-            )?;
+            let errors =
+                predictor.over_vehicles(distribution, FLOOR_VEHICLES, &[study.best_single])?;
             (
                 FLOOR_VEHICLES,
                 Robustness::of(errors.into_iter().flatten().collect()),

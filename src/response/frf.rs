@@ -4,7 +4,8 @@
 use super::{modal_damping, Output, ResponseError, MAX_SAMPLES};
 use crate::modal::Modes;
 use crate::model::{Damping, Model};
-use faer::c64;
+use faer::linalg::matmul::matmul;
+use faer::{c64, Accum, Mat, MatRef, Par};
 use std::f64::consts::PI;
 
 /// A frequency response function from a torque at one joint to one [`Output`], ready to
@@ -77,6 +78,77 @@ impl Frf {
             .zip(&self.gain)
             .map(|((&wr2, &c), &g)| c64::new(g, 0.0) / c64::new(wr2 - w2, c * w))
             .sum();
+        self.with_rigid(w, elastic)
+    }
+
+    /// The elastic modes' factors `1/(ω_r² − ω² + 2iζ_r ω_r ω)` at `frequency_hz`, computed
+    /// once for the FRFs of every output of one model and damping
+    /// ([`Frf::eval_factored`]).
+    pub fn pole_factors(&self, frequency_hz: &[f64]) -> PoleFactors {
+        let (modes, bins) = (self.omega2.len(), frequency_hz.len());
+        // Column-major, modes × 2·bins: the real parts, then the imaginary parts.
+        let mut table = vec![0.0; modes * 2 * bins];
+        for (k, &f) in frequency_hz.iter().enumerate() {
+            let w = 2.0 * PI * f;
+            for (r, (&wr2, &c)) in self.omega2.iter().zip(&self.two_zeta_omega).enumerate() {
+                let factor = c64::new(1.0, 0.0) / c64::new(wr2 - w * w, c * w);
+                table[k * modes + r] = factor.re;
+                table[(bins + k) * modes + r] = factor.im;
+            }
+        }
+        PoleFactors {
+            frequency_hz: frequency_hz.to_vec(),
+            omega2: self.omega2.clone(),
+            two_zeta_omega: self.two_zeta_omega.clone(),
+            table,
+        }
+    }
+
+    /// [`Frf::eval`] of each of `frfs` at each of the factors' frequencies, by one
+    /// matrix product of their modal gains with the factors (no division per mode,
+    /// frequency and output). The FRFs must be of the factors' modes and damping (any
+    /// outputs of one model and input), else `None`.
+    pub fn eval_factored(frfs: &[Frf], factors: &PoleFactors) -> Option<Vec<Vec<c64>>> {
+        if frfs
+            .iter()
+            .any(|f| f.omega2 != factors.omega2 || f.two_zeta_omega != factors.two_zeta_omega)
+        {
+            return None;
+        }
+        let (modes, bins) = (factors.omega2.len(), factors.frequency_hz.len());
+        let gains: Vec<f64> = (0..modes)
+            .flat_map(|r| frfs.iter().map(move |f| f.gain[r]))
+            .collect();
+        let mut sums = Mat::<f64>::zeros(frfs.len(), 2 * bins);
+        matmul(
+            sums.as_mut(),
+            Accum::Replace,
+            MatRef::from_column_major_slice(&gains, frfs.len(), modes),
+            MatRef::from_column_major_slice(&factors.table, modes, 2 * bins),
+            1.0,
+            Par::Seq,
+        );
+        Some(
+            frfs.iter()
+                .enumerate()
+                .map(|(i, frf)| {
+                    factors
+                        .frequency_hz
+                        .iter()
+                        .enumerate()
+                        .map(|(k, &f)| {
+                            let elastic = c64::new(sums[(i, k)], sums[(i, bins + k)]);
+                            frf.with_rigid(2.0 * PI * f, elastic)
+                        })
+                        .collect()
+                })
+                .collect(),
+        )
+    }
+
+    /// The output's response at `w` rad/s from the elastic modes' sum (of the angle form).
+    fn with_rigid(&self, w: f64, elastic: c64) -> c64 {
+        let w2 = w * w;
         // The rigid-body angle −g/ω², kept out of 0/0 when g = 0.
         let rigid = |power: i32| {
             if self.rigid_gain == 0.0 {
@@ -107,6 +179,17 @@ impl Frf {
         }
         Ok(frequency_hz.iter().map(|&f| self.eval(f)).collect())
     }
+}
+
+/// The elastic modes' factors of one model on a frequency grid (see
+/// [`Frf::pole_factors`]), row by mode.
+#[derive(Debug, Clone)]
+pub struct PoleFactors {
+    frequency_hz: Vec<f64>,
+    omega2: Vec<f64>,
+    two_zeta_omega: Vec<f64>,
+    /// Column-major, modes × 2·bins: the factors' real parts, then their imaginary parts.
+    table: Vec<f64>,
 }
 
 /// The frequencies of a real FFT of `len` samples at `dt_s`: `k / (len·dt)`,

@@ -20,7 +20,7 @@ mod step;
 mod transient;
 
 pub use forcing::{BecoTorque, Shape, TimeHistory};
-pub use frf::{fft_grid_hz, parse_grid_hz, Frf};
+pub use frf::{fft_grid_hz, parse_grid_hz, Frf, PoleFactors};
 pub use step::ModeStep;
 pub use transient::{
     InitialConditions, ModeSelection, OutputTruncation, Response, TransientPlan, Truncation,

@@ -491,10 +491,28 @@ fn frf_is_the_dft_of_the_impulse_response() {
     let freqs = [
         0.0, 5.0, 12.57, 20.0, 34.56, 45.0, 55.27, 67.54, 80.0, 100.0, 150.0,
     ];
+    // The pole factors of one output's FRF serve every output of the model (the
+    // factored sum is checked against the DFT below, and against `eval`).
+    let factors = Frf::new(&model, &modes, input, outputs[1], &damping)
+        .unwrap()
+        .pole_factors(&freqs);
+    let other_damping = Frf::new(&model, &modes, input, outputs[0], &uniform_damping(0.04));
+    assert!(Frf::eval_factored(&[other_damping.unwrap()], &factors).is_none());
+    let frfs: Vec<Frf> = outputs
+        .iter()
+        .map(|o| Frf::new(&model, &modes, input, *o, &damping).unwrap())
+        .collect();
+    let factored = Frf::eval_factored(&frfs, &factors).unwrap();
     for (o, output) in outputs.iter().enumerate() {
-        let frf = Frf::new(&model, &modes, input, *output, &damping).unwrap();
+        let frf = &frfs[o];
         let exact = frf.eval_many(&freqs).unwrap();
         let largest = exact.iter().fold(0.0f64, |m, v| m.max(v.norm()));
+        for (a, b) in factored[o].iter().zip(&exact) {
+            assert!(
+                (a - b).norm() <= 1e-12 * largest,
+                "factored {a} against {b}"
+            );
+        }
         for (&f, h) in freqs.iter().zip(&exact) {
             let w = 2.0 * PI * f;
             let dft: faer::c64 = response.values[o]

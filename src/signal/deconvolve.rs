@@ -127,6 +127,17 @@ pub struct ExpectedForcing {
     pub lambda_relative: f64,
 }
 
+/// The forcing [`DeconvolutionPlan::expected_in_band`] expects.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BandForcing {
+    /// Its spectrum on the plan's in-band bins ([`DeconvolutionPlan::band_bins`]).
+    pub spectrum: Vec<c64>,
+    /// Standard deviation of the noise's part, per recorded sample.
+    pub forcing_std: f64,
+    /// λ in units of `max |H|²`.
+    pub lambda_relative: f64,
+}
+
 /// What λ's choice makes of the outputs.
 struct Chosen {
     sigmas: Vec<f64>,
@@ -145,6 +156,12 @@ const GCV_GRID_POINTS: usize = 73;
 /// Half-width, in bins, of the running median that estimates the forcing's power for
 /// the Wiener weights.
 const WIENER_BINS: usize = 8;
+/// Half-width, in decades, of the GCV search [`DeconvolutionPlan::expected_in_band`]
+/// starts around a given λ.
+pub const NEAR_DECADES: f64 = 1.0;
+/// Golden-section steps of that search (its bracket shrinks by 0.618 each: to ±1 % in
+/// λ, where the error is flat to second order).
+const NEAR_STEPS: usize = 11;
 const LAMBDA_MIN: f64 = 1e-16;
 const LAMBDA_MAX: f64 = 1e2;
 
@@ -451,25 +468,7 @@ impl DeconvolutionPlan {
         };
         let output_weights = output_weights(&sigmas);
         let combined = Combined::new(self, spectra, &output_weights, &sigmas, m, expected);
-        let data = &combined.data;
-        let scale = data.scale;
-        let noise_power = m as f64 * combined.noise_variance;
-        let (filter, lambda_relative) = match lambda {
-            Lambda::Relative(value) => (data.tikhonov(value * scale), value),
-            Lambda::Gcv => {
-                let l = data.minimize_gcv();
-                (data.tikhonov(l), l / scale)
-            }
-            Lambda::LCurve => {
-                let l = data.l_curve_corner();
-                (data.tikhonov(l), l / scale)
-            }
-            Lambda::Discrepancy => {
-                let l = data.discrepancy(noise_power);
-                (data.tikhonov(l), l / scale)
-            }
-            Lambda::Wiener => data.wiener(&combined.projected_noise),
-        };
+        let (filter, lambda_relative) = combined.filter(lambda, m, None);
         Chosen {
             sigmas,
             estimated,
@@ -483,23 +482,127 @@ impl DeconvolutionPlan {
     /// The forcing's half spectrum from the combined outputs and the filter, and the
     /// standard deviation of its noise over `m` recorded samples.
     fn forcing_spectrum(&self, combined: &Combined, filter: &[f64], m: usize) -> (Vec<c64>, f64) {
-        let bins = self.len() / 2 + 1;
-        let zero = c64::new(0.0, 0.0);
-        let mut forcing_spectrum = vec![zero; bins];
-        // Noise variance of the forcing (per unit time-domain sample, by Parseval).
-        let mut variance = 0.0;
-        for (j, &k) in self.band_bins.iter().enumerate() {
-            let p = combined.data.power[j];
-            if filter[j] == 0.0 || p == 0.0 {
-                continue;
-            }
-            forcing_spectrum[k] = combined.cross[j] * (filter[j] / p);
-            // var T_k = f² · (noise power of B) / P², spread over the m samples.
-            variance += self.weights[k] * filter[j].powi(2) * combined.forcing_noise[j]
-                / (m as f64 * p * p);
+        let mut forcing_spectrum = vec![c64::new(0.0, 0.0); self.len() / 2 + 1];
+        let (in_band, std) = combined.forcing(filter, m);
+        for (&k, t) in self.band_bins.iter().zip(in_band) {
+            forcing_spectrum[k] = t;
         }
-        let n = self.len() as f64;
-        (forcing_spectrum, (variance / n).sqrt())
+        (forcing_spectrum, std)
+    }
+
+    /// The plan's in-band bins (indices into the half spectrum), ascending.
+    pub fn band_bins(&self) -> &[usize] {
+        &self.band_bins
+    }
+
+    /// The frequency of each in-band bin, Hz.
+    pub fn band_frequencies_hz(&self) -> Vec<f64> {
+        let frequencies = self.fft.frequencies_hz(self.dt_s);
+        self.band_bins.iter().map(|&k| frequencies[k]).collect()
+    }
+
+    /// The residual no λ changes (outside the band) of one output's noise-free half
+    /// spectrum ([`Self::spectrum`]) expected with white noise of `noise_rms`: what
+    /// [`Self::expected_in_band`] is given beside the in-band data.
+    pub fn outside_residual(
+        &self,
+        spectrum: &[c64],
+        recorded: usize,
+        noise_rms: f64,
+    ) -> Result<f64, SignalError> {
+        self.check_single(recorded, noise_rms)?;
+        if spectrum.len() != self.len() / 2 + 1 {
+            return Err(SignalError::Lengths(format!(
+                "a spectrum of {} bins for a plan of {}",
+                spectrum.len(),
+                self.len() / 2 + 1
+            )));
+        }
+        let combined = Combined::new(self, &[spectrum], &[1.0], &[noise_rms], recorded, true);
+        Ok(combined.data.fixed_residual)
+    }
+
+    /// [`Self::expected_forcing`] of a one-output plan posed on the in-band bins alone:
+    /// the noise-free data is given as its spectrum on [`Self::band_bins`] and the
+    /// residual outside the band ([`Self::outside_residual`], which no λ changes), so no
+    /// record is transformed. λ is chosen by the same criterion on the same expected
+    /// data; for GCV, `near` (relative λ) starts the search (golden section in log λ
+    /// over ±[`NEAR_DECADES`] decades, moved on while the minimum sits at an end)
+    /// instead of the whole grid. Returns the forcing's spectrum on the band bins.
+    pub fn expected_in_band(
+        &self,
+        band_spectrum: &[c64],
+        outside_residual: f64,
+        recorded: usize,
+        lambda: Lambda,
+        noise_rms: f64,
+        near: Option<f64>,
+    ) -> Result<BandForcing, SignalError> {
+        self.check_single(recorded, noise_rms)?;
+        if band_spectrum.len() != self.band_bins.len() {
+            return Err(SignalError::Lengths(format!(
+                "{} in-band values for a plan of {} in-band bins",
+                band_spectrum.len(),
+                self.band_bins.len()
+            )));
+        }
+        if let Some(index) = band_spectrum
+            .iter()
+            .position(|a| !(a.re.is_finite() && a.im.is_finite()))
+        {
+            return Err(SignalError::NonFinite { index });
+        }
+        let m = recorded as f64;
+        let noise_power = m * noise_rms * noise_rms;
+        let h = &self.h[0];
+        let power: Vec<f64> = self.band_bins.iter().map(|&k| h[k].norm_sqr()).collect();
+        let data = SpectralData {
+            len: self.len() as f64,
+            scale: power.iter().copied().fold(0.0, f64::max),
+            projected: band_spectrum
+                .iter()
+                .map(|a| a.norm_sqr() + noise_power)
+                .collect(),
+            bin_weights: self.band_bins.iter().map(|&k| self.weights[k]).collect(),
+            fixed_residual: outside_residual,
+            power,
+        };
+        let combined = Combined {
+            cross: self
+                .band_bins
+                .iter()
+                .zip(band_spectrum)
+                .map(|(&k, a)| h[k].conj() * a)
+                .collect(),
+            forcing_noise: data.power.iter().map(|p| noise_power * p).collect(),
+            projected_noise: vec![noise_power; data.power.len()],
+            noise_variance: noise_rms * noise_rms,
+            data,
+        };
+        let (filter, lambda_relative) = combined.filter(lambda, recorded, near);
+        let (spectrum, forcing_std) = combined.forcing(&filter, recorded);
+        Ok(BandForcing {
+            spectrum,
+            forcing_std,
+            lambda_relative,
+        })
+    }
+
+    /// A one-output plan, a recorded length it can hold and a usable noise level.
+    fn check_single(&self, recorded: usize, noise_rms: f64) -> Result<(), SignalError> {
+        if self.outputs() != 1 {
+            return Err(SignalError::Lengths(format!(
+                "a plan of {} outputs: the in-band form takes one",
+                self.outputs()
+            )));
+        }
+        if recorded == 0 || recorded > self.len() {
+            return Err(SignalError::Lengths(format!(
+                "{recorded} recorded samples for a plan of {}",
+                self.len()
+            )));
+        }
+        check_expected_noise(&[noise_rms])
     }
 
     /// σ from the median power of the noise bins: `|N_k|²` is exponential with mean
@@ -765,6 +868,62 @@ impl Combined {
     }
 }
 
+impl Combined {
+    /// The filter factors on the in-band bins that `lambda` chooses, and λ relative to
+    /// `max P`; `near` starts a GCV search there instead of the whole grid.
+    fn filter(&self, lambda: Lambda, m: usize, near: Option<f64>) -> (Vec<f64>, f64) {
+        let data = &self.data;
+        let scale = data.scale;
+        let chosen = |l: f64| (data.tikhonov(l), l / scale);
+        match lambda {
+            Lambda::Relative(value) => (data.tikhonov(value * scale), value),
+            Lambda::Gcv => chosen(match near {
+                Some(relative) => data.minimize_gcv_near(relative * scale),
+                None => data.minimize_gcv(),
+            }),
+            Lambda::LCurve => chosen(data.l_curve_corner()),
+            Lambda::Discrepancy => chosen(data.discrepancy(m as f64 * self.noise_variance)),
+            Lambda::Wiener => data.wiener(&self.projected_noise),
+        }
+    }
+
+    /// The forcing on the in-band bins through `filter`, and the standard deviation of
+    /// its noise over `m` recorded samples.
+    fn forcing(&self, filter: &[f64], m: usize) -> (Vec<c64>, f64) {
+        let data = &self.data;
+        // Noise variance of the forcing (per unit time-domain sample, by Parseval).
+        let mut variance = 0.0;
+        let forcing: Vec<c64> = (0..data.power.len())
+            .map(|j| {
+                let p = data.power[j];
+                if filter[j] == 0.0 || p == 0.0 {
+                    return c64::new(0.0, 0.0);
+                }
+                // var T_k = f² · (noise power of B) / P², spread over the m samples.
+                variance += data.bin_weights[j] * filter[j].powi(2) * self.forcing_noise[j]
+                    / (m as f64 * p * p);
+                self.cross[j] * (filter[j] / p)
+            })
+            .collect();
+        (forcing, (variance / data.len).sqrt())
+    }
+}
+
+/// [`SpectralData::norm_sums`] compiled for the machine's widest vectors.
+struct Norms<'a> {
+    data: &'a SpectralData,
+    lambda: f64,
+}
+
+impl pulp::WithSimd for Norms<'_> {
+    type Output = [f64; 3];
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> [f64; 3] {
+        self.data.norm_sums(self.lambda)
+    }
+}
+
 /// The λ criteria on the in-band bins: `P = Σ w|H|²`, the projected data power
 /// `|B|²/P` (`|A|²` for one output), the bin weights, and the residual that no λ
 /// changes (outside the band). With several outputs the criteria judge the reduced
@@ -793,26 +952,44 @@ impl SpectralData {
 
     /// (‖residual‖², ‖solution‖², Σ w f) for a λ, by Parseval on the half spectrum.
     fn norms(&self, lambda: f64) -> (f64, f64, f64) {
-        let (mut residual, mut solution, mut trace) = (0.0, 0.0, 0.0);
-        for ((&p, &d), &w) in self
-            .power
-            .iter()
-            .zip(&self.projected)
-            .zip(&self.bin_weights)
-        {
-            // 1 − f = λ/(P + λ); f = P/(P + λ).
-            let inverse = 1.0 / (p + lambda);
-            let f = p * inverse;
-            let g = lambda * inverse;
-            residual += w * g * g * d;
-            solution += w * f * inverse * d;
-            trace += w * f;
-        }
+        let [residual, solution, trace] = pulp::Arch::new().dispatch(Norms { data: self, lambda });
         (
             (residual + self.fixed_residual) / self.len,
             solution / self.len,
             trace,
         )
+    }
+
+    /// The sums of [`Self::norms`], in lanes of `LANES` bins summed lane by lane so that
+    /// the loop vectorizes (the searches evaluate it over every in-band bin many times).
+    #[inline(always)]
+    fn norm_sums(&self, lambda: f64) -> [f64; 3] {
+        const LANES: usize = 8;
+        let mut sums = [[0.0; LANES]; 3];
+        let mut add = |lane: usize, p: f64, d: f64, w: f64| {
+            // 1 − f = λ/(P + λ); f = P/(P + λ).
+            let inverse = 1.0 / (p + lambda);
+            let f = p * inverse;
+            let g = lambda * inverse;
+            sums[0][lane] += w * g * g * d;
+            sums[1][lane] += w * f * inverse * d;
+            sums[2][lane] += w * f;
+        };
+        let chunks = self.power.len() / LANES * LANES;
+        for start in (0..chunks).step_by(LANES) {
+            let (p, d, w) = (
+                &self.power[start..start + LANES],
+                &self.projected[start..start + LANES],
+                &self.bin_weights[start..start + LANES],
+            );
+            for lane in 0..LANES {
+                add(lane, p[lane], d[lane], w[lane]);
+            }
+        }
+        for j in chunks..self.power.len() {
+            add(0, self.power[j], self.projected[j], self.bin_weights[j]);
+        }
+        sums.map(|lanes| lanes.iter().sum::<f64>())
     }
 
     /// Generalized cross-validation `(‖r‖²/n) / (1 − tr/n)²`, `n` the padded length.
@@ -835,15 +1012,51 @@ impl SpectralData {
         let best = (0..grid.len())
             .min_by(|&a, &b| values[a].total_cmp(&values[b]))
             .unwrap_or(0);
-        let (mut a, mut b) = (
+        self.golden(
             grid[best.saturating_sub(1)].ln(),
             grid[(best + 1).min(grid.len() - 1)].ln(),
+            40,
+        )
+        .exp()
+    }
+
+    /// The GCV minimum searched from `lambda`: golden section over ±[`NEAR_DECADES`]
+    /// decades in log λ, the bracket moved by its half-width while the minimum falls in
+    /// its outer tenth (at most 8 times, within the grid's range).
+    fn minimize_gcv_near(&self, lambda: f64) -> f64 {
+        let (floor, ceiling) = (
+            (self.scale * LAMBDA_MIN).ln(),
+            (self.scale * LAMBDA_MAX).ln(),
         );
+        let half = NEAR_DECADES * std::f64::consts::LN_10;
+        let mut centre = lambda.ln().clamp(floor + half, ceiling - half);
+        let mut best = centre;
+        for _ in 0..8 {
+            best = self.golden(centre - half, centre + half, NEAR_STEPS);
+            let at = (best - centre) / half;
+            let moved = if at < -0.9 {
+                (centre - half).max(floor + half)
+            } else if at > 0.9 {
+                (centre + half).min(ceiling - half)
+            } else {
+                break;
+            };
+            if moved == centre {
+                break;
+            }
+            centre = moved;
+        }
+        best.exp()
+    }
+
+    /// Golden-section search of GCV over `a..b` in log λ, `steps` steps; the middle of
+    /// the last bracket.
+    fn golden(&self, mut a: f64, mut b: f64, steps: usize) -> f64 {
         let ratio = 0.5 * (5f64.sqrt() - 1.0);
         let mut c = b - ratio * (b - a);
         let mut d = a + ratio * (b - a);
         let (mut fc, mut fd) = (self.gcv(c.exp()), self.gcv(d.exp()));
-        for _ in 0..40 {
+        for _ in 0..steps {
             if fc < fd {
                 b = d;
                 d = c;
@@ -858,7 +1071,7 @@ impl SpectralData {
                 fd = self.gcv(d.exp());
             }
         }
-        (0.5 * (a + b)).exp()
+        0.5 * (a + b)
     }
 
     /// The λ of largest curvature of (log ‖r‖, log ‖x‖) along the grid.

@@ -1,8 +1,9 @@
 //! `beco sensors`: the predicted recovery error of a sensor against the error measured
 //! on synthetic records of a perturbed vehicle (3 % off at the adapter and spacecraft,
 //! 20 % more damping; the prediction knows only the nominal model), within a factor of
-//! 1.5 at every place tried and in the same order; nodal points against a bisection of
-//! the mode shape; the command's outputs.
+//! 1.5 at every place tried and in the same order, both by the chain run on the
+//! vehicle's records and by the in-band form the Monte Carlo uses; nodal points against
+//! a bisection of the mode shape; the command's outputs.
 
 use crate::strain::flown;
 
@@ -106,7 +107,9 @@ fn predicted_error_agrees_with_the_error_measured_on_a_perturbed_vehicle() {
     let truth = flown(&nominal);
     let places = places();
     let mut predicted = vec![0.0; places.len()];
+    let mut in_band = vec![0.0; places.len()];
     let mut measured_rms = vec![0.0; places.len()];
+    let all: Vec<usize> = (0..places.len()).collect();
     for &seed in &SEEDS {
         let options = PlacementOptions {
             seed,
@@ -114,33 +117,35 @@ fn predicted_error_agrees_with_the_error_measured_on_a_perturbed_vehicle() {
             ..PlacementOptions::default()
         };
         let predictor = Predictor::with_truth(&nominal, &truth, &options, places.clone()).unwrap();
+        let band = predictor.predict_vehicle(&truth, &all).unwrap();
         for (i, place) in places.iter().enumerate() {
             predicted[i] += predictor.predict(&[i], &[1]).unwrap().error.powi(2);
+            in_band[i] += band[i].powi(2);
             measured_rms[i] += measured(&nominal, &truth, place, seed).powi(2);
         }
     }
     let k = SEEDS.len() as f64;
-    let predicted: Vec<f64> = predicted.iter().map(|p| (p / k).sqrt()).collect();
-    let measured: Vec<f64> = measured_rms.iter().map(|m| (m / k).sqrt()).collect();
-    for ((place, p), m) in places.iter().zip(&predicted).zip(&measured) {
-        eprintln!(
-            "{:<10} predicted {:.4} measured {:.4} ratio {:.3}",
-            place.label(),
-            p,
-            m,
-            p / m
-        );
+    let rms = |sums: &[f64]| -> Vec<f64> { sums.iter().map(|p| (p / k).sqrt()).collect() };
+    let measured = rms(&measured_rms);
+    for (how, predicted) in [("chain", rms(&predicted)), ("in-band", rms(&in_band))] {
+        for ((place, p), m) in places.iter().zip(&predicted).zip(&measured) {
+            eprintln!(
+                "{how:<8} {:<10} predicted {p:.4} measured {m:.4} ratio {:.3}",
+                place.label(),
+                p / m
+            );
+        }
+        for ((place, p), m) in places.iter().zip(&predicted).zip(&measured) {
+            let ratio = p / m;
+            assert!(
+                (1.0 / 1.5..=1.5).contains(&ratio),
+                "{how} {}: predicted {p:.4} against measured {m:.4}",
+                place.label()
+            );
+        }
+        let rho = spearman(&predicted, &measured);
+        assert!(rho >= 0.8, "{how}: rank correlation {rho:.3}");
     }
-    for ((place, p), m) in places.iter().zip(&predicted).zip(&measured) {
-        let ratio = p / m;
-        assert!(
-            (1.0 / 1.5..=1.5).contains(&ratio),
-            "{}: predicted {p:.4} against measured {m:.4}",
-            place.label()
-        );
-    }
-    let rho = spearman(&predicted, &measured);
-    assert!(rho >= 0.8, "rank correlation {rho:.3}");
 }
 
 /// A free-free chain of `n` equal joints one station apart: mode `r` is
@@ -275,13 +280,28 @@ fn the_sensors_command_ranks_places_and_refuses_what_it_cannot_do() {
 /// oracle is the chain itself, run the slow way: a `beco synth` record of the sensors
 /// alone (noise 300 dB down), recovered by a recoverer of the set, its error against
 /// the synthetic truth and its noise σ. They agree for single sensors of both kinds, a
-/// pair and a mixed set of three.
+/// pair and a mixed set of three. The in-band form (the Monte Carlo's), given the model
+/// as the vehicle, gives each single sensor's error of the chain to 1 %.
 #[test]
 fn the_planned_predictor_is_the_recovery_chain() {
     let nominal = ranger();
     let places = places();
     let options = PlacementOptions::default();
     let predictor = Predictor::new(&nominal, &options, places.clone()).unwrap();
+    let all: Vec<usize> = (0..places.len()).collect();
+    for (i, in_band) in predictor
+        .predict_vehicle(&nominal, &all)
+        .unwrap()
+        .iter()
+        .enumerate()
+    {
+        let chain = predictor.predict(&[i], &[1]).unwrap().error;
+        assert!(
+            (in_band / chain - 1.0).abs() < 0.01,
+            "{}: in-band {in_band} against the chain's {chain}",
+            places[i].label()
+        );
+    }
     let sets: [&[usize]; 5] = [&[0], &[6], &[5, 2], &[8, 3, 9], &[4]];
     for set in sets {
         let sensors: Vec<_> = set
