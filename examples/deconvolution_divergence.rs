@@ -77,7 +77,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!(
         "truth peak {:.0} in·lb; frequency domain peak {:.0} in·lb (λ {:.2e}, ±1σ {:.0}); time domain peak {:e} in·lb, beyond 10× the truth from {}",
         peak(truth),
-        recovery.torque_peak_in_lb(),
+        recovery.torque_peak(),
         recovery.deconvolution.lambda_relative,
         recovery.deconvolution.forcing_std,
         peak(&time_domain),

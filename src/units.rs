@@ -34,7 +34,28 @@ pub enum System {
 }
 
 impl System {
-    /// Label of a torque in this system.
+    /// A torque's unit in column and topic names: `in_lb`, `n_m`.
+    pub fn torque_suffix(self) -> &'static str {
+        match self {
+            System::InchPound => "in_lb",
+            System::Si => "n_m",
+        }
+    }
+
+    /// A torque's unit as the console, reports and figures print it: `in·lb`, `N·m`.
+    pub fn torque_display(self) -> &'static str {
+        match self {
+            System::InchPound => "in·lb",
+            System::Si => "N·m",
+        }
+    }
+
+    /// What one torque unit of this system is in `other`'s (1 in·lb = 0.1129848 N·m).
+    pub fn torque_factor_to(self, other: System) -> f64 {
+        TorqueUnit::of(self).to_system(other)
+    }
+
+    /// Label of a torque in this system (file metadata: `in*lb`, `N*m`).
     pub fn torque_label(self) -> &'static str {
         match self {
             System::InchPound => "in*lb",

@@ -11,6 +11,7 @@ use beco::pipeline::monte_carlo::{self, MonteCarloOptions, TorqueSpread};
 use beco::pipeline::recover::{EndTreatment, Outputs, Preprocessing};
 use beco::pipeline::report;
 use beco::pipeline::{Recoverer, Recovery};
+use beco::units::System;
 use beco::update::Distribution;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
@@ -47,9 +48,10 @@ pub struct Args {
     /// Onset threshold, in robust σ of the quiet start.
     #[arg(long, default_value_t = 6.0)]
     onset_sigma: f64,
-    /// Write the torque: .csv (`time_s`, `torque_in_lb`, `torque_std_in_lb`,
-    /// `torque_lo_in_lb`, `torque_hi_in_lb`; with --monte-carlo also
-    /// `torque_model_std_in_lb`, `torque_model_bias_in_lb` and `torque_total_std_in_lb`)
+    /// Write the torque: .csv (`time_s`, `torque_41_in_lb`, `torque_41_std_in_lb`,
+    /// `torque_41_lo_in_lb`, `torque_41_hi_in_lb`; with --monte-carlo also
+    /// `torque_41_model_std_in_lb`, `torque_41_model_bias_in_lb` and
+    /// `torque_41_total_std_in_lb`; the input joint's id, `_n_m` for an SI spec)
     /// or .mcap (derived channels, the spec attached). With several records, the
     /// record's name is added to the file name.
     #[arg(long)]
@@ -150,7 +152,12 @@ pub fn run(args: Args) -> Result<()> {
             }
         }
     }
-    print_summary(&args, &rows, recoverer.options().band_hz)?;
+    print_summary(
+        &args,
+        &rows,
+        recoverer.options().band_hz,
+        model.units().system,
+    )?;
     if failures > 0 {
         return Err(super::PartialFailure(format!(
             "{failures} of {} records failed (the others are above)",
@@ -260,14 +267,15 @@ fn recover_one(
         Some(Err(reason)) => json!({ "error": reason }),
     };
     if let Some(spread) = &spread {
+        let u = recovery.units.torque_suffix();
         row["monte_carlo"] = json!({
             "samples": spread.samples,
             "failed": spread.failed,
             "seed": args.monte_carlo.mc_seed,
-            "model_std_peak_in_lb": spread.model_std_peak_in_lb,
-            "model_std_rms_in_lb": spread.model_std_rms_in_lb,
-            "model_bias_peak_in_lb": spread.model_bias_peak_in_lb(),
-            "noise_std_in_lb": spread.noise_std_in_lb,
+            format!("model_std_peak_{u}"): spread.model_std_peak_in_lb,
+            format!("model_std_rms_{u}"): spread.model_std_rms_in_lb,
+            format!("model_bias_peak_{u}"): spread.model_bias_peak_in_lb(),
+            format!("noise_std_{u}"): spread.noise_std_in_lb,
         });
     }
     Ok(row)
@@ -310,6 +318,7 @@ fn summary_row(path: &Path, recovery: &Recovery) -> Value {
         .all(|o| o.quantity == "acceleration");
     let primary = recovery.primary();
     let in_rad_s2 = |v: f64| accelerations.then_some(v);
+    let u = recovery.units.torque_suffix();
     json!({
         "record": path.display().to_string(),
         "criterion": result.criterion,
@@ -321,8 +330,8 @@ fn summary_row(path: &Path, recovery: &Recovery) -> Value {
         "output_weights": result.output_weights,
         "outputs": recovery.output_names(),
         "output_details": output_details(recovery),
-        "torque_std_in_lb": result.forcing_std,
-        "torque_peak_in_lb": recovery.torque_peak_in_lb(),
+        format!("torque_std_{u}"): result.forcing_std,
+        format!("torque_peak_{u}"): recovery.torque_peak(),
         "padded_length": recovery.padded_len,
         "samples": recovery.times_ns.len(),
         "onset_s": recovery.onset_s(),
@@ -336,7 +345,8 @@ fn summary_row(path: &Path, recovery: &Recovery) -> Value {
     })
 }
 
-fn print_summary(args: &Args, rows: &[Value], band: (f64, f64)) -> Result<()> {
+fn print_summary(args: &Args, rows: &[Value], band: (f64, f64), units: System) -> Result<()> {
+    let u = units.torque_suffix();
     match args.format {
         Format::Json => {
             let with_band = |row: &Value| {
@@ -353,9 +363,11 @@ fn print_summary(args: &Args, rows: &[Value], band: (f64, f64)) -> Result<()> {
         }
         _ => {
             println!(
-                "band {}–{} Hz; λ relative to max|H|²; θ̈ in rad/s², torque in in*lb \
+                "band {}–{} Hz; λ relative to max|H|²; θ̈ in rad/s², torque in {} \
                  (with strain gauges among the outputs, residual is relative to the noise)",
-                band.0, band.1
+                band.0,
+                band.1,
+                units.torque_display()
             );
             println!(
                 "{:<28} {:>16} {:>10} {:>12} {:>10} {:>10} {:>10} {:>9} {:>9}  notes",
@@ -397,15 +409,15 @@ fn print_summary(args: &Args, rows: &[Value], band: (f64, f64)) -> Result<()> {
                         format!("{:.3e}", number("noise_rms_rad_s2")),
                     )
                 };
-                let model_std = row["monte_carlo"]["model_std_peak_in_lb"]
+                let model_std = row["monte_carlo"][format!("model_std_peak_{u}")]
                     .as_f64()
                     .map_or_else(|| "-".to_string(), |s| format!("{s:.1}"));
                 println!(
                     "{record:<28} {onset:>16} {:>10.3e} {:>12} {residual:>10} {noise:>10} {:>10.1} {:>9.1} {model_std:>9}  {}",
                     number("lambda_relative"),
                     row["criterion"].as_str().unwrap_or(""),
-                    number("torque_peak_in_lb"),
-                    number("torque_std_in_lb"),
+                    number(&format!("torque_peak_{u}")),
+                    number(&format!("torque_std_{u}")),
                     if warnings > 0 {
                         format!("{warnings} warning(s), see stderr")
                     } else {
@@ -419,10 +431,19 @@ fn print_summary(args: &Args, rows: &[Value], band: (f64, f64)) -> Result<()> {
 }
 
 fn write_csv(path: &Path, recovery: &Recovery, spread: Option<&TorqueSpread>) -> Result<()> {
-    let mut text =
-        String::from("time_s,torque_in_lb,torque_std_in_lb,torque_lo_in_lb,torque_hi_in_lb");
+    let torque = format!(
+        "torque_{}_{{}}{}",
+        recovery.input_joint,
+        recovery.units.torque_suffix()
+    );
+    let mut names = vec!["", "std_", "lo_", "hi_"];
     if spread.is_some() {
-        text += ",torque_model_std_in_lb,torque_model_bias_in_lb,torque_total_std_in_lb";
+        names.extend(["model_std_", "model_bias_", "total_std_"]);
+    }
+    let mut text = String::from("time_s");
+    for name in names {
+        text += ",";
+        text += &torque.replace("{}", name);
     }
     text += "\n";
     let std = recovery.deconvolution.forcing_std;
@@ -464,7 +485,7 @@ fn write_mcap(
         serde_json::to_string(&json!({
             "criterion": recovery.deconvolution.criterion,
             "lambda_relative": recovery.deconvolution.lambda_relative,
-            "torque_std_in_lb": recovery.deconvolution.forcing_std,
+            format!("torque_std_{}", recovery.units.torque_suffix()): recovery.deconvolution.forcing_std,
             "onset_ns": recovery.onset_ns,
             "onset_source": recovery.onset_source.name(),
             "outputs": output_details(recovery),

@@ -8,7 +8,7 @@
 //! OUT/summary.json          one row per record (sorted by key), written last
 //! OUT/summary.csv           the same, one line per record
 //! OUT/records/KEY/          one folder per record (KEY: its path relative to the inputs' root)
-//!     torque.csv            time_s, torque_in_lb, torque_lo_in_lb, torque_hi_in_lb (±1σ band)
+//!     torque.csv            time_s, torque_I_in_lb, torque_I_lo_in_lb, torque_I_hi_in_lb (±1σ band; I the input joint, `_n_m` for an SI spec)
 //!     accel.csv             time_s, thetaJ_measured_rad_s2, thetaJ_predicted_rad_s2
 //!     srs.csv               frequency_hz, thetaJ_{pos,neg,maximax}_rad_s2 [, target_thetaF_...]
 //!     target.csv            time_s, thetaF_ddot_rad_s2, torque in each field-joint spring (--target)
@@ -606,7 +606,7 @@ impl Batch {
         let carried = match &self.carrier {
             Some(carrier) => Some(
                 carrier
-                    .carry(&recovery.torque, recovery.dt_s)
+                    .carry(&recovery.torque, recovery.units, recovery.dt_s)
                     .map_err(|e| message(&e))?,
             ),
             None => None,
@@ -633,7 +633,7 @@ impl Batch {
                     .iter()
                     .fold(0.0_f64, |a, x| a.max((x - bias).abs()))
             }),
-            torque_peak_in_lb: Some(recovery.torque_peak_in_lb()),
+            torque_peak_in_lb: Some(recovery.torque_peak()),
             torque_std_in_lb: Some(d.forcing_std),
             lambda_relative: Some(d.lambda_relative),
             criterion: Some(d.criterion.to_string()),
@@ -665,10 +665,11 @@ impl Batch {
         let std = d.forcing_std;
         let lo: Vec<f64> = recovery.torque.iter().map(|t| t - std).collect();
         let hi: Vec<f64> = recovery.torque.iter().map(|t| t + std).collect();
+        let (input, u) = (recovery.input_joint, recovery.units.torque_suffix());
         let torque = table(vec![
-            ("torque_in_lb".into(), &recovery.torque),
-            ("torque_lo_in_lb".into(), &lo),
-            ("torque_hi_in_lb".into(), &hi),
+            (format!("torque_{input}_{u}"), &recovery.torque),
+            (format!("torque_{input}_lo_{u}"), &lo),
+            (format!("torque_{input}_hi_{u}"), &hi),
         ]);
         // `theta43_measured_rad_s2`, `torque_43_44_measured_in_lb`.
         let stem = |o: &super::RecoveredOutput| o.name.replacen("_ddot", "", 1);

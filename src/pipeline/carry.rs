@@ -7,6 +7,7 @@ use super::{PipelineError, PlanCache};
 use crate::modal::{self, Modes};
 use crate::model::{JointId, Model};
 use crate::response::{Output, SpringRef, TransientPlan, Truncation};
+use crate::units::System;
 use std::sync::Arc;
 
 /// The target vehicle's response to one torque history.
@@ -19,6 +20,8 @@ pub struct Carried {
     /// Torque in each spring at the field joint: column name (`torque_26_16_in_lb`)
     /// and history, in the target's torque unit.
     pub spring_torques: Vec<(String, Vec<f64>)>,
+    /// The target's unit system (the springs' torque unit).
+    pub units: System,
 }
 
 impl Carried {
@@ -109,9 +112,18 @@ impl Carrier {
         self.model.joints[self.input].id
     }
 
-    /// The response to `torque` (samples every `dt_s` from rest, linear between).
-    pub fn carry(&self, torque: &[f64], dt_s: f64) -> Result<Carried, PipelineError> {
+    /// The response to `torque` in `unit`'s torque unit (samples every `dt_s` from
+    /// rest, linear between), converted to the target's unit first.
+    pub fn carry(&self, torque: &[f64], unit: System, dt_s: f64) -> Result<Carried, PipelineError> {
         let plan = self.plan(dt_s)?;
+        let factor = unit.torque_factor_to(self.model.units.system);
+        let converted: Vec<f64>;
+        let torque = if factor == 1.0 {
+            torque
+        } else {
+            converted = torque.iter().map(|t| t * factor).collect();
+            &converted
+        };
         let mut response = plan.run(&[torque])?;
         let accel_rad_s2 = std::mem::take(&mut response.values[0]);
         let spring_torques = self.outputs[1..]
@@ -123,6 +135,7 @@ impl Carrier {
             dt_s,
             accel_rad_s2,
             spring_torques,
+            units: self.model.units.system,
         })
     }
 

@@ -20,6 +20,7 @@ use crate::shock::{
     band_frequencies, smooth, Envelope, LimitCheck, ShakerLimits, ShockError, SpecOptions,
     Specification, SrsOptions, SrsPlan, Synthesis, SynthesisOptions,
 };
+use crate::units::{System, TorqueUnit};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -167,12 +168,14 @@ impl FlightChain {
     pub fn analyze(&self, path: &Path) -> Result<FlightAnalysis, PipelineError> {
         let record = read_record(path, &ReadOptions::for_sensors(self.recoverer.model()))?;
         let recovery = self.recoverer.recover(&record)?;
-        let carried = self.carrier.carry(&recovery.torque, recovery.dt_s)?;
+        let carried = self
+            .carrier
+            .carry(&recovery.torque, recovery.units, recovery.dt_s)?;
         let srs = |accel: &[f64]| self.srs(accel, recovery.dt_s);
         let srs_rad_s2 = srs(&carried.accel_rad_s2)?;
-        let truth = match truth_torque(&record, recovery.times_ns.len()) {
+        let truth = match truth_torque(&record, recovery.times_ns.len(), recovery.units) {
             Some(torque) => {
-                let carried = self.carrier.carry(&torque, recovery.dt_s)?;
+                let carried = self.carrier.carry(&torque, recovery.units, recovery.dt_s)?;
                 Some(TruthRun {
                     torque_relative_error: relative_error(&recovery.torque, &torque),
                     srs_rad_s2: srs(&carried.accel_rad_s2)?,
@@ -233,14 +236,17 @@ impl FlightChain {
     }
 }
 
-/// The record's true torque, when it carries one sample per converted sample.
-fn truth_torque(record: &FlightRecord, samples: usize) -> Option<Vec<f64>> {
-    record
+/// The record's true torque, when it carries one sample per converted sample, in
+/// `units`' torque unit (the channel's is its `unit`, in·lb when it has none).
+fn truth_torque(record: &FlightRecord, samples: usize, units: System) -> Option<Vec<f64>> {
+    let channel = record
         .channels
         .iter()
         .find(|c| c.topic.as_deref() == Some(TRUTH_TORQUE_TOPIC) || c.name == TRUTH_TORQUE_COLUMN)
-        .filter(|c| c.values.len() == samples)
-        .map(|c| c.values.clone())
+        .filter(|c| c.values.len() == samples)?;
+    let unit = channel.unit.as_deref().and_then(TorqueUnit::parse);
+    let factor = unit.unwrap_or(TorqueUnit::InLb).to_system(units);
+    Some(channel.values.iter().map(|v| v * factor).collect())
 }
 
 fn flight_name(record: &FlightRecord, path: &Path) -> String {

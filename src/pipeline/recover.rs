@@ -250,8 +250,11 @@ pub struct Recovery {
     /// Every output deconvolved, in order (the first is the one reports show).
     pub outputs: Vec<RecoveredOutput>,
     /// Recovered torque at the input joint (change from the state at the record's
-    /// start), in the spec's torque unit (in·lb or N·m), one sample per record sample.
+    /// start), in the spec's torque unit (`units`: in·lb or N·m), one sample per record
+    /// sample.
     pub torque: Vec<f64>,
+    /// The unit system of the spec the torque was recovered with.
+    pub units: crate::units::System,
     /// How the deconvolution went: λ, residual, noise, 1σ band.
     pub deconvolution: Deconvolution,
     /// Padded FFT length.
@@ -285,8 +288,8 @@ impl Recovery {
         self.outputs.iter().map(|o| o.name.as_str()).collect()
     }
 
-    /// Largest |recovered torque|, in·lb.
-    pub fn torque_peak_in_lb(&self) -> f64 {
+    /// Largest |recovered torque|, in the spec's torque unit.
+    pub fn torque_peak(&self) -> f64 {
         self.torque.iter().fold(0.0, |a, v| a.max(v.abs()))
     }
 
@@ -582,6 +585,7 @@ impl Recoverer {
             input_joint: self.model.joints()[self.input].id,
             outputs: recovered,
             torque: deconvolution.forcing.clone(),
+            units: self.model.units().system,
             times_ns,
             padded_len: plan.len(),
             deconvolution,
@@ -1603,10 +1607,11 @@ fn plot_recovery(
         },
         TimePanel {
             title: format!(
-                "{title}: torque at joint {} (±1σ = {std:.0} in·lb)",
-                recovery.input_joint
+                "{title}: torque at joint {} (±1σ = {std:.0} {})",
+                recovery.input_joint,
+                recovery.units.torque_display()
             ),
-            y_label: "torque change, in·lb".into(),
+            y_label: format!("torque change, {}", recovery.units.torque_display()),
             traces: vec![Trace {
                 band: Some(&band),
                 ..trace("recovered", &recovery.torque)
@@ -1625,15 +1630,16 @@ pub(crate) fn band_panel<'a>(
     recovery: &'a Recovery,
     times: &'a [f64],
     band: &'a [f64],
-    error_in_lb: Option<&'a [f64]>,
+    error: Option<&'a [f64]>,
 ) -> crate::plot::TimePanel<'a> {
     use crate::plot::{TimePanel, Trace};
     let input = recovery.input_joint;
     let std = recovery.deconvolution.forcing_std;
-    match error_in_lb {
+    let unit = recovery.units.torque_display();
+    match error {
         Some(error) => TimePanel {
-            title: format!("error of the torque at joint {input}, ±1σ = {std:.0} in·lb"),
-            y_label: "recovered − true torque, in·lb".into(),
+            title: format!("error of the torque at joint {input}, ±1σ = {std:.0} {unit}"),
+            y_label: format!("recovered − true torque, {unit}"),
             traces: vec![Trace {
                 band: Some(band),
                 ..Trace::new("recovered − true", times, error)
@@ -1643,9 +1649,9 @@ pub(crate) fn band_panel<'a>(
             let from = times.len().min(band.len()) * 3 / 5;
             TimePanel {
                 title: format!(
-                    "torque at joint {input} after the step (last 40 %), ±1σ = {std:.0} in·lb"
+                    "torque at joint {input} after the step (last 40 %), ±1σ = {std:.0} {unit}"
                 ),
-                y_label: "torque change, in·lb".into(),
+                y_label: format!("torque change, {unit}"),
                 traces: vec![Trace {
                     band: Some(&band[from..]),
                     ..Trace::new("recovered", &times[from..], &recovery.torque[from..])

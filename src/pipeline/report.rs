@@ -48,29 +48,33 @@ pub fn recovery_columns(recovery: &Recovery) -> Vec<Column> {
             &output.predicted,
         ));
     }
+    let (u, unit) = (
+        recovery.units.torque_suffix(),
+        recovery.units.torque_label(),
+    );
     columns.extend([
         column(
-            format!("torque_{input}_in_lb"),
-            format!("/derived/torque_{input}_in_lb"),
-            "in*lb",
+            format!("torque_{input}_{u}"),
+            format!("/derived/torque_{input}_{u}"),
+            unit,
             &recovery.torque,
         ),
         column(
-            format!("torque_{input}_std_in_lb"),
-            format!("/derived/torque_{input}_std_in_lb"),
-            "in*lb",
+            format!("torque_{input}_std_{u}"),
+            format!("/derived/torque_{input}_std_{u}"),
+            unit,
             &band,
         ),
         column(
-            format!("torque_{input}_lo_in_lb"),
-            format!("/derived/torque_{input}_lo_in_lb"),
-            "in*lb",
+            format!("torque_{input}_lo_{u}"),
+            format!("/derived/torque_{input}_lo_{u}"),
+            unit,
             &lo,
         ),
         column(
-            format!("torque_{input}_hi_in_lb"),
-            format!("/derived/torque_{input}_hi_in_lb"),
-            "in*lb",
+            format!("torque_{input}_hi_{u}"),
+            format!("/derived/torque_{input}_hi_{u}"),
+            unit,
             &hi,
         ),
     ]);
@@ -102,15 +106,16 @@ pub fn flight_columns(flight: &FlightAnalysis, target_field_joint: u32) -> Vec<C
         columns.push(column(
             format!("target_{name}"),
             format!("/target/{stem}"),
-            "in*lb",
+            flight.carried.units.torque_label(),
             values,
         ));
     }
     if let Some(truth) = &flight.truth {
+        let units = flight.recovery.units;
         columns.push(column(
-            format!("truth_torque_{input}_in_lb"),
-            format!("/truth/torque_{input}_in_lb"),
-            "in*lb",
+            format!("truth_torque_{input}_{}", units.torque_suffix()),
+            format!("/truth/torque_{input}_{}", units.torque_suffix()),
+            units.torque_label(),
             &truth.torque,
         ));
         columns.push(column(
@@ -213,7 +218,7 @@ pub fn plot_flight(
         },
         TimePanel {
             title: format!("recovered torque at joint {}", recovery.input_joint),
-            y_label: "torque change, in·lb".into(),
+            y_label: format!("torque change, {}", recovery.units.torque_display()),
             traces: torque,
         },
         super::recover::band_panel(recovery, &times, &band, error.as_deref()),
@@ -353,7 +358,11 @@ fn write_flight(
         &[
             (output.column_name(), &output.measured),
             (
-                format!("torque_{}_in_lb", recovery.input_joint),
+                format!(
+                    "torque_{}_{}",
+                    recovery.input_joint,
+                    recovery.units.torque_suffix()
+                ),
                 &recovery.torque,
             ),
             (
@@ -533,6 +542,7 @@ fn flight_json(flight: &FlightAnalysis) -> serde_json::Value {
         .iter()
         .map(|(name, values)| (name.clone(), peak(values).into()))
         .collect();
+    let u = recovery.units.torque_suffix();
     json!({
         "flight": flight.name,
         "record": flight.path.display().to_string(),
@@ -543,10 +553,10 @@ fn flight_json(flight: &FlightAnalysis) -> serde_json::Value {
         "residual_rms_rad_s2": deconvolution.residual_rms,
         "noise_rms_rad_s2": deconvolution.noise_rms,
         "measured_peak_rad_s2": peak(&recovery.primary().measured),
-        "torque_peak_in_lb": recovery.torque_peak_in_lb(),
-        "torque_std_in_lb": deconvolution.forcing_std,
+        format!("torque_peak_{u}"): recovery.torque_peak(),
+        format!("torque_std_{u}"): deconvolution.forcing_std,
         "target_accel_peak_rad_s2": flight.carried.accel_peak_rad_s2(),
-        "target_spring_torque_peaks_in_lb": springs,
+        format!("target_spring_torque_peaks_{}", flight.carried.units.torque_suffix()): springs,
         "srs_rad_s2": flight.srs_rad_s2,
         "model_check": flight.model_check.as_ref().map(|c| match c {
             Ok(summary) => json!(summary),
@@ -705,10 +715,19 @@ fn report_markdown(
     md
 }
 
+/// The flights' torque unit as the report prints it (in·lb with no flight).
+fn torque_display(flights: &[FlightAnalysis]) -> &'static str {
+    flights
+        .first()
+        .map_or(crate::units::System::InchPound, |f| f.recovery.units)
+        .torque_display()
+}
+
 /// The flights table; the column of the error against the truth only when some flight
 /// has its truth (no empty column).
 fn write_flight_table(md: &mut String, flights: &[FlightAnalysis], ext: &str) {
     let _ = writeln!(md, "## Flights\n");
+    let unit = torque_display(flights);
     let any_truth = flights.iter().any(|f| f.truth.is_some());
     let (truth_header, truth_rule) = if any_truth {
         (" torque error vs truth |", "---|")
@@ -717,7 +736,7 @@ fn write_flight_table(md: &mut String, flights: &[FlightAnalysis], ext: &str) {
     };
     let _ = writeln!(
         md,
-        "| flight | λ / max\\|H\\|² | residual (rad/s² RMS) | noise (rad/s² RMS) | torque peak, signed (in·lb) | 1σ (in·lb) | field joint peak, signed (rad/s²) |{truth_header}\n|---|---|---|---|---|---|---|{truth_rule}"
+        "| flight | λ / max\\|H\\|² | residual (rad/s² RMS) | noise (rad/s² RMS) | torque peak, signed ({unit}) | 1σ ({unit}) | field joint peak, signed (rad/s²) |{truth_header}\n|---|---|---|---|---|---|---|{truth_rule}"
     );
     for flight in flights {
         let d = &flight.recovery.deconvolution;
@@ -865,7 +884,8 @@ fn write_monte_carlo_section(md: &mut String, flights: &[FlightAnalysis], spread
     );
     let _ = writeln!(
         md,
-        "| flight | torque 1σ, noise (in·lb) | torque 1σ, model: peak / RMS (in·lb) | model mean − nominal, peak (in·lb) |\n|---|---|---|---|"
+        "| flight | torque 1σ, noise ({unit}) | torque 1σ, model: peak / RMS ({unit}) | model mean − nominal, peak ({unit}) |\n|---|---|---|---|",
+        unit = torque_display(flights)
     );
     for (flight, t) in flights.iter().zip(&spread.torque) {
         let _ = writeln!(

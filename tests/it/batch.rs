@@ -751,7 +751,9 @@ fn manifest_maps_channels_and_target_carries_the_torque() {
     .unwrap();
     let carrier = beco::pipeline::Carrier::new(&surveyor, "gimbal_block", "field_joint").unwrap();
     let dt = row["dt_s"].as_f64().unwrap();
-    let carried = carrier.carry(&torque_values, dt).unwrap();
+    let carried = carrier
+        .carry(&torque_values, beco::units::System::InchPound, dt)
+        .unwrap();
     assert_eq!(
         row["target_peak_rad_s2"].as_f64().unwrap(),
         carried.accel_peak_rad_s2()

@@ -308,8 +308,8 @@ fn several_records_one_row_each_and_derived_files() {
         String::from_utf8_lossy(&output.stderr)
     );
     let text = std::fs::read_to_string(&csv).unwrap();
-    assert!(
-        text.starts_with("time_s,torque_in_lb,torque_std_in_lb,torque_lo_in_lb,torque_hi_in_lb\n")
-    );
+    assert!(text.starts_with(
+        "time_s,torque_41_in_lb,torque_41_std_in_lb,torque_41_lo_in_lb,torque_41_hi_in_lb\n"
+    ));
     let _ = std::fs::remove_dir_all(&dir);
 }

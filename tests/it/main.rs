@@ -33,6 +33,7 @@ mod sensors;
 mod shock;
 mod shock_cli;
 mod shock_spec;
+mod si_chain;
 mod stages;
 mod strain;
 mod synth;

@@ -317,7 +317,7 @@ fn deconvolve_and_qualify_take_monte_carlo() {
     assert!(mc["model_std_peak_in_lb"].as_f64().unwrap() > 0.0);
     assert_eq!(mc["noise_std_in_lb"], json["torque_std_in_lb"]);
     let text = std::fs::read_to_string(&csv).unwrap();
-    assert!(text.starts_with("time_s,torque_in_lb,torque_std_in_lb,torque_lo_in_lb,torque_hi_in_lb,torque_model_std_in_lb,torque_model_bias_in_lb,torque_total_std_in_lb\n"));
+    assert!(text.starts_with("time_s,torque_41_in_lb,torque_41_std_in_lb,torque_41_lo_in_lb,torque_41_hi_in_lb,torque_41_model_std_in_lb,torque_41_model_bias_in_lb,torque_41_total_std_in_lb\n"));
 
     // A spec stating no uncertainty: a usage error that says what to add.
     let bare = dir.join("bare.toml");

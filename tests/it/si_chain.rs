@@ -1,0 +1,235 @@
+//! An SI copy of `specs/ranger_final.toml` (m, kg·m², N·m/rad, g = 386 in/s² in m/s²)
+//! through `deconvolve`, `qualify` and `batch`: every torque is named and valued in
+//! N·m, the inch-pound run's numbers × 0.1129848 (1 in·lb = 4.4482216 N × 0.0254 m),
+//! and what has no torque unit (θ̈, the target's response) is unchanged.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const N_M_PER_IN_LB: f64 = 4.448_221_615_260_5 * 0.0254;
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn beco(args: &[&str]) {
+    let output = Command::new(env!("CARGO_BIN_EXE_beco"))
+        .current_dir(root())
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+/// The Ranger spec in SI units, sensors included (radii in m).
+fn ranger_in_si() -> String {
+    let text = std::fs::read_to_string(root().join("specs/ranger_final.toml")).unwrap();
+    let mut value: toml::Value = toml::from_str(&text).unwrap();
+    let table = value.as_table_mut().unwrap();
+    table.remove("reference");
+    let scale = |entries: &mut toml::Value, key: &str, factor: f64| {
+        for entry in entries.as_array_mut().unwrap() {
+            let entry = entry.as_table_mut().unwrap();
+            let v = entry[key].as_float().unwrap() * factor;
+            entry.insert(key.into(), v.into());
+        }
+    };
+    scale(&mut table["joints"], "station", 0.0254);
+    scale(&mut table["joints"], "inertia", N_M_PER_IN_LB / 386.0);
+    scale(&mut table["springs"], "k", N_M_PER_IN_LB);
+    scale(&mut table["sensors"], "radius", 0.0254);
+    let mut units = toml::Table::new();
+    units.insert("station".into(), "m".into());
+    units.insert("inertia".into(), "kg*m^2".into());
+    units.insert("stiffness".into(), "N*m/rad".into());
+    units.insert("g".into(), (386.0 * 0.0254).into());
+    table.insert("units".into(), units.into());
+    toml::to_string(&value).unwrap()
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("beco_si_{name}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A CSV file's header and columns.
+fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let mut columns = vec![Vec::new(); header.len()];
+    for line in lines {
+        for (c, cell) in line.split(',').enumerate() {
+            columns[c].push(cell.parse().unwrap_or(f64::NAN));
+        }
+    }
+    (header, columns)
+}
+
+fn column<'a>(csv: &'a (Vec<String>, Vec<Vec<f64>>), name: &str) -> &'a [f64] {
+    let at = csv.0.iter().position(|h| h == name);
+    &csv.1[at.unwrap_or_else(|| panic!("no column {name} in {:?}", csv.0))]
+}
+
+/// `si` = `ip` × `factor`, sample by sample, to 1e-6 of the largest value.
+fn assert_scaled(si: &[f64], ip: &[f64], factor: f64, what: &str) {
+    assert_eq!(si.len(), ip.len(), "{what}");
+    let peak = ip.iter().fold(0.0f64, |a, v| a.max(v.abs())) * factor;
+    assert!(peak > 0.0, "{what}");
+    for (n, (s, i)) in si.iter().zip(ip).enumerate() {
+        assert!(
+            (s - i * factor).abs() <= 1e-6 * peak,
+            "{what}[{n}]: {s} against {} (in·lb {i})",
+            i * factor
+        );
+    }
+}
+
+#[test]
+fn an_si_spec_gives_n_m_names_and_values_in_every_output() {
+    let dir = temp_dir("chain");
+    let si_spec = dir.join("ranger_si.toml");
+    std::fs::write(&si_spec, ranger_in_si()).unwrap();
+    let spec = |si: bool| {
+        if si {
+            si_spec.to_str().unwrap().to_string()
+        } else {
+            "specs/ranger_final.toml".to_string()
+        }
+    };
+    for si in [false, true] {
+        let tag = if si { "si" } else { "ip" };
+        let out = dir.join(tag);
+        std::fs::create_dir_all(&out).unwrap();
+        let csv = out.join("torque.csv");
+        let record = "flight_data/ranger_vi.mcap";
+        beco(&[
+            "deconvolve",
+            record,
+            "--spec",
+            &spec(si),
+            "--out",
+            csv.to_str().unwrap(),
+        ]);
+        let qualify = out.join("qualify");
+        let qualify = qualify.to_str().unwrap();
+        beco(&[
+            "qualify",
+            "--spec",
+            &spec(si),
+            "--plots",
+            "none",
+            "--out",
+            qualify,
+        ]);
+        let batch = out.join("batch");
+        beco(&[
+            "batch",
+            record,
+            "--spec",
+            &spec(si),
+            "--out",
+            batch.to_str().unwrap(),
+        ]);
+    }
+    let (ip, si) = (dir.join("ip"), dir.join("si"));
+
+    // deconvolve's CSV.
+    let (a, b) = (
+        read_csv(&ip.join("torque.csv")),
+        read_csv(&si.join("torque.csv")),
+    );
+    for stem in ["", "std_", "lo_", "hi_"] {
+        let (name_ip, name_si) = (
+            format!("torque_41_{stem}in_lb"),
+            format!("torque_41_{stem}n_m"),
+        );
+        assert_scaled(
+            column(&b, &name_si),
+            column(&a, &name_ip),
+            N_M_PER_IN_LB,
+            &name_si,
+        );
+    }
+    assert!(!b.0.iter().any(|h| h.contains("in_lb")), "{:?}", b.0);
+
+    // qualify's flight CSV, MCAP, summary.json and report.
+    let flight = |dir: &Path| read_csv(&dir.join("qualify/flights/ranger_vi.csv"));
+    let (a, b) = (flight(&ip), flight(&si));
+    assert_scaled(
+        column(&b, "torque_41_n_m"),
+        column(&a, "torque_41_in_lb"),
+        N_M_PER_IN_LB,
+        "flight torque",
+    );
+    assert_scaled(
+        column(&b, "truth_torque_41_n_m"),
+        column(&a, "truth_torque_41_in_lb"),
+        N_M_PER_IN_LB,
+        "truth",
+    );
+    // The target (Surveyor, inch-pound) sees the same torque: the same response.
+    assert_scaled(
+        column(&b, "target_theta16_ddot_rad_s2"),
+        column(&a, "target_theta16_ddot_rad_s2"),
+        1.0,
+        "target θ̈",
+    );
+    assert!(
+        !b.0.iter()
+            .any(|h| h.starts_with("torque") && h.contains("in_lb")),
+        "{:?}",
+        b.0
+    );
+    let mcap = std::fs::read(si.join("qualify/flights/ranger_vi.mcap")).unwrap();
+    let has = |topic: &str| mcap.windows(topic.len()).any(|w| w == topic.as_bytes());
+    assert!(has("/derived/torque_41_n_m") && !has("/derived/torque_41_in_lb"));
+    let summary = |dir: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("qualify/summary.json")).unwrap())
+            .unwrap()
+    };
+    let (a, b) = (summary(&ip), summary(&si));
+    let find = |v: &serde_json::Value, key: &str| -> f64 {
+        fn walk<'v>(v: &'v serde_json::Value, key: &str) -> Option<&'v serde_json::Value> {
+            match v {
+                serde_json::Value::Object(map) => map
+                    .get(key)
+                    .or_else(|| map.values().find_map(|v| walk(v, key))),
+                serde_json::Value::Array(items) => items.iter().find_map(|v| walk(v, key)),
+                _ => None,
+            }
+        }
+        walk(v, key)
+            .and_then(|v| v.as_f64())
+            .unwrap_or_else(|| panic!("no {key}"))
+    };
+    for stem in ["torque_peak", "torque_std"] {
+        let (i, s) = (
+            find(&a, &format!("{stem}_in_lb")),
+            find(&b, &format!("{stem}_n_m")),
+        );
+        assert!(
+            (s - i * N_M_PER_IN_LB).abs() <= 1e-6 * s.abs(),
+            "{stem}: {s} against {i}"
+        );
+    }
+    let report = std::fs::read_to_string(si.join("qualify/report.md")).unwrap();
+    assert!(report.contains("torque peak, signed (N·m)"), "{report}");
+
+    // batch's torque.csv.
+    let torque = |dir: &Path| read_csv(&dir.join("batch/records/ranger_vi.mcap/torque.csv"));
+    let (a, b) = (torque(&ip), torque(&si));
+    assert_scaled(
+        column(&b, "torque_41_n_m"),
+        column(&a, "torque_41_in_lb"),
+        N_M_PER_IN_LB,
+        "batch torque",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
