@@ -74,7 +74,7 @@ fn main() {
             let out: PathBuf = root.join(format!("out-{jobs}-{run}"));
             let start = Instant::now();
             let cpu0 = cpu_s();
-            let summary = batch.run(&inputs, &out, None, &|_| {}).unwrap();
+            let summary = batch.run(&inputs, &out, None, &|_| {}).unwrap().summary;
             times.push(start.elapsed().as_secs_f64());
             cpus.push(cpu_s() - cpu0);
             assert_eq!(summary.counts.ok, inputs.len());

@@ -137,6 +137,7 @@ impl Kind for crate::pipeline::batch::BatchError {
         use crate::pipeline::batch::BatchError;
         match self {
             BatchError::Output(e) => e.kind(),
+            BatchError::Pipeline(e) => e.kind(),
             _ if self.is_usage() => Some(ErrorKind::Usage),
             _ if self.is_data() => Some(ErrorKind::Data),
             _ => None,
@@ -149,6 +150,8 @@ impl Kind for crate::pipeline::PipelineError {
         use crate::pipeline::PipelineError;
         match self {
             PipelineError::Plot(e) => e.kind(),
+            PipelineError::Output(e) => e.kind(),
+            PipelineError::Flight(e) => e.kind(),
             _ if self.is_usage() => Some(ErrorKind::Usage),
             _ => Some(ErrorKind::Data),
         }
@@ -199,7 +202,7 @@ impl Kind for crate::plot::PlotError {
         use crate::plot::PlotError;
         Some(match self {
             PlotError::Format { .. } | PlotError::Disabled { .. } => ErrorKind::Usage,
-            PlotError::Io { .. } => ErrorKind::Output,
+            PlotError::Output(e) => return e.kind(),
             PlotError::Draw { .. } => ErrorKind::Data,
         })
     }
@@ -224,9 +227,25 @@ data_errors!(
     crate::synthesis::SynthesisError,
     crate::update::measured::MeasuredError,
     crate::update::write::WriteError,
-    crate::flight::FlightError,
-    crate::synth::SynthError,
 );
+
+impl Kind for crate::flight::FlightError {
+    fn kind(&self) -> Option<ErrorKind> {
+        match self {
+            crate::flight::FlightError::Output(e) => e.kind(),
+            _ => Some(ErrorKind::Data),
+        }
+    }
+}
+
+impl Kind for crate::synth::SynthError {
+    fn kind(&self) -> Option<ErrorKind> {
+        match self {
+            crate::synth::SynthError::Flight(e) => e.kind(),
+            _ => Some(ErrorKind::Data),
+        }
+    }
+}
 
 #[cfg(test)]
 mod tests {

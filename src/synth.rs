@@ -450,10 +450,6 @@ pub fn write_wav(path: &Path, synthetic: &Synthetic) -> Result<(), SynthError> {
         }
         writer.finalize().map_err(io)
     };
-    crate::io::write_atomically(path, write).map_err(|e| {
-        SynthError::Flight(FlightError::Write {
-            file: path.display().to_string(),
-            problem: e.to_string(),
-        })
-    })
+    crate::io::write_atomically(path, write)
+        .map_err(|e| FlightError::from(crate::io::OutputError::unwritable(path, e)).into())
 }

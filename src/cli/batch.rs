@@ -163,12 +163,20 @@ pub fn run(args: Args) -> Result<()> {
         None => inputs.len(),
     };
     let reporter = Reporter::new(selected);
-    let summary = batch
+    let ran = batch
         .run(&inputs, &args.out, shard, &|event: &Event<'_>| {
             reporter.report(event)
         })
         .with_context(|| format!("{}: cannot write the batch", args.out.display()))?;
     reporter.finish();
+    for key in &ran.removed {
+        eprintln!(
+            "beco: removed {}: the folder an earlier run wrote for {key}, which is no longer \
+             among the inputs",
+            batch::record_dir(&args.out, key).display()
+        );
+    }
+    let summary = ran.summary;
     let skipped = reporter.skipped.lock().map(|s| *s).unwrap_or(0);
     eprintln!(
         "beco: {} record(s){}: {} ok, {} partial, {} failed ({} up to date, skipped); wrote {}",

@@ -464,8 +464,7 @@ fn write_csv(path: &Path, recovery: &Recovery, spread: Option<&TorqueSpread>) ->
         }
         text.push('\n');
     }
-    beco::io::write_bytes(path, text.as_bytes())
-        .with_context(|| format!("{}: cannot write", path.display()))
+    Ok(beco::io::write_bytes(path, text.as_bytes())?)
 }
 
 /// The derived channels as `beco.Sample` messages at the record's times, the spec

@@ -3,7 +3,7 @@
 //! branches as a spec fragment.
 
 use super::{Format, UsageError};
-use anyhow::{Context, Result};
+use anyhow::Result;
 use beco::synthesis::Component;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -44,8 +44,7 @@ pub fn run(args: Args) -> Result<()> {
         let fragment = component
             .branch_fragment(attach, &args.branch_ids, args.count)
             .map_err(|e| UsageError(e.to_string()))?;
-        beco::io::write_bytes(path, fragment.as_bytes())
-            .with_context(|| format!("{}: cannot write the fragment", path.display()))?;
+        beco::io::write_bytes(path, fragment.as_bytes())?;
         eprintln!("beco: wrote {}", path.display());
     }
     Ok(())

@@ -173,8 +173,7 @@ pub fn run(args: Args) -> Result<()> {
         failures: failures.clone(),
         plots: args.plots.with_dpi(args.resolution.dpi),
     };
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("{}: cannot create the output folder", args.out.display()))?;
+    beco::io::create_dir_all(&args.out)?;
     let written = report::write_run(
         &args.out,
         &flights,
@@ -235,8 +234,7 @@ fn update_model(
             })
         })
         .collect::<Result<_>>()?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("{}: cannot create the output folder", args.out.display()))?;
+    beco::io::create_dir_all(&args.out)?;
     let out = args.out.join("updated_spec.toml");
     let text = update::write_spec(&source, &args.spec, &update.update, hashes, &out)?;
     let updated =

@@ -3,7 +3,7 @@
 
 use super::frf::{damping_with_override, describe_damping, resolve_spring, Quantity};
 use super::{load_model, resolve_points, UsageError};
-use anyhow::{Context, Result};
+use anyhow::Result;
 use beco::modal;
 use beco::model::Model;
 use beco::response::{
@@ -152,8 +152,10 @@ pub fn run(args: Args) -> Result<()> {
 /// `/simulate/<column>` with the spec attached (replayable in Foxglove).
 fn write_out(path: &Path, model: &Model, response: &beco::response::Response) -> Result<()> {
     if extension(path) == "csv" {
-        return beco::io::write_bytes(path, response.to_csv(model).as_bytes())
-            .with_context(|| format!("{}: cannot write the time histories", path.display()));
+        return Ok(beco::io::write_bytes(
+            path,
+            response.to_csv(model).as_bytes(),
+        )?);
     }
     use beco::flight::mcap_write::{McapWriter, SampleTimes};
     let flight = beco::flight::FlightMetadata {

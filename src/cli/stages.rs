@@ -3,7 +3,7 @@
 //! `qualify` shares with them.
 
 use super::UsageError;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use beco::pipeline::stages::{self, LevelUnit, SpectrumTable, TransientFiles};
 use beco::plot::{plot_spec, PlotFormat, SpecPlot};
 use beco::shock::Envelope;
@@ -475,8 +475,7 @@ pub fn transient(args: TransientCommand) -> Result<()> {
     let shaker = args.transient.shaker()?;
     let transient = stages::test_transient(&line, args.octave, &options)?;
     let limits = transient.check_limits(&shaker);
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("{}: cannot create the output folder", args.out.display()))?;
+    beco::io::create_dir_all(&args.out)?;
     let files = TransientFiles {
         unit: unit.clone(),
         plots: args.plots.with_dpi(args.resolution.dpi),
@@ -529,7 +528,7 @@ fn write_transient_srs(path: &Path, transient: &Synthesis, unit: &LevelUnit) -> 
             transient.error_db[k]
         );
     }
-    beco::io::write_bytes(path, text.as_bytes()).with_context(|| path.display().to_string())?;
+    beco::io::write_bytes(path, text.as_bytes())?;
     Ok(())
 }
 

@@ -163,7 +163,7 @@ pub fn write_csv(path: &Path, table: &Table<'_>) -> Result<(), FlightError> {
             ),
         });
     }
-    crate::io::write_bytes(path, table.to_csv().as_bytes()).map_err(|e| FlightError::io(path, e))
+    Ok(crate::io::write_bytes(path, table.to_csv().as_bytes())?)
 }
 
 /// The record's channels as a table, when they share their time stamps.

@@ -13,6 +13,7 @@
 use super::json::{block_sample_time_ns, BlockOut, SampleOut};
 use super::mcap_read::SPEC_ATTACHMENT_NAME;
 use super::{FlightError, FlightMetadata, BLOCK_SCHEMA, FLIGHT_METADATA_NAME, SAMPLE_SCHEMA};
+use crate::io::OutputError;
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
@@ -64,7 +65,7 @@ impl McapWriter {
         flight: &FlightMetadata,
     ) -> Result<Self, FlightError> {
         let temporary = crate::io::temporary_beside(path);
-        let file = File::create(&temporary).map_err(|e| FlightError::io(&temporary, e))?;
+        let file = File::create(&temporary).map_err(|e| OutputError::unwritable(path, e))?;
         let mut this = McapWriter {
             path: path.to_path_buf(),
             temporary,
@@ -103,19 +104,16 @@ impl McapWriter {
         Ok(this)
     }
 
+    /// A failure to write the file (the mcap writer's errors are its I/O's).
     fn error(&self, error: impl std::fmt::Display) -> FlightError {
-        FlightError::Write {
-            file: self.path.display().to_string(),
-            problem: error.to_string(),
-        }
+        OutputError::unwritable(&self.path, error).into()
     }
 
     fn writer(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>, FlightError> {
-        let path = self.path.display().to_string();
-        self.writer.as_mut().ok_or_else(|| FlightError::Write {
-            file: path,
-            problem: "the writer already failed".into(),
-        })
+        let path = &self.path;
+        self.writer
+            .as_mut()
+            .ok_or_else(|| OutputError::unwritable(path, "the writer already failed").into())
     }
 
     /// Adds a `beco.Sample` channel on `topic` with channel metadata `unit`.
@@ -278,10 +276,9 @@ impl McapWriter {
         let file = writer
             .into_inner()
             .into_inner()
-            .map_err(|e| FlightError::io(&self.temporary, e.into_error()))?;
-        file.sync_all()
-            .map_err(|e| FlightError::io(&self.temporary, e))?;
-        std::fs::rename(&self.temporary, &self.path).map_err(|e| FlightError::io(&self.path, e))
+            .map_err(|e| self.error(e.into_error()))?;
+        file.sync_all().map_err(|e| self.error(e))?;
+        std::fs::rename(&self.temporary, &self.path).map_err(|e| self.error(e))
     }
 }
 

@@ -76,9 +76,12 @@ pub enum FlightError {
     /// The spec declares no sensors (for a joint, or at all).
     #[error("{spec}: {problem}")]
     NoSensors { spec: String, problem: String },
-    /// An output that cannot be written as asked.
+    /// An output that cannot be written as asked (its data do not fit the format).
     #[error("{file}: {problem}")]
     Write { file: String, problem: String },
+    /// An output that cannot be written (the file system refused it).
+    #[error(transparent)]
+    Output(#[from] crate::io::OutputError),
 }
 
 impl FlightError {

@@ -994,7 +994,7 @@ pub fn write_uff(
         file: path.display().to_string(),
         problem,
     })?;
-    crate::io::write_bytes(path, &bytes).map_err(|e| FlightError::io(path, e))
+    Ok(crate::io::write_bytes(path, &bytes)?)
 }
 
 /// The bytes of a universal file holding `functions`.

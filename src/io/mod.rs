@@ -42,7 +42,9 @@ pub enum OutputError {
 }
 
 impl OutputError {
-    fn unwritable(path: &Path, problem: impl std::fmt::Display) -> OutputError {
+    /// `path` cannot be written, and why (an I/O error: a full disk, a folder made
+    /// read-only or removed during the run...).
+    pub fn unwritable(path: &Path, problem: impl std::fmt::Display) -> OutputError {
         OutputError::Unwritable {
             path: path.display().to_string(),
             problem: problem.to_string(),
@@ -184,7 +186,7 @@ pub const WRITTEN_LIST: &str = ".beco-written";
 /// [`WRITTEN_LIST`] says) and this one did not (`written`), then lists this run's: a
 /// rerun leaves no output of a flight it no longer has, and never removes a file that
 /// beco did not write. Returns how many were removed.
-pub fn remove_previous(dir: &Path, written: &[PathBuf]) -> io::Result<usize> {
+pub fn remove_previous(dir: &Path, written: &[PathBuf]) -> Result<usize, OutputError> {
     let list = dir.join(WRITTEN_LIST);
     let names: Vec<String> = written
         .iter()
@@ -196,7 +198,8 @@ pub fn remove_previous(dir: &Path, written: &[PathBuf]) -> io::Result<usize> {
     for name in previous.lines().map(str::trim) {
         let plain = !name.is_empty() && !name.contains(['/', '\\']) && name != "..";
         if plain && !names.iter().any(|n| n == name) && dir.join(name).is_file() {
-            fs::remove_file(dir.join(name))?;
+            let path = dir.join(name);
+            fs::remove_file(&path).map_err(|e| OutputError::unwritable(&path, e))?;
             removed += 1;
         }
     }
@@ -320,7 +323,7 @@ impl OutputLock {
     /// one of `inputs`, a file, or held by another run.
     pub fn acquire(dir: &Path, inputs: &[PathBuf]) -> Result<OutputLock, OutputError> {
         check_output_folder(dir, inputs)?;
-        fs::create_dir_all(dir).map_err(|e| OutputError::unwritable(dir, e))?;
+        create_dir_all(dir)?;
         let locked = |holder: String| OutputError::Locked {
             folder: dir.display().to_string(),
             holder,
@@ -433,9 +436,15 @@ pub fn write_atomically<E: From<io::Error>>(
     result
 }
 
-/// Writes `bytes` to `path` atomically.
-pub fn write_bytes(path: &Path, bytes: &[u8]) -> io::Result<()> {
+/// Writes `bytes` to `path` atomically; a failure names `path`.
+pub fn write_bytes(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
     write_atomically(path, |temporary| fs::write(temporary, bytes))
+        .map_err(|e| OutputError::unwritable(path, e))
+}
+
+/// Creates the output folder `dir` and its parents; a failure names `dir`.
+pub fn create_dir_all(dir: &Path) -> Result<(), OutputError> {
+    fs::create_dir_all(dir).map_err(|e| OutputError::unwritable(dir, e))
 }
 
 /// The SHA-256 of `bytes`, lower-case hex.

@@ -20,14 +20,17 @@
 //! ## Atomicity and resume
 //!
 //! A record's folder is written under a temporary hidden name beside it and renamed
-//! into place when whole, so a folder under its own name is complete. The summary is
-//! removed when a run starts and written (atomically) when it ends. The hash of a
-//! record is the SHA-256 of the program version, both specs' text, the options and
-//! the record's bytes; a re-run skips a record whose folder holds a `record.json`
-//! with that hash and all its files, and redoes it otherwise (changed input or
-//! options, deleted or incomplete output). Failures that come from the record are
+//! into place when whole, so a folder under its own name is complete. The summary of
+//! the run before stays until this run's replaces it (atomically) when it ends. The
+//! hash of a record is the SHA-256 of the program version, both specs' text, the
+//! options and the record's bytes; a re-run skips a record whose folder holds a
+//! `record.json` with that hash and all its files, and redoes it otherwise (changed
+//! input or options, deleted or incomplete output). Failures that come from the record are
 //! kept like results (the same bytes fail the same way); a record that cannot be
 //! read at all, or whose output cannot be written, is tried again next time.
+//!
+//! A rerun removes the record folders that beco wrote (each known by its
+//! `record.json`) for records no longer among the inputs ([`stale`]), and nothing else.
 //!
 //! ## Determinism
 //!
@@ -36,6 +39,7 @@
 //! so the same inputs give the same bytes however they are sharded ([`merge`]).
 
 mod inputs;
+pub mod stale;
 mod summary;
 
 pub use inputs::{
@@ -83,13 +87,8 @@ pub enum BatchError {
     /// Summaries that do not merge, or a summary that cannot be read.
     #[error("{0}")]
     Data(String),
-    #[error("{path}: {source}")]
-    Io {
-        path: String,
-        #[source]
-        source: io::Error,
-    },
-    /// The output folder cannot be used (an input, a file, locked by another run).
+    /// The output folder cannot be used (an input, a file, locked by another run) or
+    /// a file in it cannot be written.
     #[error(transparent)]
     Output(#[from] OutputError),
     #[error(transparent)]
@@ -99,13 +98,6 @@ pub enum BatchError {
 }
 
 impl BatchError {
-    pub(crate) fn io(path: &Path, source: io::Error) -> BatchError {
-        BatchError::Io {
-            path: path.display().to_string(),
-            source,
-        }
-    }
-
     /// Whether the error is the user's request rather than the data.
     pub fn is_usage(&self) -> bool {
         match self {
@@ -192,6 +184,14 @@ pub struct Event<'a> {
     pub row: &'a RecordRow,
     /// Its outputs were complete and up to date: nothing was redone.
     pub skipped: bool,
+}
+
+/// What [`Batch::run`] did: the summary it wrote, and the keys of the records whose
+/// folders of an earlier run it removed (no longer among the inputs).
+#[derive(Debug)]
+pub struct BatchRun {
+    pub summary: Summary,
+    pub removed: Vec<String>,
 }
 
 /// A batch planned once for a spec (and a target): the recoverer, the carrier and the
@@ -343,25 +343,28 @@ impl Batch {
     }
 
     /// Runs the batch on `inputs` (all of them; with `shard = Some((k, n))`, only
-    /// shard k of n) into `out`, calling `progress` as each record ends, and writes the
-    /// summary. Fails only when the output folder cannot be used: it is locked first
-    /// ([`OutputLock`]: a second run into it is refused), and the summaries of the run
-    /// before stay in place until the new ones replace them (atomically).
+    /// shard k of n) into `out`, calling `progress` as each record ends, writes the
+    /// summary, and removes the record folders of an earlier run for records that are
+    /// not among `inputs` ([`stale::remove_stale`]). Fails only when the output folder
+    /// cannot be used: it is locked first ([`OutputLock`]: a second run into it is
+    /// refused), the summaries of the run before stay in place until the new ones
+    /// replace them (atomically), and a record folder that cannot be written (a full
+    /// disk) fails the run once the summary, which lists it as failed, is written.
     pub fn run(
         self: &Arc<Self>,
         inputs: &[Input],
         out: &Path,
         shard: Option<(usize, usize)>,
         progress: &(dyn Fn(&Event<'_>) + Sync),
-    ) -> Result<Summary, BatchError> {
+    ) -> Result<BatchRun, BatchError> {
         let paths: Vec<PathBuf> = inputs.iter().map(|i| i.path.clone()).collect();
         let _lock = OutputLock::acquire(out, &paths)?;
         let selected = match shard {
             Some((k, n)) => select_shard(inputs, k, n),
             None => inputs.to_vec(),
         };
-        fs::create_dir_all(out.join(RECORDS_DIR)).map_err(|e| BatchError::io(out, e))?;
-        let rows = self.run_records(&selected, out, progress);
+        crate::io::create_dir_all(&out.join(RECORDS_DIR))?;
+        let (rows, unwritten) = self.run_records(&selected, out, progress);
         let mut summary = self.summary();
         summary.records = rows;
         summary.shard = shard.map(|(index, count)| ShardInfo {
@@ -371,19 +374,24 @@ impl Batch {
         });
         summary.finish();
         summary.write(out)?;
-        Ok(summary)
+        if let Some(error) = unwritten {
+            return Err(error.into());
+        }
+        let removed = stale::remove_stale(out, inputs)?;
+        Ok(BatchRun { summary, removed })
     }
 
     /// Runs every record, `jobs` at a time, each on a thread of its own. A record still
     /// running past its deadline ([`BatchOptions::record_timeout`]) is failed as timed
     /// out and abandoned (it writes nothing once abandoned), so a record that hangs
-    /// cannot hold up the batch. Rows come back in the order of `selected`.
+    /// cannot hold up the batch. Rows come back in the order of `selected`, with the
+    /// first record folder that could not be written.
     fn run_records(
         self: &Arc<Self>,
         selected: &[Input],
         out: &Path,
         progress: &(dyn Fn(&Event<'_>) + Sync),
-    ) -> Vec<RecordRow> {
+    ) -> (Vec<RecordRow>, Option<OutputError>) {
         let jobs = match self.options.jobs {
             0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
             n => n,
@@ -398,6 +406,7 @@ impl Batch {
         let total = selected.len();
         let mut rows: Vec<Option<RecordRow>> = vec![None; total];
         let mut done = 0;
+        let mut unwritten = None;
         run_with_deadlines(
             total,
             jobs,
@@ -406,7 +415,10 @@ impl Batch {
             |index, ended| {
                 let input = &selected[index];
                 let (row, skipped) = match ended {
-                    Ended::Done(result) => result,
+                    Ended::Done((row, skipped, failed_write)) => {
+                        unwritten = unwritten.take().or(failed_write);
+                        (row, skipped)
+                    }
                     Ended::TimedOut => (self.timed_out(input), false),
                     Ended::NoThread(e) => {
                         let message = format!("{}: no thread to run it: {e}", input.key);
@@ -423,9 +435,11 @@ impl Batch {
                 rows[index] = Some(row);
             },
         );
-        rows.into_iter()
+        let rows = rows
+            .into_iter()
             .map(|r| r.expect("every record has a row"))
-            .collect()
+            .collect();
+        (rows, unwritten)
     }
 
     /// When a record's run is given up: the timeout plus 1 s per MB of its file.
@@ -449,25 +463,31 @@ impl Batch {
         RecordRow::failed(&input.key, "", message)
     }
 
-    /// One record: skipped when up to date, else processed and its folder written.
-    fn run_one(&self, input: &Input, out: &Path, abandoned: &AtomicBool) -> (RecordRow, bool) {
+    /// One record: skipped when up to date, else processed and its folder written. Its
+    /// row, whether it was skipped, and why its folder could not be written.
+    fn run_one(
+        &self,
+        input: &Input,
+        out: &Path,
+        abandoned: &AtomicBool,
+    ) -> (RecordRow, bool, Option<OutputError>) {
         if let Some(why) = &input.unreadable {
             // No folder is written: the key is a folder of the inputs, whose records'
             // folders (from a run that could read it) must stay.
             let message = format!("{}: folder cannot be read: {why}", input.key);
-            return (RecordRow::failed(&input.key, "", message), false);
+            return (RecordRow::failed(&input.key, "", message), false, None);
         }
         let hash = match self.record_hash(input) {
             Ok(hash) => hash,
             Err(e) => {
                 let message = format!("{}: cannot read: {e}", input.key);
-                return (RecordRow::failed(&input.key, "", message), false);
+                return (RecordRow::failed(&input.key, "", message), false, None);
             }
         };
         let dir = record_dir(out, &input.key);
         if !self.options.force {
             if let Some(row) = complete_row(&dir, &hash) {
-                return (row, true);
+                return (row, true, None);
             }
         }
         let processed =
@@ -482,17 +502,18 @@ impl Batch {
                     .or_else(|| panic.downcast_ref::<String>().cloned())
                     .unwrap_or_else(|| "unknown".into());
                 let message = format!("{}: internal error (panic): {what}", input.key);
-                return (RecordRow::failed(&input.key, &hash, message), false);
+                return (RecordRow::failed(&input.key, &hash, message), false, None);
             }
         };
         if abandoned.load(Ordering::SeqCst) {
-            return (row, false); // timed out: the batch has moved on without it
+            return (row, false, None); // timed out: the batch has moved on without it
         }
         match write_record(&dir, &row, files) {
-            Ok(()) => (row, false),
+            Ok(()) => (row, false, None),
             Err(e) => {
                 let message = format!("{}: cannot write {}: {e}", input.key, dir.display());
-                (RecordRow::failed(&input.key, "", message), false)
+                let row = RecordRow::failed(&input.key, "", message);
+                (row, false, Some(OutputError::unwritable(&dir, e)))
             }
         }
     }
@@ -845,7 +866,9 @@ fn write_record(dir: &Path, row: &RecordRow, files: Vec<(String, Vec<u8>)>) -> i
 /// Copies a complete record folder (the files its `record.json` lists) to `to`.
 pub(crate) fn copy_record_dir(from: &Path, to: &Path) -> Result<(), BatchError> {
     let json_path = from.join(RECORD_JSON);
-    let text = fs::read_to_string(&json_path).map_err(|e| BatchError::io(&json_path, e))?;
+    let unreadable =
+        |path: &Path, e: io::Error| BatchError::Data(format!("{}: {e}", path.display()));
+    let text = fs::read_to_string(&json_path).map_err(|e| unreadable(&json_path, e))?;
     let record: RecordFile = serde_json::from_str(&text)
         .map_err(|e| BatchError::Data(format!("{}: {e}", json_path.display())))?;
     let mut files = Vec::new();
@@ -853,10 +876,10 @@ pub(crate) fn copy_record_dir(from: &Path, to: &Path) -> Result<(), BatchError> 
         let path = from.join(name);
         files.push((
             name.clone(),
-            fs::read(&path).map_err(|e| BatchError::io(&path, e))?,
+            fs::read(&path).map_err(|e| unreadable(&path, e))?,
         ));
     }
-    write_dir_atomically(to, &files).map_err(|e| BatchError::io(to, e))
+    write_dir_atomically(to, &files).map_err(|e| OutputError::unwritable(to, e).into())
 }
 
 /// Writes `files` into a hidden temporary folder beside `dir`, then puts it in

@@ -49,6 +49,10 @@ pub enum PipelineError {
     Plot(#[from] crate::plot::PlotError),
     #[error(transparent)]
     Update(#[from] crate::update::UpdateError),
+    /// An output that cannot be written.
+    #[error(transparent)]
+    Output(#[from] crate::io::OutputError),
+    /// An input that cannot be read.
     #[error("{path}: {source}")]
     Io {
         path: String,

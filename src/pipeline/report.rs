@@ -270,12 +270,11 @@ pub fn write_run(
     target_field_joint: u32,
 ) -> Result<Vec<PathBuf>, PipelineError> {
     let flights_dir = dir.join("flights");
-    std::fs::create_dir_all(&flights_dir).map_err(|e| PipelineError::io(&flights_dir, e))?;
+    crate::io::create_dir_all(&flights_dir)?;
     let records: Vec<PathBuf> = flights.iter().map(|f| f.path.clone()).collect();
     for flight in flights {
         for path in flight_paths(&flights_dir, flight, inputs.plots) {
-            crate::io::check_not_input(&path, &records)
-                .map_err(|e| PipelineError::io(&path, std::io::Error::other(e)))?;
+            crate::io::check_not_input(&path, &records)?;
         }
     }
     let mut written = Vec::new();
@@ -311,20 +310,17 @@ pub fn write_run(
     let summary = dir.join("summary.json");
     let json = summary_json(flights, qualification, inputs);
     let text = serde_json::to_string_pretty(&json).expect("a JSON value serializes");
-    crate::io::write_bytes(&summary, text.as_bytes())
-        .map_err(|e| PipelineError::io(&summary, e))?;
+    crate::io::write_bytes(&summary, text.as_bytes())?;
     written.push(summary);
     let report = dir.join("report.md");
     let markdown = report_markdown(flights, qualification, inputs, target_field_joint);
-    crate::io::write_bytes(&report, markdown.as_bytes())
-        .map_err(|e| PipelineError::io(&report, e))?;
+    crate::io::write_bytes(&report, markdown.as_bytes())?;
     written.push(report);
     written.push(super::report_html::write_report_html(
         dir, &markdown, flights, inputs,
     )?);
     // Flights of an earlier run into this folder that this run does not have.
-    crate::io::remove_previous(&flights_dir, &written)
-        .map_err(|e| PipelineError::io(&flights_dir, e))?;
+    crate::io::remove_previous(&flights_dir, &written)?;
     Ok(written)
 }
 
@@ -392,7 +388,7 @@ pub(super) fn write_fourier(
         .map(|((name, _), s)| (name.as_str(), s.amplitude.as_slice()))
         .collect();
     let text = csv::table("frequency_hz", &spectra[0].frequency_hz, &columns);
-    crate::io::write_bytes(path, text.as_bytes()).map_err(|e| PipelineError::io(path, e))
+    Ok(crate::io::write_bytes(path, text.as_bytes())?)
 }
 
 /// `spec.csv` (every spectrum at the spec frequencies) and `spec.svg`.
@@ -455,8 +451,7 @@ fn write_spec(
         .collect();
     let text = csv::table("frequency_hz", &qualification.frequency_hz, &table);
     let spec_csv = dir.join("spec.csv");
-    crate::io::write_bytes(&spec_csv, text.as_bytes())
-        .map_err(|e| PipelineError::io(&spec_csv, e))?;
+    crate::io::write_bytes(&spec_csv, text.as_bytes())?;
     let mut written = vec![spec_csv];
     written.extend(write_stage_tables(
         dir,
@@ -939,7 +934,7 @@ fn write_monte_carlo_csv(
             spread.total_std_db[j]
         );
     }
-    crate::io::write_bytes(&path, text.as_bytes()).map_err(|e| PipelineError::io(&path, e))?;
+    crate::io::write_bytes(&path, text.as_bytes())?;
     Ok(path)
 }
 

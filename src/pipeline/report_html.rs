@@ -67,7 +67,7 @@ pub fn write_report_html(
         escape(title),
     );
     let path = dir.join("report.html");
-    crate::io::write_bytes(&path, page.as_bytes()).map_err(|e| PipelineError::io(&path, e))?;
+    crate::io::write_bytes(&path, page.as_bytes())?;
     Ok(path)
 }
 

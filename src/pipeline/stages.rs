@@ -315,7 +315,7 @@ fn read_spectrum_table(path: &Path) -> Result<SpectrumTable, PipelineError> {
 }
 
 fn write_text(path: &Path, text: &str) -> Result<(), PipelineError> {
-    crate::io::write_bytes(path, text.as_bytes()).map_err(|e| PipelineError::io(path, e))
+    Ok(crate::io::write_bytes(path, text.as_bytes())?)
 }
 
 /// Writes the flights' spectra as an SRS table (`srs.csv`).

@@ -563,9 +563,9 @@ pub fn write_spec(
         &out.display().to_string(),
     )?;
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| PipelineError::io(dir, e))?;
+        crate::io::create_dir_all(dir)?;
     }
-    crate::io::write_bytes(out, text.as_bytes()).map_err(|e| PipelineError::io(out, e))?;
+    crate::io::write_bytes(out, text.as_bytes())?;
     Ok(text)
 }
 

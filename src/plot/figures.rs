@@ -107,10 +107,7 @@ pub(crate) fn draw_panels<'f>(
     } else {
         svg.into_bytes()
     };
-    crate::io::write_bytes(path, &bytes).map_err(|source| PlotError::Io {
-        path: shown.clone(),
-        source,
-    })
+    Ok(crate::io::write_bytes(path, &bytes)?)
 }
 
 /// The font database of the rasterizer: the embedded DejaVu Sans, as every family.

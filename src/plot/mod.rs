@@ -98,23 +98,10 @@ pub enum PlotError {
     Format { path: String, extension: String },
     #[error("{path}: cannot draw the plot: {message}")]
     Draw { path: String, message: String },
-    #[error("{path}: cannot write the plot")]
-    Io {
-        path: String,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Output(#[from] crate::io::OutputError),
     #[error("{path}: beco was built without the `plot` feature")]
     Disabled { path: String },
-}
-
-impl From<std::io::Error> for PlotError {
-    fn from(source: std::io::Error) -> Self {
-        PlotError::Io {
-            path: String::new(),
-            source,
-        }
-    }
 }
 
 /// Which figures a run draws: SVG, PNG (at a resolution), or none (headless runs).

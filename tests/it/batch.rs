@@ -487,6 +487,64 @@ fn resume_skips_complete_records_and_redoes_changed_or_deleted_ones() {
 }
 
 #[test]
+fn a_rerun_removes_the_folders_beco_wrote_for_records_no_longer_in_the_inputs_and_nothing_else() {
+    let dir = fresh_dir("stale");
+    let inputs = dir.join("in");
+    fs::create_dir_all(inputs.join("sub")).unwrap();
+    good_mcap(&inputs.join("r1.mcap"), 1);
+    good_mcap(&inputs.join("sub/r2.mcap"), 2);
+    fs::write(inputs.join("bad.mcap"), b"not an mcap").unwrap();
+    let out = dir.join("out");
+    let run = || {
+        beco(&[
+            "batch",
+            inputs.to_str().unwrap(),
+            "--spec",
+            SPEC,
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    assert_eq!(run().status.code(), Some(4));
+    let records = out.join("records");
+    assert!(records.join("sub/r2.mcap/torque.csv").is_file());
+    assert!(records.join("bad.mcap/record.json").is_file());
+    // The user's own files: one in a folder beco wrote, a folder of theirs, and a
+    // `record.json` that beco did not write.
+    fs::write(records.join("sub/r2.mcap/notes.txt"), "mine").unwrap();
+    fs::create_dir_all(records.join("mine")).unwrap();
+    fs::write(records.join("mine/torque.csv"), "mine").unwrap();
+    fs::create_dir_all(records.join("fake")).unwrap();
+    fs::write(records.join("fake/record.json"), "{}").unwrap();
+    let kept = tree(&records.join("r1.mcap"));
+    fs::remove_file(inputs.join("sub/r2.mcap")).unwrap();
+    fs::remove_file(inputs.join("bad.mcap")).unwrap();
+    let output = run();
+    let log = stderr(&output);
+    assert_eq!(output.status.code(), Some(0), "{log}");
+    for key in ["bad.mcap", "sub/r2.mcap"] {
+        assert!(
+            log.lines()
+                .any(|l| l.contains("removed") && l.contains(key) && l.contains("no longer")),
+            "{key}: {log}"
+        );
+    }
+    assert!(!records.join("bad.mcap").exists());
+    assert_eq!(walk(&records.join("sub")), ["/r2.mcap/notes.txt"]);
+    assert_eq!(
+        fs::read_to_string(records.join("mine/torque.csv")).unwrap(),
+        "mine"
+    );
+    assert_eq!(
+        fs::read_to_string(records.join("fake/record.json")).unwrap(),
+        "{}"
+    );
+    assert_eq!(tree(&records.join("r1.mcap")), kept);
+    assert_eq!(rows_of(&out).keys().collect::<Vec<_>>(), ["r1.mcap"]);
+    fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn shards_cover_every_record_once_and_merge_to_the_unsharded_batch() {
     let dir = fresh_dir("shards");
     let inputs = dir.join("in");
@@ -834,8 +892,8 @@ fn exit_codes() {
     );
     assert_eq!(
         code(&["batch", "--merge", empty.to_str().unwrap(), "--out", o]),
-        Some(1),
-        "no summary to merge: cannot read"
+        Some(3),
+        "no summary to merge: a data error"
     );
     fs::remove_dir_all(&dir).unwrap();
 }

@@ -1218,3 +1218,107 @@ fn an_attachment_without_room_for_its_crc_is_refused_not_a_panic() {
         stderr(&output)
     );
 }
+
+/// A command whose files may grow to `limit_bytes` at most (`ulimit -f`), with SIGXFSZ
+/// ignored, so that a write beyond it fails as on a full disk (EFBIG), after the
+/// output checks, which write nothing, have passed.
+#[cfg(unix)]
+fn file_size_limited(args: &[&str], limit_bytes: u64) -> Command {
+    use std::os::unix::process::CommandExt;
+    let mut command = command(args);
+    // SAFETY: signal and setrlimit are async-signal-safe; nothing else runs before exec.
+    unsafe {
+        command.pre_exec(move || {
+            let limit = libc::rlimit {
+                rlim_cur: limit_bytes as libc::rlim_t,
+                rlim_max: limit_bytes as libc::rlim_t,
+            };
+            if libc::signal(libc::SIGXFSZ, libc::SIG_IGN) == libc::SIG_ERR
+                || libc::setrlimit(libc::RLIMIT_FSIZE, &limit) != 0
+            {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    command
+}
+
+/// Every kind of output, written when the disk fills after the checks: exit 5 (an
+/// output that cannot be written, not 1, an internal failure), the file named, and no
+/// half-written file under the output's name.
+#[cfg(unix)]
+#[test]
+fn a_write_that_fails_after_the_checks_exits_5_naming_the_file() {
+    let dir = fresh_dir("full");
+    let at = |name: &str| path_str(&dir.join(name)).to_string();
+    let record = "flight_data/ranger_vi.mcap";
+    let runs: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec![
+                "deconvolve".into(),
+                record.into(),
+                "--spec".into(),
+                SPEC.into(),
+                "--out".into(),
+                at("t.csv"),
+            ],
+            "t.csv",
+        ),
+        (
+            vec!["replay".into(), record.into(), "--out".into(), at("r.csv")],
+            "r.csv",
+        ),
+        (
+            vec![
+                "synth".into(),
+                SPEC.into(),
+                "--duration".into(),
+                "1".into(),
+                "--out".into(),
+                at("s.mcap"),
+            ],
+            "s.mcap",
+        ),
+        (
+            vec!["modes".into(), SPEC.into(), "--plot".into(), at("m.svg")],
+            "m.svg",
+        ),
+        (
+            vec![
+                "qualify".into(),
+                record.into(),
+                "flight_data/ranger_vii.mcap".into(),
+                "--out".into(),
+                at("q"),
+            ],
+            "q",
+        ),
+        (
+            vec![
+                "batch".into(),
+                record.into(),
+                "--spec".into(),
+                SPEC.into(),
+                "--out".into(),
+                at("b"),
+            ],
+            "b",
+        ),
+    ];
+    for (args, name) in runs {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let output = within(file_size_limited(&args, 2000), 120);
+        let message = stderr(&output);
+        assert_eq!(code(&output), 5, "{args:?}: {message}");
+        assert!(
+            message.contains(&at(name)) && message.contains("cannot be written"),
+            "{args:?}: {message}"
+        );
+        if !name.contains('.') {
+            continue; // a folder: the files that fit are whole, each renamed into place
+        }
+        assert!(!dir.join(name).exists(), "{args:?}: a half-written {name}");
+    }
+    fs::remove_dir_all(&dir).unwrap();
+}

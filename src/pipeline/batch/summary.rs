@@ -268,7 +268,7 @@ impl Summary {
     pub fn write(&self, dir: &Path) -> Result<(), BatchError> {
         for (name, text) in [(SUMMARY_JSON, self.to_json()), (SUMMARY_CSV, self.to_csv())] {
             let path = dir.join(name);
-            crate::io::write_bytes(&path, text.as_bytes()).map_err(|e| BatchError::io(&path, e))?;
+            crate::io::write_bytes(&path, text.as_bytes())?;
         }
         Ok(())
     }
@@ -276,7 +276,13 @@ impl Summary {
     /// Reads `dir/summary.json`.
     pub fn read(dir: &Path) -> Result<Summary, BatchError> {
         let path = dir.join(SUMMARY_JSON);
-        let text = fs::read_to_string(&path).map_err(|e| BatchError::io(&path, e))?;
+        let text = fs::read_to_string(&path).map_err(|e| {
+            BatchError::Data(format!(
+                "{}: cannot read the batch summary ({e}); is {} a batch's output folder?",
+                path.display(),
+                dir.display()
+            ))
+        })?;
         serde_json::from_str(&text).map_err(|e| {
             BatchError::Data(format!("{}: not a beco batch summary: {e}", path.display()))
         })
