@@ -4,16 +4,20 @@
 //! stabilization, maximum-likelihood refinement). The breakdown times the decimation
 //! alone, the identification of the already decimated samples, and the whole.
 //!
-//! `cargo bench --bench identify`
+//! `cargo bench --bench identify` (`BECO_BENCH_CLOCK=cpu`: CPU time, for a shared
+//! machine).
 
 #[path = "../tests/it/common.rs"]
 mod common;
+#[path = "support/cpu_clock.rs"]
+mod cpu_clock;
 
 use beco::flight::convert;
 use beco::model::{LoadOptions, Model};
 use beco::signal::identify::{identify, Decimator, IdentifyOptions};
 use beco::synth::{synthesize, SynthOptions};
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use criterion::measurement::Measurement;
+use criterion::{Criterion, Throughput};
 use std::hint::black_box;
 
 const SAMPLES: usize = 100_000;
@@ -49,7 +53,7 @@ fn record() -> (Vec<f64>, f64) {
     (theta, synthetic.dt_s)
 }
 
-fn bench(c: &mut Criterion) {
+fn bench<M: Measurement>(c: &mut Criterion<M>) {
     let (y, dt_s) = record();
     let options = IdentifyOptions {
         band_hz: (0.0, 200.0),
@@ -85,5 +89,4 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench);
-criterion_main!(benches);
+cpu_clock::main_with_clock!(bench);

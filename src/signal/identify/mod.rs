@@ -436,40 +436,83 @@ fn fit_significant(
             );
             continue;
         };
-        // The worst offender goes first, then the fit is redone.
-        let verdicts: Vec<(usize, f64, Option<&str>)> = (0..clusters.len())
-            .map(|m| {
+        // The worst offender goes, with every other that fails clearly, then the fit is
+        // redone (see `going`).
+        let mut failing: Vec<Failing> = (0..clusters.len())
+            .filter_map(|m| {
                 let (f, _, zeta, _) = fit.frequency_and_damping(m);
                 let significance = fit.significance(m);
-                let why = if !(zeta > 0.0 && zeta < options.max_damping) {
-                    Some("its refined damping ratio is not that of a structural mode")
+                let (why, clear) = if !(zeta > 0.0 && zeta < options.max_damping) {
+                    (
+                        "its refined damping ratio is not that of a structural mode",
+                        true,
+                    )
                 } else if f * window_s < options.min_cycles {
-                    Some("too few cycles inside the window")
+                    ("too few cycles inside the window", true)
                 } else if significance < options.min_significance {
-                    Some("its amplitude is not significantly above the noise")
+                    (
+                        "its amplitude is not significantly above the noise",
+                        significance < 0.5 * options.min_significance,
+                    )
                 } else {
-                    None
+                    return None;
                 };
-                (m, significance, why)
+                Some(Failing {
+                    mode: m,
+                    significance,
+                    why,
+                    clear,
+                })
             })
             .collect();
-        let worst = verdicts
-            .iter()
-            .filter(|(_, _, why)| why.is_some())
-            .min_by(|a, b| a.1.total_cmp(&b.1));
-        match worst {
-            None => return (Some(fit), clusters, rejected),
-            Some(&(m, significance, why)) => {
-                let cluster = clusters.remove(m);
-                reject(
-                    &mut rejected,
-                    &cluster,
-                    significance,
-                    why.unwrap_or_default(),
-                );
-            }
+        if failing.is_empty() {
+            return (Some(fit), clusters, rejected);
+        }
+        failing.sort_by(|a, b| a.significance.total_cmp(&b.significance));
+        let mut going = going(&fit, &failing, options.max_damping, window_s);
+        going.sort_by(|a, b| b.mode.cmp(&a.mode));
+        for f in going {
+            let cluster = clusters.remove(f.mode);
+            reject(&mut rejected, &cluster, f.significance, f.why);
         }
     }
+}
+
+/// A candidate of a fit that fails a test of a structural mode.
+#[derive(Debug, Clone, Copy)]
+struct Failing {
+    mode: usize,
+    significance: f64,
+    why: &'static str,
+    /// It fails clearly: its refined damping or cycles are not a structural mode's, or
+    /// its significance is below half the threshold.
+    clear: bool,
+}
+
+/// The failing candidates (`failing`, weakest first) that leave the fit before it is
+/// redone: the weakest, and each other that fails clearly and is not a neighbour of one
+/// already going. Two candidates that share a mode (a mode split between them) can both
+/// be insignificant while together they are the mode: only one of them goes at a time,
+/// and the other is judged again without it. Neighbours: frequencies closer than the
+/// sum of their half-power bandwidths (2ζf, ζ at most `max_damping`) plus two
+/// frequency resolutions of the window. Dropping the clearly failing together saves a
+/// refinement of the whole record per candidate.
+fn going(fit: &Fit, failing: &[Failing], max_damping: f64, window_s: f64) -> Vec<Failing> {
+    let reach = |m: usize| {
+        let (f, _, zeta, _) = fit.frequency_and_damping(m);
+        (f, 2.0 * zeta.clamp(0.0, max_damping) * f)
+    };
+    let neighbours = |a: usize, b: usize| {
+        let ((fa, wa), (fb, wb)) = (reach(a), reach(b));
+        (fa - fb).abs() < wa + wb + 2.0 / window_s
+    };
+    let mut going = vec![failing[0]];
+    for &candidate in &failing[1..] {
+        if candidate.clear && !going.iter().any(|g| neighbours(g.mode, candidate.mode)) {
+            going.push(candidate);
+        }
+    }
+    going
 }
 
 #[cfg(test)]
