@@ -470,7 +470,7 @@ fn fit_significant(
         }
         failing.sort_by(|a, b| a.significance.total_cmp(&b.significance));
         let mut going = going(&fit, &failing, options.max_damping, window_s);
-        going.sort_by(|a, b| b.mode.cmp(&a.mode));
+        going.sort_by_key(|f| std::cmp::Reverse(f.mode));
         for f in going {
             let cluster = clusters.remove(f.mode);
             reject(&mut rejected, &cluster, f.significance, f.why);
