@@ -257,15 +257,15 @@ fn forcing(args: &Args, inputs: usize) -> Result<(f64, f64, Vec<Vec<f64>>)> {
     Ok((0.0, dt_s, vec![samples; inputs]))
 }
 
-/// The torque column of a history `beco deconvolve` wrote (`torque_UNIT`, then its band
-/// `torque_std_UNIT`, `torque_lo_UNIT`, ...): the torque alone acts.
+/// The torque column of a history `beco deconvolve` wrote (`torque_41_UNIT`, then its
+/// band `torque_41_std_UNIT`, `torque_41_lo_UNIT`, ...): the torque alone acts.
 fn recovered_torque(names: &[String]) -> Option<Vec<String>> {
     let (torque, band) = names.split_first()?;
-    let unit = torque.strip_prefix("torque_")?;
+    torque.strip_prefix("torque_")?;
     let is_band = |n: &String| {
         ["std", "lo", "hi", "model_std", "model_bias", "total_std"]
             .iter()
-            .any(|part| *n == format!("torque_{part}_{unit}"))
+            .any(|part| n.replacen(&format!("_{part}_"), "_", 1) == *torque)
     };
     (!band.is_empty() && band.iter().all(is_band)).then(|| vec![torque.clone()])
 }

@@ -1133,7 +1133,7 @@ fn simulate_takes_the_torque_deconvolve_wrote() {
     let output = beco(&args);
     assert_eq!(code(&output), 0, "{}", stderr(&output));
     let mut two = args.to_vec();
-    two.extend(["--force-columns", "torque_in_lb,no_such"]);
+    two.extend(["--force-columns", "torque_41_in_lb,no_such"]);
     let output = beco(&two);
     assert_eq!(code(&output), 3, "{}", stderr(&output));
     assert!(stderr(&output).contains("no column `no_such`"));
