@@ -8,7 +8,11 @@
 //!   1000 models drawn from the spec's `[uncertainty]`, each with its own modes
 //!   (`ModalPlan`), transfer function, λ and deconvolution.
 //!
-//! `cargo bench --bench update`
+//! `cargo bench --bench update` (`BECO_BENCH_CLOCK=cpu`: CPU time, for a shared
+//! machine).
+
+#[path = "support/cpu_clock.rs"]
+mod cpu_clock;
 
 use beco::flight::{read_record, ReadOptions};
 use beco::modal;
@@ -17,7 +21,8 @@ use beco::pipeline::monte_carlo::{self, MonteCarloOptions};
 use beco::pipeline::{Recoverer, RecoveryOptions};
 use beco::synth::{synthesize, write_csv, SynthOptions};
 use beco::update::{self, ModalTarget, Parameter, Prior, UpdateOptions};
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::measurement::Measurement;
+use criterion::Criterion;
 use rand::SeedableRng;
 use rand_distr::{Distribution as _, Normal};
 use std::hint::black_box;
@@ -73,7 +78,7 @@ fn targets(truth: &Model) -> Vec<ModalTarget> {
     targets
 }
 
-fn bench_update(c: &mut Criterion) {
+fn bench_update<M: Measurement>(c: &mut Criterion<M>) {
     let nominal = ranger();
     let targets = targets(&truth(&nominal));
     let priors: Vec<Prior> = [(44, 45), (43, 44), (41, 46)]
@@ -85,12 +90,14 @@ fn bench_update(c: &mut Criterion) {
     let options = UpdateOptions::default();
     let result = update::update(&nominal, &priors, &targets, &options).unwrap();
     assert!(result.converged);
-    c.bench_function("update/three_parameters_four_flights", |b| {
+    let mut group = c.benchmark_group("update");
+    group.bench_function("three_parameters_four_flights", |b| {
         b.iter(|| black_box(update::update(&nominal, &priors, &targets, &options).unwrap()))
     });
+    group.finish();
 }
 
-fn bench_monte_carlo(c: &mut Criterion) {
+fn bench_monte_carlo<M: Measurement>(c: &mut Criterion<M>) {
     let nominal = ranger();
     let dir = std::env::temp_dir().join(format!("beco-bench-update-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -134,5 +141,4 @@ fn bench_monte_carlo(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_update, bench_monte_carlo);
-criterion_main!(benches);
+cpu_clock::main_with_clock!(bench_update, bench_monte_carlo);
