@@ -1,8 +1,10 @@
 //! Spec and component files: read here, parsed and validated by the core
-//! ([`Model::parse_spec`], [`Component::from_str`]), which reads no file.
+//! ([`Model::parse_spec`], [`Component::from_str`]), which reads no file; each
+//! `[[components]]` entry put into the model by component synthesis
+//! ([`synthesis::attach`]).
 
-use crate::model::{LoadOptions, Model, ModelError};
-use crate::synthesis::Component;
+use crate::model::{ComponentEntry, LoadOptions, Model, ModelError};
+use crate::synthesis::{self, Component};
 use std::path::Path;
 
 impl Model {
@@ -25,8 +27,13 @@ impl Model {
             .parent()
             .map(Path::to_path_buf)
             .unwrap_or_default();
-        let component = |file: &str| Component::load(&base.join(file)).map_err(|e| e.to_string());
-        Model::parse_spec(text, origin, options, &component)
+        let attach = |model: &mut Model, entry: &ComponentEntry| {
+            let component = Component::load(&base.join(&entry.file)).map_err(|e| e.to_string())?;
+            let (at, form, count) = (entry.attach, entry.form, entry.count);
+            synthesis::attach(model, &component, at, form, count, &entry.branch_ids)
+                .map_err(|e| e.to_string())
+        };
+        Model::parse_spec(text, origin, options, &attach)
     }
 }
 

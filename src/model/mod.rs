@@ -14,7 +14,9 @@ use std::fmt;
 use std::ops::Range;
 use toml::Spanned;
 
-pub use components::{AttachError, Form};
+pub use components::{
+    AttachError, AttachedComponent, Attacher, BranchJoint, ComponentEntry, Form, ModalComponent,
+};
 pub use parameter::{apply, uncertain_parameters, Parameter};
 pub use posterior::{Posterior, PosteriorParameter, RecordHash};
 pub use reference::{ReferenceMode, ReferenceTable};
@@ -190,7 +192,7 @@ pub struct Model {
     pub sensors: Vec<Sensor>,
     /// Components attached in modal coordinates (those attached as branches are
     /// already joints and springs).
-    pub components: Vec<crate::synthesis::AttachedComponent>,
+    pub components: Vec<AttachedComponent>,
     pub reference: Option<ReferenceTable>,
     /// What is uncertain about the model (`[uncertainty]`; empty when the spec has none).
     uncertainty: Uncertainty,
@@ -368,10 +370,6 @@ pub enum ModelError {
     Change { model: String, problem: String },
 }
 
-/// What gives a `[[components]]` entry's component from its `file` (as the spec writes
-/// it), or says why it cannot.
-pub type ComponentFiles<'a> = dyn Fn(&str) -> Result<crate::synthesis::Component, String> + 'a;
-
 /// Options for turning a spec into a model.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct LoadOptions {
@@ -380,14 +378,16 @@ pub struct LoadOptions {
 }
 
 impl Model {
-    /// Parses and validates spec text; `origin` names it in errors, and `components`
-    /// gives each `[[components]]` entry's component from its `file` as the spec writes
-    /// it (the loading layer reads it: `Model::load`, `Model::from_spec_str`).
+    /// Parses and validates spec text; `origin` names it in errors, and `attach` puts
+    /// each `[[components]]` entry into the model once its joints and springs are
+    /// built (the loading layer reads the entry's file, and component synthesis attaches
+    /// it: `Model::load`, `Model::from_spec_str`). Points, sensors and the rest are
+    /// checked against the model with its components.
     pub fn parse_spec(
         text: &str,
         origin: &str,
         options: LoadOptions,
-        components: &ComponentFiles,
+        attach: &Attacher,
     ) -> Result<Model, ModelError> {
         let located = |span: Range<usize>, problem: Problem| {
             let (line, column) = line_column(text, span.start);
@@ -400,8 +400,7 @@ impl Model {
         };
         let raw: spec::SpecFile = toml::from_str(text)
             .map_err(|e| located(e.span().unwrap_or(0..0), problem_from_toml(e.message())))?;
-        build(raw, text, origin, options, components)
-            .map_err(|(span, problem)| located(span, problem))
+        build(raw, text, origin, options, attach).map_err(|(span, problem)| located(span, problem))
     }
 
     /// The spec's `name`.
@@ -451,7 +450,7 @@ impl Model {
 
     /// Components attached in modal coordinates (those attached as branches are
     /// already joints and springs).
-    pub fn attached(&self) -> &[crate::synthesis::AttachedComponent] {
+    pub fn attached(&self) -> &[AttachedComponent] {
         &self.components
     }
 
@@ -789,7 +788,7 @@ fn build(
     text: &str,
     origin: &str,
     options: LoadOptions,
-    components: &ComponentFiles,
+    attach: &Attacher,
 ) -> Result<Model, Located> {
     let units = build_units(raw.units.as_ref())?;
     let g_in_s2 = units.g / LengthUnit::Inch.to_system(units.system);
@@ -894,7 +893,7 @@ fn build(
         spec_text: text.to_string(),
         origin: origin.to_string(),
     };
-    attach_components(&mut model, &raw.components, components)?;
+    attach_components(&mut model, &raw.components, attach)?;
 
     let index_of = |id: JointId| model.joint_index(id);
     let mut points = BTreeMap::new();
@@ -933,19 +932,18 @@ fn build(
     Ok(model)
 }
 
-/// Attaches each `[[components]]` entry's component (given by `components`).
+/// Attaches each `[[components]]` entry (by `attach`).
 fn attach_components(
     model: &mut Model,
-    refs: &[Spanned<spec::ComponentRef>],
-    components: &ComponentFiles,
+    entries: &[Spanned<ComponentEntry>],
+    attach: &Attacher,
 ) -> Result<(), Located> {
-    for entry in refs {
-        let r = entry.get_ref();
-        let bad = |message: String| (entry.span(), Problem::BadComponent(message));
-        let component = components(&r.file).map_err(bad)?;
-        model
-            .attach(&component, r.attach, r.form, r.count.max(1), &r.branch_ids)
-            .map_err(|e| bad(e.to_string()))?;
+    for spanned in entries {
+        let entry = ComponentEntry {
+            count: spanned.get_ref().count.max(1),
+            ..spanned.get_ref().clone()
+        };
+        attach(model, &entry).map_err(|m| (spanned.span(), Problem::BadComponent(m)))?;
     }
     Ok(())
 }

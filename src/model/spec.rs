@@ -29,31 +29,13 @@ pub(super) struct SpecFile {
     #[serde(default)]
     pub sensors: Vec<Spanned<SensorSpec>>,
     #[serde(default)]
-    pub components: Vec<Spanned<ComponentRef>>,
+    pub components: Vec<Spanned<super::ComponentEntry>>,
     #[serde(default)]
     pub reference: Option<ReferenceSpec>,
     #[serde(default)]
     pub uncertainty: Option<UncertaintySpec>,
     #[serde(default)]
     pub update: Option<UpdateSpec>,
-}
-
-/// A component file attached at a joint.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub(super) struct ComponentRef {
-    /// Path of the component file, relative to the spec.
-    pub file: String,
-    pub attach: u32,
-    #[serde(default = "one_count")]
-    pub count: usize,
-    pub form: super::Form,
-    #[serde(default)]
-    pub branch_ids: Vec<u32>,
-}
-
-fn one_count() -> usize {
-    1
 }
 
 #[derive(Debug, Deserialize)]

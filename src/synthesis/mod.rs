@@ -5,41 +5,15 @@
 
 use faer::Mat;
 
+mod attach;
 pub mod cms;
 mod component;
 pub mod derive;
 pub mod tune;
 
+use crate::model::ModalComponent;
+pub use attach::attach;
 pub use component::{Component, SurveyPoint};
-
-/// A component in cantilever normal-mode coordinates, attached at one joint, in the
-/// model's consistent mass units (lb·in·s² or kg·m²).
-///
-/// Its kinetic energy over (attachment rotation α, modal coordinates q) is
-/// `½ [α̇ q̇] [[M_rr, M_re], [M_er, M_ee]] [α̇ q̇]ᵀ`, its strain energy
-/// `½ Σ ω_r² M_ee,rr q_r²` (a measured `M_ee` may carry small off-diagonal terms).
-#[derive(Debug, Clone, PartialEq)]
-pub struct ModalComponent {
-    /// Rigid-body inertia about the roll axis at the attachment.
-    pub m_rr: f64,
-    /// Rigid–elastic coupling per mode.
-    pub m_re: Vec<f64>,
-    /// Generalized mass matrix of the elastic modes.
-    pub m_ee: Mat<f64>,
-    /// Cantilever ω² per mode, rad²/s².
-    pub omega2: Vec<f64>,
-    /// Modal damping ratio per mode.
-    pub zeta: Vec<f64>,
-}
-
-/// A modal component attached to a joint of a model.
-#[derive(Debug, Clone, PartialEq)]
-pub struct AttachedComponent {
-    pub name: String,
-    /// Index of the attachment joint in the model.
-    pub attach: usize,
-    pub modal: ModalComponent,
-}
 
 /// Errors in component data.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -82,6 +56,16 @@ pub enum SynthesisError {
     },
     #[error("the eigen-solution failed: {0}")]
     Eigen(String),
+    /// The model refused a component at its attachment.
+    #[error(transparent)]
+    Attach(#[from] crate::model::AttachError),
+    /// A component's data, named.
+    #[error("component `{component}`: {source}")]
+    Component {
+        component: String,
+        #[source]
+        source: Box<SynthesisError>,
+    },
 }
 
 /// One equivalent spring-mass branch of a component mode (μ renormalization).
@@ -105,17 +89,8 @@ impl Branch {
     }
 }
 
+/// The component-synthesis side of [`ModalComponent`] (its data live in the model).
 impl ModalComponent {
-    /// Number of elastic modes.
-    pub fn len(&self) -> usize {
-        self.omega2.len()
-    }
-
-    /// Whether the component has no elastic modes.
-    pub fn is_empty(&self) -> bool {
-        self.omega2.is_empty()
-    }
-
     /// Checks lengths, positive generalized masses and a positive-definite mass matrix.
     pub fn validate(&self) -> Result<(), SynthesisError> {
         let n = self.omega2.len();
@@ -164,12 +139,6 @@ impl ModalComponent {
             });
         }
         Ok(())
-    }
-
-    /// Whether the generalized mass matrix is diagonal.
-    pub fn is_diagonal(&self) -> bool {
-        let n = self.len();
-        (0..n).all(|i| (0..n).all(|j| i == j || self.m_ee[(i, j)] == 0.0))
     }
 
     /// The same component in orthogonal cantilever modes: a measured `M_ee` with
@@ -234,18 +203,6 @@ impl ModalComponent {
             });
         }
         Ok((branches, residual))
-    }
-
-    /// The component with every inertia multiplied by `factor` (unit conversion, or
-    /// several identical units moving together).
-    pub fn scaled(&self, factor: f64) -> ModalComponent {
-        ModalComponent {
-            m_rr: self.m_rr * factor,
-            m_re: self.m_re.iter().map(|m| m * factor).collect(),
-            m_ee: Mat::from_fn(self.len(), self.len(), |i, j| self.m_ee[(i, j)] * factor),
-            omega2: self.omega2.clone(),
-            zeta: self.zeta.clone(),
-        }
     }
 }
 

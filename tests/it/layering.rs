@@ -41,11 +41,7 @@ const CORE_ORDER: &[&str] = &[
 ];
 
 /// Known arrows against that order: (from, to, why), to be removed.
-const CORE_BACK_ARROWS: &[(&str, &str, &str)] = &[(
-    "model",
-    "synthesis",
-    "spec parsing attaches [[components]] (model → synthesis → modal → model)",
-)];
+const CORE_BACK_ARROWS: &[(&str, &str, &str)] = &[];
 
 fn src() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("src")

@@ -190,7 +190,7 @@ fn host_with(component: &Component, form: Form, count: usize) -> Model {
         springs = [{ between = [1, 2], k = 3e9 }, { between = [2, 3], k = 2e9 }, { between = [3, 4], k = 4e9 }]\n";
     let mut model = Model::from_spec_str(text, "host.toml", LoadOptions::default()).unwrap();
     let ids: Vec<u32> = (0..component.modal.len() as u32).map(|i| 100 + i).collect();
-    model.attach(component, 2, form, count, &ids).unwrap();
+    beco::synthesis::attach(&mut model, component, 2, form, count, &ids).unwrap();
     model
 }
 
@@ -257,8 +257,7 @@ fn branch_form_of_the_engines_is_the_final_model() {
     let mut bare = initial.clone();
     bare.components.clear();
     let engine = component("atlas_engine.toml");
-    bare.attach(&engine, 41, Form::Branches, 2, &[46, 47])
-        .unwrap();
+    beco::synthesis::attach(&mut bare, &engine, 41, Form::Branches, 2, &[46, 47]).unwrap();
     let j41 = bare.joint_index(41).unwrap();
     assert!(
         (bare.joints[j41].inertia - 0.79192e7).abs() / 0.79192e7 < 1e-3,
