@@ -1,8 +1,9 @@
 //! `beco modes` on bad specs: every class of error exits with the data-error code (3),
 //! never panics, and names the file, line and column and the problem.
 
+use crate::common;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 
 const GOOD: &str = r#"name = "three joints"
 joints = [
@@ -16,21 +17,8 @@ springs = [
 ]
 "#;
 
-fn scratch_dir() -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("beco-cli-spec-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn beco(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_beco"))
-        .args(args)
-        .output()
-        .expect("beco runs")
-}
-
 fn write_spec(name: &str, text: &str) -> PathBuf {
-    let path = scratch_dir().join(name);
+    let path = common::scratch_file("cli-spec", name);
     std::fs::write(&path, text).unwrap();
     path
 }
@@ -40,7 +28,7 @@ fn write_spec(name: &str, text: &str) -> PathBuf {
 fn assert_rejected(name: &str, from: &str, to: &str, line: usize, expected: &str) {
     assert!(GOOD.contains(from), "{name}: test text not found");
     let path = write_spec(name, &GOOD.replacen(from, to, 1));
-    let output = beco(&["modes", path.to_str().unwrap()]);
+    let output = common::beco(&["modes", path.to_str().unwrap()]);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(3), "{name}: {stderr}");
     assert!(!stderr.contains("panicked"), "{name}: {stderr}");
@@ -55,7 +43,7 @@ fn assert_rejected(name: &str, from: &str, to: &str, line: usize, expected: &str
 #[test]
 fn good_spec_runs() {
     let path = write_spec("good.toml", GOOD);
-    let output = beco(&["modes", path.to_str().unwrap(), "--format", "json"]);
+    let output = common::beco(&["modes", path.to_str().unwrap(), "--format", "json"]);
     assert!(
         output.status.success(),
         "{}",
@@ -169,14 +157,14 @@ fn disconnected_model_is_an_error_unless_allowed() {
         )
         .replace("[2, 3]", "[3, 4]");
     let path = write_spec("disconnected.toml", &text);
-    let output = beco(&["modes", path.to_str().unwrap()]);
+    let output = common::beco(&["modes", path.to_str().unwrap()]);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(3), "{stderr}");
     assert!(
         stderr.contains(":5:") && stderr.contains("2 unconnected parts"),
         "{stderr}"
     );
-    let allowed = beco(&[
+    let allowed = common::beco(&[
         "modes",
         path.to_str().unwrap(),
         "--allow-disconnected",
@@ -212,7 +200,7 @@ fn unknown_unit() {
         "unknown_unit.toml",
         &format!("{GOOD}[units]\nstiffness = \"in*oz/rad\"\n"),
     );
-    let output = beco(&["modes", path.to_str().unwrap()]);
+    let output = common::beco(&["modes", path.to_str().unwrap()]);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(3));
     assert!(
@@ -228,7 +216,7 @@ fn malformed_toml() {
 
 #[test]
 fn missing_file() {
-    let output = beco(&["modes", "/nonexistent/spec.toml"]);
+    let output = common::beco(&["modes", "/nonexistent/spec.toml"]);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(3));
     assert!(
@@ -247,14 +235,14 @@ fn array_of_tables_form_is_the_same_model() {
         [[springs]]\nbetween = [2, 3]\nk = 2e8\n";
     let inline = write_spec("inline.toml", GOOD);
     let tables = write_spec("tables.toml", text);
-    let run = |p: &Path| beco(&["modes", p.to_str().unwrap(), "--format", "csv"]).stdout;
+    let run = |p: &Path| common::beco(&["modes", p.to_str().unwrap(), "--format", "csv"]).stdout;
     assert_eq!(run(&inline), run(&tables));
 }
 
 #[test]
 fn unknown_point_is_a_usage_error() {
     let spec = concat!(env!("CARGO_MANIFEST_DIR"), "/specs/ranger_final.toml");
-    let output = beco(&["modes", spec, "--at", "gimbal_blok"]);
+    let output = common::beco(&["modes", spec, "--at", "gimbal_blok"]);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("did you mean `gimbal_block`?"), "{stderr}");
@@ -262,7 +250,7 @@ fn unknown_point_is_a_usage_error() {
 
 #[test]
 fn bad_flag_is_a_usage_error() {
-    let output = beco(&["modes", "x.toml", "--format", "xml"]);
+    let output = common::beco(&["modes", "x.toml", "--format", "xml"]);
     assert_eq!(output.status.code(), Some(2));
 }
 

@@ -1,14 +1,7 @@
 //! `beco derive`, `beco tune` and `beco modes --method cms` as a user runs them.
 
-use std::process::{Command, Output};
-
-fn beco(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_beco"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(args)
-        .output()
-        .expect("beco runs")
-}
+use crate::common;
+use std::process::Output;
 
 fn stdout(output: &Output) -> String {
     assert!(
@@ -21,13 +14,13 @@ fn stdout(output: &Output) -> String {
 
 #[test]
 fn derive_prints_the_steps_beside_the_memorandum() {
-    let text = stdout(&beco(&["derive", "components/atlas_engine.toml"]));
+    let text = stdout(&common::beco(&["derive", "components/atlas_engine.toml"]));
     assert!(
         text.contains("phi_B_1") && text.contains("5.725000e-1"),
         "{text}"
     );
     let json: serde_json::Value = serde_json::from_slice(
-        &beco(&[
+        &common::beco(&[
             "derive",
             "components/ranger_survey.toml",
             "--format",
@@ -51,7 +44,7 @@ fn derive_writes_branches_that_load_as_a_spec() {
     let dir = std::env::temp_dir().join(format!("beco-derive-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let fragment = dir.join("engines.toml");
-    let output = beco(&[
+    let output = common::beco(&[
         "derive",
         "components/atlas_engine.toml",
         "--out",
@@ -79,13 +72,18 @@ fn derive_writes_branches_that_load_as_a_spec() {
     );
     let path = dir.join("spec.toml");
     std::fs::write(&path, spec).unwrap();
-    let modes = stdout(&beco(&["modes", path.to_str().unwrap(), "--format", "csv"]));
+    let modes = stdout(&common::beco(&[
+        "modes",
+        path.to_str().unwrap(),
+        "--format",
+        "csv",
+    ]));
     assert_eq!(modes.lines().count(), 1 + 3);
 }
 
 #[test]
 fn tune_finds_the_spring_for_a_measured_frequency() {
-    let text = stdout(&beco(&[
+    let text = stdout(&common::beco(&[
         "tune",
         "specs/ranger_final.toml",
         "--mode",
@@ -97,7 +95,7 @@ fn tune_finds_the_spring_for_a_measured_frequency() {
     ]));
     assert!(text.contains("spring 44-45: k = "), "{text}");
     assert!(text.contains("66.4000  <- target"), "{text}");
-    let bad = beco(&[
+    let bad = common::beco(&[
         "tune",
         "specs/ranger_final.toml",
         "--mode",
@@ -109,7 +107,7 @@ fn tune_finds_the_spring_for_a_measured_frequency() {
     ]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("no spring between joints 1 and 45"));
-    let impossible = beco(&[
+    let impossible = common::beco(&[
         "tune",
         "specs/ranger_final.toml",
         "--mode",
@@ -126,7 +124,7 @@ fn tune_finds_the_spring_for_a_measured_frequency() {
 #[test]
 fn cms_reports_its_error_against_the_direct_solution() {
     let json: serde_json::Value = serde_json::from_slice(
-        &beco(&[
+        &common::beco(&[
             "modes",
             "specs/surveyor_final.toml",
             "--method",
@@ -151,7 +149,7 @@ fn cms_reports_its_error_against_the_direct_solution() {
     for mode in synthesis["modes"].as_array().unwrap() {
         assert!(mode["error_pct"].as_f64().unwrap().abs() < 1e-3, "{mode}");
     }
-    let missing = beco(&["modes", "specs/surveyor_final.toml", "--method", "cms"]);
+    let missing = common::beco(&["modes", "specs/surveyor_final.toml", "--method", "cms"]);
     assert_eq!(missing.status.code(), Some(2));
 }
 
@@ -171,7 +169,7 @@ fn a_spec_with_a_bad_component_names_both_files() {
          springs = [{ between = [1, 2], k = 1e8 }]\n\n[[components]]\nfile = \"engine.toml\"\nattach = 2\nform = \"modal\"\n",
     )
     .unwrap();
-    let output = beco(&["modes", spec.to_str().unwrap()]);
+    let output = common::beco(&["modes", spec.to_str().unwrap()]);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(3), "{stderr}");
     assert!(

@@ -112,11 +112,29 @@ pub fn perturbed_ranger() -> beco::model::Model {
 }
 
 /// A scratch folder of one test (`group`, e.g. the test file, and `name`), of this
-/// process.
+/// process, empty when first asked for.
 pub fn scratch(group: &str, name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("beco-{group}-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
+}
+
+/// A path `name` in the scratch folder that the tests of `group` share (not emptied:
+/// each test names its own files).
+pub fn scratch_file(group: &str, name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("beco-{group}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+/// Runs the `beco` binary with `args` in the package's root, as the README's examples do.
+pub fn beco(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_beco"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(args)
+        .output()
+        .expect("beco runs")
 }
 
 /// A synthetic flight written and read back, with its truth.

@@ -1,19 +1,11 @@
 //! `beco deconvolve` on a shipped synthetic record, against the record's own truth.
 
-use std::process::Command;
-
-fn beco(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_beco"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(args)
-        .output()
-        .unwrap()
-}
+use crate::common;
 
 #[test]
 fn recovers_the_torque_of_a_synthetic_flight() {
     let out = std::env::temp_dir().join(format!("beco-deconvolve-{}.csv", std::process::id()));
-    let output = beco(&[
+    let output = common::beco(&[
         "deconvolve",
         "flight_data/ranger_vi.mcap",
         "--spec",
@@ -58,7 +50,7 @@ fn recovers_the_torque_of_a_synthetic_flight() {
 #[test]
 fn bad_lambda_and_band_are_usage_errors() {
     for args in [["--lambda", "often"], ["--band", "300:100"]] {
-        let output = beco(&[
+        let output = common::beco(&[
             "deconvolve",
             "flight_data/ranger_vi.mcap",
             "--spec",
@@ -246,7 +238,7 @@ fn several_records_one_row_each_and_derived_files() {
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("torque.mcap");
     let plot = dir.join("torque.svg");
-    let output = beco(&[
+    let output = common::beco(&[
         "deconvolve",
         "flight_data/ranger_vi.mcap",
         "flight_data/ranger_vii.mcap",
@@ -293,7 +285,7 @@ fn several_records_one_row_each_and_derived_files() {
     }
     // CSV: the band columns.
     let csv = dir.join("one.csv");
-    let output = beco(&[
+    let output = common::beco(&[
         "deconvolve",
         "flight_data/ranger_viii.mcap",
         "--spec",

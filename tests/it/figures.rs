@@ -2,16 +2,8 @@
 //! legend names the tolerance lines, the flight figure shows the ±1σ band where it can
 //! be seen, and PNGs are report-sized by default and follow `--dpi`.
 
+use crate::common;
 use std::path::Path;
-use std::process::Command;
-
-fn beco(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_beco"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(args)
-        .output()
-        .unwrap()
-}
 
 /// The text of every `<text>` element of an SVG.
 fn texts(svg: &str) -> Vec<String> {
@@ -41,7 +33,7 @@ fn log_axes_legends_bands_and_png_resolution() {
     let dir = std::env::temp_dir().join(format!("beco-figures-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let out = dir.to_str().unwrap();
-    let run = beco(&["qualify", "--out", out, "--plots", "svg"]);
+    let run = common::beco(&["qualify", "--out", out, "--plots", "svg"]);
     assert!(
         run.status.success(),
         "{}",
@@ -78,7 +70,7 @@ fn log_axes_legends_bands_and_png_resolution() {
     let envelope = dir.join("envelope.csv");
     let envelope = envelope.to_str().unwrap();
     let (default_png, fine_png) = (dir.join("spec.png"), dir.join("spec_300.png"));
-    let run = beco(&["spec", envelope, "--plot", default_png.to_str().unwrap()]);
+    let run = common::beco(&["spec", envelope, "--plot", default_png.to_str().unwrap()]);
     assert!(
         run.status.success(),
         "{}",
@@ -87,7 +79,7 @@ fn log_axes_legends_bands_and_png_resolution() {
     let (width, height) = png_size(&default_png);
     assert!(width >= 1600, "{width} × {height} px");
     let fine = fine_png.to_str().unwrap();
-    let run = beco(&["spec", envelope, "--plot", fine, "--dpi", "300"]);
+    let run = common::beco(&["spec", envelope, "--plot", fine, "--dpi", "300"]);
     assert!(
         run.status.success(),
         "{}",
@@ -99,7 +91,7 @@ fn log_axes_legends_bands_and_png_resolution() {
         fine_height.abs_diff(height * 2) <= 1,
         "{fine_height} vs {height}"
     );
-    let run = beco(&["spec", envelope, "--plot", fine, "--dpi", "5000"]);
+    let run = common::beco(&["spec", envelope, "--plot", fine, "--dpi", "5000"]);
     assert_eq!(run.status.code(), Some(2), "an absurd dpi is a usage error");
     let _ = std::fs::remove_dir_all(&dir);
 }

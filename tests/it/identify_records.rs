@@ -15,7 +15,6 @@ use beco::pipeline::identify::{
 use beco::pipeline::RecoveryOptions;
 use beco::signal::identify::IdentifiedMode;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 /// A synthetic MCAP record of `model` (seeded, `snr_db`), written and read back.
 fn record(model: &Model, dir: &Path, seed: u64, snr_db: f64) -> (PathBuf, FlightRecord) {
@@ -219,14 +218,6 @@ fn a_given_window_is_used_and_one_outside_the_record_refused() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-fn beco(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_beco"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
 #[test]
 fn cli_identifies_flights_of_a_perturbed_vehicle_per_flight_and_pooled() {
     let dir = common::scratch("identify", "cli");
@@ -235,7 +226,7 @@ fn cli_identifies_flights_of_a_perturbed_vehicle_per_flight_and_pooled() {
     let mut records = Vec::new();
     for seed in [31, 32] {
         let out = dir.join(format!("flight_{seed}.mcap"));
-        let output = beco(&[
+        let output = common::beco(&[
             "synth",
             spec.to_str().unwrap(),
             "--seed",
@@ -263,7 +254,7 @@ fn cli_identifies_flights_of_a_perturbed_vehicle_per_flight_and_pooled() {
         "--plot",
         plot.to_str().unwrap(),
     ]);
-    let output = beco(&args);
+    let output = common::beco(&args);
     assert!(
         output.status.success(),
         "{}",
@@ -299,14 +290,14 @@ fn cli_identifies_flights_of_a_perturbed_vehicle_per_flight_and_pooled() {
         "--spec",
         "specs/ranger_final.toml",
     ];
-    let table = beco(&table_args);
+    let table = common::beco(&table_args);
     let text = String::from_utf8_lossy(&table.stdout);
     assert!(
         text.contains("Δf %") && !text.contains("pooled over"),
         "{text}"
     );
     table_args.extend(["--format", "csv"]);
-    let csv = beco(&table_args);
+    let csv = common::beco(&table_args);
     let csv = String::from_utf8_lossy(&csv.stdout);
     let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
     assert_eq!(header[..3], ["record", "status", "elastic_mode"]);
@@ -326,7 +317,7 @@ fn cli_identifies_flights_of_a_perturbed_vehicle_per_flight_and_pooled() {
 #[test]
 fn cli_bad_window_is_a_usage_error_and_a_missing_record_a_data_error() {
     for window in ["0.9", "1.0:0.5", "a:b", "-1:2"] {
-        let output = beco(&[
+        let output = common::beco(&[
             "identify",
             "flight_data/ranger_vi.mcap",
             "--spec",
@@ -336,7 +327,7 @@ fn cli_bad_window_is_a_usage_error_and_a_missing_record_a_data_error() {
         assert_eq!(output.status.code(), Some(2), "--window {window}");
         assert!(String::from_utf8_lossy(&output.stderr).contains("--window"));
     }
-    let output = beco(&[
+    let output = common::beco(&[
         "identify",
         "no/such.mcap",
         "--spec",

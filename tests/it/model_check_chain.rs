@@ -6,15 +6,7 @@ use crate::common;
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn beco(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_beco"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(args)
-        .output()
-        .unwrap()
-}
+use std::process::Output;
 
 fn stderr(output: &Output) -> String {
     String::from_utf8_lossy(&output.stderr).into_owned()
@@ -34,7 +26,7 @@ fn records(name: &str) -> PathBuf {
         ("nominal.mcap", "specs/ranger_final.toml".to_string()),
     ] {
         let out = records.join(file);
-        let output = beco(&[
+        let output = common::beco(&[
             "synth",
             &spec,
             "--seed",
@@ -111,7 +103,7 @@ fn deconvolve_warns_of_a_model_that_is_not_the_vehicle_and_carries_the_numbers()
             "json",
         ];
         args.extend(extra);
-        let output = beco(&args);
+        let output = common::beco(&args);
         assert!(output.status.success(), "{}", stderr(&output));
         let row: Value = serde_json::from_slice(&output.stdout).unwrap();
         (row, stderr(&output))
@@ -141,7 +133,7 @@ fn batch_rows_and_qualify_flights_carry_the_check() {
     let dir = records("chain");
     let inputs = dir.join("records");
     let out = dir.join("batch");
-    let output = beco(&[
+    let output = common::beco(&[
         "batch",
         inputs.to_str().unwrap(),
         "--spec",
@@ -171,7 +163,7 @@ fn batch_rows_and_qualify_flights_carry_the_check() {
     assert!(csv.contains("model against record"), "{csv}");
 
     let out = dir.join("qualify");
-    let output = beco(&[
+    let output = common::beco(&[
         "qualify",
         inputs.to_str().unwrap(),
         "--out",

@@ -524,12 +524,6 @@ mod updated_spec {
     use std::path::PathBuf;
     use std::process::Command;
 
-    fn scratch(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("beco-updated-spec-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        dir.join(name)
-    }
-
     fn beco(args: &[&str]) -> std::process::Output {
         Command::new(env!("CARGO_BIN_EXE_beco"))
             .current_dir(env!("CARGO_MANIFEST_DIR"))
@@ -554,7 +548,7 @@ mod updated_spec {
             let f = modes.frequency_hz[e];
             text += &format!("test,,{f},{},0.02,0.002\n", f * 1e-3);
         }
-        let path = scratch(name);
+        let path = common::scratch_file("updated-spec", name);
         std::fs::write(&path, text).unwrap();
         path
     }
@@ -562,7 +556,7 @@ mod updated_spec {
     #[test]
     fn the_updated_spec_keeps_the_original_and_round_trips() {
         let csv = modes_csv("modes.csv");
-        let out = scratch("updated.toml");
+        let out = common::scratch_file("updated-spec", "updated.toml");
         let run = beco(&[
             "update",
             "specs/ranger_final.toml",
@@ -646,7 +640,7 @@ mod updated_spec {
 
         // Editing an updated value afterwards makes the posterior stale: refused.
         let edited = text.replacen("default_zeta = ", "default_zeta = 0.5 # ", 1);
-        let path = scratch("edited.toml");
+        let path = common::scratch_file("updated-spec", "edited.toml");
         std::fs::write(&path, edited).unwrap();
         let error = Model::load(&path, LoadOptions::default())
             .unwrap_err()
@@ -664,16 +658,16 @@ mod updated_spec {
                     [[joints]]\nid = 2\nstation = 1\ninertia = 1e5\n\
                     # the one spring\n[[springs]]\nbetween = [1, 2]\nk = 1e8\n\
                     [damping]\ndefault_zeta = 0.01\n";
-        let spec = scratch("two.toml");
+        let spec = common::scratch_file("updated-spec", "two.toml");
         std::fs::write(&spec, text).unwrap();
         let f = (2.0e8 * 386.0 / 1e5f64).sqrt() / (2.0 * std::f64::consts::PI);
-        let csv = scratch("two.csv");
+        let csv = common::scratch_file("updated-spec", "two.csv");
         std::fs::write(
             &csv,
             format!("frequency_hz,frequency_std_hz\n{}, 0.001\n", f * 1.1),
         )
         .unwrap();
-        let out = scratch("two_updated.toml");
+        let out = common::scratch_file("updated-spec", "two_updated.toml");
         let run = beco(&[
             "update",
             spec.to_str().unwrap(),

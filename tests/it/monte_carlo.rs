@@ -50,12 +50,6 @@ fn true_vehicle(nominal: &Model) -> Model {
     truth
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("beco-mc-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
 /// A 30 dB record of `truth` (1.5 s at 2 kHz), written as CSV under `dir`.
 fn record_of(truth: &Model, seed: u64, dir: &std::path::Path) -> (PathBuf, FlightRecord) {
     let options = SynthOptions {
@@ -82,7 +76,7 @@ const NO_PROGRESS: &(dyn Fn(usize, usize) + Sync) = &|_, _| {};
 #[test]
 fn noise_realizations_have_the_deconvolutions_sigma() {
     let nominal = ranger_with("");
-    let dir = scratch("noise");
+    let dir = common::scratch("mc", "noise");
     let (_, record) = record_of(&true_vehicle(&nominal), 3, &dir);
     let recoverer = Recoverer::new(&nominal, RecoveryOptions::default()).unwrap();
     let recovery = recoverer.recover(&record).unwrap();
@@ -117,7 +111,7 @@ fn the_model_spread_is_the_linear_propagation_for_a_small_sigma() {
         "[uncertainty]\nsprings = [ {{ between = [44, 45], sigma_pct = {} }} ]\n",
         sigma * 100.0
     ));
-    let dir = scratch("linear");
+    let dir = common::scratch("mc", "linear");
     let (_, record) = record_of(&true_vehicle(&nominal), 5, &dir);
     let recoverer = Recoverer::new(&nominal, RecoveryOptions::default()).unwrap();
     let recovery = recoverer.recover(&record).unwrap();
@@ -191,7 +185,7 @@ fn spread_on(
 #[test]
 fn a_seed_gives_the_same_numbers_on_any_number_of_threads() {
     let nominal = ranger_with("[uncertainty]\ndamping_sigma_pct = 30.0\nsprings = [ { between = [44, 45], sigma_pct = 20.0 } ]\n");
-    let dir = scratch("threads");
+    let dir = common::scratch("mc", "threads");
     let (_, record) = record_of(&true_vehicle(&nominal), 7, &dir);
     let recoverer = Recoverer::new(&nominal, RecoveryOptions::default()).unwrap();
     let d = Distribution::of_spec(&nominal, 12).unwrap();
@@ -215,7 +209,7 @@ fn the_chain_spread_separates_the_model_from_the_noise() {
             LoadOptions::default(),
         )
         .unwrap();
-        let dir = scratch(&format!("chain-{}", uncertainty.len()));
+        let dir = common::scratch("mc", &format!("chain-{}", uncertainty.len()));
         let paths: Vec<PathBuf> = (1..=2)
             .map(|s| record_of(&true_vehicle(&nominal), s, &dir).0)
             .collect();
@@ -279,22 +273,14 @@ fn the_chain_spread_separates_the_model_from_the_noise() {
     }
 }
 
-fn beco(args: &[&str]) -> std::process::Output {
-    std::process::Command::new(env!("CARGO_BIN_EXE_beco"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap()
-}
-
 #[test]
 fn deconvolve_and_qualify_take_monte_carlo() {
     let nominal = ranger_with("");
-    let dir = scratch("cli");
+    let dir = common::scratch("mc", "cli");
     let (path, _) = record_of(&true_vehicle(&nominal), 8, &dir);
     let record = path.display().to_string();
     let csv = dir.join("torque.csv");
-    let run = beco(&[
+    let run = common::beco(&[
         "deconvolve",
         &record,
         "--spec",
@@ -325,7 +311,7 @@ fn deconvolve_and_qualify_take_monte_carlo() {
     let start = text.find("[uncertainty]").unwrap();
     let end = start + text[start..].find("\n\n").unwrap();
     std::fs::write(&bare, format!("{}{}", &text[..start], &text[end..])).unwrap();
-    let run = beco(&[
+    let run = common::beco(&[
         "deconvolve",
         &record,
         "--spec",
@@ -339,7 +325,7 @@ fn deconvolve_and_qualify_take_monte_carlo() {
     let out = dir.join("out");
     let (second, _) = record_of(&true_vehicle(&nominal), 9, &dir);
     let second = second.display().to_string();
-    let run = beco(&[
+    let run = common::beco(&[
         "qualify",
         &record,
         &second,

@@ -1,5 +1,6 @@
 //! The main job end to end on the shipped synthetic flights, against their truth.
 
+use crate::common;
 use beco::model::{LoadOptions, Model};
 use beco::pipeline::qualify::{self, DerivationOptions, FlightChain, SpectrumOptions};
 use beco::pipeline::RecoveryOptions;
@@ -9,21 +10,6 @@ use std::process::Command;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn beco(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_beco"))
-        .current_dir(root())
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("beco-qualify-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }
 
 fn chain() -> FlightChain {
@@ -94,8 +80,8 @@ fn spec_from_recovered_torques_matches_spec_from_true_torques() {
 
 #[test]
 fn qualify_writes_a_complete_output_folder() {
-    let out = temp_dir("full");
-    let output = beco(&["qualify", "--out", out.to_str().unwrap()]);
+    let out = common::scratch("qualify", "full");
+    let output = common::beco(&["qualify", "--out", out.to_str().unwrap()]);
     assert!(
         output.status.success(),
         "{}",
@@ -153,13 +139,13 @@ fn qualify_writes_a_complete_output_folder() {
 /// at a configuration that lists none, `qualify` still draws every figure.
 #[test]
 fn qualify_draws_png_without_system_fonts_and_nothing_with_plots_none() {
-    let config = temp_dir("nofonts").join("fonts.conf");
+    let config = common::scratch("qualify", "nofonts").join("fonts.conf");
     std::fs::write(
         &config,
         "<?xml version=\"1.0\"?>\n<fontconfig><dir>/nonexistent</dir></fontconfig>\n",
     )
     .unwrap();
-    let out = temp_dir("png");
+    let out = common::scratch("qualify", "png");
     let output = Command::new(env!("CARGO_BIN_EXE_beco"))
         .current_dir(root())
         .env("FONTCONFIG_FILE", &config)
@@ -180,8 +166,8 @@ fn qualify_draws_png_without_system_fonts_and_nothing_with_plots_none() {
         "the report shows the figures"
     );
 
-    let none = temp_dir("noplots");
-    let output = beco(&[
+    let none = common::scratch("qualify", "noplots");
+    let output = common::beco(&[
         "qualify",
         "--out",
         none.to_str().unwrap(),
@@ -218,7 +204,7 @@ fn qualify_draws_png_without_system_fonts_and_nothing_with_plots_none() {
 
 #[test]
 fn a_bad_record_is_listed_and_the_rest_is_used() {
-    let dir = temp_dir("partial");
+    let dir = common::scratch("qualify", "partial");
     for stem in ["ranger_vi", "ranger_vii", "ranger_viii"] {
         std::fs::copy(
             root().join(format!("flight_data/{stem}.mcap")),
@@ -229,7 +215,7 @@ fn a_bad_record_is_listed_and_the_rest_is_used() {
     let bytes = std::fs::read(root().join("flight_data/ranger_ix.mcap")).unwrap();
     std::fs::write(dir.join("ranger_ix.mcap"), &bytes[..bytes.len() / 2]).unwrap();
     let out = dir.join("out");
-    let output = beco(&[
+    let output = common::beco(&[
         "qualify",
         dir.to_str().unwrap(),
         "--out",
@@ -254,14 +240,14 @@ fn a_bad_record_is_listed_and_the_rest_is_used() {
 
 #[test]
 fn usage_errors_exit_2() {
-    let missing = beco(&["qualify", "no/such/folder"]);
+    let missing = common::beco(&["qualify", "no/such/folder"]);
     assert_ne!(missing.status.code(), Some(0));
     for args in [
         &["qualify", "--envelope", "median"][..],
         &["qualify", "--tolerance", "3:-1"][..],
         &["qualify", "--field-joint", "nowhere"][..],
     ] {
-        let output = beco(args);
+        let output = common::beco(args);
         assert_eq!(
             output.status.code(),
             Some(2),

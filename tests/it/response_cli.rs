@@ -1,7 +1,8 @@
 //! `beco frf` and `beco simulate`, run as the built binary: outputs, and clear errors
 //! (non-zero exit, no panic, a message naming the file, row and problem) on bad input.
 
-use std::path::{Path, PathBuf};
+use crate::common;
+use std::path::Path;
 use std::process::{Command, Output};
 
 const RANGER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/specs/ranger_final.toml");
@@ -19,14 +20,6 @@ fn stderr(output: &Output) -> String {
 
 fn stdout(output: &Output) -> String {
     String::from_utf8_lossy(&output.stdout).into_owned()
-}
-
-/// A fresh scratch directory for one test.
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("beco-response-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> String {
@@ -136,7 +129,7 @@ fn frf_zeta_override() {
 
 #[test]
 fn plots_are_written_and_bad_extensions_refused() {
-    let dir = scratch("plots");
+    let dir = common::scratch("response-cli", "plots");
     let svg = dir.join("step.svg");
     let run = beco(&[
         "simulate",
@@ -223,7 +216,7 @@ fn frf_errors() {
 
 #[test]
 fn simulate_writes_named_columns() {
-    let dir = scratch("columns");
+    let dir = common::scratch("response-cli", "columns");
     let out = dir.join("step.csv");
     let run = beco(&[
         "simulate",
@@ -318,7 +311,7 @@ fn simulate_writes_named_columns() {
 
 #[test]
 fn simulate_rejects_bad_csv_histories() {
-    let dir = scratch("bad");
+    let dir = common::scratch("response-cli", "bad");
     let cases = [
         (
             "nonmonotonic.csv",

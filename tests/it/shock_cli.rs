@@ -1,7 +1,8 @@
 //! `beco srs`, run as the built binary: CSV, JSON and plot outputs, and clear errors
 //! (exit 2 for usage, 3 for data, no panic) on bad input.
 
-use std::path::{Path, PathBuf};
+use crate::common;
+use std::path::Path;
 use std::process::{Command, Output};
 
 fn beco(args: &[&str]) -> Output {
@@ -9,13 +10,6 @@ fn beco(args: &[&str]) -> Output {
         .args(args)
         .output()
         .expect("run beco")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("beco-shock-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }
 
 /// A 10 ms unit half-sine and a unit step, 1 ms more of record, at 10 kHz.
@@ -44,7 +38,7 @@ fn assert_fails(output: &Output, code: i32, needle: &str) {
 
 #[test]
 fn csv_gives_one_maximax_column_per_signal() {
-    let dir = scratch("csv");
+    let dir = common::scratch("shock-cli", "csv");
     let file = record(&dir);
     let out = beco(&[
         "srs", &file, "--freqs", "81,100", "--q", "1e6", "--format", "csv",
@@ -66,7 +60,7 @@ fn csv_gives_one_maximax_column_per_signal() {
 
 #[test]
 fn json_has_primary_and_residual_and_the_plot_is_written() {
-    let dir = scratch("json");
+    let dir = common::scratch("shock-cli", "json");
     let file = record(&dir);
     let plot = dir.join("srs.svg").display().to_string();
     let out = beco(&[
@@ -96,7 +90,7 @@ fn json_has_primary_and_residual_and_the_plot_is_written() {
 
 #[test]
 fn bad_options_are_usage_errors() {
-    let dir = scratch("usage");
+    let dir = common::scratch("shock-cli", "usage");
     let file = record(&dir);
     assert_fails(&beco(&["srs", &file, "--q", "0.3"]), 2, "Q = 0.3");
     assert_fails(
@@ -116,7 +110,7 @@ fn bad_options_are_usage_errors() {
 
 #[test]
 fn bad_records_are_data_errors() {
-    let dir = scratch("data");
+    let dir = common::scratch("shock-cli", "data");
     let missing = dir.join("missing.csv").display().to_string();
     assert_fails(&beco(&["srs", &missing]), 3, "missing.csv");
     let bad = dir.join("bad.csv");

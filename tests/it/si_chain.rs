@@ -3,7 +3,8 @@
 //! N·m, the inch-pound run's numbers × 0.1129848 (1 in·lb = 4.4482216 N × 0.0254 m),
 //! and what has no torque unit (θ̈, the target's response) is unchanged.
 
-use std::path::{Path, PathBuf};
+use crate::common;
+use std::path::Path;
 use std::process::Command;
 
 const N_M_PER_IN_LB: f64 = 4.448_221_615_260_5 * 0.0254;
@@ -51,13 +52,6 @@ fn ranger_in_si() -> String {
     toml::to_string(&value).unwrap()
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("beco_si_{name}_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
 /// A CSV file's header and columns.
 fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
     let text = std::fs::read_to_string(path).unwrap();
@@ -93,7 +87,7 @@ fn assert_scaled(si: &[f64], ip: &[f64], factor: f64, what: &str) {
 
 #[test]
 fn an_si_spec_gives_n_m_names_and_values_in_every_output() {
-    let dir = temp_dir("chain");
+    let dir = common::scratch("si", "chain");
     let si_spec = dir.join("ranger_si.toml");
     std::fs::write(&si_spec, ranger_in_si()).unwrap();
     let spec = |si: bool| {

@@ -14,7 +14,6 @@ use beco::pipeline::{Recoverer, RecoveryOptions};
 use beco::signal::relative_band_error;
 use beco::synth::{self, SynthOptions, Synthetic};
 use beco::units::TorqueUnit;
-use std::path::PathBuf;
 
 /// The Ranger final spec with `sensors` (TOML `[[sensors]]` blocks) added to its own.
 fn ranger_with(sensors: &str) -> String {
@@ -31,12 +30,6 @@ fn error_of(text: &str) -> String {
     Model::from_spec_str(text, "strain test spec", LoadOptions::default())
         .unwrap_err()
         .to_string()
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("beco-strain-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
 }
 
 const GAUGE: &str = r#"
@@ -266,10 +259,10 @@ fn strain_channel_is_the_spring_torque_of_the_transient() {
     }
 
     // Written and read back: MCAP (unit metadata per channel) and CSV (by name).
-    let mcap = scratch("clean.mcap");
+    let mcap = common::scratch_file("strain", "clean.mcap");
     let flight = synth::metadata(&clean_options(), &synthetic, "tests/strain.rs");
     synth::write_mcap(&mcap, &m, &synthetic, &flight, true).unwrap();
-    let csv = scratch("clean.csv");
+    let csv = common::scratch_file("strain", "clean.csv");
     synth::write_csv(&csv, &m, &synthetic).unwrap();
     for path in [&mcap, &csv] {
         let record = read_record(path, &ReadOptions::default()).unwrap();
@@ -309,7 +302,7 @@ fn strain_channel_is_the_spring_torque_of_the_transient() {
 fn a_strain_channel_in_another_unit_is_converted_and_a_wrong_unit_refused() {
     let m = model(&ranger_with(GAUGE));
     let synthetic = synth::synthesize(&m, &clean_options()).unwrap();
-    let path = scratch("units.mcap");
+    let path = common::scratch_file("strain", "units.mcap");
     let flight = synth::metadata(&clean_options(), &synthetic, "tests/strain.rs");
     synth::write_mcap(&path, &m, &synthetic, &flight, true).unwrap();
     let mut record = read_record(&path, &ReadOptions::default()).unwrap();
@@ -374,7 +367,7 @@ fn record_of(model: &Model, seed: u64, snr_db: f64) -> (FlightRecord, Synthetic)
         ..SynthOptions::default()
     };
     let synthetic = synth::synthesize(model, &options).unwrap();
-    let path = scratch(&format!("flown-{seed}-{snr_db}.mcap"));
+    let path = common::scratch_file("strain", &format!("flown-{seed}-{snr_db}.mcap"));
     let flight = synth::metadata(&options, &synthetic, "tests/strain.rs");
     synth::write_mcap(&path, model, &synthetic, &flight, true).unwrap();
     (
@@ -443,7 +436,7 @@ fn torque_from_strain_alone_and_with_accelerometers() {
 
         // The same record as CSV, without the metadata's event time: the onset is
         // found in the strain channel alone (its quasi-static torque rises gradually).
-        let csv = scratch(&format!("flown-{seed}.csv"));
+        let csv = common::scratch_file("strain", &format!("flown-{seed}.csv"));
         synth::write_csv(&csv, &truth_model, &synthetic).unwrap();
         let from_csv = read_record(&csv, &ReadOptions::default()).unwrap();
         assert_eq!(from_csv.flight.event_time_ns, None);
@@ -539,7 +532,7 @@ fn records_of_an_independent_generator_are_recovered_within_the_noise() {
         }
         text.push('\n');
     }
-    let path = scratch("independent.csv");
+    let path = common::scratch_file("strain", "independent.csv");
     std::fs::write(&path, text).unwrap();
     let record = read_record(&path, &ReadOptions::default()).unwrap();
     let (accel, accel_noise) = recover(&nominal, "43", &record, &torque);

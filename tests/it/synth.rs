@@ -18,12 +18,6 @@ fn ranger() -> Model {
     .unwrap()
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("beco-synth-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
-
 #[test]
 fn shipped_records_regenerate_byte_for_byte() {
     for (name, flight, seed) in [
@@ -32,7 +26,7 @@ fn shipped_records_regenerate_byte_for_byte() {
         ("ranger_viii", "Ranger VIII", 8),
         ("ranger_ix", "Ranger IX", 9),
     ] {
-        let out = scratch(&format!("{name}.mcap"));
+        let out = common::scratch_file("synth", &format!("{name}.mcap"));
         let status = Command::new(env!("CARGO_BIN_EXE_beco"))
             .current_dir(env!("CARGO_MANIFEST_DIR"))
             .args([
@@ -79,7 +73,7 @@ fn the_channel_sum_cancels_the_lateral_motion_exactly() {
         ..SynthOptions::default()
     };
     let synthetic = synth::synthesize(&model, &options).unwrap();
-    let path = scratch("clean.mcap");
+    let path = common::scratch_file("synth", "clean.mcap");
     synth::write_mcap(
         &path,
         &model,
@@ -149,14 +143,14 @@ fn csv_and_wav_records_read_back() {
         ..SynthOptions::default()
     };
     let synthetic = synth::synthesize(&model, &options).unwrap();
-    let csv = scratch("r.csv");
+    let csv = common::scratch_file("synth", "r.csv");
     synth::write_csv(&csv, &model, &synthetic).unwrap();
     let from_csv = read_record(&csv, &ReadOptions::default()).unwrap();
     assert_eq!(
         from_csv.channel("ch12").unwrap().values,
         synthetic.channels[0].1
     );
-    let wav = scratch("r.wav");
+    let wav = common::scratch_file("synth", "r.wav");
     synth::write_wav(&wav, &synthetic).unwrap();
     let names = synthetic
         .channels

@@ -14,10 +14,6 @@ use beco::update::UpdateOptions;
 use std::path::Path;
 use std::process::Command;
 
-fn scratch(name: &str) -> std::path::PathBuf {
-    common::scratch("update-records", name)
-}
-
 /// The true change of a spring of the perturbed vehicle, as `ln(true/nominal)`.
 fn true_theta(name: &str) -> f64 {
     match name {
@@ -116,7 +112,7 @@ fn assert_dynamic_within_twice_the_truth(errors: &[Vec<(f64, f64)>], snr_db: f64
 
 #[test]
 fn flights_of_a_perturbed_vehicle_update_the_nominal_model_towards_it() {
-    let dir = scratch("library");
+    let dir = common::scratch("update-records", "library");
     let (nominal, truth) = (common::nominal_ranger(), common::perturbed_ranger());
     let (flights, result) = four_flights_updated(&nominal, &dir, 30.0);
     let update = &result.update;
@@ -215,7 +211,7 @@ fn flights_of_a_perturbed_vehicle_update_the_nominal_model_towards_it() {
 
 #[test]
 fn at_40_db_the_updated_model_recovers_the_dynamic_torque_within_twice_the_true_error() {
-    let dir = scratch("forty");
+    let dir = common::scratch("update-records", "forty");
     let nominal = common::nominal_ranger();
     let (flights, result) = four_flights_updated(&nominal, &dir, 40.0);
     let truth = common::perturbed_ranger();
@@ -226,7 +222,7 @@ fn at_40_db_the_updated_model_recovers_the_dynamic_torque_within_twice_the_true_
 
 #[test]
 fn beco_update_records_writes_the_updated_spec() {
-    let dir = scratch("cli");
+    let dir = common::scratch("update-records", "cli");
     let truth = common::perturbed_ranger();
     let paths: Vec<String> = (5..=6)
         .map(|seed| {
@@ -306,7 +302,7 @@ fn mean_torque_error(summary: &serde_json::Value) -> f64 {
 
 #[test]
 fn qualify_update_model_runs_the_chain_with_the_model_the_flights_show() {
-    let dir = scratch("qualify");
+    let dir = common::scratch("update-records", "qualify");
     let truth = common::perturbed_ranger();
     let records: Vec<String> = (1..=4)
         .map(|seed| {
