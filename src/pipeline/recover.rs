@@ -1382,6 +1382,9 @@ pub(crate) struct EndBasis {
     basis: Vec<Basis>,
     /// What could not be fitted, said on every fit.
     warnings: Vec<String>,
+    /// The record's sampling step.
+    dt_s: f64,
+    /// How many samples past the record's end are continued.
     extension: usize,
     /// `None`: the level alone (no basis function left, or too few rows).
     fit: Option<EndFitPlan>,
@@ -1392,8 +1395,6 @@ struct EndFitPlan {
     a: faer::Mat<f64>,
     /// `None`: the basis is not finite (every fit falls back, with a warning).
     solver: Option<LeastSquares>,
-    /// Per basis function, its values past the end (re, im) until negligible.
-    continuations: Vec<Vec<(f64, f64)>>,
 }
 
 impl EndBasis {
@@ -1426,15 +1427,12 @@ impl EndBasis {
             EndFitPlan {
                 solver: LeastSquares::new(&a),
                 a,
-                continuations: basis
-                    .iter()
-                    .map(|b| continuation_of(*b, dt_s, extension))
-                    .collect(),
             }
         });
         EndBasis {
             basis,
             warnings,
+            dt_s,
             extension,
             fit,
         }
@@ -1458,7 +1456,7 @@ impl EndBasis {
             .sum::<f64>()
             / rows as f64)
             .sqrt();
-        let continuation = self.continue_fit(plan, &coefficients);
+        let continuation = self.continue_fit(&coefficients);
         let (low, high) = tail
             .iter()
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| {
@@ -1485,39 +1483,33 @@ impl EndBasis {
         }
     }
 
-    /// The fitted response past the end: `c + Σ` coefficient × basis function.
-    fn continue_fit(&self, plan: &EndFitPlan, coefficients: &[f64]) -> Vec<f64> {
+    /// The fitted response past the end: `c + Σ` coefficient × basis function, each
+    /// function advanced by its recurrence until it is negligible. (Computed per fit,
+    /// not kept with the plan: kept, the lightly damped modes of a long record at a
+    /// high rate cost 16 bytes per sample per function, 2.5 GB at 1.5 × 10⁶ samples.)
+    fn continue_fit(&self, coefficients: &[f64]) -> Vec<f64> {
         let mut continuation = vec![coefficients[0]; self.extension];
         let mut c = 1;
-        for (b, values) in self.basis.iter().zip(&plan.continuations) {
+        for b in &self.basis {
             let ca = coefficients[c];
             let cb = if b.columns() == 2 {
                 coefficients[c + 1]
             } else {
                 0.0
             };
-            for (v, (w_re, w_im)) in continuation.iter_mut().zip(values) {
+            let (re, im) = b.step(self.dt_s);
+            let (mut w_re, mut w_im) = (re, im);
+            for v in continuation.iter_mut() {
                 *v += ca * w_re + cb * w_im;
+                (w_re, w_im) = (w_re * re - w_im * im, w_re * im + w_im * re);
+                if w_re.abs() + w_im.abs() < NEGLIGIBLE {
+                    break;
+                }
             }
             c += b.columns();
         }
         continuation
     }
-}
-
-/// A basis function past the end, advanced by its recurrence until it is negligible.
-fn continuation_of(b: Basis, dt_s: f64, extension: usize) -> Vec<(f64, f64)> {
-    let (re, im) = b.step(dt_s);
-    let mut values = Vec::new();
-    let (mut w_re, mut w_im) = (re, im);
-    for _ in 0..extension {
-        values.push((w_re, w_im));
-        (w_re, w_im) = (w_re * re - w_im * im, w_re * im + w_im * re);
-        if w_re.abs() + w_im.abs() < NEGLIGIBLE {
-            break;
-        }
-    }
-    values
 }
 
 /// The basic least-squares solution of `a x ≈ b` by a column-pivoted QR of `a` with

@@ -20,7 +20,9 @@ fn beco(args: &[&str]) -> Output {
 
 /// Runs beco with its address space limited to `limit_bytes` (as `prlimit --as` does),
 /// so that a reservation made from a length field's claim fails as it would on a
-/// machine with that much memory, instead of being granted lazily by overcommit.
+/// machine with that much memory, instead of being granted lazily by overcommit; and
+/// its CPU time to [`CPU_LIMIT_S`], so that a run that loops or whose work grows
+/// quadratically is stopped (SIGXCPU, reported as 152) instead of holding the suite.
 #[cfg(unix)]
 fn beco_limited(args: &[&str], limit_bytes: u64) -> Output {
     use std::os::unix::process::CommandExt;
@@ -28,18 +30,28 @@ fn beco_limited(args: &[&str], limit_bytes: u64) -> Output {
     // SAFETY: setrlimit is async-signal-safe; nothing else runs between fork and exec.
     unsafe {
         command.pre_exec(move || {
-            let limit = libc::rlimit {
-                rlim_cur: limit_bytes as libc::rlim_t,
-                rlim_max: limit_bytes as libc::rlim_t,
-            };
-            if libc::setrlimit(libc::RLIMIT_AS, &limit) != 0 {
-                return Err(std::io::Error::last_os_error());
+            for (resource, value) in [
+                (libc::RLIMIT_AS, limit_bytes),
+                (libc::RLIMIT_CPU, CPU_LIMIT_S),
+            ] {
+                let limit = libc::rlimit {
+                    rlim_cur: value as libc::rlim_t,
+                    rlim_max: value as libc::rlim_t,
+                };
+                if libc::setrlimit(resource, &limit) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
             }
             Ok(())
         });
     }
     command.output().unwrap()
 }
+
+/// CPU seconds a limited run may take: a bound on runaway work, not a speed test (the
+/// slowest limited run here, the 1.5 × 10⁶-sample deconvolution, takes about 3 s).
+#[cfg(unix)]
+const CPU_LIMIT_S: u64 = 120;
 
 #[cfg(not(unix))]
 fn beco_limited(args: &[&str], _limit_bytes: u64) -> Output {
@@ -1320,5 +1332,61 @@ fn a_write_that_fails_after_the_checks_exits_5_naming_the_file() {
         }
         assert!(!dir.join(name).exists(), "{args:?}: a half-written {name}");
     }
+    fs::remove_dir_all(&dir).unwrap();
+}
+
+/// D2 under the memory limit: a 1 MHz × 1.5 s record (1.5 × 10⁶ samples) is
+/// deconvolved within 4 GiB of address space and 120 s of CPU, to the torque that the
+/// same flight sampled at 20 kHz gives. (The end-of-record fit kept each basis
+/// function's continuation past the end, 16 bytes per sample per function: 2.2 GB
+/// resident, and an abort, exit 134, under the limit; before that the bias was
+/// recomputed per sample, over 120 s.)
+#[test]
+fn d2_a_megahertz_record_is_deconvolved_within_4_gib() {
+    let dir = fresh_dir("d2-memory");
+    let flight = |rate: &str, name: &str| {
+        let record = dir.join(name);
+        // Another vehicle than the interpreting model (no inverse crime).
+        let made = beco(&[
+            "synth",
+            "specs/test_vehicles/ranger_perturbed.toml",
+            "--rate",
+            rate,
+            "--duration",
+            "1.5",
+            "--seed",
+            "2",
+            "--out",
+            path_str(&record),
+        ]);
+        assert_eq!(code(&made), 0, "{}", stderr(&made));
+        record
+    };
+    let peak = |output: &Output| {
+        assert_eq!(code(output), 0, "{}", stderr(output));
+        let row: serde_json::Value = serde_json::from_str(&stdout(output)).unwrap();
+        row["torque_peak_in_lb"].as_f64().unwrap()
+    };
+    let fast = flight("1e6", "mhz.mcap");
+    let slow = flight("20000", "k20.csv");
+    let json = ["--spec", SPEC, "--format", "json"];
+    let megahertz = peak(&beco_limited(
+        &[&["deconvolve", path_str(&fast)][..], &json].concat(),
+        LIMIT,
+    ));
+    let reference = peak(&beco(
+        &[&["deconvolve", path_str(&slow)][..], &json].concat(),
+    ));
+    // 12,591 against 12,647 in·lb (the truth is 11,525: the nominal model is not the
+    // flown vehicle, and the run warns that it does not explain the free response).
+    assert!(
+        (megahertz / reference - 1.0).abs() < 0.02,
+        "1 MHz: {megahertz} in·lb, 20 kHz: {reference} in·lb"
+    );
+    let truth = column_peak(&slow, "truth_torque_in_lb");
+    assert!(
+        (megahertz / truth - 1.0).abs() < 0.15,
+        "{megahertz} against the truth {truth}"
+    );
     fs::remove_dir_all(&dir).unwrap();
 }
