@@ -72,7 +72,7 @@ impl ErrorKind {
             crate::shock::ShockError,
             crate::synthesis::SynthesisError,
             crate::update::UpdateError,
-            crate::update::measured::MeasuredError,
+            crate::io::measured::MeasuredError,
             crate::update::write::WriteError,
             crate::flight::FlightError,
             crate::synth::SynthError,
@@ -225,7 +225,7 @@ data_errors!(
     crate::modal::ModalError,
     crate::signal::SignalError,
     crate::synthesis::SynthesisError,
-    crate::update::measured::MeasuredError,
+    crate::io::measured::MeasuredError,
     crate::update::write::WriteError,
 );
 

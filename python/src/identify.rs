@@ -5,6 +5,7 @@
 
 use super::{raise, InRecord, Model, Raise, Record};
 use beco::flight::{self, FlightRecord, ReadOptions};
+use beco::io::measured;
 use beco::model::RecordHash;
 use beco::pipeline::identify::{
     pool, FlightIdentification, IdentificationOptions, Identifier, IdentifyOutputs, Window,
@@ -12,7 +13,7 @@ use beco::pipeline::identify::{
 use beco::pipeline::update::{to_json, updated_spec_text, DampingChoice, Updater, Vary};
 use beco::pipeline::{PipelineError, RecoveryOptions};
 use beco::signal::identify::IdentifyOptions;
-use beco::update::{measured, UpdateOptions};
+use beco::update::UpdateOptions;
 use numpy::PyReadonlyArray2;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -333,7 +334,7 @@ type Updated = (Value, beco::update::Update, Vec<RecordHash>);
 
 /// The update against a measured-mode table; the modes left out (`left_out`).
 fn from_table(py: Python<'_>, updater: &Updater, text: &str, origin: &str) -> PyResult<Updated> {
-    let measured = raise(measured::read_csv(text, origin))?;
+    let measured = raise(measured::from_csv_str(text, origin))?;
     let (targets, unpaired) = updater.pair_measured(&measured);
     let left_out: Vec<String> = unpaired
         .iter()

@@ -167,7 +167,7 @@ impl Raise for beco::update::UpdateError {
     }
 }
 
-impl Raise for beco::update::measured::MeasuredError {
+impl Raise for beco::io::measured::MeasuredError {
     fn raise(self) -> PyErr {
         PipelineError_::new_err(message(&self))
     }

@@ -5,11 +5,12 @@
 
 use super::{load_model, Format, UsageError};
 use anyhow::{Context, Result};
+use beco::io::measured;
 use beco::model::RecordHash;
 use beco::pipeline::identify::{IdentificationOptions, Identifier};
 use beco::pipeline::update::{self, DampingChoice, Updater, Vary};
 use beco::pipeline::RecoveryOptions;
-use beco::update::{measured, Update, UpdateOptions};
+use beco::update::{Update, UpdateOptions};
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, clap::Args)]
@@ -106,7 +107,7 @@ pub fn run(args: Args) -> Result<()> {
 fn from_table(updater: &Updater, modes: &Path) -> Result<(Update, Vec<RecordHash>)> {
     let text = std::fs::read_to_string(modes)
         .with_context(|| format!("{}: cannot read the measured modes", modes.display()))?;
-    let measured = measured::read_csv(&text, &modes.display().to_string())?;
+    let measured = measured::from_csv_str(&text, &modes.display().to_string())?;
     let (targets, unpaired) = updater.pair_measured(&measured);
     for (m, reason) in &unpaired {
         eprintln!(

@@ -1,7 +1,7 @@
 //! Files in and out: output files are written atomically (to a temporary file beside
 //! the target, then renamed over it, so a failure never leaves a half-written result
 //! that looks whole), and [`csv`] is the one CSV dialect every table is read and written
-//! in.
+//! in ([`measured`]: measured-mode tables).
 //!
 //! Outputs are checked before any work ([`check_output_file`], [`check_distinct`],
 //! [`OutputLock`]): the folder exists and takes files, no output is an input (the same
@@ -10,6 +10,7 @@
 
 pub mod csv;
 mod history;
+pub mod measured;
 mod spec;
 
 use std::collections::HashMap;

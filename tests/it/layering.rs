@@ -2,7 +2,8 @@
 //!
 //! 1. core — `units`, `model`, `modal`, `response`, `signal`, `shock`, `synthesis`,
 //!    `update`:
-//!    imports only the core, reads no file, draws no plot, knows no flag, prints nothing;
+//!    imports only the core, reads no file, parses no table, draws no plot, knows no flag,
+//!    prints nothing;
 //! 2. loading and output — `flight`, `io`, `plot`, `synth`: the core and each other;
 //! 3. pipeline — everything below it (and `error`, which classifies every layer's
 //!    errors);
@@ -184,7 +185,7 @@ fn every_library_module_has_a_layer() {
 }
 
 #[test]
-fn the_core_reads_no_file_draws_nothing_and_knows_no_flag() {
+fn the_core_reads_no_file_parses_no_table_draws_nothing_and_knows_no_flag() {
     let forbidden = [
         "std::fs",
         "File::open",
@@ -194,6 +195,8 @@ fn the_core_reads_no_file_draws_nothing_and_knows_no_flag() {
         "println!",
         "eprintln!",
         "std::process",
+        // A table split into cells: file formats are parsed in the loading layer.
+        "split(',')",
     ];
     let mut wrong = Vec::new();
     for module in CORE {
