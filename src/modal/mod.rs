@@ -2,8 +2,10 @@
 //!
 //! The generalized eigenproblem `K φ = ω² M φ` (`M = diag(I/g)`) is solved in its
 //! symmetric form `D^{-1/2} K D^{-1/2} u = ω² u` with `faer`'s self-adjoint
-//! eigen-solver. Joints of zero inertia are condensed out statically first (exactly:
-//! `K_c = K_mm − K_m0 K_00⁻¹ K_0m`) and recovered from `φ_0 = −K_00⁻¹ K_0m φ_m`.
+//! eigen-solver (when the springs form a tree, its eigenvalues only, and the vectors by
+//! inverse iteration on the tree: `tree.rs`). Joints of zero inertia are condensed out
+//! statically first (exactly: `K_c = K_mm − K_m0 K_00⁻¹ K_0m`) and recovered from
+//! `φ_0 = −K_00⁻¹ K_0m φ_m`.
 //!
 //! Conventions of the result ([`Modes`]):
 //! - modes sorted by frequency; the first [`Modes::rigid_count`] are the rigid-body
@@ -17,6 +19,7 @@ mod compare;
 mod lanczos;
 pub mod pairing;
 mod plan;
+mod tree;
 
 pub use compare::{compare, ComparedMode, Comparison};
 pub use lanczos::solve_lowest;
@@ -501,7 +504,7 @@ fn symmetric_eigen(a: &Mat<f64>) -> Option<(Vec<f64>, Mat<f64>)> {
 const DIVIDE_AND_CONQUER_FROM: usize = 200;
 /// Largest eigen-residual `‖Au − λu‖ / ‖A‖_∞` a refined solution may keep; beyond it
 /// the QR iteration is run instead.
-const REFINED_RESIDUAL: f64 = 1e-13;
+pub(crate) const REFINED_RESIDUAL: f64 = 1e-13;
 
 /// The buffers of a symmetric eigen-solution of one size, reused across solves.
 pub(crate) struct EigenWork {
@@ -527,12 +530,19 @@ impl EigenWork {
         let par = if n >= 256 { Par::rayon(0) } else { Par::Seq };
         let scratch = |params: SelfAdjointEvdParams| {
             evd::self_adjoint_evd_scratch::<f64>(n, ComputeEigenvectors::Yes, par, params.into())
+                .or(evd::self_adjoint_evd_scratch::<f64>(
+                    n,
+                    ComputeEigenvectors::No,
+                    par,
+                    params.into(),
+                ))
         };
         EigenWork {
             values: vec![0.0; n],
             vectors: Mat::zeros(n, n),
             diagonal: Diag::zeros(n),
             scratch: MemBuffer::new(scratch(qr).or(scratch(divide_and_conquer))),
+
             qr,
             divide_and_conquer,
             par,
@@ -551,10 +561,30 @@ impl EigenWork {
             params.into(),
         )
         .ok()?;
+        self.copy_values();
+        Some(())
+    }
+
+    /// The eigenvalues of `a` alone (ascending) into `values`: the tridiagonal reduction
+    /// and the QR iteration, without accumulating any vector.
+    pub(crate) fn run_values(&mut self, a: &Mat<f64>) -> Option<()> {
+        evd::self_adjoint_evd(
+            a.as_ref(),
+            self.diagonal.as_mut(),
+            None,
+            self.par,
+            MemStack::new(&mut self.scratch),
+            self.qr.into(),
+        )
+        .ok()?;
+        self.copy_values();
+        Some(())
+    }
+
+    fn copy_values(&mut self) {
         for (i, v) in self.values.iter_mut().enumerate() {
             *v = self.diagonal[i];
         }
-        Some(())
     }
 }
 
@@ -580,7 +610,8 @@ pub(crate) fn symmetric_eigen_into(a: &Mat<f64>, work: &mut EigenWork) -> Option
 }
 
 /// The nonzeros of a matrix by rows (a tree's mass-scaled stiffness has about 3 per row).
-struct SparseRows {
+#[derive(Default)]
+pub(crate) struct SparseRows {
     starts: Vec<usize>,
     columns: Vec<usize>,
     values: Vec<f64>,
@@ -588,23 +619,44 @@ struct SparseRows {
 
 impl SparseRows {
     fn of(a: &Mat<f64>) -> SparseRows {
+        let mut sparse = SparseRows::default();
+        sparse.refill(a);
+        sparse
+    }
+
+    /// The nonzeros of `a`, reusing the buffers.
+    pub(crate) fn refill(&mut self, a: &Mat<f64>) {
         let n = a.nrows();
-        let (mut starts, mut columns, mut values) = (vec![0], Vec::new(), Vec::new());
+        self.starts.clear();
+        self.columns.clear();
+        self.values.clear();
+        self.starts.push(0);
         for i in 0..n {
             for j in 0..n {
                 let v = a[(i, j)];
                 if v != 0.0 {
-                    columns.push(j);
-                    values.push(v);
+                    self.columns.push(j);
+                    self.values.push(v);
                 }
             }
-            starts.push(columns.len());
+            self.starts.push(self.columns.len());
         }
-        SparseRows {
-            starts,
-            columns,
-            values,
-        }
+    }
+
+    /// `‖A u − λ u‖` of one vector.
+    pub(crate) fn residual(&self, u: &[f64], lambda: f64) -> f64 {
+        (0..self.starts.len() - 1)
+            .map(|i| {
+                let range = self.starts[i]..self.starts[i + 1];
+                let au: f64 = self.columns[range.clone()]
+                    .iter()
+                    .zip(&self.values[range])
+                    .map(|(&j, v)| v * u[j])
+                    .sum();
+                (au - lambda * u[i]).powi(2)
+            })
+            .sum::<f64>()
+            .sqrt()
     }
 
     /// Columns `columns` of `A X` into the same columns of `y`.
@@ -624,7 +676,7 @@ impl SparseRows {
     }
 
     /// `‖A‖_∞`, an upper bound of `‖A‖₂`.
-    fn norm_inf(&self) -> f64 {
+    pub(crate) fn norm_inf(&self) -> f64 {
         (0..self.starts.len() - 1)
             .map(|i| {
                 self.values[self.starts[i]..self.starts[i + 1]]

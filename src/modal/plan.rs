@@ -1,7 +1,11 @@
 //! A modal solve planned once for a structure and run for many stiffness and inertia
 //! values (model updating, Monte Carlo), without allocating per solve.
 
-use super::{apply_sign_rule, symmetric_eigen_into, EigenWork, ModalError, Modes};
+use super::tree::{self, Forest, TreeProblem, TreeWork};
+use super::{
+    apply_sign_rule, symmetric_eigen_into, EigenWork, ModalError, Modes, SparseRows,
+    REFINED_RESIDUAL,
+};
 use crate::model::Model;
 use faer::Mat;
 use std::f64::consts::PI;
@@ -37,6 +41,14 @@ pub struct ModalPlan {
     standard: Mat<f64>,
     work: EigenWork,
     modes: Modes,
+    /// The springs' forest, when they form no loop: the vectors then come from inverse
+    /// iteration on it (`tree.rs`), checked against `standard` (`sparse`).
+    forest: Option<Forest>,
+    tree_work: TreeWork,
+    sparse: SparseRows,
+    /// The stiffness per spring and the mass per joint of the last solve.
+    k: Vec<f64>,
+    mass: Vec<f64>,
 }
 
 impl ModalPlan {
@@ -74,9 +86,10 @@ impl ModalPlan {
             generalized_mass: vec![0.0; nm],
             rigid_count: parts.len(),
         };
+        let springs: Vec<(usize, usize)> = model.springs.iter().map(|s| (s.a, s.b)).collect();
+        let parts_count = parts.len();
         Ok(ModalPlan {
             origin: model.origin.clone(),
-            springs: model.springs.iter().map(|s| (s.a, s.b)).collect(),
             massive,
             row,
             massless,
@@ -85,6 +98,12 @@ impl ModalPlan {
             standard: Mat::zeros(nm, nm),
             work: EigenWork::new(nm),
             modes: Modes::new(model, eigen, dof_names),
+            forest: Forest::of(n, &springs, parts_count),
+            tree_work: TreeWork::new(n),
+            sparse: SparseRows::default(),
+            k: vec![0.0; springs.len()],
+            mass: vec![0.0; n],
+            springs,
         })
     }
 
@@ -150,6 +169,7 @@ impl ModalPlan {
         mass: impl Iterator<Item = f64>,
     ) -> Result<(), ModalError> {
         for (i, m) in mass.enumerate() {
+            self.mass[i] = m;
             let ok = match self.row[i] {
                 Some(r) => {
                     self.sqrt_mass[r] = m.sqrt();
@@ -173,7 +193,8 @@ impl ModalPlan {
         } else {
             Some(Mat::<f64>::zeros(self.joint_count(), self.joint_count()))
         };
-        for (&(a, b), k) in self.springs.iter().zip(k) {
+        for (s, (&(a, b), k)) in self.springs.iter().zip(k).enumerate() {
+            self.k[s] = k;
             if !(k.is_finite() && k > 0.0) {
                 return Err(ModalError::PlanMismatch {
                     model: self.origin.clone(),
@@ -226,8 +247,85 @@ impl ModalPlan {
         Ok(())
     }
 
-    /// Eigen-solution, exact rigid-body vectors, shapes, sign rule.
+    /// Eigen-solution (on the forest, else dense), exact rigid-body vectors, shapes,
+    /// sign rule, generalized masses.
     fn finish(&mut self) -> Result<&Modes, ModalError> {
+        if !self.solve_on_tree()? {
+            self.solve_dense()?;
+        }
+        let rigid_count = self.parts.len();
+        let modes = &mut self.modes;
+        for (r, &value) in self.work.values.iter().enumerate() {
+            let w = if r < rigid_count { 0.0 } else { value };
+            modes.omega2[r] = w;
+            modes.frequency_hz[r] = w.max(0.0).sqrt() / (2.0 * PI);
+        }
+        modes.rigid_count = rigid_count;
+        let shapes = &mut modes.shapes;
+        apply_sign_rule(shapes, self.row.len());
+        for c in 0..self.massive.len() {
+            modes.generalized_mass[c] = self
+                .massive
+                .iter()
+                .enumerate()
+                .map(|(r, &i)| (shapes[(i, c)] * self.sqrt_mass[r]).powi(2))
+                .sum();
+        }
+        Ok(&self.modes)
+    }
+
+    /// The eigenvalues alone, then the elastic vectors by inverse iteration on the
+    /// springs' forest and the exact rigid-body ones, into the shapes. `Ok(false)` when
+    /// the springs close a loop, or a vector did not converge or has a residual
+    /// `‖Au − λu‖ / ‖A‖₂` above [`REFINED_RESIDUAL`] (`A` the mass-scaled stiffness,
+    /// `u = √m φ` on the joints with inertia).
+    fn solve_on_tree(&mut self) -> Result<bool, ModalError> {
+        let Some(forest) = &self.forest else {
+            return Ok(false);
+        };
+        let origin = &self.origin;
+        self.work
+            .run_values(&self.standard)
+            .ok_or_else(|| ModalError::NoConvergence {
+                model: origin.clone(),
+            })?;
+        let values = &self.work.values;
+        let rigid_count = self.parts.len();
+        super::check_rigid_count(values, rigid_count, origin)?;
+        let shapes = &mut self.modes.shapes;
+        for (p, part) in self.parts.iter().enumerate() {
+            let total: f64 = part.iter().map(|&i| self.mass[i]).sum();
+            shapes.col_mut(p).fill(0.0);
+            part.iter()
+                .for_each(|&i| shapes[(i, p)] = 1.0 / total.sqrt());
+        }
+        let problem = TreeProblem {
+            forest,
+            k: &self.k,
+            mass: &self.mass,
+            parts: &self.parts,
+        };
+        if !tree::elastic_vectors(&problem, values, rigid_count, shapes, &mut self.tree_work) {
+            return Ok(false);
+        }
+        self.sparse.refill(&self.standard);
+        let largest = values.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
+        let u = &mut self.work.exact;
+        u.resize(self.massive.len(), 0.0);
+        for (c, &lambda) in values.iter().enumerate().skip(rigid_count) {
+            for (r, &i) in self.massive.iter().enumerate() {
+                u[r] = shapes[(i, c)] * self.sqrt_mass[r];
+            }
+            if self.sparse.residual(u, lambda) > REFINED_RESIDUAL * largest {
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    }
+
+    /// The dense eigen-solution with vectors, its rigid-body vectors replaced by the
+    /// exact ones, into the shapes (the massless joints by the static recovery).
+    fn solve_dense(&mut self) -> Result<(), ModalError> {
         let origin = &self.origin;
         let nm = self.massive.len();
         symmetric_eigen_into(&self.standard, &mut self.work).ok_or_else(|| {
@@ -280,15 +378,8 @@ impl ModalPlan {
                 error: subspace_error,
             });
         }
-        let modes = &mut self.modes;
-        for (r, &value) in values.iter().enumerate() {
-            let w = if r < rigid_count { 0.0 } else { value };
-            modes.omega2[r] = w;
-            modes.frequency_hz[r] = w.max(0.0).sqrt() / (2.0 * PI);
-        }
-        modes.rigid_count = rigid_count;
         // φ = u / √m on the massive joints; the massless by the static recovery.
-        let shapes = &mut modes.shapes;
+        let shapes = &mut self.modes.shapes;
         for (r, &i) in self.massive.iter().enumerate() {
             let s = self.sqrt_mass[r];
             for c in 0..nm {
@@ -304,15 +395,6 @@ impl ModalPlan {
                 }
             }
         }
-        apply_sign_rule(shapes, self.row.len());
-        for c in 0..nm {
-            modes.generalized_mass[c] = self
-                .massive
-                .iter()
-                .enumerate()
-                .map(|(r, &i)| (shapes[(i, c)] * self.sqrt_mass[r]).powi(2))
-                .sum();
-        }
-        Ok(&self.modes)
+        Ok(())
     }
 }

@@ -125,8 +125,17 @@ fn random_trees_residual_and_orthogonality() {
     }
 }
 
-/// nalgebra, on the same tree, condensing massless joints by its own algebra.
-fn nalgebra_modes(model: &Model) -> (Vec<f64>, DMatrix<f64>) {
+/// A model condensed and mass-scaled by nalgebra's own algebra: `A = D⁻¹ K_c D⁻¹`
+/// on the joints with inertia (`D = √M`), and `K_00⁻¹ K_0m` for the massless ones.
+struct Standard {
+    a: DMatrix<f64>,
+    massive: Vec<usize>,
+    massless: Vec<usize>,
+    sqrt_mass: Vec<f64>,
+    recovery: DMatrix<f64>,
+}
+
+fn nalgebra_standard(model: &Model) -> Standard {
     let n = model.len();
     let mut k = DMatrix::<f64>::zeros(n, n);
     for s in &model.springs {
@@ -156,14 +165,28 @@ fn nalgebra_modes(model: &Model) -> (Vec<f64>, DMatrix<f64>) {
         .map(|&i| model.joints[i].mass_inertia.sqrt())
         .collect();
     let a = DMatrix::from_fn(m.len(), m.len(), |i, j| kc[(i, j)] / (d[i] * d[j]));
-    let eigen = SymmetricEigen::new(a);
+    Standard {
+        a,
+        massive: m,
+        massless: z,
+        sqrt_mass: d,
+        recovery,
+    }
+}
+
+/// nalgebra, on the same tree, condensing massless joints by its own algebra.
+fn nalgebra_modes(model: &Model) -> (Vec<f64>, DMatrix<f64>) {
+    let n = model.len();
+    let standard = nalgebra_standard(model);
+    let (m, z, d) = (&standard.massive, &standard.massless, &standard.sqrt_mass);
+    let eigen = SymmetricEigen::new(standard.a.clone());
     let mut order: Vec<usize> = (0..m.len()).collect();
     order.sort_by(|&a, &b| eigen.eigenvalues[a].total_cmp(&eigen.eigenvalues[b]));
     let values = order.iter().map(|&r| eigen.eigenvalues[r]).collect();
     let phi_m = DMatrix::from_fn(m.len(), m.len(), |i, r| {
         eigen.eigenvectors[(i, order[r])] / d[i]
     });
-    let phi_z = -(&recovery * &phi_m);
+    let phi_z = -(&standard.recovery * &phi_m);
     let mut full = DMatrix::zeros(n, m.len());
     for (row, &i) in m.iter().enumerate() {
         full.set_row(i, &phi_m.row(row));
@@ -172,6 +195,78 @@ fn nalgebra_modes(model: &Model) -> (Vec<f64>, DMatrix<f64>) {
         full.set_row(i, &phi_z.row(row));
     }
     (values, full)
+}
+
+/// `max_j ‖A u_j − ω_j² u_j‖ / ‖A‖₂` and `max |UᵀU − I|` of the modes, `u = √m φ` on
+/// the joints with inertia, `A` from nalgebra's condensation (what `benches/peers.py
+/// residual` checks in scipy).
+fn standard_residual_and_orthogonality(model: &Model, modes: &Modes) -> (f64, f64) {
+    let standard = nalgebra_standard(model);
+    let u = DMatrix::from_fn(standard.massive.len(), modes.len(), |r, c| {
+        modes.shapes[(standard.massive[r], c)] * standard.sqrt_mass[r]
+    });
+    let au = &standard.a * &u;
+    let norm = standard.a.clone().symmetric_eigenvalues().amax();
+    let residual = (0..modes.len())
+        .map(|c| (au.column(c) - u.column(c) * modes.omega2[c]).norm() / norm)
+        .fold(0.0, f64::max);
+    let gram = u.transpose() * &u - DMatrix::<f64>::identity(modes.len(), modes.len());
+    (residual, gram.amax())
+}
+
+/// A random tree of `n` joints with, on its joint 1, four identical chains of `length`
+/// joints (eigenvalues repeated exactly, three times) and a fifth whose springs are
+/// `1 + 1e-9` times theirs (near-repeated ones).
+fn symmetric_branches_spec(n: usize, seed: u64, massless: f64, length: usize) -> String {
+    let mut text = common::random_tree_spec(n, seed, massless);
+    let mut id = n;
+    for branch in 0..5 {
+        let factor = if branch == 4 { 1.0 + 1e-9 } else { 1.0 };
+        for j in 0..length {
+            id += 1;
+            let parent = if j == 0 { 1 } else { id - 1 };
+            let inertia = 1e5 * (1.0 + (j % 3) as f64);
+            let k = 3e8 * (1.0 + (j % 4) as f64) * factor;
+            text += &format!(
+                "[[joints]]\nid = {id}\nstation = {}\ninertia = {inertia:e}\n\n\
+                 [[springs]]\nbetween = [{parent}, {id}]\nk = {k:e}\n\n",
+                id * 10
+            );
+        }
+    }
+    text
+}
+
+#[test]
+fn trees_with_repeated_eigenvalues_keep_lapack_residuals_and_orthogonality() {
+    for (n, seed, massless, length) in [(40, 21, 0.0, 2), (250, 22, 0.1, 10), (900, 23, 0.1, 20)] {
+        let model = model(&symmetric_branches_spec(n, seed, massless, length));
+        let modes = modal::solve(&model).unwrap();
+        let (residual, orthogonality) = standard_residual_and_orthogonality(&model, &modes);
+        assert!(residual <= 1e-13, "n={n}: residual {residual:e}");
+        assert!(
+            orthogonality <= 1e-13,
+            "n={n}: orthogonality {orthogonality:e}"
+        );
+        // The massless joints' rows hold too (K φ = ω² M φ on every joint).
+        let (full_residual, _) = residual_and_orthogonality(&model, &modes);
+        assert!(
+            full_residual <= 1e-13,
+            "n={n}: full residual {full_residual:e}"
+        );
+        let (values, _) = nalgebra_modes(&model);
+        let largest = values.last().copied().unwrap();
+        let repeated = (1..modes.len())
+            .filter(|&r| (modes.omega2[r] - modes.omega2[r - 1]).abs() <= 1e-12 * largest)
+            .count();
+        assert!(repeated >= 2 * length, "n={n}: {repeated} repeats");
+        for (r, (a, b)) in modes.omega2.iter().zip(&values).enumerate() {
+            assert!(
+                (a - b).abs() <= 1e-12 * largest,
+                "n={n} mode {r}: {a:e} vs {b:e}"
+            );
+        }
+    }
 }
 
 #[test]
