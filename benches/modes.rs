@@ -52,7 +52,7 @@ fn tree(n: usize) -> Model {
 
 fn random_trees<M: Measurement>(c: &mut Criterion<M>) {
     let mut group = c.benchmark_group("tree");
-    for n in [100usize, 500, 1000, 2000] {
+    for n in [100usize, 200, 500, 1000, 2000] {
         let model = tree(n);
         if n >= 1000 {
             group.sample_size(10);

@@ -10,6 +10,11 @@ use crate::model::Model;
 use faer::Mat;
 use std::f64::consts::PI;
 
+/// Joints with inertia from which a tree of springs is solved on the tree (`tree.rs`);
+/// smaller models take the dense eigen-solution with vectors, which is as fast there
+/// and keeps their results (the shipped records' last bits) as they were.
+const TREE_FROM_JOINTS: usize = 100;
+
 /// The dense modal solve of every model that shares one structure: the joints (which
 /// of them are massless), the springs (which joints they join) and so the connected
 /// parts. Build it once from a [`Model`], then [`ModalPlan::solve`] it for new spring
@@ -98,7 +103,9 @@ impl ModalPlan {
             standard: Mat::zeros(nm, nm),
             work: EigenWork::new(nm),
             modes: Modes::new(model, eigen, dof_names),
-            forest: Forest::of(n, &springs, parts_count),
+            forest: (nm >= TREE_FROM_JOINTS)
+                .then(|| Forest::of(n, &springs, parts_count))
+                .flatten(),
             tree_work: TreeWork::new(n),
             sparse: SparseRows::default(),
             k: vec![0.0; springs.len()],
