@@ -239,7 +239,7 @@ fn symmetric_branches_spec(n: usize, seed: u64, massless: f64, length: usize) ->
 
 #[test]
 fn trees_with_repeated_eigenvalues_keep_lapack_residuals_and_orthogonality() {
-    for (n, seed, massless, length) in [(40, 21, 0.0, 2), (250, 22, 0.1, 10), (900, 23, 0.1, 20)] {
+    for (n, seed, massless, length) in [(120, 21, 0.0, 2), (250, 22, 0.1, 10), (900, 23, 0.1, 20)] {
         let model = model(&symmetric_branches_spec(n, seed, massless, length));
         let modes = modal::solve(&model).unwrap();
         let (residual, orthogonality) = standard_residual_and_orthogonality(&model, &modes);
