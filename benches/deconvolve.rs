@@ -30,7 +30,7 @@ fn setup() -> (DeconvolutionPlan, Vec<f64>) {
         &modes,
         model.resolve_point("gimbal_block").unwrap(),
         Output::Acceleration(model.resolve_point("adapter_accelerometers").unwrap()),
-        &model.damping,
+        model.damping(),
     )
     .unwrap();
     // 8.8 s: the 12.6 Hz mode at 1 % damping decays to 1e-3.

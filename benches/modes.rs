@@ -28,8 +28,8 @@ fn shipped<M: Measurement>(c: &mut Criterion<M>) {
             b.iter(|| modal::solve(black_box(&model)).unwrap())
         });
         let mut plan = ModalPlan::new(&model).unwrap();
-        let k: Vec<f64> = model.springs.iter().map(|s| s.k).collect();
-        let mass: Vec<f64> = model.joints.iter().map(|j| j.mass_inertia).collect();
+        let k: Vec<f64> = model.springs().iter().map(|s| s.k).collect();
+        let mass: Vec<f64> = model.joints().iter().map(|j| j.mass_inertia).collect();
         group.bench_function(BenchmarkId::new("plan_solve", model.len()), |b| {
             b.iter(|| plan.solve(black_box(&k), black_box(&mass)).unwrap().omega2[1])
         });

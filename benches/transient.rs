@@ -43,7 +43,7 @@ fn transient(c: &mut Criterion) {
     let plan = TransientPlan::new(
         &model,
         &modes,
-        &model.damping,
+        model.damping(),
         DT_S,
         &[JOINTS - 1],
         &outputs,

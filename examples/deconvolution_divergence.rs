@@ -55,7 +55,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         &modes,
         model.resolve_point("gimbal_block")?,
         Output::Acceleration(model.resolve_point("adapter_accelerometers")?),
-        &model.damping,
+        model.damping(),
     )?;
     let plan = DeconvolutionPlan::new(
         recovery.padded_len,

@@ -176,7 +176,7 @@ pub fn synthesize(model: &Model, options: &SynthOptions) -> Result<Synthetic, Sy
     let snr = 10f64.powf(options.snr_db / 20.0);
     for (joint, acceleration) in &truth_accelerations {
         let sensors: Vec<&Sensor> = model
-            .sensors
+            .sensors()
             .iter()
             .filter(|s| s.joint() == Some(*joint))
             .collect();
@@ -203,7 +203,7 @@ pub fn synthesize(model: &Model, options: &SynthOptions) -> Result<Synthetic, Sy
     }
     for (spring, torque) in &truth_spring_torques {
         for sensor in model
-            .sensors
+            .sensors()
             .iter()
             .filter(|s| s.spring() == Some(*spring) || s.spring() == Some([spring[1], spring[0]]))
         {

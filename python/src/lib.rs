@@ -270,7 +270,7 @@ fn damping(model: &beco::Model, zeta: Option<f64>) -> Damping {
             default_zeta: z,
             per_mode: BTreeMap::new(),
         },
-        None => model.damping.clone(),
+        None => model.damping().clone(),
     }
 }
 
@@ -332,30 +332,35 @@ impl Model {
 
     #[getter]
     fn name(&self) -> &str {
-        &self.model.name
+        self.model.name()
     }
 
     #[getter]
     fn origin(&self) -> &str {
-        &self.model.origin
+        self.model.origin()
     }
 
     #[getter]
     fn spec_text(&self) -> &str {
-        &self.model.spec_text
+        self.model.spec_text()
     }
 
     /// Joint ids in the model's order (the rows of mode shapes).
     #[getter]
     fn joint_ids<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
-        let ids: Vec<i64> = self.model.joints.iter().map(|j| i64::from(j.id)).collect();
+        let ids: Vec<i64> = self
+            .model
+            .joints()
+            .iter()
+            .map(|j| i64::from(j.id))
+            .collect();
         ids.into_pyarray(py)
     }
 
     /// Named points: name → joint id.
     #[getter]
     fn points(&self) -> BTreeMap<String, u32> {
-        self.model.points.clone()
+        self.model.points().clone()
     }
 
     /// Sensors: name, kind, topic, polarity; accelerometers joint, radius, ratio; strain
@@ -363,7 +368,7 @@ impl Model {
     #[getter]
     fn sensors<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
         self.model
-            .sensors
+            .sensors()
             .iter()
             .map(|s| {
                 let d = PyDict::new(py);
@@ -395,14 +400,14 @@ impl Model {
     /// Mass moment of inertia per joint in the consistent system (lb·in·s² or kg·m²).
     #[getter]
     fn mass_inertia<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        let m: Vec<f64> = self.model.joints.iter().map(|j| j.mass_inertia).collect();
+        let m: Vec<f64> = self.model.joints().iter().map(|j| j.mass_inertia).collect();
         m.into_pyarray(py)
     }
 
     /// Unit system of the consistent quantities: `in-lb` or `si`.
     #[getter]
     fn units(&self) -> &'static str {
-        match self.model.units.system {
+        match self.model.units().system {
             beco::units::System::InchPound => "in-lb",
             beco::units::System::Si => "si",
         }
@@ -654,7 +659,7 @@ impl Record {
         joint: &str,
     ) -> PyResult<(Vector<'py>, Vector<'py>)> {
         let index = model.point(joint)?;
-        let id = model.model.joints[index].id;
+        let id = model.model.joints()[index].id;
         let series = raise(flight::convert::joint_acceleration(
             &self.record,
             &model.model,

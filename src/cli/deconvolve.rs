@@ -495,7 +495,7 @@ fn write_mcap(
         path,
         &recovery.times_ns,
         &columns,
-        Some(&model.spec_text),
+        Some(model.spec_text()),
         &flight,
     )?;
     Ok(())

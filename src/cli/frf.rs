@@ -75,7 +75,7 @@ pub fn run(args: Args) -> Result<()> {
         "{} {} per torque at {}",
         describe(&model, output),
         output.quantity(),
-        model.joints[input].id
+        model.joints()[input].id
     );
     let text = match args.format {
         Format::Table => table(&model, &title, &unit, &damping, &frequency_hz, &values),
@@ -132,7 +132,7 @@ pub fn damping_with_override(model: &Model, zeta: Option<f64>) -> Damping {
             default_zeta: z,
             per_mode: Default::default(),
         },
-        None => model.damping.clone(),
+        None => model.damping().clone(),
     }
 }
 
@@ -176,7 +176,7 @@ fn grid(args: &Args, finite_at_zero: bool) -> Result<Vec<f64>> {
 }
 
 fn describe(model: &Model, output: Output) -> String {
-    let id = |j: usize| model.joints[j].id;
+    let id = |j: usize| model.joints()[j].id;
     match output {
         Output::Angle(j) | Output::Velocity(j) | Output::Acceleration(j) => {
             format!("joint {}", id(j))
@@ -188,8 +188,8 @@ fn describe(model: &Model, output: Output) -> String {
 fn frf_unit(model: &Model, output: Output) -> String {
     format!(
         "({}) / ({})",
-        output.unit(model.units.system),
-        model.units.system.torque_label()
+        output.unit(model.units().system),
+        model.units().system.torque_label()
     )
 }
 
@@ -207,7 +207,7 @@ fn table(
     values: &[c64],
 ) -> String {
     let mut out = String::new();
-    let _ = writeln!(out, "{} ({})", model.name, model.origin);
+    let _ = writeln!(out, "{} ({})", model.name(), model.origin());
     let _ = writeln!(
         out,
         "FRF: {title}, {unit}; modal damping {}; all modes",
@@ -269,8 +269,8 @@ fn to_json(
         })
         .collect();
     json!({
-        "model": model.name,
-        "spec": model.origin,
+        "model": model.name(),
+        "spec": model.origin(),
         "input": args.input,
         "output": args.output,
         "quantity": output.quantity(),

@@ -77,10 +77,10 @@ pub fn run(args: Args) -> Result<()> {
         )?;
     }
     let model = load_model(&args.spec, args.allow_disconnected)?;
-    if args.compare && model.reference.is_none() {
+    if args.compare && model.reference().is_none() {
         return Err(UsageError(format!(
             "{}: --compare needs a [reference] table in the spec, and it has none",
-            model.origin
+            model.origin()
         ))
         .into());
     }
@@ -100,9 +100,9 @@ pub fn run(args: Args) -> Result<()> {
                 .ok_or_else(|| UsageError("--method cms needs --split JOINT".into()))?;
             let split = model.resolve_point(split)?;
             let (modes, reduction) = beco::synthesis::cms::solve(&model, split, args.keep)
-                .with_context(|| format!("{}: component mode synthesis", model.origin))?;
+                .with_context(|| format!("{}: component mode synthesis", model.origin()))?;
             let synthesis = Synthesis {
-                split_id: model.joints[split].id,
+                split_id: model.joints()[split].id,
                 keep: args.keep,
                 kept: reduction.kept,
                 direct: modal::solve(&model)?,
@@ -125,7 +125,7 @@ pub fn run(args: Args) -> Result<()> {
         None => (0..model.len()).collect(),
     };
     let comparison = model
-        .reference
+        .reference()
         .as_ref()
         .filter(|_| args.compare)
         .map(|table| modal::compare(&model, &modes, table));
@@ -171,11 +171,11 @@ pub fn run(args: Args) -> Result<()> {
 /// The named points, or the first joints when the spec names none.
 fn default_table_joints(model: &Model) -> Vec<usize> {
     let mut joints: Vec<usize> = model
-        .points
+        .points()
         .values()
         .filter_map(|&id| model.joint_index(id))
         .collect();
-    if let Some(reference) = &model.reference {
+    if let Some(reference) = &model.reference() {
         joints.extend(
             reference
                 .joints
@@ -192,7 +192,7 @@ fn default_table_joints(model: &Model) -> Vec<usize> {
 }
 
 fn joint_heading(model: &Model, joint: usize) -> String {
-    let id = model.joints[joint].id;
+    let id = model.joints()[joint].id;
     match model.point_name(id) {
         Some(name) => format!("φ{id} ({name})"),
         None => format!("φ{id}"),
@@ -207,19 +207,19 @@ fn table(
     comparison: Option<&Comparison>,
 ) -> String {
     let mut out = String::new();
-    let units = &model.units;
-    let _ = writeln!(out, "{} ({})", model.name, model.origin);
+    let units = &model.units();
+    let _ = writeln!(out, "{} ({})", model.name(), model.origin());
     let _ = writeln!(
         out,
         "{} joints, {} springs, {} rigid-body mode(s); shapes normalized to φᵀ(I/g)φ = 1 ({}), \
          largest component positive",
         model.len(),
-        model.springs.len(),
+        model.springs().len(),
         modes.rigid_count,
         units.system.mass_inertia_label()
     );
     let massless = model
-        .joints
+        .joints()
         .iter()
         .filter(|j| j.mass_inertia == 0.0)
         .count();
@@ -391,7 +391,12 @@ fn to_json(
         .map(|&r| {
             let shape: serde_json::Map<String, serde_json::Value> = at
                 .iter()
-                .map(|&j| (model.joints[j].id.to_string(), json!(modes.component(r, j))))
+                .map(|&j| {
+                    (
+                        model.joints()[j].id.to_string(),
+                        json!(modes.component(r, j)),
+                    )
+                })
                 .collect();
             json!({
                 "index": r + 1,
@@ -405,16 +410,16 @@ fn to_json(
         })
         .collect();
     let mut value = json!({
-        "model": model.name,
-        "spec": model.origin,
+        "model": model.name(),
+        "spec": model.origin(),
         "joints": model.len(),
-        "springs": model.springs.len(),
+        "springs": model.springs().len(),
         "rigid_body_modes": modes.rigid_count,
         "units": {
             "frequency": "Hz",
-            "generalized_mass": model.units.system.mass_inertia_label(),
+            "generalized_mass": model.units().system.mass_inertia_label(),
             "shape": "rad per unit modal coordinate (unit generalized mass)",
-            "station": model.units.station.label(),
+            "station": model.units().station.label(),
         },
         "sign_rule": "largest-magnitude component of each mode positive",
         "modes": rows,
@@ -428,7 +433,7 @@ fn to_json(
 fn modes_csv(model: &Model, modes: &Modes, listed: &[usize], at: &[usize]) -> String {
     let mut out = String::from("index,elastic_index,rigid,frequency_hz,generalized_mass");
     for &j in at {
-        let _ = write!(out, ",phi_{}", model.joints[j].id);
+        let _ = write!(out, ",phi_{}", model.joints()[j].id);
     }
     out.push('\n');
     for &r in listed {

@@ -223,14 +223,12 @@ fn write_mcap(
     model: Option<&Model>,
     series: &[JointSeries],
 ) -> Result<()> {
-    let spec_text = model
-        .map(|m| m.spec_text.as_str())
-        .or(record.spec_text.as_deref());
+    let spec_text = model.map(|m| m.spec_text()).or(record.spec_text.as_deref());
     let mut writer = McapWriter::create(out, spec_text, &record.flight)?;
     for channel in &record.channels {
         let topic = channel.topic.clone().unwrap_or_else(|| {
             model
-                .and_then(|m| m.sensors.iter().find(|s| s.name == channel.name))
+                .and_then(|m| m.sensors().iter().find(|s| s.name == channel.name))
                 .map_or_else(|| format!("/{}", channel.name), |s| s.topic.clone())
         });
         if series.iter().any(|s| s.topic() == topic) {

@@ -90,7 +90,7 @@ pub fn run(args: Args) -> Result<()> {
         eprintln!("beco: warning: {}: {warning}", args.spec.display());
     }
     if let Some(path) = &args.plot {
-        beco::plot::plot_placement(&figure(&study, &model.name), path)?;
+        beco::plot::plot_placement(&figure(&study, model.name()), path)?;
         eprintln!("beco: wrote {}", path.display());
     }
     Ok(())

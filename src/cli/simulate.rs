@@ -162,11 +162,11 @@ fn write_out(path: &Path, model: &Model, response: &beco::response::Response) ->
         event: Some("simulate".into()),
         ..Default::default()
     };
-    let mut writer = McapWriter::create(path, Some(&model.spec_text), &flight)?;
+    let mut writer = McapWriter::create(path, Some(model.spec_text()), &flight)?;
     let start_ns = (response.start_s * 1e9).round() as i64;
     for (output, values) in response.outputs.iter().zip(&response.values) {
         let topic = format!("/simulate/{}", output.column_name(model));
-        let id = writer.add_channel(&topic, output.unit(model.units.system))?;
+        let id = writer.add_channel(&topic, output.unit(model.units().system))?;
         let times = SampleTimes::Uniform {
             t0_ns: start_ns,
             sample_rate_hz: 1.0 / response.dt_s,
@@ -279,7 +279,7 @@ fn summary(
     damping: &str,
 ) -> String {
     let mut out = String::new();
-    let _ = writeln!(out, "{} ({})", model.name, model.origin);
+    let _ = writeln!(out, "{} ({})", model.name(), model.origin());
     let _ = writeln!(
         out,
         "torque {} at {}; {} samples at dt = {} s from {} s; modal damping {damping}",

@@ -168,7 +168,7 @@ fn load(args: &Args) -> Result<TimeHistory> {
         ))
     })?;
     let model = load_model(spec, false)?;
-    let joint = model.joints[model.resolve_point(&args.joint)?].id;
+    let joint = model.joints()[model.resolve_point(&args.joint)?].id;
     let record = read_record(&args.file, &args.reading.options(Some(&model))?)?;
     super::warn_problems(&record);
     let series = convert::joint_acceleration(&record, &model, joint)?;

@@ -37,17 +37,17 @@ pub fn run(args: Args) -> Result<()> {
     };
     let before = modal::solve(&model)?;
     let (solved, updated) = tune_model(&model, vary, args.mode, args.target_hz)
-        .with_context(|| format!("{}: inverse solution", model.origin))?;
+        .with_context(|| format!("{}: inverse solution", model.origin()))?;
     let after = modal::solve(&updated)?;
-    let units = &model.units;
+    let units = &model.units();
     match vary {
         Vary::Spring(s) => {
             let factor = units.stiffness.to_consistent();
-            let spring = &model.springs[s];
+            let spring = &model.springs()[s];
             println!(
                 "spring {}-{}: k = {:.6e} {} (was {:.6e}), after {} Newton iterations",
-                model.joints[spring.a].id,
-                model.joints[spring.b].id,
+                model.joints()[spring.a].id,
+                model.joints()[spring.b].id,
                 solved.value / factor,
                 units.stiffness.label(),
                 spring.k / factor,
@@ -58,9 +58,9 @@ pub fn run(args: Args) -> Result<()> {
             let factor = units.inertia.to_mass_inertia(units.system, model.g_in_s2());
             println!(
                 "joint {}: inertia = {:.6e} (was {:.6e}) in the spec's inertia unit, after {} Newton iterations",
-                model.joints[j].id,
+                model.joints()[j].id,
                 solved.value / factor,
-                model.joints[j].inertia,
+                model.joints()[j].inertia,
                 solved.iterations
             );
         }

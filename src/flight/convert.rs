@@ -128,7 +128,7 @@ pub fn sensor_springs(model: &Model) -> Vec<[JointId; 2]> {
 /// torque `k·(θa − θb)` of the spring as given.
 fn gauges_on(model: &Model, [a, b]: [JointId; 2]) -> Vec<(&Sensor, f64)> {
     model
-        .sensors
+        .sensors()
         .iter()
         .filter_map(|s| match s.spring() {
             Some(on) if on == [a, b] => Some((s, 1.0)),
@@ -260,7 +260,7 @@ pub fn joint_acceleration(
     joint: JointId,
 ) -> Result<JointSeries, FlightError> {
     let sensors: Vec<&Sensor> = model
-        .sensors
+        .sensors()
         .iter()
         .filter(|s| s.joint() == Some(joint))
         .collect();

@@ -111,7 +111,7 @@ pub fn compare(model: &Model, modes: &Modes, table: &ReferenceTable) -> Comparis
             let computed_zeta = row
                 .damping_ratio
                 .and(computed)
-                .map(|_| model.damping.zeta(row.elastic_index));
+                .map(|_| model.damping().zeta(row.elastic_index));
             let damping_deviation_pct = row
                 .damping_ratio
                 .zip(computed_zeta)

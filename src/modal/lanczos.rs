@@ -30,19 +30,19 @@ const SHIFT_FRACTION: f64 = 1e-3;
 /// conventions of [`Modes`]. A model with components in modal form is not supported
 /// (its mass is not diagonal): use the dense solve.
 pub fn solve_lowest(model: &Model, count: usize) -> Result<Modes, ModalError> {
-    if !model.components.is_empty() {
+    if !model.attached().is_empty() {
         return Err(ModalError::Unsupported {
-            model: model.origin.clone(),
+            model: model.origin().to_string(),
             problem: "the sparse solver takes joints and springs only; this model has components in modal form (use the dense method)".into(),
         });
     }
     let n = model.len();
-    let mass: Vec<f64> = model.joints.iter().map(|j| j.mass_inertia).collect();
+    let mass: Vec<f64> = model.joints().iter().map(|j| j.mass_inertia).collect();
     let parts = model.components();
     let massive = mass.iter().filter(|&&m| m > 0.0).count();
     let elastic_available = massive.saturating_sub(parts.len());
     let count = count.min(elastic_available);
-    let rigid = rigid_vectors(n, &parts, &mass, &model.origin)?;
+    let rigid = rigid_vectors(n, &parts, &mass, model.origin())?;
     let (diagonal, off_diagonal) = stiffness(model);
 
     let mean_ratio = {
@@ -59,7 +59,7 @@ pub fn solve_lowest(model: &Model, count: usize) -> Result<Modes, ModalError> {
             None if shift.abs() < mean_ratio => shift *= 100.0,
             None => {
                 return Err(ModalError::NoConvergence {
-                    model: model.origin.clone(),
+                    model: model.origin().to_string(),
                 })
             }
         }
@@ -73,7 +73,7 @@ pub fn solve_lowest(model: &Model, count: usize) -> Result<Modes, ModalError> {
             &rigid,
             count,
             elastic_available,
-            &model.origin,
+            model.origin(),
         )?
     };
 
@@ -100,7 +100,7 @@ pub fn solve_lowest(model: &Model, count: usize) -> Result<Modes, ModalError> {
         rigid_count,
     };
     let dof_names = model
-        .joints
+        .joints()
         .iter()
         .map(|j| format!("joint {}", j.id))
         .collect();
@@ -134,7 +134,7 @@ fn rigid_vectors(
 fn stiffness(model: &Model) -> (Vec<f64>, Vec<(usize, usize, f64)>) {
     let mut diagonal = vec![0.0; model.len()];
     let mut off: Vec<(usize, usize, f64)> = model
-        .springs
+        .springs()
         .iter()
         .map(|s| {
             diagonal[s.a] += s.k;

@@ -130,7 +130,7 @@ pub fn solve_with(
 ) -> Result<Modes, ModalError> {
     let dofs = model.len()
         + model
-            .components
+            .attached()
             .iter()
             .map(|c| c.modal.omega2.len())
             .sum::<usize>();
@@ -138,7 +138,7 @@ pub fn solve_with(
         (Method::Lanczos, _) => true,
         (Method::Dense, _) | (Method::Auto, None) => false,
         (Method::Auto, Some(count)) => {
-            dofs >= LANCZOS_FROM_DOFS && model.components.is_empty() && 4 * count < dofs
+            dofs >= LANCZOS_FROM_DOFS && model.attached().is_empty() && 4 * count < dofs
         }
     };
     if sparse {
@@ -227,18 +227,18 @@ impl Modes {
 /// Computes all the free-free modes of `model` densely (through a [`ModalPlan`] when its
 /// mass is diagonal). Refused beyond [`DENSE_MAX_DOFS`]: see [`solve_lowest`].
 pub fn solve(model: &Model) -> Result<Modes, ModalError> {
-    if model.components.is_empty() {
+    if model.attached().is_empty() {
         return ModalPlan::new(model)?.solve_model(model).cloned();
     }
     let dofs = model.len()
         + model
-            .components
+            .attached()
             .iter()
             .map(|c| c.modal.omega2.len())
             .sum::<usize>();
-    check_dense_size(dofs, &model.origin)?;
+    check_dense_size(dofs, model.origin())?;
     let assembly = Assembly::of(model);
-    let eigen = solve_assembly(&assembly, &model.origin)?;
+    let eigen = solve_assembly(&assembly, model.origin())?;
     Ok(Modes::new(model, eigen, assembly.dof_names))
 }
 
@@ -246,7 +246,7 @@ impl Modes {
     /// The modes of `model` from an eigen-solution whose shape rows are `dof_names`.
     pub fn new(model: &Model, eigen: Eigen, dof_names: Vec<String>) -> Modes {
         Modes {
-            joint_ids: model.joints.iter().map(|j| j.id).collect(),
+            joint_ids: model.joints().iter().map(|j| j.id).collect(),
             frequency_hz: eigen
                 .omega2
                 .iter()
@@ -257,7 +257,7 @@ impl Modes {
             generalized_mass: eigen.generalized_mass,
             rigid_count: eigen.rigid_count,
             dof_names,
-            system: model.units.system,
+            system: model.units().system,
         }
     }
 }
@@ -280,11 +280,11 @@ impl Assembly {
     pub fn of(model: &Model) -> Assembly {
         let joints = model.len();
         let mut dof_names: Vec<String> = model
-            .joints
+            .joints()
             .iter()
             .map(|j| format!("joint {}", j.id))
             .collect();
-        for c in &model.components {
+        for c in model.attached() {
             for r in 0..c.modal.omega2.len() {
                 dof_names.push(format!("{} mode {}", c.name, r + 1));
             }
@@ -295,11 +295,11 @@ impl Assembly {
             .submatrix_mut(0, 0, joints, joints)
             .copy_from(assemble_stiffness(model));
         let mut m = Mat::<f64>::zeros(n, n);
-        for (i, joint) in model.joints.iter().enumerate() {
+        for (i, joint) in model.joints().iter().enumerate() {
             m[(i, i)] = joint.mass_inertia;
         }
         let mut offset = joints;
-        for c in &model.components {
+        for c in model.attached() {
             let modal = &c.modal;
             let a = c.attach;
             m[(a, a)] += modal.m_rr;
@@ -756,7 +756,7 @@ fn refine(a: &Mat<f64>, values: &mut [f64], vectors: &mut Mat<f64>) -> f64 {
 pub fn assemble_stiffness(model: &Model) -> Mat<f64> {
     let n = model.len();
     let mut k = Mat::<f64>::zeros(n, n);
-    for s in &model.springs {
+    for s in model.springs() {
         k[(s.a, s.a)] += s.k;
         k[(s.b, s.b)] += s.k;
         k[(s.a, s.b)] -= s.k;

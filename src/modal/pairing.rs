@@ -91,7 +91,7 @@ pub fn predicted_modes(
         .filter(|&r| modes.frequency_hz[r] <= max_frequency_hz)
         .map(|r| {
             let elastic_index = r - modes.rigid_count + 1;
-            let zeta = model.damping.zeta(elastic_index);
+            let zeta = model.damping().zeta(elastic_index);
             let omega = modes.omega2[r].sqrt();
             let pole = c64::new(-zeta * omega, omega * (1.0 - zeta * zeta).max(0.0).sqrt());
             let free = free_amplitude(pole, forcing);

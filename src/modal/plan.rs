@@ -27,8 +27,8 @@ const TREE_FROM_JOINTS: usize = 100;
 /// # use beco::modal::ModalPlan;
 /// # let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/specs/ranger_final.toml"), LoadOptions::default()).unwrap();
 /// let mut plan = ModalPlan::new(&model)?;
-/// let mut k: Vec<f64> = model.springs.iter().map(|s| s.k).collect();
-/// let mass: Vec<f64> = model.joints.iter().map(|j| j.mass_inertia).collect();
+/// let mut k: Vec<f64> = model.springs().iter().map(|s| s.k).collect();
+/// let mass: Vec<f64> = model.joints().iter().map(|j| j.mass_inertia).collect();
 /// k[3] *= 1.05; // a stiffer fourth spring
 /// let modes = plan.solve(&k, &mass)?;
 /// assert_eq!(modes.rigid_count, 1);
@@ -60,19 +60,19 @@ impl ModalPlan {
     /// The plan of `model`'s structure. Refused for a model with components in modal
     /// form (non-diagonal mass: use [`super::solve`]) and beyond the dense size limit.
     pub fn new(model: &Model) -> Result<ModalPlan, ModalError> {
-        if !model.components.is_empty() {
+        if !model.attached().is_empty() {
             return Err(ModalError::Unsupported {
-                model: model.origin.clone(),
+                model: model.origin().to_string(),
                 problem: "a modal plan takes joints and springs only; this model has components in modal form".into(),
             });
         }
         let n = model.len();
-        super::check_dense_size(n, &model.origin)?;
+        super::check_dense_size(n, model.origin())?;
         let massive: Vec<usize> = (0..n)
-            .filter(|&i| model.joints[i].mass_inertia > 0.0)
+            .filter(|&i| model.joints()[i].mass_inertia > 0.0)
             .collect();
         let massless: Vec<usize> = (0..n)
-            .filter(|&i| model.joints[i].mass_inertia <= 0.0)
+            .filter(|&i| model.joints()[i].mass_inertia <= 0.0)
             .collect();
         let mut row = vec![None; n];
         for (r, &i) in massive.iter().enumerate() {
@@ -81,7 +81,7 @@ impl ModalPlan {
         let nm = massive.len();
         let parts = model.components();
         let dof_names = model
-            .joints
+            .joints()
             .iter()
             .map(|j| format!("joint {}", j.id))
             .collect();
@@ -91,10 +91,10 @@ impl ModalPlan {
             generalized_mass: vec![0.0; nm],
             rigid_count: parts.len(),
         };
-        let springs: Vec<(usize, usize)> = model.springs.iter().map(|s| (s.a, s.b)).collect();
+        let springs: Vec<(usize, usize)> = model.springs().iter().map(|s| (s.a, s.b)).collect();
         let parts_count = parts.len();
         Ok(ModalPlan {
-            origin: model.origin.clone(),
+            origin: model.origin().to_string(),
             massive,
             row,
             massless,
@@ -127,22 +127,22 @@ impl ModalPlan {
     /// The modes of `model`, which must have this plan's structure.
     pub fn solve_model(&mut self, model: &Model) -> Result<&Modes, ModalError> {
         let same = model.len() == self.joint_count()
-            && model.components.is_empty()
+            && model.attached().is_empty()
             && model
-                .springs
+                .springs()
                 .iter()
                 .zip(&self.springs)
                 .all(|(s, &(a, b))| (s.a, s.b) == (a, b))
-            && model.springs.len() == self.springs.len();
+            && model.springs().len() == self.springs.len();
         if !same {
             return Err(ModalError::PlanMismatch {
-                model: model.origin.clone(),
+                model: model.origin().to_string(),
                 problem: "its joints or springs differ from the plan's".into(),
             });
         }
         self.fill(
-            model.springs.iter().map(|s| s.k),
-            model.joints.iter().map(|j| j.mass_inertia),
+            model.springs().iter().map(|s| s.k),
+            model.joints().iter().map(|j| j.mass_inertia),
         )?;
         self.finish()
     }

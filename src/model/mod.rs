@@ -173,35 +173,35 @@ impl Sensor {
 /// changed through methods that check the new value and keep the derived fields
 /// consistent ([`Model::set_stiffness`], [`Model::set_mass_inertia`],
 /// [`Model::set_inertia`], [`Model::set_damping`] and their `with_` forms, which return
-/// a changed copy). None re-parses the spec: a change costs a check and, for the
-/// `with_` forms, a clone. Read it through the accessors ([`Model::joints`],
-/// [`Model::springs`], ...): the fields are public only until every caller uses them,
-/// and will then become private.
+/// a changed copy, and [`Model::attach_modal`], [`Model::attach_branches`]). None
+/// re-parses the spec: a change costs a check and, for the `with_` forms, a clone.
+/// The fields are private: read them through the accessors ([`Model::joints`],
+/// [`Model::springs`], ...), so no derived field can go stale.
 #[derive(Debug, Clone)]
 pub struct Model {
-    pub name: String,
-    pub source: Option<String>,
-    pub description: Option<String>,
+    name: String,
+    source: Option<String>,
+    description: Option<String>,
     /// Joints sorted by id.
-    pub joints: Vec<Joint>,
-    pub springs: Vec<Spring>,
-    pub units: Units,
-    pub damping: Damping,
+    joints: Vec<Joint>,
+    springs: Vec<Spring>,
+    units: Units,
+    damping: Damping,
     /// Named points: name → joint id.
-    pub points: BTreeMap<String, JointId>,
-    pub sensors: Vec<Sensor>,
+    points: BTreeMap<String, JointId>,
+    sensors: Vec<Sensor>,
     /// Components attached in modal coordinates (those attached as branches are
     /// already joints and springs).
-    pub components: Vec<AttachedComponent>,
-    pub reference: Option<ReferenceTable>,
+    components: Vec<AttachedComponent>,
+    reference: Option<ReferenceTable>,
     /// What is uncertain about the model (`[uncertainty]`; empty when the spec has none).
     uncertainty: Uncertainty,
     /// What `beco update` recorded when it wrote this spec (`[update]`).
     posterior: Option<Posterior>,
     /// The spec's text, so that results can carry what produced them.
-    pub spec_text: String,
+    spec_text: String,
     /// Where the spec came from (a path, or a name for in-memory specs).
-    pub origin: String,
+    origin: String,
 }
 
 /// What is wrong with a spec.

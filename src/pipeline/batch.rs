@@ -242,8 +242,8 @@ impl Batch {
             .transpose()?;
         let measured_joint = recoverer.measured_joint();
         let info = |m: &Model| SpecInfo {
-            name: m.name.clone(),
-            sha256: sha256_hex(m.spec_text.as_bytes()),
+            name: m.name().to_string(),
+            sha256: sha256_hex(m.spec_text().as_bytes()),
         };
         let band = options.recovery.band_hz;
         let options_json = json!({
@@ -266,10 +266,10 @@ impl Batch {
             let _ = write!(seed, "{:016x} ", f.to_bits());
         }
         seed += "\nspec\n";
-        seed += &model.spec_text;
+        seed += model.spec_text();
         if let Some(t) = target {
             seed += "\0target\n";
-            seed += &t.spec_text;
+            seed += t.spec_text();
         }
         let checker = if options.model_check {
             Some(ModelChecker::new(
@@ -584,7 +584,10 @@ impl Batch {
                 let about_sensor = p.kind == ProblemKind::Truncated
                     || (p.kind == ProblemKind::Skipped
                         && p.channel.as_ref().is_some_and(|c| {
-                            model.sensors.iter().any(|s| s.topic == *c || s.name == *c)
+                            model
+                                .sensors()
+                                .iter()
+                                .any(|s| s.topic == *c || s.name == *c)
                         }));
                 if about_sensor {
                     text += &format!("; {}", p.to_string().replace(&path_text, key));
@@ -767,11 +770,11 @@ pub fn apply_map(
     let mut assignments = Vec::new();
     for (sensor_name, channel_name) in map {
         let sensor = model
-            .sensors
+            .sensors()
             .iter()
             .find(|s| s.name == *sensor_name)
             .ok_or_else(|| {
-                let names: Vec<&str> = model.sensors.iter().map(|s| s.name.as_str()).collect();
+                let names: Vec<&str> = model.sensors().iter().map(|s| s.name.as_str()).collect();
                 format!(
                     "channel map {sensor_name}={channel_name}: the spec has no sensor \
                      `{sensor_name}` (it has: {})",
@@ -799,12 +802,12 @@ pub fn apply_map(
     let mut renames: HashMap<String, String> = HashMap::new();
     for (i, channel) in record.channels.iter_mut().enumerate() {
         if let Some((name, _)) = assignments.iter().find(|(_, index)| *index == i) {
-            let sensor = model.sensors.iter().find(|s| s.name == *name).unwrap();
+            let sensor = model.sensors().iter().find(|s| s.name == *name).unwrap();
             renames.insert(channel.name.clone(), sensor.name.clone());
             channel.name = sensor.name.clone();
             channel.topic = Some(sensor.topic.clone());
         } else if assignments.iter().any(|(name, _)| {
-            let sensor = model.sensors.iter().find(|s| s.name == *name).unwrap();
+            let sensor = model.sensors().iter().find(|s| s.name == *name).unwrap();
             channel.matches(sensor)
         }) {
             let new_name = format!("{} (not mapped)", channel.name);

@@ -55,19 +55,19 @@ impl Carrier {
     /// (same joints and springs; other values), whose modes are `modes`: a sample of a
     /// Monte Carlo.
     pub fn with_model(&self, model: &Model, modes: Modes) -> Result<Carrier, PipelineError> {
-        let same = model.joints.len() == self.model.joints.len()
+        let same = model.joints().len() == self.model.joints().len()
             && model
-                .joints
+                .joints()
                 .iter()
-                .zip(&self.model.joints)
+                .zip(self.model.joints())
                 .all(|(a, b)| a.id == b.id)
-            && model.springs.len() == self.model.springs.len();
+            && model.springs().len() == self.model.springs().len();
         if !same {
             return Err(PipelineError::Record {
-                record: model.origin.clone(),
+                record: model.origin().to_string(),
                 problem: format!(
                     "not a model of the vehicle of {} (its joints or springs differ)",
-                    self.model.origin
+                    self.model.origin()
                 ),
             });
         }
@@ -82,7 +82,7 @@ impl Carrier {
     ) -> Result<Carrier, PipelineError> {
         let mut outputs = vec![Output::Acceleration(field)];
         for spring in model
-            .springs
+            .springs()
             .iter()
             .filter(|s| s.a == field || s.b == field)
         {
@@ -104,19 +104,19 @@ impl Carrier {
 
     /// Joint id of the field joint.
     pub fn field_joint(&self) -> JointId {
-        self.model.joints[self.field].id
+        self.model.joints()[self.field].id
     }
 
     /// Joint id where the torque is applied.
     pub fn input_joint(&self) -> JointId {
-        self.model.joints[self.input].id
+        self.model.joints()[self.input].id
     }
 
     /// The response to `torque` in `unit`'s torque unit (samples every `dt_s` from
     /// rest, linear between), converted to the target's unit first.
     pub fn carry(&self, torque: &[f64], unit: System, dt_s: f64) -> Result<Carried, PipelineError> {
         let plan = self.plan(dt_s)?;
-        let factor = unit.torque_factor_to(self.model.units.system);
+        let factor = unit.torque_factor_to(self.model.units().system);
         let converted: Vec<f64>;
         let torque = if factor == 1.0 {
             torque
@@ -135,7 +135,7 @@ impl Carrier {
             dt_s,
             accel_rad_s2,
             spring_torques,
-            units: self.model.units.system,
+            units: self.model.units().system,
         })
     }
 
@@ -144,7 +144,7 @@ impl Carrier {
             TransientPlan::new(
                 &self.model,
                 &self.modes,
-                &self.model.damping,
+                self.model.damping(),
                 dt_s,
                 &[self.input],
                 &self.outputs,

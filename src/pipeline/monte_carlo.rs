@@ -507,6 +507,6 @@ fn spectrum(
     torque: &[f64],
     dt_s: f64,
 ) -> Result<Vec<f64>, PipelineError> {
-    let carried = carrier.carry(torque, chain.recoverer.model().units.system, dt_s)?;
+    let carried = carrier.carry(torque, chain.recoverer.model().units().system, dt_s)?;
     chain.srs(&carried.accel_rad_s2, dt_s)
 }

@@ -1028,7 +1028,7 @@ fn sensors_hint(model: &Model) -> String {
         return "; the spec declares no [[sensors]]".into();
     }
     let listed: Vec<String> = model
-        .sensors
+        .sensors()
         .iter()
         .map(|s| match (s.joint(), s.spring()) {
             (Some(j), _) => format!("{} (accelerometer, joint {j})", s.name),

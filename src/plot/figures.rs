@@ -201,9 +201,9 @@ pub fn mode_shapes<'f>(
     figure: impl Into<FigureFile<'f>>,
 ) -> Result<(), PlotError> {
     let on_line = super::main_line(model);
-    let stations: Vec<f64> = model.joints.iter().map(|j| j.station).collect();
+    let stations: Vec<f64> = model.joints().iter().map(|j| j.station).collect();
     let (x_min, x_max) = padded_range(stations.iter().copied());
-    let station_label = format!("station, {}", model.units.station.label());
+    let station_label = format!("station, {}", model.units().station.label());
     draw_panels(figure, selected.len(), |panel, area| {
         let r = selected[panel];
         let shape: Vec<f64> = (0..model.len()).map(|j| modes.component(r, j)).collect();
@@ -228,7 +228,7 @@ pub fn mode_shapes<'f>(
                 BLACK.mix(0.3),
             )))
             .map_err(|e| e.to_string())?;
-        for (s, spring) in model.springs.iter().enumerate() {
+        for (s, spring) in model.springs().iter().enumerate() {
             let ends = vec![
                 (stations[spring.a], shape[spring.a]),
                 (stations[spring.b], shape[spring.b]),
@@ -251,13 +251,13 @@ pub fn mode_shapes<'f>(
             )
             .map_err(|e| e.to_string())?;
         let named = model
-            .points
+            .points()
             .values()
             .filter_map(|&id| model.joint_index(id));
         chart
             .draw_series(named.map(|j| {
                 Text::new(
-                    model.joints[j].id.to_string(),
+                    model.joints()[j].id.to_string(),
                     (stations[j], shape[j]),
                     (FAMILY, TICK_SIZE).into_font().color(&BLACK),
                 )

@@ -242,7 +242,7 @@ pub struct PlacementFigure<'a> {
 pub fn main_line(model: &Model) -> Vec<bool> {
     let n = model.len();
     let mut neighbours = vec![Vec::new(); n];
-    for (s, spring) in model.springs.iter().enumerate() {
+    for (s, spring) in model.springs().iter().enumerate() {
         neighbours[spring.a].push((spring.b, s));
         neighbours[spring.b].push((spring.a, s));
     }
@@ -266,7 +266,7 @@ pub fn main_line(model: &Model) -> Vec<bool> {
     };
     let (end, _) = farthest(0);
     let (other_end, previous) = farthest(end);
-    let mut on_line = vec![false; model.springs.len()];
+    let mut on_line = vec![false; model.springs().len()];
     let mut at = other_end;
     while let Some((from, s)) = previous[at] {
         on_line[s] = true;

@@ -27,7 +27,11 @@ pub fn plot_time_histories<'f>(
             let name = output.column_name(model);
             TimePanel {
                 title: format!("{title}: {name}"),
-                y_label: format!("{}, {}", output.quantity(), output.unit(model.units.system)),
+                y_label: format!(
+                    "{}, {}",
+                    output.quantity(),
+                    output.unit(model.units().system)
+                ),
                 traces: vec![Trace::new(&name, &times, values)],
             }
         })

@@ -139,14 +139,14 @@ impl SpringRef {
     /// The spring joining joint indices `a` and `b` (either order in the spec).
     pub fn find(model: &Model, a: usize, b: usize) -> Result<SpringRef, ResponseError> {
         model
-            .springs
+            .springs()
             .iter()
             .find(|s| (s.a == a && s.b == b) || (s.a == b && s.b == a))
             .map(|s| SpringRef { a, b, k: s.k })
             .ok_or_else(|| ResponseError::UnknownSpring {
-                model: model.origin.clone(),
-                a: model.joints[a].id,
-                b: model.joints[b].id,
+                model: model.origin().to_string(),
+                a: model.joints()[a].id,
+                b: model.joints()[b].id,
             })
     }
 
@@ -189,13 +189,13 @@ impl Output {
     /// Column name with point and unit: `theta43_rad`, `theta43_dot_rad_s`,
     /// `theta43_ddot_rad_s2`, `torque_5_43_in_lb` (`_n_m` in SI).
     pub fn column_name(&self, model: &Model) -> String {
-        let id = |j: usize| model.joints[j].id;
+        let id = |j: usize| model.joints()[j].id;
         match *self {
             Output::Angle(j) => format!("theta{}_rad", id(j)),
             Output::Velocity(j) => format!("theta{}_dot_rad_s", id(j)),
             Output::Acceleration(j) => format!("theta{}_ddot_rad_s2", id(j)),
             Output::Torque(s) => {
-                let unit = match model.units.system {
+                let unit = match model.units().system {
                     System::InchPound => "in_lb",
                     System::Si => "n_m",
                 };

@@ -185,7 +185,7 @@ fn two_dof_step_response_is_the_closed_form() {
     let plan = TransientPlan::new(
         &s.model,
         &modes,
-        &s.model.damping,
+        s.model.damping(),
         dt,
         &[0],
         &outputs,
@@ -323,9 +323,9 @@ struct Physical {
 impl Physical {
     fn new(model: &Model, modes: &modal::Modes, zeta: &[f64]) -> Physical {
         let n = model.len();
-        let mass: Vec<f64> = model.joints.iter().map(|j| j.mass_inertia).collect();
+        let mass: Vec<f64> = model.joints().iter().map(|j| j.mass_inertia).collect();
         let mut stiffness = vec![vec![0.0; n]; n];
-        for s in &model.springs {
+        for s in model.springs() {
             stiffness[s.a][s.a] += s.k;
             stiffness[s.b][s.b] += s.k;
             stiffness[s.a][s.b] -= s.k;
@@ -364,7 +364,7 @@ impl Physical {
 fn modal_transient_agrees_with_direct_integration_on_ranger() {
     let model = ranger();
     let modes = modal::solve(&model).unwrap();
-    let zeta = modal_damping(&modes, &model.damping).unwrap();
+    let zeta = modal_damping(&modes, model.damping()).unwrap();
     let input = model.resolve_point("gimbal_block").unwrap();
     let out = model.resolve_point("adapter_accelerometers").unwrap();
     let base = model.resolve_point("agena_adapter_base").unwrap();
@@ -385,7 +385,7 @@ fn modal_transient_agrees_with_direct_integration_on_ranger() {
     let plan = TransientPlan::new(
         &model,
         &modes,
-        &model.damping,
+        model.damping(),
         dt,
         &[input],
         &outputs,
@@ -540,7 +540,7 @@ fn internal_torques_balance_applied_torque_minus_inertia_loads() {
     let modes = modal::solve(&model).unwrap();
     let input = model.resolve_point("gimbal_block").unwrap();
     let springs: Vec<SpringRef> = model
-        .springs
+        .springs()
         .iter()
         .map(|s| SpringRef {
             a: s.a,
@@ -583,11 +583,11 @@ fn internal_torques_balance_applied_torque_minus_inertia_loads() {
                     }
                 })
                 .sum();
-            let inertia = model.joints[j].mass_inertia * response.values[j][k];
+            let inertia = model.joints()[j].mass_inertia * response.values[j][k];
             assert!(
                 (applied + internal - inertia).abs() <= 1e-8 * level,
                 "joint {} at sample {k}: {applied} + {internal} vs {inertia}",
-                model.joints[j].id
+                model.joints()[j].id
             );
         }
     }
@@ -613,7 +613,7 @@ fn static_correction_restores_what_truncation_drops() {
         TransientPlan::new(
             &model,
             &modes,
-            &model.damping,
+            model.damping(),
             dt,
             &[input],
             &outputs,
@@ -686,7 +686,7 @@ fn a_uniform_initial_spin_stays_rigid() {
     let plan = TransientPlan::new(
         &model,
         &modes,
-        &model.damping,
+        model.damping(),
         dt,
         &[out],
         &outputs,
@@ -886,7 +886,7 @@ fn bad_inputs_to_a_plan_are_errors() {
         TransientPlan::new(
             &s.model,
             &modes,
-            &s.model.damping,
+            s.model.damping(),
             0.0,
             &[0],
             &[Output::Angle(1)],
@@ -909,7 +909,7 @@ fn bad_inputs_to_a_plan_are_errors() {
     let plan = TransientPlan::new(
         &s.model,
         &modes,
-        &s.model.damping,
+        s.model.damping(),
         1e-3,
         &[0],
         &[Output::Angle(1)],
@@ -947,10 +947,10 @@ modes = [ { mode = 2, zeta = 0.2 } ]
     let model = Model::from_spec_str(spec, "three", LoadOptions::default()).unwrap();
     let modes = modal::solve(&model).unwrap();
     assert_eq!(
-        modal_damping(&modes, &model.damping).unwrap(),
+        modal_damping(&modes, model.damping()).unwrap(),
         vec![0.0, 0.01, 0.2]
     );
-    let frf = Frf::new(&model, &modes, 0, Output::Angle(2), &model.damping).unwrap();
+    let frf = Frf::new(&model, &modes, 0, Output::Angle(2), model.damping()).unwrap();
     let f = 30.0;
     let w = 2.0 * PI * f;
     let mut want = faer::c64::new(

@@ -262,7 +262,7 @@ impl TransientPlan {
             .iter()
             .map(|&r| {
                 (0..model.len())
-                    .map(|j| modes.component(r, j) * model.joints[j].mass_inertia)
+                    .map(|j| modes.component(r, j) * model.joints()[j].mass_inertia)
                     .collect()
             })
             .collect();

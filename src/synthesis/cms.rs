@@ -137,7 +137,7 @@ pub fn solve(
 ) -> Result<(Modes, CraigBampton), SynthesisError> {
     let assembly = Assembly::of(model);
     let reduction = reduce(&assembly, split, keep)?;
-    let eigen = modal::solve_assembly(&reduction.reduced, &model.origin)
+    let eigen = modal::solve_assembly(&reduction.reduced, model.origin())
         .map_err(|e| SynthesisError::Eigen(e.to_string()))?;
     let mut shapes = &reduction.transform * &eigen.shapes;
     modal::apply_sign_rule(&mut shapes, model.len());

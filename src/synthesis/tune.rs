@@ -159,7 +159,7 @@ pub fn tune_model(
         }
         let phi = |i: usize| modes.shapes[(i, mode)];
         let slope = match vary {
-            Vary::Spring(s) => (phi(model.springs[s].a) - phi(model.springs[s].b)).powi(2),
+            Vary::Spring(s) => (phi(model.springs()[s].a) - phi(model.springs()[s].b)).powi(2),
             Vary::Inertia(j) => -modes.omega2[mode] * phi(j).powi(2),
         };
         Ok((modes.omega2[mode], slope))
@@ -167,9 +167,10 @@ pub fn tune_model(
     let what = match vary {
         Vary::Spring(s) => format!(
             "stiffness of spring {}-{}",
-            model.joints[model.springs[s].a].id, model.joints[model.springs[s].b].id
+            model.joints()[model.springs()[s].a].id,
+            model.joints()[model.springs()[s].b].id
         ),
-        Vary::Inertia(j) => format!("inertia of joint {}", model.joints[j].id),
+        Vary::Inertia(j) => format!("inertia of joint {}", model.joints()[j].id),
     };
     let bounds = (initial * 1e-3, initial * 1e3);
     let solved = newton(&what, mode, target_hz, initial, bounds, evaluate)?;

@@ -382,7 +382,7 @@ fn read_csv_text(text: &str) -> FlightRecord {
 
 #[test]
 fn spec_without_sensors_says_so() {
-    let mut model = ranger();
+    let model = ranger();
     let record = read_csv_text("time_s,ch12\n0,1\n0.001,2\n");
     let error = convert::joint_acceleration(&record, &model, 41)
         .unwrap_err()
@@ -391,7 +391,7 @@ fn spec_without_sensors_says_so() {
         error.contains("ranger_final.toml") && error.contains("joint 41"),
         "{error}"
     );
-    model.sensors.clear();
+    let model = model.with_sensors(Vec::new()).unwrap();
     let error = flight::joint_accelerations(&record, &model)
         .unwrap_err()
         .to_string();

@@ -30,7 +30,7 @@ fn modes(model: &Model, fmax: f64) -> Vec<(f64, f64)> {
         .map(|r| {
             (
                 modes.frequency_hz[r],
-                model.damping.zeta(r - modes.rigid_count + 1),
+                model.damping().zeta(r - modes.rigid_count + 1),
             )
         })
         .collect()

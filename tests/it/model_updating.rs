@@ -124,7 +124,7 @@ fn shipped_specs_carry_the_memorandum_uncertainty() {
             ranger.joint_index(b).unwrap(),
         );
         ranger
-            .springs
+            .springs()
             .iter()
             .position(|s| (s.a, s.b) == (a, b))
             .unwrap()
@@ -160,7 +160,7 @@ mod updating {
     fn spring(model: &Model, a: u32, b: u32) -> usize {
         let (a, b) = (model.joint_index(a).unwrap(), model.joint_index(b).unwrap());
         model
-            .springs
+            .springs()
             .iter()
             .position(|s| (s.a, s.b) == (a, b) || (s.a, s.b) == (b, a))
             .unwrap()

@@ -58,7 +58,7 @@ fn lanczos_matches_the_dense_solve_on_a_2000_joint_tree() {
             (d - s).abs() / d.abs().max(f64::MIN_POSITIVE)
         );
     }
-    let mass: Vec<f64> = model.joints.iter().map(|j| j.mass_inertia).collect();
+    let mass: Vec<f64> = model.joints().iter().map(|j| j.mass_inertia).collect();
     let mismatch = shape_mismatch(&dense, &sparse, &mass, 14);
     assert!(mismatch < 1e-8, "shapes differ by {mismatch:e}");
     // Unit generalized mass and the sign rule, as the dense solve.
@@ -121,8 +121,8 @@ fn lanczos_finds_one_rigid_mode_per_part() {
 fn the_plan_agrees_with_the_general_dense_path_and_reuses_itself() {
     let model = model(&common::random_tree_spec(120, 11, 0.2));
     let mut plan = ModalPlan::new(&model).unwrap();
-    let mut k: Vec<f64> = model.springs.iter().map(|s| s.k).collect();
-    let mass: Vec<f64> = model.joints.iter().map(|j| j.mass_inertia).collect();
+    let mut k: Vec<f64> = model.springs().iter().map(|s| s.k).collect();
+    let mass: Vec<f64> = model.joints().iter().map(|j| j.mass_inertia).collect();
     for (round, factor) in [1.0, 1.3, 0.7].into_iter().enumerate() {
         k.iter_mut().enumerate().for_each(|(i, x)| {
             if i % 3 == round {
@@ -132,11 +132,9 @@ fn the_plan_agrees_with_the_general_dense_path_and_reuses_itself() {
         let planned = plan.solve(&k, &mass).unwrap().clone();
         // Oracle: the assembly path (dense mass, its own reduction), same values.
         let mut updated = model.clone();
-        updated
-            .springs
-            .iter_mut()
-            .zip(&k)
-            .for_each(|(s, &v)| s.k = v);
+        for (spring, &v) in k.iter().enumerate() {
+            updated.set_stiffness(spring, v).unwrap();
+        }
         let eigen = modal::solve_assembly(&Assembly::of(&updated), "oracle").unwrap();
         let largest = eigen.omega2.last().copied().unwrap();
         for (a, b) in planned.omega2.iter().zip(&eigen.omega2) {
@@ -202,7 +200,7 @@ fn divide_and_conquer_sizes_keep_lapack_residuals() {
     let modes = modal::solve(&model).unwrap();
     let n = model.len();
     let k = modal::assemble_stiffness(&model);
-    let mass: Vec<f64> = model.joints.iter().map(|j| j.mass_inertia).collect();
+    let mass: Vec<f64> = model.joints().iter().map(|j| j.mass_inertia).collect();
     let a = faer::Mat::from_fn(n, n, |i, j| k[(i, j)] / (mass[i] * mass[j]).sqrt());
     let a_norm = a.norm_l2();
     let mut residual: f64 = 0.0;

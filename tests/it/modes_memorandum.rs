@@ -14,9 +14,9 @@ fn load(name: &str) -> Model {
 #[test]
 fn ranger_final_reproduces_table_4_modes_1_to_6() {
     let model = load("ranger_final.toml");
-    assert_eq!((model.len(), model.springs.len()), (47, 46));
+    assert_eq!((model.len(), model.springs().len()), (47, 46));
     let modes = modal::solve(&model).unwrap();
-    let table = model.reference.as_ref().expect("Table 4 in the spec");
+    let table = model.reference().expect("Table 4 in the spec");
     let comparison = compare(&model, &modes, table);
     for row in &comparison.rows[..6] {
         let deviation = row.frequency_deviation_pct.unwrap();
@@ -56,7 +56,7 @@ fn ranger_final_frequencies_as_computed_independently() {
     }
     let comparison = {
         let model = load("ranger_final.toml");
-        compare(&model, &modes, model.reference.as_ref().unwrap())
+        compare(&model, &modes, model.reference().as_ref().unwrap())
     };
     assert!(comparison.rows[6..]
         .iter()
@@ -66,9 +66,9 @@ fn ranger_final_frequencies_as_computed_independently() {
 #[test]
 fn surveyor_final_reproduces_table_7_up_to_80_hz() {
     let model = load("surveyor_final.toml");
-    assert_eq!((model.len(), model.springs.len()), (66, 65));
+    assert_eq!((model.len(), model.springs().len()), (66, 65));
     let modes = modal::solve(&model).unwrap();
-    let comparison = compare(&model, &modes, model.reference.as_ref().unwrap());
+    let comparison = compare(&model, &modes, model.reference().as_ref().unwrap());
     let mut checked = 0;
     for row in comparison.rows.iter().filter(|r| r.reference_hz <= 80.0) {
         let computed = row.computed_hz.unwrap();
@@ -105,9 +105,13 @@ fn the_57_98_hz_mode_is_the_ninth_spacecraft_branch_alone() {
     let modes = modal::solve(&model).unwrap();
     // Branch 16-25 on a fixed base: ω² = k/J, with J = I25/g.
     let j25 = model.joint_index(25).unwrap();
-    let branch = model.springs.iter().find(|s| s.a.max(s.b) == j25).unwrap();
+    let branch = model
+        .springs()
+        .iter()
+        .find(|s| s.a.max(s.b) == j25)
+        .unwrap();
     let alone_hz =
-        (branch.k / model.joints[j25].mass_inertia).sqrt() / (2.0 * std::f64::consts::PI);
+        (branch.k / model.joints()[j25].mass_inertia).sqrt() / (2.0 * std::f64::consts::PI);
     assert!((alone_hz - 59.94).abs() < 0.01, "{alone_hz}");
     let r = (0..modes.len())
         .min_by(|&a, &b| {
@@ -217,7 +221,7 @@ fn ranger_in_si() -> String {
 fn si_spec_gives_the_same_frequencies() {
     let si =
         Model::from_spec_str(&ranger_in_si(), "ranger_si.toml", LoadOptions::default()).unwrap();
-    assert_eq!(si.units.system, beco::units::System::Si);
+    assert_eq!(si.units().system, beco::units::System::Si);
     let inch_pound = modal::solve(&load("ranger_final.toml")).unwrap();
     let metric = modal::solve(&si).unwrap();
     for r in 0..inch_pound.len() {

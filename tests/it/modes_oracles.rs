@@ -79,7 +79,7 @@ fn three_joint_chain_closed_form() {
 fn residual_and_orthogonality(model: &Model, modes: &Modes) -> (f64, f64) {
     let k = assemble_stiffness(model);
     let n = model.len();
-    let mass: Vec<f64> = model.joints.iter().map(|j| j.mass_inertia).collect();
+    let mass: Vec<f64> = model.joints().iter().map(|j| j.mass_inertia).collect();
     let k_norm = k.norm_l2();
     let mut residual: f64 = 0.0;
     for r in 0..modes.len() {
@@ -109,7 +109,11 @@ fn random_trees_residual_and_orthogonality() {
     for (n, seed, massless) in [(30, 1, 0.0), (100, 2, 0.1), (300, 3, 0.2), (60, 4, 0.5)] {
         let model = model(&common::random_tree_spec(n, seed, massless));
         let modes = modal::solve(&model).unwrap();
-        let massive = model.joints.iter().filter(|j| j.mass_inertia > 0.0).count();
+        let massive = model
+            .joints()
+            .iter()
+            .filter(|j| j.mass_inertia > 0.0)
+            .count();
         assert_eq!(modes.len(), massive, "one mode per joint with inertia");
         assert_eq!(modes.rigid_count, 1);
         let (residual, orthogonality) = residual_and_orthogonality(&model, &modes);
@@ -138,17 +142,17 @@ struct Standard {
 fn nalgebra_standard(model: &Model) -> Standard {
     let n = model.len();
     let mut k = DMatrix::<f64>::zeros(n, n);
-    for s in &model.springs {
+    for s in model.springs() {
         k[(s.a, s.a)] += s.k;
         k[(s.b, s.b)] += s.k;
         k[(s.a, s.b)] -= s.k;
         k[(s.b, s.a)] -= s.k;
     }
     let m: Vec<usize> = (0..n)
-        .filter(|&i| model.joints[i].mass_inertia > 0.0)
+        .filter(|&i| model.joints()[i].mass_inertia > 0.0)
         .collect();
     let z: Vec<usize> = (0..n)
-        .filter(|&i| model.joints[i].mass_inertia == 0.0)
+        .filter(|&i| model.joints()[i].mass_inertia == 0.0)
         .collect();
     let pick = |rows: &[usize], cols: &[usize]| {
         DMatrix::from_fn(rows.len(), cols.len(), |i, j| k[(rows[i], cols[j])])
@@ -162,7 +166,7 @@ fn nalgebra_standard(model: &Model) -> Standard {
     }
     let d: Vec<f64> = m
         .iter()
-        .map(|&i| model.joints[i].mass_inertia.sqrt())
+        .map(|&i| model.joints()[i].mass_inertia.sqrt())
         .collect();
     let a = DMatrix::from_fn(m.len(), m.len(), |i, j| kc[(i, j)] / (d[i] * d[j]));
     Standard {

@@ -249,23 +249,24 @@ fn a_measured_non_diagonal_generalized_mass_is_re_orthogonalized() {
 fn branch_form_of_the_engines_is_the_final_model() {
     // Two Atlas engines combined into branches at joint 41 of the initial Ranger model
     // (without the engines) give the final model's joints 46, 47 and ΔW on joint 41.
-    let initial = Model::load(
-        common::spec_path("ranger_initial.toml"),
-        LoadOptions::default(),
-    )
-    .unwrap();
-    let mut bare = initial.clone();
-    bare.components.clear();
+    let path = common::spec_path("ranger_initial.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let (head, tail) = text.split_once("[[components]]").unwrap();
+    let reference = &tail[tail.find("[reference]").unwrap()..];
+    let origin = path.display().to_string();
+    let options = LoadOptions::default();
+    let mut bare = Model::from_spec_str(&format!("{head}{reference}"), &origin, options).unwrap();
+    assert!(bare.attached().is_empty());
     let engine = component("atlas_engine.toml");
     beco::synthesis::attach(&mut bare, &engine, 41, Form::Branches, 2, &[46, 47]).unwrap();
     let j41 = bare.joint_index(41).unwrap();
     assert!(
-        (bare.joints[j41].inertia - 0.79192e7).abs() / 0.79192e7 < 1e-3,
+        (bare.joints()[j41].inertia - 0.79192e7).abs() / 0.79192e7 < 1e-3,
         "{}",
-        bare.joints[j41].inertia
+        bare.joints()[j41].inertia
     );
     let j46 = bare.joint_index(46).unwrap();
-    assert!((bare.joints[j46].inertia - 0.4089e7).abs() / 0.4089e7 < 1e-3);
+    assert!((bare.joints()[j46].inertia - 0.4089e7).abs() / 0.4089e7 < 1e-3);
 }
 
 #[test]
@@ -275,9 +276,9 @@ fn ranger_initial_reproduces_table_3() {
         LoadOptions::default(),
     )
     .unwrap();
-    assert_eq!(model.components.len(), 2, "two separate engines");
+    assert_eq!(model.attached().len(), 2, "two separate engines");
     let modes = modal::solve(&model).unwrap();
-    let comparison = compare(&model, &modes, model.reference.as_ref().unwrap());
+    let comparison = compare(&model, &modes, model.reference().as_ref().unwrap());
     assert_eq!(comparison.rows.len(), 10);
     for row in &comparison.rows {
         let d = row.frequency_deviation_pct.unwrap();
@@ -438,16 +439,16 @@ fn tune_places_the_spacecraft_mode() {
     )
     .unwrap();
     let s = model
-        .springs
+        .springs()
         .iter()
-        .position(|s| (model.joints[s.a].id, model.joints[s.b].id) == (44, 45))
+        .position(|s| (model.joints()[s.a].id, model.joints()[s.b].id) == (44, 45))
         .unwrap();
     let (solved, updated) = tune::tune_model(&model, tune::Vary::Spring(s), 4, 66.4).unwrap();
     let check = modal::solve(&updated).unwrap();
     assert!((check.frequency_hz[4] - 66.4).abs() < 1e-8);
-    assert!((updated.springs[s].k - solved.value).abs() == 0.0);
+    assert!((updated.springs()[s].k - solved.value).abs() == 0.0);
     assert!(
-        solved.value < model.springs[s].k,
+        solved.value < model.springs()[s].k,
         "a lower frequency needs a softer spring"
     );
 }
