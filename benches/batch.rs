@@ -43,7 +43,8 @@ fn main() {
         &RecordOptions::default(),
         None,
     )
-    .unwrap();
+    .unwrap()
+    .inputs;
     let bytes: u64 = inputs
         .iter()
         .map(|i| std::fs::metadata(&i.path).unwrap().len())

@@ -156,7 +156,11 @@ pub fn run(args: Args) -> Result<()> {
     };
     let shard = choose_shard(args.shard.as_deref(), |name| std::env::var(name).ok())?;
     beco::io::check_output_folder(&args.out, &args.inputs)?;
-    let inputs = collect_inputs(&args.inputs, &defaults, Some(&args.out))?;
+    let collected = collect_inputs(&args.inputs, &defaults, Some(&args.out))?;
+    if let Some(note) = batch::links_not_followed_note(&collected.links_not_followed) {
+        eprintln!("beco: {note}");
+    }
+    let inputs = collected.inputs;
     let batch = std::sync::Arc::new(Batch::new(&model, target.as_ref(), options)?);
     let selected = match shard {
         Some((k, n)) => batch::select_shard(&inputs, k, n).len(),

@@ -3,7 +3,7 @@
 
 use super::UsageError;
 use anyhow::{Context, Result};
-use beco::pipeline::batch::record_files;
+use beco::pipeline::batch::{links_not_followed_note, record_files};
 use beco::pipeline::monte_carlo::{self, ChainDistributions, ChainSpread};
 use beco::pipeline::qualify::{self, DerivationOptions, FlightChain, SpectrumOptions};
 use beco::pipeline::report::{self, RunInputs};
@@ -88,6 +88,9 @@ pub fn run(args: Args) -> Result<()> {
     let unreadable_count = found.unreadable.len();
     for (path, why) in &found.unreadable {
         eprintln!("beco: {}: cannot be read, left out: {why}", path.display());
+    }
+    if let Some(note) = links_not_followed_note(&found.links_not_followed) {
+        eprintln!("beco: {note}");
     }
     if paths.is_empty() {
         return Err(UsageError(format!(

@@ -43,8 +43,8 @@ pub mod stale;
 mod summary;
 
 pub use inputs::{
-    absolute, collect_inputs, is_manifest, parse_map, parse_shard, read_manifest, record_files,
-    select_shard, shard_of, Input, RecordOptions,
+    absolute, collect_inputs, is_manifest, links_not_followed_note, parse_map, parse_shard,
+    read_manifest, record_files, select_shard, shard_of, Collected, Input, RecordOptions,
 };
 pub use summary::{
     merge, Counts, RecordRow, ShardInfo, SpecInfo, SrsInfo, Status, Summary, SUMMARY_CSV,

@@ -343,6 +343,78 @@ fn d10_symlink_loops_and_second_paths_count_each_flight_once() {
     );
 }
 
+/// A symlink to the folder that holds it or to one above it is not entered, and the
+/// run says so once; a symlink to another folder is still followed. (Before: `up ->
+/// ..` walked the folder around the records, here a sixth flight `decoy.mcap`.)
+#[cfg(unix)]
+#[test]
+fn d10_a_symlink_to_an_ancestor_folder_is_not_entered_and_is_named_once() {
+    use std::os::unix::fs::symlink;
+    let (dir, recs) = records_folder("d10-up");
+    fs::copy(recs.join("ranger_vi.mcap"), dir.join("decoy.mcap")).unwrap();
+    fs::create_dir(dir.join("other")).unwrap();
+    fs::copy(
+        recs.join("ranger_vii.mcap"),
+        dir.join("other/vii_copy.mcap"),
+    )
+    .unwrap();
+    symlink("..", recs.join("up")).unwrap();
+    symlink(".", recs.join("self")).unwrap();
+    symlink("../other", recs.join("other")).unwrap();
+    let said_once = |output: &Output| {
+        let message = stderr(output);
+        assert_eq!(message.matches("not followed").count(), 1, "{message}");
+        assert!(
+            message.contains("2 symlink(s) to the folder that holds them or to one above it")
+                && message.contains("recs/self -> .")
+                && message.contains("recs/up -> .."),
+            "{message}"
+        );
+    };
+    let out = dir.join("q");
+    let output = within(
+        command(&[
+            "qualify",
+            path_str(&recs),
+            "--plots",
+            "none",
+            "--out",
+            path_str(&out),
+        ]),
+        60,
+    );
+    assert_eq!(code(&output), 0, "{}", stderr(&output));
+    said_once(&output);
+    let summary: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(
+        summary["flights"].as_array().map(Vec::len),
+        Some(5),
+        "{summary}"
+    );
+    let out = dir.join("b");
+    let output = within(
+        command(&[
+            "batch",
+            path_str(&recs),
+            "--spec",
+            SPEC,
+            "--out",
+            path_str(&out),
+        ]),
+        60,
+    );
+    assert_eq!(code(&output), 0, "{}", stderr(&output));
+    said_once(&output);
+    let summary = fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert_eq!(summary.lines().count(), 6, "{summary}");
+    assert!(
+        summary.contains("other/vii_copy.mcap") && !summary.contains("decoy"),
+        "{summary}"
+    );
+    fs::remove_dir_all(&dir).unwrap();
+}
+
 /// A command run as the unprivileged user `nobody` when the tests run as root (as CI
 /// does), so that a folder without read permission is unreadable to it.
 #[cfg(unix)]

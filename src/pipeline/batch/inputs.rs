@@ -58,17 +58,18 @@ pub fn is_manifest(path: &Path) -> bool {
 
 /// The records of `inputs`: files as given; directories searched recursively for
 /// `.mcap`, `.wav` and `.csv` files (hidden entries and `exclude`, the output folder,
-/// skipped; symlinks followed, but no folder entered twice and no file counted twice,
-/// by device and inode); manifests read (their paths relative to the manifest's
-/// folder). Every record starts from `defaults`, which a manifest row overrides.
-/// Sorted by key, the same file given twice (or reached by two paths) kept once. A
-/// folder under the inputs that cannot be read becomes an input whose
-/// [`Input::unreadable`] says why (its records cannot be known; the batch reports it).
+/// skipped; symlinks followed, but no folder entered twice, no file counted twice, by
+/// device and inode, and no symlink to the folder that holds it or one above it
+/// entered); manifests read (their paths relative to the manifest's folder). Every
+/// record starts from `defaults`, which a manifest row overrides. Sorted by key, the
+/// same file given twice (or reached by two paths) kept once. A folder under the
+/// inputs that cannot be read becomes an input whose [`Input::unreadable`] says why
+/// (its records cannot be known; the batch reports it).
 pub fn collect_inputs(
     inputs: &[PathBuf],
     defaults: &RecordOptions,
     exclude: Option<&Path>,
-) -> Result<Vec<Input>, BatchError> {
+) -> Result<Collected, BatchError> {
     let mut walker = Walker::new(exclude);
     let mut found: Vec<(PathBuf, RecordOptions, Option<String>)> = Vec::new();
     for input in inputs {
@@ -89,6 +90,7 @@ pub fn collect_inputs(
         }
     }
     let unreadable = std::mem::take(&mut walker.found.unreadable);
+    let links_not_followed = std::mem::take(&mut walker.found.links_not_followed);
     if found.is_empty() {
         return Err(BatchError::Usage(nothing_found(&unreadable)));
     }
@@ -132,7 +134,19 @@ pub fn collect_inputs(
             }
         }
     }
-    Ok(unique)
+    Ok(Collected {
+        inputs: unique,
+        links_not_followed,
+    })
+}
+
+/// What [`collect_inputs`] found: the records, and the symlinks it did not enter.
+#[derive(Debug)]
+pub struct Collected {
+    pub inputs: Vec<Input>,
+    /// Symlinks to the folder that holds them or to one above it (see
+    /// [`links_not_followed_note`]).
+    pub links_not_followed: Vec<PathBuf>,
 }
 
 /// What a walk of the inputs found.
@@ -142,12 +156,42 @@ pub struct Found {
     pub files: Vec<PathBuf>,
     /// Folders (or entries) under the inputs that could not be read, with why.
     pub unreadable: Vec<(PathBuf, String)>,
+    /// Symlinks to the folder that holds them or to one above it, not entered: they
+    /// would walk that folder again or lead out of the inputs (`up -> ..` walks the
+    /// whole tree around them, output folders included).
+    pub links_not_followed: Vec<PathBuf>,
+}
+
+/// The one line that says which symlinks the walk did not enter, if any.
+pub fn links_not_followed_note(links: &[PathBuf]) -> Option<String> {
+    const SHOWN: usize = 3;
+    if links.is_empty() {
+        return None;
+    }
+    let mut named: Vec<String> = links
+        .iter()
+        .take(SHOWN)
+        .map(|link| match fs::read_link(link) {
+            Ok(target) => format!("{} -> {}", link.display(), target.display()),
+            Err(_) => link.display().to_string(),
+        })
+        .collect();
+    if links.len() > SHOWN {
+        named.push(format!("and {} more", links.len() - SHOWN));
+    }
+    Some(format!(
+        "not followed: {} symlink(s) to the folder that holds them or to one above it, \
+         which would walk it again or leave the inputs: {}",
+        links.len(),
+        named.join(", ")
+    ))
 }
 
 /// The record files of `inputs`: files as given, folders searched recursively (hidden
 /// entries and `exclude`, an output folder, skipped; symlinks followed, no folder
-/// entered twice and no file counted twice, by device and inode), each folder's in
-/// name order; and the folders under them that could not be read.
+/// entered twice and no file counted twice, by device and inode, no symlink to the
+/// folder that holds it or to one above it entered), each folder's in name order; the
+/// folders under them that could not be read, and the symlinks not entered.
 pub fn record_files(inputs: &[PathBuf], exclude: Option<&Path>) -> Result<Found, BatchError> {
     let mut walker = Walker::new(exclude);
     for input in inputs {
@@ -237,9 +281,13 @@ impl Walker {
                 .is_some_and(|n| n.to_string_lossy().starts_with('.'))
         });
         paths.sort();
+        let here = fs::canonicalize(dir).ok();
         for path in paths {
             let is_record = RecordFormat::from_path(&path).is_some();
             match fs::metadata(&path) {
+                Ok(m) if m.is_dir() && leads_up(&path, here.as_deref()) => {
+                    self.found.links_not_followed.push(path)
+                }
                 Ok(m) if m.is_dir() => self.dir(&path),
                 Ok(m) if is_record && !m.is_file() => self
                     .found
@@ -251,6 +299,13 @@ impl Walker {
             }
         }
     }
+}
+
+/// Whether `path` is a symlink to `here` (the folder that holds it, canonical) or to
+/// a folder above it.
+fn leads_up(path: &Path, here: Option<&Path>) -> bool {
+    let is_link = fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_symlink());
+    is_link && here.is_some_and(|here| fs::canonicalize(path).is_ok_and(|to| here.starts_with(to)))
 }
 
 /// Reads a manifest: a CSV with a header; `path` (required, relative to the manifest's
