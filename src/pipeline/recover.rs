@@ -552,7 +552,7 @@ impl Recoverer {
             onset_source,
             detected_onset_ns,
             metadata_onset_ns,
-            warnings,
+            mut warnings,
         } = self.prepare_record(record)?;
         let m = times_ns.len();
         let pre = self.preprocessing;
@@ -561,6 +561,18 @@ impl Recoverer {
             Some(noise) => plan.run_expected(&views, m, self.options.lambda, noise)?,
             None => plan.run_outputs(&views, m, self.options.lambda, None)?,
         };
+        let units = self.model.units().system;
+        if expected_noise.is_none() {
+            // The noise through the filter lies in the band: 2 values a bin are free.
+            let per_sample = (2 * plan.band_bins().len()) as f64 / plan.len() as f64;
+            warnings.extend(peak_lift_warning(
+                &deconvolution.forcing,
+                deconvolution.forcing_std,
+                per_sample.min(1.0),
+                dt_s,
+                units.torque_display(),
+            ));
+        }
         let recovered = outputs
             .into_iter()
             .enumerate()
@@ -585,7 +597,7 @@ impl Recoverer {
             input_joint: self.model.joints()[self.input].id,
             outputs: recovered,
             torque: deconvolution.forcing.clone(),
-            units: self.model.units().system,
+            units,
             times_ns,
             padded_len: plan.len(),
             deconvolution,
@@ -906,6 +918,54 @@ impl Recoverer {
             })
     }
 }
+
+/// When noise may have made the torque's peak: the peak of a noisy torque is the
+/// largest of the noise values that lie near it, and the largest of `n` independent
+/// normal values of deviation σ exceeds their mean by about σ·√(2 ln n). Where the
+/// torque stays within that of its peak for long (a steady torque held to the end
+/// of a record whose noise is amplified, as by heavy damping), `n` is large and the
+/// peak is too high by several σ: a warning says by how much, and the torque's mean
+/// there. `independent_per_sample` is the noise's independent values per sample
+/// (its bandwidth over the Nyquist frequency); σ is the torque's 1σ band. `None`
+/// when the lift is under 2σ or under 5 % of the peak.
+fn peak_lift_warning(
+    torque: &[f64],
+    sigma: f64,
+    independent_per_sample: f64,
+    dt_s: f64,
+    unit: &str,
+) -> Option<String> {
+    let lift_of = |n: f64| sigma * (2.0 * n.max(1.0).ln()).sqrt();
+    let &peak = torque.iter().max_by(|a, b| a.abs().total_cmp(&b.abs()))?;
+    let sign = peak.signum();
+    // Near the peak: within twice the lift that the whole record's noise could give.
+    let window = 2.0 * lift_of(independent_per_sample * torque.len() as f64);
+    let near: Vec<f64> = torque
+        .iter()
+        .map(|v| sign * v)
+        .filter(|v| *v >= peak.abs() - window)
+        .collect();
+    let independent = independent_per_sample * near.len() as f64;
+    let lift = lift_of(independent);
+    if !lift.is_finite() || lift < 2.0 * sigma || lift < PEAK_LIFT_FRACTION * peak.abs() {
+        return None;
+    }
+    let mean = sign * near.iter().sum::<f64>() / near.len() as f64;
+    Some(format!(
+        "the torque's peak {peak:.0} {unit} lies among about {independent:.0} independent noise \
+         values within {window:.0} {unit} of it ({:.2} s of the record): noise alone lifts the \
+         largest of so many by about {lift:.0} {unit} ({:.1}× the 1σ band of {sigma:.0} {unit}), \
+         so the peak is likely that much too large in magnitude; the torque averages \
+         {mean:.0} {unit} there",
+        near.len() as f64 * dt_s,
+        lift / sigma,
+    ))
+}
+
+/// The share of the peak below which the noise's lift of the peak is not warned about.
+/// (The shipped flights' peaks are lifted by about 2.5 %, 3.4σ: ranger_vi's 9,855
+/// in·lb against a truth of 9,677.)
+const PEAK_LIFT_FRACTION: f64 = 0.05;
 
 /// Most of the Nyquist frequency a recovered band may reach: the spectrum's top quarter
 /// is kept to estimate the noise from.
@@ -1777,5 +1837,60 @@ mod tests {
             "{:?}",
             fit.warnings
         );
+    }
+
+    /// White normal noise of deviation `sigma` (seeded) on `truth`.
+    fn noisy(truth: &[f64], sigma: f64, seed: u64) -> Vec<f64> {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution as _, StandardNormal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        truth
+            .iter()
+            .map(|t| {
+                let z: f64 = StandardNormal.sample(&mut rng);
+                t + sigma * z
+            })
+            .collect()
+    }
+
+    /// Oracle: a steady torque of −10,000 held for 20,000 samples under white noise of
+    /// σ = 400. The largest of 20,000 normal values is about 3.9σ (√(2 ln n) = 4.45σ
+    /// bounds it), so the peak is ~1,600 too large: warned, with the lift and the level.
+    #[test]
+    fn a_steady_torque_under_noise_warns_that_its_peak_is_lifted() {
+        for seed in 1..=3 {
+            let torque = noisy(&vec![-10_000.0; 20_000], 400.0, seed);
+            let peak = torque.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+            let warning = peak_lift_warning(&torque, 400.0, 1.0, 1e-3, "in·lb")
+                .expect("a lifted peak is warned about");
+            let number_after = |words: &str| -> f64 {
+                let at = warning.find(words).unwrap() + words.len();
+                let rest = &warning[at..];
+                rest[..rest.find(' ').unwrap()].parse().unwrap()
+            };
+            let lift = number_after("largest of so many by about ");
+            let lifted = peak - 10_000.0;
+            assert!(
+                lifted > 0.7 * lift && lifted < 1.1 * lift,
+                "seed {seed}: lifted {lifted} against {lift}: {warning}"
+            );
+            let mean = number_after("the torque averages ");
+            assert!((mean + 10_000.0).abs() < 20.0, "seed {seed}: {warning}");
+        }
+    }
+
+    /// A short pulse under the same noise: only a few values lie near its peak, the
+    /// lift is under 2σ and nothing is said; nor for a quiet record's steady torque.
+    #[test]
+    fn a_pulse_or_a_quiet_record_has_no_lift_warning() {
+        let pulse: Vec<f64> = (0..20_000)
+            .map(|k| 10_000.0 * (1.0 - (k as f64 - 5_000.0).abs() / 5.0).max(0.0))
+            .collect();
+        assert_eq!(
+            peak_lift_warning(&noisy(&pulse, 400.0, 4), 400.0, 1.0, 1e-3, "in·lb"),
+            None
+        );
+        let steady = noisy(&vec![12_600.0; 20_000], 4.5, 5);
+        assert_eq!(peak_lift_warning(&steady, 4.5, 1.0, 1e-3, "in·lb"), None);
     }
 }

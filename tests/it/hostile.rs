@@ -1462,3 +1462,65 @@ fn d2_a_megahertz_record_is_deconvolved_within_4_gib() {
     );
     fs::remove_dir_all(&dir).unwrap();
 }
+
+/// D1's ζ = 0.5 on a 7 s record: the torque's noise band is 4 % of the steady torque
+/// held to the record's end, and its peak, the largest of ~2,600 independent noise
+/// values, was 3.9σ (17 %) above the truth with no warning. Now the run says by how
+/// much noise lifts the peak, and the torque's level there, which is the truth's.
+#[test]
+fn d1_a_heavily_damped_records_noisy_peak_is_warned_about_with_the_level() {
+    let dir = fresh_dir("d1-zeta");
+    let spec = edited_spec(&dir, "z05.toml", |text| {
+        text.replace("default_zeta = 0.01", "default_zeta = 0.5")
+    });
+    // Another vehicle, and another damping, than the interpreting model's.
+    let perturbed = fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("specs/test_vehicles/ranger_perturbed.toml"),
+    )
+    .unwrap()
+    .replace("default_zeta = 0.02", "default_zeta = 0.6");
+    let vehicle = dir.join("vehicle.toml");
+    fs::write(&vehicle, perturbed).unwrap();
+    let record = dir.join("r.csv");
+    let synth = beco(&[
+        "synth",
+        path_str(&vehicle),
+        "--duration",
+        "7",
+        "--seed",
+        "3",
+        "--out",
+        path_str(&record),
+    ]);
+    assert_eq!(code(&synth), 0, "{}", stderr(&synth));
+    let truth = column_peak(&record, "truth_torque_in_lb");
+    let output = beco_limited(
+        &[
+            "deconvolve",
+            path_str(&record),
+            "--spec",
+            path_str(&spec),
+            "--format",
+            "json",
+        ],
+        LIMIT,
+    );
+    assert_eq!(code(&output), 0, "{}", stderr(&output));
+    let row: serde_json::Value = serde_json::from_str(&stdout(&output)).unwrap();
+    let peak = row["torque_peak_in_lb"].as_f64().unwrap();
+    let message = stderr(&output);
+    let number_after = |words: &str| -> f64 {
+        let at = message.find(words).unwrap_or_else(|| panic!("{message}")) + words.len();
+        let rest = &message[at..];
+        rest[..rest.find(' ').unwrap()].parse().unwrap()
+    };
+    let lift = number_after("noise alone lifts the largest of so many by about ");
+    let level = number_after("the torque averages ").abs();
+    // 12,267 with a lift of 1,643 in·lb, level 10,460, against a truth of 10,492.
+    assert!(peak / truth > 1.1, "peak {peak} against the truth {truth}");
+    assert!(
+        ((peak - lift) / truth - 1.0).abs() < 0.05 && (level / truth - 1.0).abs() < 0.02,
+        "peak {peak}, lift {lift}, level {level} against the truth {truth}: {message}"
+    );
+    fs::remove_dir_all(&dir).unwrap();
+}
