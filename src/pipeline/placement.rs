@@ -19,8 +19,8 @@
 //! spectrum plus `(H_vehicle − H_model)·T̃` (`T̃` the BECO torque held at its last value
 //! and rolled off as a record's end is continued, `H_vehicle` from the vehicle's modes
 //! through [`Frf::eval_factored`]); λ is chosen by the same criterion on those bins
-//! (GCV: a golden-section search from the model's λ at that place,
-//! [`DeconvolutionPlan::expected_in_band`]) with the residual outside the band and the
+//! (GCV: the nearest minimum downhill from the model's λ at that place,
+//! [`InBand::expected`]) with the residual outside the band and the
 //! noise level of the model's record; the error is summed over the recorded samples
 //! from one short inverse transform of the band (every `step`-th sample, the band's
 //! top at most 0.4 of that rate, so the squared error aliases nothing). The nominal figures, the sets and the flown
@@ -37,7 +37,7 @@ use crate::flight::{Channel, FlightMetadata, FlightRecord};
 use crate::modal::{self, ModalPlan, Modes};
 use crate::model::{JointId, Model, Sensor, SensorKind};
 use crate::response::{Frf, Output, SpringRef, TransientPlan, Truncation};
-use crate::signal::deconvolve::{BandForcing, DeconvolutionPlan, Lambda};
+use crate::signal::deconvolve::{BandForcing, DeconvolutionPlan, InBand, Lambda};
 use crate::signal::{band_limited_step, RealFft};
 use crate::units::TorqueUnit;
 use crate::update::Distribution;
@@ -304,14 +304,15 @@ struct BandForm {
 /// One place's one-output plan and the model's record there, on the plan's bins.
 struct BandPlace {
     plan: DeconvolutionPlan,
+    /// The plan's in-band problem with the residual outside the band and the noise
+    /// level of the model's record.
+    problem: InBand,
     /// Per in-band bin of `plan`, its index in [`BandForm::frequency_hz`].
     at: Vec<usize>,
     /// The model's prepared record's spectrum, and the model's FRF.
     data: Vec<c64>,
     model_frf: Vec<c64>,
-    /// The residual outside the band, the noise level and the λ of the model's record.
-    outside: f64,
-    noise_rms: f64,
+    /// The λ of the model's record.
     lambda_relative: f64,
 }
 
@@ -479,12 +480,9 @@ impl Predictor {
                     .zip(place.data.iter().zip(&place.model_frf))
                     .map(|(&i, (x, h0))| x + (h[i] - h0) * band.torque[i])
                     .collect();
-                let forcing = place.plan.expected_in_band(
+                let forcing = place.problem.expected(
                     &data,
-                    place.outside,
-                    band.recorded,
                     self.options.lambda,
-                    place.noise_rms,
                     Some(place.lambda_relative),
                 )?;
                 Ok(band.error(place, &forcing))
@@ -669,8 +667,9 @@ impl BandForm {
                 let data: Vec<c64> = bins.iter().map(|&k| truth.spectra[c][k]).collect();
                 let noise_rms = truth.rms[c] / snr;
                 let outside = plan.outside_residual(&truth.spectra[c], m, noise_rms)?;
-                let lambda_relative = plan
-                    .expected_in_band(&data, outside, m, options.lambda, noise_rms, None)?
+                let problem = plan.in_band(outside, m, noise_rms)?;
+                let lambda_relative = problem
+                    .expected(&data, options.lambda, None)?
                     .lambda_relative;
                 Ok(BandPlace {
                     at: bins
@@ -679,8 +678,7 @@ impl BandForm {
                         .collect(),
                     model_frf: bins.iter().map(|&k| plan.transfer()[k]).collect(),
                     data,
-                    outside,
-                    noise_rms,
+                    problem,
                     lambda_relative,
                     plan,
                 })

@@ -127,7 +127,7 @@ pub struct ExpectedForcing {
     pub lambda_relative: f64,
 }
 
-/// The forcing [`DeconvolutionPlan::expected_in_band`] expects.
+/// The forcing [`InBand::expected`] expects.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BandForcing {
     /// Its spectrum on the plan's in-band bins ([`DeconvolutionPlan::band_bins`]).
@@ -136,6 +136,83 @@ pub struct BandForcing {
     pub forcing_std: f64,
     /// λ in units of `max |H|²`.
     pub lambda_relative: f64,
+}
+
+/// A one-output plan's problem on its in-band bins for one record length, noise level
+/// and residual outside the band ([`DeconvolutionPlan::in_band`]).
+#[derive(Debug, Clone)]
+pub struct InBand {
+    recorded: usize,
+    /// `m σ²`, the noise's expected power in a bin.
+    noise_power: f64,
+    /// `H*` on the in-band bins.
+    h_conj: Vec<c64>,
+    power: Arc<[f64]>,
+    forcing_noise: Arc<[f64]>,
+    projected_noise: Arc<[f64]>,
+    noise_variance: f64,
+    len: f64,
+    scale: f64,
+    bin_weights: Arc<[f64]>,
+    fixed_residual: f64,
+}
+
+impl InBand {
+    /// The forcing expected from noise-free data given as its spectrum on the plan's
+    /// in-band bins ([`DeconvolutionPlan::band_bins`]), λ chosen by the same criterion
+    /// on the same expected data as [`DeconvolutionPlan::expected_forcing`] would; for
+    /// GCV, from `near` (relative λ: the nearest minimum downhill from there, by
+    /// Newton's method on ln GCV in ln λ with its exact derivatives) instead of the
+    /// whole grid. Returns the forcing's spectrum on the band bins.
+    pub fn expected(
+        &self,
+        band_spectrum: &[c64],
+        lambda: Lambda,
+        near: Option<f64>,
+    ) -> Result<BandForcing, SignalError> {
+        if band_spectrum.len() != self.h_conj.len() {
+            return Err(SignalError::Lengths(format!(
+                "{} in-band values for a plan of {} in-band bins",
+                band_spectrum.len(),
+                self.h_conj.len()
+            )));
+        }
+        if let Some(index) = band_spectrum
+            .iter()
+            .position(|a| !(a.re.is_finite() && a.im.is_finite()))
+        {
+            return Err(SignalError::NonFinite { index });
+        }
+        let combined = Combined {
+            cross: self
+                .h_conj
+                .iter()
+                .zip(band_spectrum)
+                .map(|(h, a)| h * a)
+                .collect(),
+            forcing_noise: self.forcing_noise.clone(),
+            projected_noise: self.projected_noise.clone(),
+            noise_variance: self.noise_variance,
+            data: SpectralData {
+                len: self.len,
+                power: self.power.clone(),
+                projected: band_spectrum
+                    .iter()
+                    .map(|a| a.norm_sqr() + self.noise_power)
+                    .collect(),
+                bin_weights: self.bin_weights.clone(),
+                fixed_residual: self.fixed_residual,
+                scale: self.scale,
+            },
+        };
+        let (filter, lambda_relative) = combined.filter(lambda, self.recorded, near);
+        let (spectrum, forcing_std) = combined.forcing(&filter, self.recorded);
+        Ok(BandForcing {
+            spectrum,
+            forcing_std,
+            lambda_relative,
+        })
+    }
 }
 
 /// What λ's choice makes of the outputs.
@@ -156,12 +233,14 @@ const GCV_GRID_POINTS: usize = 73;
 /// Half-width, in bins, of the running median that estimates the forcing's power for
 /// the Wiener weights.
 const WIENER_BINS: usize = 8;
-/// Half-width, in decades, of the GCV search [`DeconvolutionPlan::expected_in_band`]
-/// starts around a given λ.
-pub const NEAR_DECADES: f64 = 1.0;
-/// Golden-section steps of that search (its bracket shrinks by 0.618 each: to ±1 % in
-/// λ, where the error is flat to second order).
-const NEAR_STEPS: usize = 11;
+/// Largest step, in ln λ, of the GCV search from a given λ ([`InBand::expected`]): a
+/// quarter decade.
+const NEWTON_MAX_STEP: f64 = 0.25 * std::f64::consts::LN_10;
+/// That search stops at a step below this in ln λ (λ to 0.1 %, where the error is flat
+/// to second order).
+const NEWTON_TOLERANCE: f64 = 1e-3;
+/// At most this many GCV evaluations in that search.
+const NEWTON_ITERATIONS: usize = 60;
 const LAMBDA_MIN: f64 = 1e-16;
 const LAMBDA_MAX: f64 = 1e2;
 
@@ -503,7 +582,7 @@ impl DeconvolutionPlan {
 
     /// The residual no λ changes (outside the band) of one output's noise-free half
     /// spectrum ([`Self::spectrum`]) expected with white noise of `noise_rms`: what
-    /// [`Self::expected_in_band`] is given beside the in-band data.
+    /// [`Self::in_band`] is given beside the in-band data.
     pub fn outside_residual(
         &self,
         spectrum: &[c64],
@@ -522,69 +601,40 @@ impl DeconvolutionPlan {
         Ok(combined.data.fixed_residual)
     }
 
-    /// [`Self::expected_forcing`] of a one-output plan posed on the in-band bins alone:
-    /// the noise-free data is given as its spectrum on [`Self::band_bins`] and the
-    /// residual outside the band ([`Self::outside_residual`], which no λ changes), so no
-    /// record is transformed. λ is chosen by the same criterion on the same expected
-    /// data; for GCV, `near` (relative λ) starts the search (golden section in log λ
-    /// over ±[`NEAR_DECADES`] decades, moved on while the minimum sits at an end)
-    /// instead of the whole grid. Returns the forcing's spectrum on the band bins.
-    pub fn expected_in_band(
+    /// [`Self::expected_forcing`] of a one-output plan posed on the in-band bins alone,
+    /// for records of `recorded` samples with white noise of `noise_rms` and the
+    /// residual `outside_residual` outside the band ([`Self::outside_residual`], which
+    /// no λ changes): what does not change with the in-band data, planned once for many
+    /// records' ([`InBand::expected`]), so no record is transformed.
+    pub fn in_band(
         &self,
-        band_spectrum: &[c64],
         outside_residual: f64,
         recorded: usize,
-        lambda: Lambda,
         noise_rms: f64,
-        near: Option<f64>,
-    ) -> Result<BandForcing, SignalError> {
+    ) -> Result<InBand, SignalError> {
         self.check_single(recorded, noise_rms)?;
-        if band_spectrum.len() != self.band_bins.len() {
-            return Err(SignalError::Lengths(format!(
-                "{} in-band values for a plan of {} in-band bins",
-                band_spectrum.len(),
-                self.band_bins.len()
-            )));
+        if !(outside_residual.is_finite() && outside_residual >= 0.0) {
+            return Err(SignalError::Value {
+                what: "the residual outside the band".into(),
+                value: outside_residual,
+                requirement: "finite and not negative",
+            });
         }
-        if let Some(index) = band_spectrum
-            .iter()
-            .position(|a| !(a.re.is_finite() && a.im.is_finite()))
-        {
-            return Err(SignalError::NonFinite { index });
-        }
-        let m = recorded as f64;
-        let noise_power = m * noise_rms * noise_rms;
+        let noise_power = recorded as f64 * noise_rms * noise_rms;
         let h = &self.h[0];
-        let power: Vec<f64> = self.band_bins.iter().map(|&k| h[k].norm_sqr()).collect();
-        let data = SpectralData {
+        let power: Arc<[f64]> = self.band_bins.iter().map(|&k| h[k].norm_sqr()).collect();
+        Ok(InBand {
+            recorded,
+            noise_power,
+            h_conj: self.band_bins.iter().map(|&k| h[k].conj()).collect(),
+            forcing_noise: power.iter().map(|p| noise_power * p).collect(),
+            projected_noise: vec![noise_power; power.len()].into(),
+            noise_variance: noise_rms * noise_rms,
             len: self.len() as f64,
             scale: power.iter().copied().fold(0.0, f64::max),
-            projected: band_spectrum
-                .iter()
-                .map(|a| a.norm_sqr() + noise_power)
-                .collect(),
             bin_weights: self.band_bins.iter().map(|&k| self.weights[k]).collect(),
             fixed_residual: outside_residual,
             power,
-        };
-        let combined = Combined {
-            cross: self
-                .band_bins
-                .iter()
-                .zip(band_spectrum)
-                .map(|(&k, a)| h[k].conj() * a)
-                .collect(),
-            forcing_noise: data.power.iter().map(|p| noise_power * p).collect(),
-            projected_noise: vec![noise_power; data.power.len()],
-            noise_variance: noise_rms * noise_rms,
-            data,
-        };
-        let (filter, lambda_relative) = combined.filter(lambda, recorded, near);
-        let (spectrum, forcing_std) = combined.forcing(&filter, recorded);
-        Ok(BandForcing {
-            spectrum,
-            forcing_std,
-            lambda_relative,
         })
     }
 
@@ -762,9 +812,9 @@ fn output_weights(sigmas: &[f64]) -> Vec<f64> {
 struct Combined {
     cross: Vec<c64>,
     /// `m Σ w² |H|² σ²` per in-band bin: the noise power of `B`.
-    forcing_noise: Vec<f64>,
+    forcing_noise: Arc<[f64]>,
     /// The noise power of the projected data `|B|²/P`: `forcing_noise / P`.
-    projected_noise: Vec<f64>,
+    projected_noise: Arc<[f64]>,
     /// `Σ w² σ²`: the noise variance of the weighted combination `Σ w a`.
     noise_variance: f64,
     data: SpectralData,
@@ -853,14 +903,14 @@ impl Combined {
         let scale = power.iter().copied().fold(0.0, f64::max);
         Combined {
             cross,
-            forcing_noise,
-            projected_noise,
+            forcing_noise: forcing_noise.into(),
+            projected_noise: projected_noise.into(),
             noise_variance,
             data: SpectralData {
                 len: plan.len() as f64,
-                power,
+                power: power.into(),
                 projected,
-                bin_weights,
+                bin_weights: bin_weights.into(),
                 fixed_residual: fixed,
                 scale,
             },
@@ -924,6 +974,21 @@ impl pulp::WithSimd for Norms<'_> {
     }
 }
 
+/// [`SpectralData::gcv_sums`] compiled for the machine's widest vectors.
+struct GcvSums<'a> {
+    data: &'a SpectralData,
+    lambda: f64,
+}
+
+impl pulp::WithSimd for GcvSums<'_> {
+    type Output = [f64; 6];
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> [f64; 6] {
+        self.data.gcv_sums(self.lambda)
+    }
+}
+
 /// The λ criteria on the in-band bins: `P = Σ w|H|²`, the projected data power
 /// `|B|²/P` (`|A|²` for one output), the bin weights, and the residual that no λ
 /// changes (outside the band). With several outputs the criteria judge the reduced
@@ -933,9 +998,9 @@ impl pulp::WithSimd for Norms<'_> {
 /// must not push λ up.
 struct SpectralData {
     len: f64,
-    power: Vec<f64>,
+    power: Arc<[f64]>,
     projected: Vec<f64>,
-    bin_weights: Vec<f64>,
+    bin_weights: Arc<[f64]>,
     fixed_residual: f64,
     /// `max P` over the band: λ is given relative to it.
     scale: f64,
@@ -1020,33 +1085,90 @@ impl SpectralData {
         .exp()
     }
 
-    /// The GCV minimum searched from `lambda`: golden section over ±[`NEAR_DECADES`]
-    /// decades in log λ, the bracket moved by its half-width while the minimum falls in
-    /// its outer tenth (at most 8 times, within the grid's range).
+    /// The GCV minimum searched from `lambda`: the nearest one downhill, by Newton's
+    /// method on ln GCV in ln λ (its exact derivatives, [`Self::gcv_log_derivatives`]),
+    /// each step at most [`NEWTON_MAX_STEP`], halved while it does not lower GCV,
+    /// until a step is below [`NEWTON_TOLERANCE`]; within the grid's range.
     fn minimize_gcv_near(&self, lambda: f64) -> f64 {
         let (floor, ceiling) = (
             (self.scale * LAMBDA_MIN).ln(),
             (self.scale * LAMBDA_MAX).ln(),
         );
-        let half = NEAR_DECADES * std::f64::consts::LN_10;
-        let mut centre = lambda.ln().clamp(floor + half, ceiling - half);
-        let mut best = centre;
-        for _ in 0..8 {
-            best = self.golden(centre - half, centre + half, NEAR_STEPS);
-            let at = (best - centre) / half;
-            let moved = if at < -0.9 {
-                (centre - half).max(floor + half)
-            } else if at > 0.9 {
-                (centre + half).min(ceiling - half)
+        let mut u = lambda.ln().clamp(floor, ceiling);
+        let mut at = self.gcv_log_derivatives(u.exp());
+        let mut limit = NEWTON_MAX_STEP;
+        for _ in 0..NEWTON_ITERATIONS {
+            let [_, slope, curvature] = at;
+            let newton = if curvature > 0.0 {
+                -slope / curvature
             } else {
-                break;
+                -slope.signum() * limit
             };
-            if moved == centre {
+            if !newton.is_finite() {
                 break;
             }
-            centre = moved;
+            let next = (u + newton.clamp(-limit, limit)).clamp(floor, ceiling);
+            if (next - u).abs() < NEWTON_TOLERANCE {
+                break;
+            }
+            let trial = self.gcv_log_derivatives(next.exp());
+            if trial[0] <= at[0] {
+                (u, at, limit) = (next, trial, NEWTON_MAX_STEP);
+            } else {
+                limit = 0.5 * (next - u).abs();
+            }
         }
-        best.exp()
+        u.exp()
+    }
+
+    /// ln GCV (up to a constant) and its first and second derivatives in ln λ, from
+    /// `R = r₀ + Σ w g² d`, `T = Σ w f` (`f = P/(P + λ)`, `g = 1 − f`, `dg/du = fg`,
+    /// `df/du = −fg` for `u = ln λ`): `ln GCV = ln R − 2 ln(n − T)`.
+    fn gcv_log_derivatives(&self, lambda: f64) -> [f64; 3] {
+        let [r, r1, r2, t, t1, t2] = pulp::Arch::new().dispatch(GcvSums { data: self, lambda });
+        let r = r + self.fixed_residual;
+        let free = self.len - t;
+        [
+            r.ln() - 2.0 * free.ln(),
+            r1 / r + 2.0 * t1 / free,
+            r2 / r - (r1 / r).powi(2) + 2.0 * t2 / free + 2.0 * (t1 / free).powi(2),
+        ]
+    }
+
+    /// The sums of [`Self::gcv_log_derivatives`]: `Σ w g² d` and its two derivatives
+    /// in ln λ, `Σ w f` and its two, lane by lane so that the loop vectorizes.
+    #[inline(always)]
+    fn gcv_sums(&self, lambda: f64) -> [f64; 6] {
+        const LANES: usize = 4;
+        let mut sums = [[0.0; LANES]; 6];
+        let mut add = |lane: usize, p: f64, d: f64, w: f64| {
+            let inverse = 1.0 / (p + lambda);
+            let f = p * inverse;
+            let g = lambda * inverse;
+            let residual = w * g * g * d;
+            let trace = w * f;
+            sums[0][lane] += residual;
+            sums[1][lane] += 2.0 * residual * f;
+            sums[2][lane] += 2.0 * residual * f * (2.0 * f - g);
+            sums[3][lane] += trace;
+            sums[4][lane] -= trace * g;
+            sums[5][lane] += trace * g * (g - f);
+        };
+        let chunks = self.power.len() / LANES * LANES;
+        for start in (0..chunks).step_by(LANES) {
+            let (p, d, w) = (
+                &self.power[start..start + LANES],
+                &self.projected[start..start + LANES],
+                &self.bin_weights[start..start + LANES],
+            );
+            for lane in 0..LANES {
+                add(lane, p[lane], d[lane], w[lane]);
+            }
+        }
+        for j in chunks..self.power.len() {
+            add(0, self.power[j], self.projected[j], self.bin_weights[j]);
+        }
+        sums.map(|lanes| lanes.iter().sum::<f64>())
     }
 
     /// Golden-section search of GCV over `a..b` in log λ, `steps` steps; the middle of
@@ -1202,4 +1324,84 @@ pub fn time_domain_inverse(impulse: &[f64], measured: &[f64]) -> Vec<f64> {
         forcing.push((measured[n] - convolved) / h0);
     }
     forcing
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A band of `|H|²` over eight decades, data `P·|T|² + noise` with `|T|²` falling
+    /// off, and a residual outside the band.
+    fn data() -> SpectralData {
+        let bins = 2001;
+        let power: Vec<f64> = (0..bins)
+            .map(|j| {
+                10f64.powf(-8.0 * j as f64 / bins as f64) * (1.0 + 0.5 * (0.05 * j as f64).sin())
+            })
+            .collect();
+        let projected = power
+            .iter()
+            .enumerate()
+            .map(|(j, p)| p / (1.0 + 1e-3 * j as f64).powi(4) + 1e-6)
+            .collect();
+        SpectralData {
+            len: 16_000.0,
+            scale: power.iter().copied().fold(0.0, f64::max),
+            bin_weights: (0..bins).map(|j| if j == 0 { 1.0 } else { 2.0 }).collect(),
+            fixed_residual: 5e-3,
+            power: power.into(),
+            projected,
+        }
+    }
+
+    /// The derivatives against central differences of [`SpectralData::gcv`].
+    #[test]
+    fn gcv_log_derivatives_are_those_of_the_gcv() {
+        let data = data();
+        let h = 1e-4;
+        for lambda in [1e-9, 1e-7, 1e-5, 1e-3] {
+            let g = |u: f64| data.gcv(u.exp()).ln();
+            let u = f64::ln(lambda);
+            let [value, slope, curvature] = data.gcv_log_derivatives(lambda);
+            let shift = g(u) - value;
+            let slope_fd = (g(u + h) - g(u - h)) / (2.0 * h);
+            let curvature_fd = (g(u + h) - 2.0 * g(u) + g(u - h)) / (h * h);
+            assert!(
+                (g(u + 0.3) - data.gcv_log_derivatives((u + 0.3).exp())[0] - shift).abs() < 1e-12
+            );
+            assert!(
+                (slope - slope_fd).abs() < 1e-6 * (1.0 + slope.abs()),
+                "{lambda}: {slope} against {slope_fd}"
+            );
+            assert!(
+                (curvature - curvature_fd).abs() < 1e-4 * (1.0 + curvature.abs()),
+                "{lambda}: {curvature} against {curvature_fd}"
+            );
+        }
+    }
+
+    /// From a decade either side, the search lands on the minimum of a dense scan.
+    #[test]
+    fn the_gcv_search_from_a_start_finds_the_scanned_minimum() {
+        let data = data();
+        let scan: Vec<f64> = (0..=40_000)
+            .map(|i| (data.scale * 1e-12 * 10f64.powf(10.0 * i as f64 / 40_000.0)).ln())
+            .collect();
+        let best = scan
+            .iter()
+            .copied()
+            .min_by(|a, b| data.gcv(a.exp()).total_cmp(&data.gcv(b.exp())))
+            .unwrap();
+        assert!(
+            best > scan[0] && best < scan[scan.len() - 1],
+            "the scan brackets it"
+        );
+        for start in [best - 2.3, best - 0.5, best, best + 0.7, best + 2.3] {
+            let found = data.minimize_gcv_near(start.exp()).ln();
+            assert!(
+                (found - best).abs() < 2e-3,
+                "from {start}: {found} against {best}"
+            );
+        }
+    }
 }
