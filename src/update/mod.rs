@@ -12,7 +12,9 @@
 //! all used, each with its own σ.
 //!
 //! **Method.** Levenberg–Marquardt on `‖r(θ)‖² + ‖θ/s‖²`, `r` the data residuals in
-//! units of their σ, with the analytic sensitivities of the unit-generalized-mass modes:
+//! units of their σ, in the prior-scaled parameters `θ/s` (the damping `μI` on their
+//! normal equations), stopped when the Gauss–Newton step left is below 10⁻⁵ of the
+//! posterior σ, with the analytic sensitivities of the unit-generalized-mass modes:
 //! `∂ω²/∂k = (φ_a − φ_b)²` for a spring, `∂ω²/∂m_j = −ω² φ_j²` for an inertia, and
 //! `∂f/∂θ = p ∂ω²/∂p / (4π ω)`; a damping ratio is its mode's ratio times the factors
 //! on it: the common one ([`Parameter::DampingUniform`]) and the mode's own
@@ -592,46 +594,35 @@ pub fn update(
     let mut iterations = 0;
     let mut converged = false;
     while iterations < options.max_iterations {
-        iterations += 1;
-        let (normal, gradient) = normal_equations(&problem, &state);
-        let damped = Mat::from_fn(n, n, |i, j| {
-            normal[(i, j)]
-                + if i == j {
-                    mu * normal[(i, i)].max(1e-12)
-                } else {
-                    0.0
-                }
-        });
-        let step = match damped.llt(Side::Lower) {
-            Ok(llt) => llt.solve(&gradient),
-            Err(_) => {
-                mu *= 10.0;
-                continue;
-            }
+        let (normal, gradient) = scaled_normal_equations(&problem, &state, bound);
+        let Some(newton) = solve_damped(&normal, &gradient, 0.0) else {
+            break;
         };
+        // The Gauss–Newton step's length in posterior σ: (Δθ)ᵀ(JᵀJ + P)(Δθ).
+        let decrement: f64 = (0..n).map(|i| newton[i] * gradient[(i, 0)]).sum();
+        if decrement <= CONVERGED_DECREMENT {
+            converged = true;
+            break;
+        }
+        let Some(step) = solve_damped(&normal, &gradient, mu) else {
+            mu *= 10.0;
+            continue;
+        };
+        iterations += 1;
         let theta: Vec<f64> = (0..n)
-            .map(|i| (state.theta[i] - step[(i, 0)]).clamp(-bound, bound))
+            .map(|i| (state.theta[i] - problem.sigma[i] * step[i]).clamp(-bound, bound))
             .collect();
-        let moved = theta
-            .iter()
-            .zip(&state.theta)
-            .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
         let trial = problem.evaluate(&theta, Some(&state))?;
         let lost = problem.worst_target_overlap(&trial).1 < options.min_overlap;
         let trial_cost = problem.cost(&trial);
         if !lost && trial_cost <= cost {
-            let gain = cost - trial_cost;
             state = trial;
             cost = trial_cost;
             mu = (mu / 10.0).max(1e-12);
-            if gain <= 1e-12 * cost.max(1e-300) || moved < 1e-10 {
-                converged = true;
-                break;
-            }
         } else {
             mu *= 10.0;
-            if mu > 1e12 || moved < 1e-12 {
-                // No smaller step lowers the cost: a stationary point.
+            if mu > 1e12 {
+                // No shorter step lowers the cost: a stationary point.
                 converged = true;
                 break;
             }
@@ -640,19 +631,54 @@ pub fn update(
     finish(&problem, &start, state, iterations, converged, bound)
 }
 
-/// `(JᵀJ + P, Jᵀr + Pθ)` at a state.
-fn normal_equations(problem: &Problem<'_>, state: &State) -> (Mat<f64>, Mat<f64>) {
+/// The update has converged when the Gauss–Newton step left is this small, in the
+/// squared posterior σ of the parameters (`ΔθᵀHΔθ`, `H` the cost's Hessian): a
+/// hundred-thousandth of a σ. A test on the cost's decrease instead stops at whatever
+/// last bits make the step along a flat valley (two parameters the data see only in
+/// combination) lower the cost by less than round-off.
+const CONVERGED_DECREMENT: f64 = 1e-10;
+
+/// The normal equations in the prior-scaled parameters `z = θ/s`:
+/// `(S JᵀJ S + I, S Jᵀr + z)`, `S = diag(s)`, so that every parameter's unit is its
+/// prior σ and a Levenberg–Marquardt damping `μI` is the same for all of them. A
+/// parameter on its bound with the descent pushing it further out is held there: its
+/// row and column are the identity's and its gradient is zero.
+fn scaled_normal_equations(
+    problem: &Problem<'_>,
+    state: &State,
+    bound: f64,
+) -> (Mat<f64>, Mat<f64>) {
     let n = problem.parameters.len();
+    let s = &problem.sigma;
     let j = &state.jacobian;
     let r = Mat::from_fn(state.residual.len(), 1, |i, _| state.residual[i]);
-    let mut normal = j.transpose() * j;
-    let mut gradient = j.transpose() * &r;
-    for i in 0..n {
-        let p = 1.0 / problem.sigma[i].powi(2);
-        normal[(i, i)] += p;
-        gradient[(i, 0)] += p * state.theta[i];
-    }
+    let jtj = j.transpose() * j;
+    let jtr = j.transpose() * &r;
+    let gradient: Vec<f64> = (0..n)
+        .map(|i| s[i] * jtr[(i, 0)] + state.theta[i] / s[i])
+        .collect();
+    let held: Vec<bool> = (0..n)
+        .map(|i| {
+            let outward = -gradient[i] * state.theta[i].signum() > 0.0;
+            state.theta[i].abs() >= bound * (1.0 - 1e-12) && outward
+        })
+        .collect();
+    let normal = Mat::from_fn(n, n, |a, b| {
+        if held[a] || held[b] {
+            return if a == b { 1.0 } else { 0.0 };
+        }
+        s[a] * jtj[(a, b)] * s[b] + if a == b { 1.0 } else { 0.0 }
+    });
+    let gradient = Mat::from_fn(n, 1, |i, _| if held[i] { 0.0 } else { gradient[i] });
     (normal, gradient)
+}
+
+/// `(A + μI)⁻¹ b`, or `None` when round-off leaves it not positive definite.
+fn solve_damped(a: &Mat<f64>, b: &Mat<f64>, mu: f64) -> Option<Vec<f64>> {
+    let n = a.nrows();
+    let damped = Mat::from_fn(n, n, |i, j| a[(i, j)] + if i == j { mu } else { 0.0 });
+    let x = damped.llt(Side::Lower).ok()?.solve(b);
+    Some((0..n).map(|i| x[(i, 0)]).collect())
 }
 
 fn check_priors(model: &Model, priors: &[Prior], elastic: usize) -> Result<(), UpdateError> {

@@ -463,6 +463,120 @@ mod updating {
         assert!((zeta(3) / expected - 1.0).abs() < 1e-3, "{}", zeta(3));
     }
 
+    /// The update's cost at θ, computed apart from it: the model changed through
+    /// `update::apply`, its modes solved afresh (the first modes of this vehicle keep
+    /// their order), no floors on the σ.
+    fn independent_cost(
+        nominal: &Model,
+        priors: &[Prior],
+        targets: &[ModalTarget],
+        theta: &[f64],
+    ) -> f64 {
+        let parameters: Vec<Parameter> = priors.iter().map(|p| p.parameter).collect();
+        let model = update::apply(nominal, &parameters, theta, None).unwrap();
+        let modes = modal::solve(&model).unwrap();
+        let data: f64 = targets
+            .iter()
+            .map(|t| {
+                let f = modes.frequency_hz[modes.rigid_count + t.elastic_mode - 1];
+                let zeta = model.damping().zeta(t.elastic_mode);
+                ((f - t.frequency_hz) / t.frequency_std_hz).powi(2)
+                    + ((zeta - t.damping_ratio.unwrap()) / t.damping_std.unwrap()).powi(2)
+            })
+            .sum();
+        let prior: f64 = priors
+            .iter()
+            .zip(theta)
+            .map(|(p, t)| (t / (p.sigma_pct / 100.0)).powi(2))
+            .sum();
+        data + prior
+    }
+
+    #[test]
+    fn the_iterations_do_not_depend_on_the_last_bits_along_a_flat_valley() {
+        // The payload and adapter springs, which the first modes see almost only in
+        // combination (correlated beyond −0.9), with the engine branch and the damping.
+        let nominal = ranger();
+        let truth = true_vehicle(&nominal);
+        let targets = measured(&truth, 5, 4, 0.001, 0.1, 3);
+        let priors: Vec<Prior> = [(44, 45), (43, 44), (41, 46)]
+            .into_iter()
+            .map(|(a, b)| Parameter::Stiffness(spring(&nominal, a, b)))
+            .chain([Parameter::DampingUniform])
+            .map(|p| Prior::from_spec(&nominal, p).unwrap())
+            .collect();
+        let options = UpdateOptions {
+            frequency_floor_pct: 0.0,
+            damping_floor_pct: 0.0,
+            ..UpdateOptions::default()
+        };
+        let run = |relative: f64| {
+            let moved: Vec<ModalTarget> = targets
+                .iter()
+                .map(|t| ModalTarget {
+                    frequency_hz: t.frequency_hz * (1.0 + relative),
+                    ..t.clone()
+                })
+                .collect();
+            update::update(&nominal, &priors, &moved, &options).unwrap()
+        };
+        let reference = run(0.0);
+        assert!(reference.converged);
+        assert!(
+            reference.correlation[0][1] < -0.9,
+            "{:?}",
+            reference.correlation
+        );
+        let sigma: Vec<f64> = (0..priors.len())
+            .map(|i| reference.covariance[i][i].sqrt())
+            .collect();
+        for k in [-5.0, -3.0, -2.0, -1.0, 1.0, 2.0, 3.0, 5.0] {
+            let other = run(k * 1e-13);
+            assert_eq!(other.iterations, reference.iterations, "moved by {k}e-13");
+            for (i, (a, b)) in other
+                .parameters
+                .iter()
+                .zip(&reference.parameters)
+                .enumerate()
+            {
+                assert!(
+                    (a.theta - b.theta).abs() < 1e-6 * sigma[i],
+                    "{}: {} against {}",
+                    a.name,
+                    a.theta,
+                    b.theta
+                );
+            }
+        }
+        // A minimum of the cost computed apart: no step of 10⁻³ posterior σ along a
+        // parameter or along the valley (the posterior's principal directions) lowers it
+        // (at the minimum such a step raises it by about 10⁻⁶; a point 10⁻³ σ off the
+        // minimum would be lowered by as much along the way back).
+        let theta: Vec<f64> = reference.parameters.iter().map(|p| p.theta).collect();
+        let at = independent_cost(&nominal, &priors, &targets, &theta);
+        let n = theta.len();
+        let covariance = faer::Mat::from_fn(n, n, |i, j| reference.covariance[i][j]);
+        let eigen = covariance.self_adjoint_eigen(faer::Side::Lower).unwrap();
+        let mut directions: Vec<Vec<f64>> = (0..n)
+            .map(|i| {
+                (0..n)
+                    .map(|j| if i == j { sigma[i] } else { 0.0 })
+                    .collect()
+            })
+            .collect();
+        for c in 0..n {
+            let length = eigen.S()[c].max(0.0).sqrt();
+            directions.push((0..n).map(|j| eigen.U()[(j, c)] * length).collect());
+        }
+        for d in &directions {
+            for sign in [-1.0, 1.0] {
+                let step: Vec<f64> = (0..n).map(|j| theta[j] + sign * 1e-3 * d[j]).collect();
+                let cost = independent_cost(&nominal, &priors, &targets, &step);
+                assert!(cost > at, "{cost} below {at} along {d:?}");
+            }
+        }
+    }
+
     #[test]
     fn samples_have_the_distribution_they_claim() {
         let nominal = ranger();
