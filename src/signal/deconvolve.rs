@@ -1025,29 +1025,41 @@ impl SpectralData {
         )
     }
 
-    /// The sums of [`Self::norms`], in lanes of `LANES` bins summed lane by lane so that
-    /// the loop vectorizes (the searches evaluate it over every in-band bin many times).
+    /// The sums of [`Self::norms`] ([`Self::lane_sums`]: the searches evaluate it over
+    /// every in-band bin many times).
     #[inline(always)]
     fn norm_sums(&self, lambda: f64) -> [f64; 3] {
-        const LANES: usize = 8;
-        let mut sums = [[0.0; LANES]; 3];
-        let mut add = |lane: usize, p: f64, d: f64, w: f64| {
+        self.lane_sums::<8, 3>(|p, d, w| {
             // 1 − f = λ/(P + λ); f = P/(P + λ).
             let inverse = 1.0 / (p + lambda);
             let f = p * inverse;
             let g = lambda * inverse;
-            sums[0][lane] += w * g * g * d;
-            sums[1][lane] += w * f * inverse * d;
-            sums[2][lane] += w * f;
+            [w * g * g * d, w * f * inverse * d, w * f]
+        })
+    }
+
+    /// Σ over the in-band bins of `K` terms, `term(P, d, w)` giving one bin's: added in
+    /// `L` lanes of interleaved bins and the lanes summed at the end, so that the loop
+    /// vectorizes.
+    #[inline(always)]
+    fn lane_sums<const L: usize, const K: usize>(
+        &self,
+        term: impl Fn(f64, f64, f64) -> [f64; K],
+    ) -> [f64; K] {
+        let mut sums = [[0.0; L]; K];
+        let mut add = |lane: usize, p: f64, d: f64, w: f64| {
+            for (sum, value) in sums.iter_mut().zip(term(p, d, w)) {
+                sum[lane] += value;
+            }
         };
-        let chunks = self.power.len() / LANES * LANES;
-        for start in (0..chunks).step_by(LANES) {
+        let chunks = self.power.len() / L * L;
+        for start in (0..chunks).step_by(L) {
             let (p, d, w) = (
-                &self.power[start..start + LANES],
-                &self.projected[start..start + LANES],
-                &self.bin_weights[start..start + LANES],
+                &self.power[start..start + L],
+                &self.projected[start..start + L],
+                &self.bin_weights[start..start + L],
             );
-            for lane in 0..LANES {
+            for lane in 0..L {
                 add(lane, p[lane], d[lane], w[lane]);
             }
         }
@@ -1136,39 +1148,24 @@ impl SpectralData {
     }
 
     /// The sums of [`Self::gcv_log_derivatives`]: `Σ w g² d` and its two derivatives
-    /// in ln λ, `Σ w f` and its two, lane by lane so that the loop vectorizes.
+    /// in ln λ, `Σ w f` and its two ([`Self::lane_sums`]).
     #[inline(always)]
     fn gcv_sums(&self, lambda: f64) -> [f64; 6] {
-        const LANES: usize = 4;
-        let mut sums = [[0.0; LANES]; 6];
-        let mut add = |lane: usize, p: f64, d: f64, w: f64| {
+        self.lane_sums::<4, 6>(|p, d, w| {
             let inverse = 1.0 / (p + lambda);
             let f = p * inverse;
             let g = lambda * inverse;
             let residual = w * g * g * d;
             let trace = w * f;
-            sums[0][lane] += residual;
-            sums[1][lane] += 2.0 * residual * f;
-            sums[2][lane] += 2.0 * residual * f * (2.0 * f - g);
-            sums[3][lane] += trace;
-            sums[4][lane] -= trace * g;
-            sums[5][lane] += trace * g * (g - f);
-        };
-        let chunks = self.power.len() / LANES * LANES;
-        for start in (0..chunks).step_by(LANES) {
-            let (p, d, w) = (
-                &self.power[start..start + LANES],
-                &self.projected[start..start + LANES],
-                &self.bin_weights[start..start + LANES],
-            );
-            for lane in 0..LANES {
-                add(lane, p[lane], d[lane], w[lane]);
-            }
-        }
-        for j in chunks..self.power.len() {
-            add(0, self.power[j], self.projected[j], self.bin_weights[j]);
-        }
-        sums.map(|lanes| lanes.iter().sum::<f64>())
+            [
+                residual,
+                2.0 * residual * f,
+                2.0 * residual * f * (2.0 * f - g),
+                trace,
+                -(trace * g),
+                trace * g * (g - f),
+            ]
+        })
     }
 
     /// Golden-section search of GCV over `a..b` in log λ, `steps` steps; the middle of
