@@ -17,29 +17,16 @@
 //! (`beco::signal::relative_dynamic_error`: the step taken out as the ramp between its
 //! end values).
 
-use beco::flight::{read_record, FlightRecord, ReadOptions};
+#[path = "support/perturbed.rs"]
+mod perturbed;
+
 use beco::modal;
 use beco::model::{LoadOptions, Model};
-use beco::pipeline::identify::{IdentificationOptions, Identifier};
 use beco::pipeline::monte_carlo::{self, MonteCarloOptions};
-use beco::pipeline::update::{Updater, Vary};
 use beco::pipeline::{Recoverer, RecoveryOptions};
 use beco::signal::{band_limited_step, relative_band_error, relative_dynamic_error};
-use beco::synth::{self, SynthOptions};
-use beco::update::{Distribution, UpdateOptions};
-
-type Error = Box<dyn std::error::Error>;
-
-/// The band of the dynamic part: from the lowest frequency the shock spectra look at to
-/// the recovery's upper edge.
-const DYNAMIC_BAND_HZ: (f64, f64) = (5.0, 200.0);
-
-/// A flight's record and its truth: the torque, and its step without the pulsation.
-struct Flight {
-    record: FlightRecord,
-    torque: Vec<f64>,
-    ramp: Vec<f64>,
-}
+use beco::update::Distribution;
+use perturbed::{flight, updated, Error, DYNAMIC_BAND_HZ};
 
 fn main() -> Result<(), Error> {
     let samples: usize = match std::env::args().nth(1) {
@@ -57,8 +44,6 @@ fn main() -> Result<(), Error> {
     let prior = Distribution::of_spec(&nominal, elastic).ok_or("the spec states no uncertainty")?;
     let options = RecoveryOptions::default();
     let band = options.band_hz;
-    let identifier = Identifier::new(&nominal, options.clone(), IdentificationOptions::default())?;
-    let updater = Updater::new(&nominal, &Vary::default(), UpdateOptions::default())?;
     println!(
         "Torque error, mean over 4 flights: relative L2 in {}–{} Hz over the record, and of the dynamic part in {}–{} Hz:\n",
         band.0, band.1, DYNAMIC_BAND_HZ.0, DYNAMIC_BAND_HZ.1
@@ -69,11 +54,7 @@ fn main() -> Result<(), Error> {
         let flights = (1..=4u64)
             .map(|seed| flight(&truth, seed, snr_db))
             .collect::<Result<Vec<_>, _>>()?;
-        let identified = flights
-            .iter()
-            .map(|f| identifier.identify(&f.record))
-            .collect::<Result<Vec<_>, _>>()?;
-        let update = updater.update_from_flights(identified)?.update;
+        let update = updated(&nominal, &flights)?;
         let posterior = update.posterior(&nominal);
         let recoverers = [&nominal, &update.model, &truth]
             .map(|m| Recoverer::new(m, options.clone()))
@@ -127,33 +108,4 @@ fn main() -> Result<(), Error> {
     }
     println!("\n({samples} Monte Carlo samples per flight; the band is the recovered torque ± 2√(σ_model² + σ_noise²) at each sample.)");
     Ok(())
-}
-
-/// One flight of `truth` (`beco synth`'s defaults but the seed and SNR), through an
-/// MCAP file and back, with its truth.
-fn flight(truth: &Model, seed: u64, snr_db: f64) -> Result<Flight, Error> {
-    let options = SynthOptions {
-        flight: format!("perturbed {seed}"),
-        seed,
-        snr_db,
-        ..SynthOptions::default()
-    };
-    let synthetic = synth::synthesize(truth, &options)?;
-    let path = std::env::temp_dir().join(format!(
-        "beco-perturbed-{}-{seed}-{snr_db}.mcap",
-        std::process::id()
-    ));
-    let metadata = synth::metadata(&options, &synthetic, "examples/perturbed_vehicle");
-    synth::write_mcap(&path, truth, &synthetic, &metadata, true)?;
-    let record = read_record(&path, &ReadOptions::default())?;
-    let _ = std::fs::remove_file(&path);
-    let ramp = synthetic.torque.ramp();
-    let ramp = (0..synthetic.truth_torque.len())
-        .map(|n| ramp.sample(n as f64 * synthetic.dt_s))
-        .collect();
-    Ok(Flight {
-        record,
-        torque: synthetic.truth_torque,
-        ramp,
-    })
 }
