@@ -25,7 +25,7 @@ pub const G_IN_S2: f64 = 386.0;
 pub const G_M_S2: f64 = 9.80665;
 
 /// The unit system the numerical core works in, fixed by the stiffness unit.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum System {
     /// in, in·lb, lb·in·s² (the memorandum's).
     InchPound,
@@ -34,12 +34,31 @@ pub enum System {
 }
 
 impl System {
+    pub const ALL: [System; 2] = [System::InchPound, System::Si];
+
     /// A torque's unit in column and topic names: `in_lb`, `n_m`.
     pub fn torque_suffix(self) -> &'static str {
         match self {
             System::InchPound => "in_lb",
             System::Si => "n_m",
         }
+    }
+
+    /// The name of a torque quantity in this system: `stem` and the torque suffix
+    /// (`torque_peak_in_lb`, `torque_peak_n_m`).
+    pub fn torque_name(self, stem: &str) -> String {
+        format!("{stem}_{}", self.torque_suffix())
+    }
+
+    /// The stem and system of a name made by [`System::torque_name`]
+    /// (`torque_peak_n_m` → `torque_peak`, SI).
+    pub fn split_torque_name(name: &str) -> Option<(&str, System)> {
+        System::ALL.into_iter().find_map(|system| {
+            let stem = name
+                .strip_suffix(system.torque_suffix())?
+                .strip_suffix('_')?;
+            Some((stem, system))
+        })
     }
 
     /// A torque's unit as the console, reports and figures print it: `in·lb`, `N·m`.
@@ -353,6 +372,19 @@ mod tests {
         assert!((TorqueUnit::NM.to_system(System::InchPound) - 8.850_745_8).abs() < 1e-6);
         assert!((TorqueUnit::InLb.to_system(System::Si) * IN_LB_PER_N_M - 1.0).abs() < 1e-15);
         assert_eq!(TorqueUnit::of(System::Si).label(), "N*m");
+    }
+
+    #[test]
+    fn torque_names_split_back() {
+        for system in System::ALL {
+            let name = system.torque_name("torque_peak");
+            assert_eq!(
+                System::split_torque_name(&name),
+                Some(("torque_peak", system))
+            );
+        }
+        assert_eq!(System::split_torque_name("torque_peak_rad_s2"), None);
+        assert_eq!(System::split_torque_name("in_lb"), None);
     }
 
     #[test]

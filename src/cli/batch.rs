@@ -286,9 +286,10 @@ impl Reporter {
                 format!("FAILED: {}", row.error.as_deref().unwrap_or(&row.record))
             }
             (status, _) => format!(
-                "{}: torque peak {:.1} in*lb, λ {:.2e} ({})",
+                "{}: torque peak {:.1} {}, λ {:.2e} ({})",
                 status.name(),
-                row.torque_peak_in_lb.unwrap_or(f64::NAN),
+                row.torque.peak.unwrap_or(f64::NAN),
+                row.torque.units.torque_display(),
                 row.lambda_relative.unwrap_or(f64::NAN),
                 row.criterion.as_deref().unwrap_or("")
             ),

@@ -47,8 +47,8 @@ pub use inputs::{
     read_manifest, record_files, select_shard, shard_of, Collected, Input, RecordOptions,
 };
 pub use summary::{
-    merge, Counts, RecordRow, ShardInfo, SpecInfo, SrsInfo, Status, Summary, SUMMARY_CSV,
-    SUMMARY_JSON,
+    merge, Counts, RecordRow, RowTorque, ShardInfo, SpecInfo, SrsInfo, Status, Summary,
+    SUMMARY_CSV, SUMMARY_JSON,
 };
 
 use super::deadline::{run_with_deadlines, Ended};
@@ -59,6 +59,7 @@ use crate::flight::{read_record, FlightRecord, ProblemKind, ReadOptions};
 use crate::io::{OutputError, OutputLock};
 use crate::model::{JointId, Model};
 use crate::shock::{octave_frequencies, ShockError, SrsOptions, SrsPlan};
+use crate::units::System;
 use serde_json::json;
 use sha2::{Digest, Sha256};
 use std::collections::{BTreeMap, HashMap};
@@ -330,6 +331,7 @@ impl Batch {
             options: self.options_json.clone(),
             fingerprint: self.fingerprint.clone(),
             measured_joint: self.measured_joint,
+            units: self.units(),
             target_joint: self.target_joint,
             srs: SrsInfo {
                 kind: "absolute acceleration, maximax over primary and residual".into(),
@@ -422,7 +424,7 @@ impl Batch {
                     Ended::TimedOut => (self.timed_out(input), false),
                     Ended::NoThread(e) => {
                         let message = format!("{}: no thread to run it: {e}", input.key);
-                        (RecordRow::failed(&input.key, "", message), false)
+                        (self.failed_row(&input.key, "", message), false)
                     }
                 };
                 done += 1;
@@ -440,6 +442,16 @@ impl Batch {
             .map(|r| r.expect("every record has a row"))
             .collect();
         (rows, unwritten)
+    }
+
+    /// The spec's unit system: the recovered torques' unit.
+    fn units(&self) -> System {
+        self.recoverer.model().units().system
+    }
+
+    /// A failed row of this batch.
+    fn failed_row(&self, key: &str, hash: &str, message: String) -> RecordRow {
+        RecordRow::failed(key, hash, message, self.units())
     }
 
     /// When a record's run is given up: the timeout plus 1 s per MB of its file.
@@ -460,7 +472,7 @@ impl Batch {
             limit.as_secs_f64(),
             self.options.record_timeout.unwrap_or_default().as_secs_f64()
         );
-        RecordRow::failed(&input.key, "", message)
+        self.failed_row(&input.key, "", message)
     }
 
     /// One record: skipped when up to date, else processed and its folder written. Its
@@ -475,18 +487,21 @@ impl Batch {
             // No folder is written: the key is a folder of the inputs, whose records'
             // folders (from a run that could read it) must stay.
             let message = format!("{}: folder cannot be read: {why}", input.key);
-            return (RecordRow::failed(&input.key, "", message), false, None);
+            return (self.failed_row(&input.key, "", message), false, None);
         }
         let hash = match self.record_hash(input) {
             Ok(hash) => hash,
             Err(e) => {
                 let message = format!("{}: cannot read: {e}", input.key);
-                return (RecordRow::failed(&input.key, "", message), false, None);
+                return (self.failed_row(&input.key, "", message), false, None);
             }
         };
         let dir = record_dir(out, &input.key);
         if !self.options.force {
-            if let Some(row) = complete_row(&dir, &hash) {
+            if let Some(mut row) = complete_row(&dir, &hash) {
+                // A folder written before the torques were named by the spec's units
+                // says `_in_lb` for values in the spec's unit: they keep their values.
+                row.torque.units = self.units();
                 return (row, true, None);
             }
         }
@@ -494,7 +509,7 @@ impl Batch {
             std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.process(input, &hash)));
         let (row, files) = match processed {
             Ok(Ok(Processed { row, files })) => (row, files),
-            Ok(Err(message)) => (RecordRow::failed(&input.key, &hash, message), Vec::new()),
+            Ok(Err(message)) => (self.failed_row(&input.key, &hash, message), Vec::new()),
             Err(panic) => {
                 let what = panic
                     .downcast_ref::<&str>()
@@ -502,7 +517,7 @@ impl Batch {
                     .or_else(|| panic.downcast_ref::<String>().cloned())
                     .unwrap_or_else(|| "unknown".into());
                 let message = format!("{}: internal error (panic): {what}", input.key);
-                return (RecordRow::failed(&input.key, &hash, message), false, None);
+                return (self.failed_row(&input.key, &hash, message), false, None);
             }
         };
         if abandoned.load(Ordering::SeqCst) {
@@ -512,7 +527,7 @@ impl Batch {
             Ok(()) => (row, false, None),
             Err(e) => {
                 let message = format!("{}: cannot write {}: {e}", input.key, dir.display());
-                let row = RecordRow::failed(&input.key, "", message);
+                let row = self.failed_row(&input.key, "", message);
                 (row, false, Some(OutputError::unwritable(&dir, e)))
             }
         }
@@ -657,8 +672,11 @@ impl Batch {
                     .iter()
                     .fold(0.0_f64, |a, x| a.max((x - bias).abs()))
             }),
-            torque_peak_in_lb: Some(recovery.torque_peak()),
-            torque_std_in_lb: Some(d.forcing_std),
+            torque: RowTorque {
+                units: recovery.units,
+                peak: Some(recovery.torque_peak()),
+                std: Some(d.forcing_std),
+            },
             lambda_relative: Some(d.lambda_relative),
             criterion: Some(d.criterion.to_string()),
             residual_rms_rad_s2: all_accelerations.then_some(d.residual_rms),

@@ -17,6 +17,7 @@ pub mod recover;
 pub mod report;
 pub mod report_html;
 pub mod stages;
+mod torque_keys;
 pub mod update;
 
 pub use cache::PlanCache;

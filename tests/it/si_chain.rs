@@ -13,17 +13,16 @@ fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
-fn beco(args: &[&str]) {
+/// Runs beco in the package root; its stderr.
+fn beco(args: &[&str]) -> String {
     let output = Command::new(env!("CARGO_BIN_EXE_beco"))
         .current_dir(root())
         .args(args)
         .output()
         .unwrap();
-    assert!(
-        output.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+    assert!(output.status.success(), "{args:?}: {stderr}");
+    stderr
 }
 
 /// The Ranger spec in SI units, sensors included (radii in m).
@@ -123,7 +122,7 @@ fn an_si_spec_gives_n_m_names_and_values_in_every_output() {
             qualify,
         ]);
         let batch = out.join("batch");
-        beco(&[
+        let console = beco(&[
             "batch",
             record,
             "--spec",
@@ -131,6 +130,8 @@ fn an_si_spec_gives_n_m_names_and_values_in_every_output() {
             "--out",
             batch.to_str().unwrap(),
         ]);
+        let unit = if si { "N·m" } else { "in·lb" };
+        assert!(console.contains(&format!(" {unit}, λ")), "{console}");
     }
     let (ip, si) = (dir.join("ip"), dir.join("si"));
 
@@ -225,5 +226,53 @@ fn an_si_spec_gives_n_m_names_and_values_in_every_output() {
         N_M_PER_IN_LB,
         "batch torque",
     );
+
+    // batch's summary.json and summary.csv.
+    let batch_summary = |dir: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("batch/summary.json")).unwrap())
+            .unwrap()
+    };
+    let (a, b) = (batch_summary(&ip), batch_summary(&si));
+    let (a_csv, b_csv) = (
+        read_csv(&ip.join("batch/summary.csv")),
+        read_csv(&si.join("batch/summary.csv")),
+    );
+    for stem in ["torque_peak", "torque_std"] {
+        let (i, s) = (
+            a["records"][0][format!("{stem}_in_lb")].as_f64().unwrap(),
+            b["records"][0][format!("{stem}_n_m")].as_f64().unwrap(),
+        );
+        assert!(
+            (s - i * N_M_PER_IN_LB).abs() <= 1e-6 * s.abs(),
+            "batch {stem}: {s} against {i}"
+        );
+        assert_scaled(column(&b_csv, &format!("{stem}_n_m")), &[s], 1.0, stem);
+        assert_scaled(column(&a_csv, &format!("{stem}_in_lb")), &[i], 1.0, stem);
+    }
+    assert!(
+        !b_csv.0.iter().any(|h| h.contains("in_lb")),
+        "{:?}",
+        b_csv.0
+    );
+    assert_eq!(b["units"], "Si");
+
+    // A record folder written when every torque was `_in_lb` (values in N·m) is up to
+    // date, and the summary names its values in N·m.
+    let record_json = si.join("batch/records/ranger_vi.mcap/record.json");
+    let text = std::fs::read_to_string(&record_json).unwrap();
+    let old = text.replace("_n_m\"", "_in_lb\"");
+    assert_ne!(old, text);
+    std::fs::write(&record_json, old).unwrap();
+    let batch = si.join("batch");
+    let console = beco(&[
+        "batch",
+        "flight_data/ranger_vi.mcap",
+        "--spec",
+        si_spec.to_str().unwrap(),
+        "--out",
+        batch.to_str().unwrap(),
+    ]);
+    assert!(console.contains("up to date (ok)"), "{console}");
+    assert_eq!(batch_summary(&si), b);
     let _ = std::fs::remove_dir_all(&dir);
 }

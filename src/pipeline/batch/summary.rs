@@ -8,6 +8,8 @@ use super::BatchError;
 use crate::io::csv::Writer;
 use crate::model::JointId;
 use crate::pipeline::identify::ModelCheckSummary;
+use crate::pipeline::torque_keys;
+use crate::units::System;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 use std::fs;
@@ -55,9 +57,10 @@ pub struct RecordRow {
     pub measured_peak_rad_s2: Option<f64>,
     /// Largest |θ̈ − bias| the recovered torque re-predicts, rad/s².
     pub predicted_peak_rad_s2: Option<f64>,
-    pub torque_peak_in_lb: Option<f64>,
-    /// 1σ of the recovered torque from the noise, in·lb.
-    pub torque_std_in_lb: Option<f64>,
+    /// The recovered torque's peak and 1σ (`torque_peak_in_lb`, `torque_std_in_lb`;
+    /// `_n_m` for an SI spec).
+    #[serde(flatten)]
+    pub torque: RowTorque,
     pub lambda_relative: Option<f64>,
     pub criterion: Option<String>,
     pub residual_rms_rad_s2: Option<f64>,
@@ -79,8 +82,9 @@ pub struct RecordRow {
 }
 
 impl RecordRow {
-    /// A failed row: only the key, the hash and the reason.
-    pub fn failed(record: &str, hash: &str, error: String) -> RecordRow {
+    /// A failed row: only the key, the hash and the reason (and the spec's units,
+    /// which name its empty torque fields).
+    pub fn failed(record: &str, hash: &str, error: String, units: System) -> RecordRow {
         RecordRow {
             record: record.to_string(),
             status: Status::Failed,
@@ -92,8 +96,11 @@ impl RecordRow {
             bias_rad_s2: None,
             measured_peak_rad_s2: None,
             predicted_peak_rad_s2: None,
-            torque_peak_in_lb: None,
-            torque_std_in_lb: None,
+            torque: RowTorque {
+                units,
+                peak: None,
+                std: None,
+            },
             lambda_relative: None,
             criterion: None,
             residual_rms_rad_s2: None,
@@ -104,6 +111,40 @@ impl RecordRow {
             notes: Vec::new(),
             model_check: None,
         }
+    }
+}
+
+/// A record's recovered torque in the spec's torque unit: its largest |value| and its
+/// 1σ from the noise.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RowTorque {
+    pub units: System,
+    pub peak: Option<f64>,
+    pub std: Option<f64>,
+}
+
+const ROW_TORQUE_STEMS: [&str; 2] = ["torque_peak", "torque_std"];
+
+impl Serialize for RowTorque {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let [peak, std] = ROW_TORQUE_STEMS;
+        torque_keys::serialize(
+            serializer,
+            self.units,
+            &[(peak, &self.peak), (std, &self.std)],
+        )
+    }
+}
+
+impl<'de> Deserialize<'de> for RowTorque {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let (units, [peak, std]) =
+            torque_keys::deserialize::<_, Option<f64>, 2>(deserializer, ROW_TORQUE_STEMS)?;
+        Ok(RowTorque {
+            units,
+            peak: peak.flatten(),
+            std: std.flatten(),
+        })
     }
 }
 
@@ -157,6 +198,9 @@ pub struct Summary {
     pub measured_joint: Option<JointId>,
     /// The target's field joint.
     pub target_joint: Option<JointId>,
+    /// The spec's unit system, which names the torques (`torque_peak_n_m` for SI).
+    #[serde(default = "inch_pound")]
+    pub units: System,
     pub srs: SrsInfo,
     /// Only in a shard's summary.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -204,9 +248,10 @@ impl Summary {
         .collect();
         header.push(format!("theta{j}_peak_rad_s2"));
         header.push(format!("theta{j}_predicted_peak_rad_s2"));
+        for stem in ROW_TORQUE_STEMS {
+            header.push(self.units.torque_name(stem));
+        }
         for name in [
-            "torque_peak_in_lb",
-            "torque_std_in_lb",
             "lambda_relative",
             "criterion",
             "residual_rms_rad_s2",
@@ -240,8 +285,8 @@ impl Summary {
                 .optional(row.bias_rad_s2)
                 .optional(row.measured_peak_rad_s2)
                 .optional(row.predicted_peak_rad_s2)
-                .optional(row.torque_peak_in_lb)
-                .optional(row.torque_std_in_lb)
+                .optional(row.torque.peak)
+                .optional(row.torque.std)
                 .optional(row.lambda_relative)
                 .text(row.criterion.as_deref().unwrap_or(""))
                 .optional(row.residual_rms_rad_s2)
@@ -287,6 +332,11 @@ impl Summary {
             BatchError::Data(format!("{}: not a beco batch summary: {e}", path.display()))
         })
     }
+}
+
+/// The units of a summary written before it said them (its torques were `_in_lb`).
+fn inch_pound() -> System {
+    System::InchPound
 }
 
 pub const SUMMARY_JSON: &str = "summary.json";
