@@ -1,7 +1,9 @@
 //! What kind of failure an error is, in one place: every library error type says
 //! whether it is the user's request ([`ErrorKind::Usage`]), the data
 //! ([`ErrorKind::Data`]), a run that completed without some of its inputs
-//! ([`ErrorKind::Partial`]) or an output that cannot be written ([`ErrorKind::Output`]);
+//! ([`ErrorKind::Partial`]) or an output write that failed during the run
+//! ([`ErrorKind::Output`]; an output found unwritable by the checks before any work is
+//! the request's: usage);
 //! the program maps each kind to its exit code (README, "When something goes wrong").
 //!
 //! [`ErrorKind::of_chain`] looks through an error and its sources for the first one
@@ -12,14 +14,15 @@ use std::error::Error;
 /// The kind of a failure, and so the program's exit code.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ErrorKind {
-    /// A bad flag, an unknown point, an output that is an input: exit 2.
+    /// A bad flag, an unknown point, an output that is an input or that the checks before
+    /// any work find cannot be written (its folder missing, read-only, a file): exit 2.
     Usage,
     /// A spec, record or table that cannot be used as it is: exit 3.
     Data,
     /// A run that wrote its results without some of its inputs (each reported): exit 4.
     Partial,
-    /// An output that cannot be written (its folder missing, read-only, a file in place
-    /// of a folder): exit 5.
+    /// An output write that failed during the run, after the checks (a full disk, a
+    /// folder removed meanwhile): exit 5.
     Output,
 }
 
@@ -124,8 +127,10 @@ impl Kind for crate::io::OutputError {
     fn kind(&self) -> Option<ErrorKind> {
         use crate::io::OutputError;
         Some(match self {
-            OutputError::MissingFolder { .. } | OutputError::Unwritable { .. } => ErrorKind::Output,
-            OutputError::IsInput { .. }
+            OutputError::Unwritable { .. } => ErrorKind::Output,
+            OutputError::MissingFolder { .. }
+            | OutputError::Refused { .. }
+            | OutputError::IsInput { .. }
             | OutputError::Collision { .. }
             | OutputError::Locked { .. } => ErrorKind::Usage,
         })
@@ -262,12 +267,14 @@ mod tests {
     }
 
     #[test]
-    fn a_missing_output_folder_is_an_output_error_and_an_input_as_output_usage() {
+    fn an_output_refused_up_front_is_usage_and_a_failed_write_an_output_error() {
         let missing = crate::io::OutputError::MissingFolder {
             path: "a/b.csv".into(),
             folder: "a".into(),
         };
-        assert_eq!(ErrorKind::of_chain(&missing), Some(ErrorKind::Output));
+        assert_eq!(ErrorKind::of_chain(&missing), Some(ErrorKind::Usage));
+        let full = crate::io::OutputError::unwritable(std::path::Path::new("t.csv"), "disk full");
+        assert_eq!(ErrorKind::of_chain(&full), Some(ErrorKind::Output));
         assert_eq!(ErrorKind::Output.exit_code(), 5);
         let collision = crate::io::OutputError::Collision {
             path: "t.csv".into(),

@@ -18,11 +18,18 @@ use std::fs::{self, File, OpenOptions};
 use std::io::{self, Read, Write};
 use std::path::{Component, Path, PathBuf};
 
-/// Why an output cannot be written where it was asked for.
+/// Why an output cannot be written where it was asked for. Every variant but
+/// [`OutputError::Unwritable`] is found by the checks made before any work (the request
+/// cannot be met as given); `Unwritable` is a write that failed during the run.
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
     #[error("{path}: the folder {folder} does not exist; create it first or write elsewhere")]
     MissingFolder { path: String, folder: String },
+    /// Found before any work: the place cannot take the output (a file where a folder is
+    /// asked for, a folder that is read-only...).
+    #[error("{path}: cannot be written: {problem}")]
+    Refused { path: String, problem: String },
+    /// A write that failed during the run (a full disk, a folder removed meanwhile...).
     #[error("{path}: cannot be written: {problem}")]
     Unwritable { path: String, problem: String },
     #[error(
@@ -47,6 +54,14 @@ impl OutputError {
     /// read-only or removed during the run...).
     pub fn unwritable(path: &Path, problem: impl std::fmt::Display) -> OutputError {
         OutputError::Unwritable {
+            path: path.display().to_string(),
+            problem: problem.to_string(),
+        }
+    }
+
+    /// `path` cannot take the output, found by a check before any work.
+    fn refused(path: &Path, problem: impl std::fmt::Display) -> OutputError {
+        OutputError::Refused {
             path: path.display().to_string(),
             problem: problem.to_string(),
         }
@@ -123,7 +138,7 @@ pub fn check_output_file(path: &Path, inputs: &[PathBuf]) -> Result<(), OutputEr
         });
     }
     if path.is_dir() {
-        return Err(OutputError::unwritable(path, "it is a folder"));
+        return Err(OutputError::refused(path, "it is a folder"));
     }
     check_not_input(path, inputs)?;
     // Writable: create and remove a temporary file beside it, as the atomic write will.
@@ -132,7 +147,7 @@ pub fn check_output_file(path: &Path, inputs: &[PathBuf]) -> Result<(), OutputEr
         .write(true)
         .create_new(true)
         .open(&probe)
-        .map_err(|e| OutputError::unwritable(path, e))?;
+        .map_err(|e| OutputError::refused(path, e))?;
     let _ = fs::remove_file(&probe);
     Ok(())
 }
@@ -142,7 +157,7 @@ pub fn check_output_file(path: &Path, inputs: &[PathBuf]) -> Result<(), OutputEr
 /// not exist yet.
 pub fn check_output_folder(dir: &Path, inputs: &[PathBuf]) -> Result<(), OutputError> {
     if !dir.exists() {
-        return Ok(());
+        return check_creatable(dir);
     }
     let id = FileId::of(dir);
     if let Some(input) = inputs.iter().find(|i| FileId::of(i) == id) {
@@ -152,15 +167,34 @@ pub fn check_output_folder(dir: &Path, inputs: &[PathBuf]) -> Result<(), OutputE
         });
     }
     if !dir.is_dir() {
-        return Err(OutputError::unwritable(dir, "it is a file, not a folder"));
+        return Err(OutputError::refused(dir, "it is a file, not a folder"));
     }
-    // Writable: create and remove a file in it, as the run will.
-    let probe = dir.join(format!(".beco-probe-{}", std::process::id()));
+    probe_folder(dir, dir)
+}
+
+/// Checks that the folder `dir`, which does not exist yet, can be created: the nearest
+/// of its ancestors that exists is a folder that takes new entries.
+fn check_creatable(dir: &Path) -> Result<(), OutputError> {
+    let absolute_dir = absolute(dir);
+    let Some(existing) = absolute_dir.ancestors().skip(1).find(|a| a.exists()) else {
+        return Ok(());
+    };
+    if !existing.is_dir() {
+        let problem = format!("{} is a file, not a folder", existing.display());
+        return Err(OutputError::refused(dir, problem));
+    }
+    probe_folder(existing, dir)
+}
+
+/// Writable: create and remove a file in `folder`, as the run will; a failure is
+/// reported against the output `named`.
+fn probe_folder(folder: &Path, named: &Path) -> Result<(), OutputError> {
+    let probe = folder.join(format!(".beco-probe-{}", std::process::id()));
     OpenOptions::new()
         .write(true)
         .create_new(true)
         .open(&probe)
-        .map_err(|e| OutputError::unwritable(dir, e))?;
+        .map_err(|e| OutputError::refused(named, e))?;
     let _ = fs::remove_file(&probe);
     Ok(())
 }
@@ -343,7 +377,7 @@ impl OutputLock {
             .create(true)
             .truncate(false)
             .open(&path)
-            .map_err(|e| OutputError::unwritable(dir, e))?;
+            .map_err(|e| OutputError::refused(dir, e))?;
         match try_lock(&file) {
             Ok(true) => {}
             Ok(false) => {
@@ -351,7 +385,7 @@ impl OutputLock {
                 let _ = (&file).take(1000).read_to_string(&mut holder);
                 return Err(locked(format!("{LOCK_FILE}: {}", holder.trim())));
             }
-            Err(e) => return Err(OutputError::unwritable(&path, format!("cannot lock: {e}"))),
+            Err(e) => return Err(OutputError::refused(&path, format!("cannot lock: {e}"))),
         }
         let command: Vec<String> = std::env::args().collect();
         let text = format!(

@@ -890,7 +890,7 @@ fn d14_a_rate_times_duration_beyond_the_limit_is_refused_up_front_with_the_way_a
 }
 
 #[test]
-fn d15_outputs_that_cannot_be_written_exit_5_before_any_result_is_printed() {
+fn d15_outputs_that_cannot_be_written_exit_2_before_any_result_is_printed() {
     let dir = fresh_dir("d15");
     let missing = dir.join("missing");
     let runs: [&[&str]; 4] = [
@@ -931,7 +931,7 @@ fn d15_outputs_that_cannot_be_written_exit_5_before_any_result_is_printed() {
     ];
     for args in runs {
         let output = beco(args);
-        assert_eq!(code(&output), 5, "{args:?}: {}", stderr(&output));
+        assert_eq!(code(&output), 2, "{args:?}: {}", stderr(&output));
         assert!(stdout(&output).is_empty(), "{args:?}: {}", stdout(&output));
     }
     // A spec without [reference] to compare with: a usage error, nothing printed.
@@ -953,24 +953,27 @@ fn d15_a_read_only_output_folder_is_refused_before_any_record_is_read() {
     let out = dir.join("out");
     fs::create_dir_all(&out).unwrap();
     fs::set_permissions(&out, fs::Permissions::from_mode(0o555)).unwrap();
-    let output = within(
-        unprivileged(&[
-            "batch",
-            "flight_data/ranger_vi.mcap",
-            "--spec",
-            SPEC,
-            "--out",
-            path_str(&out),
-        ]),
-        60,
-    );
+    // The read-only folder itself, and a folder still to be made inside it.
+    for target in [out.clone(), out.join("new")] {
+        let output = within(
+            unprivileged(&[
+                "batch",
+                "flight_data/ranger_vi.mcap",
+                "--spec",
+                SPEC,
+                "--out",
+                path_str(&target),
+            ]),
+            60,
+        );
+        let message = stderr(&output);
+        assert_eq!(code(&output), 2, "{target:?}: {message}");
+        assert!(
+            message.contains("cannot be written") && !message.contains("ranger_vi"),
+            "{target:?}: {message}"
+        );
+    }
     fs::set_permissions(&out, fs::Permissions::from_mode(0o755)).unwrap();
-    assert_eq!(code(&output), 5, "{}", stderr(&output));
-    assert!(
-        stderr(&output).contains("cannot be written"),
-        "{}",
-        stderr(&output)
-    );
 }
 
 #[test]
