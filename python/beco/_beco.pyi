@@ -73,6 +73,9 @@ class Record:
         """name, topic, unit, schema, sample_rate_hz, times_ns, time_s, values."""
     def _joint_acceleration(self, model: Model, joint: str) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
 
+class Identified:
+    """The records ``identify`` identified, with their hashes, as the library has them."""
+
 def srs_peaks(signals: npt.NDArray[np.float64], sr: float, freq: npt.NDArray[np.float64], q: float,
               kind: str, interval: str, prepend_zero: bool, min_points_per_cycle: float,
               upsample: bool) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], int]: ...
@@ -83,14 +86,15 @@ def deconvolve(record: Record, model: Model, input: str, output: Sequence[str], 
 def identify(records: Sequence[Union[str, Record]], model: Model, input: str,
              window: Optional[Tuple[float, float]], band: Tuple[float, float], per_channel: bool,
              max_order: int, min_significance: float, channels: Optional[Sequence[str]],
-             full_scale: Optional[float]) -> Tuple[List[Tuple[str, Optional[str], Optional[BecoError]]], str]:
+             full_scale: Optional[float]) -> Tuple[List[Tuple[str, Optional[str], Optional[BecoError]]], str, Identified]:
     """Per record (name, the JSON of ``beco identify`` for it or None, the error or None),
-    and the JSON of the modes pooled over the records identified."""
+    the JSON of the modes pooled over the records identified, and the identifications
+    themselves (for ``update``)."""
 def identify_free_decay(signals: npt.NDArray[np.float64], sr: float, band: Tuple[float, float],
                         max_order: int, min_significance: float) -> str:
     """The JSON of the identification of a free decay (columns: outputs)."""
 def update(model: Model, records: Sequence[Union[str, Record]], modes: Optional[Tuple[str, str]],
-           vary_springs: Optional[str], vary_inertia: Optional[str], damping: Optional[str],
+           identified: Optional[Identified], vary_springs: Optional[str], vary_inertia: Optional[str], damping: Optional[str],
            prior_pct: Optional[float]) -> Tuple[str, str]:
     """(the JSON of ``beco update --format json`` with the identifications, pooled modes,
     targets, modes left out and record hashes; the updated spec's text)."""

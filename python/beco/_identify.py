@@ -321,6 +321,9 @@ class Identification(NamedTuple):
     """Records that could not be identified (when several were given), with the
     exception each raised."""
     raw_pooled: list
+    native: Any = None
+    """The library's identifications of ``records`` (with each record's hash): what
+    :func:`update` takes as ``modes``, so that the records are not identified again."""
 
     def to_json(self) -> dict:
         """What ``beco identify --format json`` prints for the same records."""
@@ -369,7 +372,7 @@ def identify(
     items = _records(records, m, sr, channels, event_time)
     if not items:
         raise ValueError("no records given")
-    rows, pooled = _beco.identify(
+    rows, pooled, native = _beco.identify(
         items, m._native, str(input), None if window is None else _pair(window),
         _pair(band), bool(per_channel), int(max_order), float(min_significance),
         None if channels is None else [str(c) for c in channels], full_scale,
@@ -381,7 +384,7 @@ def identify(
     for name, error in failed:
         warnings.warn(f"beco.identify: {error}", stacklevel=2)
     raw_pooled = json.loads(pooled)
-    return Identification(done, PooledModes._from_json(raw_pooled), failed, raw_pooled)
+    return Identification(done, PooledModes._from_json(raw_pooled), failed, raw_pooled, native)
 
 
 # --------------------------------------------------------------------------- update
@@ -563,9 +566,12 @@ def update(
     ``spec``: a path to the spec or a :class:`Model`. Give one of ``modes`` (a
     measured-mode CSV table, or rows of mappings with its columns ``source``, ``mode``,
     ``frequency_hz``, ``frequency_std_hz``, ``damping_ratio``, ``damping_std``; only
-    ``frequency_hz`` is required) and ``records`` (as :func:`identify` takes them; their
-    modes are identified with the spec as ``beco identify`` does with its defaults,
-    pooled over the records, the spread between records taken as the measurement's σ).
+    ``frequency_hz`` is required; or what :func:`identify` found with this spec, whose
+    records are then not identified again) and ``records`` (as :func:`identify` takes
+    them; their modes are identified with the spec as ``beco identify`` does with its
+    defaults). Identified modes are pooled over the records, the spread between records
+    taken as the measurement's σ; an :class:`Identification` made with another model is
+    refused (:class:`PipelineError`).
     ``vary``: springs ``'44-45,43-44'`` (or a list of ``'A-B'`` or ``(A, B)``);
     ``vary_inertia``: joints ``'45,46'`` (or a list); without either, what the spec's
     ``[uncertainty]`` lists. ``damping``: ``'uniform'``, ``'per-mode'`` or ``'none'``
@@ -579,10 +585,11 @@ def update(
     m = spec if isinstance(spec, Model) else Model.from_toml(spec)
     if (records is None) == (modes is None):
         raise ValueError("give one of records (flight records) and modes (a measured-mode table)")
-    table = _modes_table(modes) if modes is not None else None
+    identified = modes.native if isinstance(modes, Identification) else None
+    table = _modes_table(modes) if modes is not None and identified is None else None
     items = _records(records, m, sr, channels, event_time) if records is not None else []
     text, spec_text = _beco.update(
-        m._native, items, table, _list(vary), _list(vary_inertia),
+        m._native, items, table, identified, _list(vary), _list(vary_inertia),
         damping, None if prior_pct is None else float(prior_pct),
     )
     return Update(json.loads(text), spec_text, f"{m._native.origin} (updated)")

@@ -180,9 +180,35 @@ fn read_options(
 /// A record's name, and its identification (JSON) or its error.
 type RecordResult = (String, Option<String>, Option<PyErr>);
 
+/// A record identified, with the hash of what was read (the updated spec's provenance).
+type IdentifiedRecord = (FlightIdentification, RecordHash);
+
+/// What `beco.identify` found, as the library has it: each record identified and its
+/// hash, so that `beco.update(modes=...)` updates against them without identifying
+/// the records again.
+#[pyclass(module = "beco", frozen)]
+pub struct Identified {
+    records: Vec<IdentifiedRecord>,
+}
+
+impl Source<'_> {
+    /// Identifies the record, and hashes it.
+    fn identify_and_hash(
+        &self,
+        identifier: &Identifier,
+        options: &ReadOptions,
+    ) -> Result<IdentifiedRecord, InRecord> {
+        let flight = self.identify(identifier, options)?;
+        let hash = self
+            .hash()
+            .map_err(|error| InRecord::new(self.name(), error))?;
+        Ok((flight, hash))
+    }
+}
+
 /// Identifies each record with `model` as `beco identify` does: for each record its
-/// name and either its identification (JSON) or the error; and the modes pooled over
-/// the records identified (JSON).
+/// name and either its identification (JSON) or the error; the modes pooled over the
+/// records identified (JSON); and the identifications themselves, for `update`.
 #[pyfunction]
 #[pyo3(name = "identify", signature = (records, model, input, window, band, per_channel, max_order, min_significance, channels, full_scale))]
 #[allow(clippy::too_many_arguments)]
@@ -198,7 +224,7 @@ pub fn identify_records(
     min_significance: f64,
     channels: Option<Vec<String>>,
     full_scale: Option<f64>,
-) -> PyResult<(Vec<RecordResult>, String)> {
+) -> PyResult<(Vec<RecordResult>, String, Identified)> {
     let options = identification_options(window, band, per_channel, max_order, min_significance)?;
     let reading = read_options(&model.model, channels, full_scale)?;
     let sources = sources(&records)?;
@@ -206,27 +232,30 @@ pub fn identify_records(
         input: input.to_string(),
         ..RecoveryOptions::default()
     };
-    let (results, pooled) = py
+    let identified = py
         .detach(|| {
             let identifier = Identifier::new(&model.model, recovery, options)?;
             let results: Vec<_> = sources
                 .iter()
-                .map(|s| s.identify(&identifier, &reading))
+                .map(|s| s.identify_and_hash(&identifier, &reading))
                 .collect();
-            let flights: Vec<FlightIdentification> = results
+            let records: Vec<IdentifiedRecord> = results
                 .iter()
                 .filter_map(|r| r.as_ref().ok())
                 .cloned()
                 .collect();
+            let flights: Vec<FlightIdentification> =
+                records.iter().map(|(f, _)| f.clone()).collect();
             let pooled = serde_json::to_string(&pool(&flights)).unwrap_or_default();
-            Ok::<_, PipelineError>((results, pooled))
+            Ok::<_, PipelineError>((results, pooled, records))
         })
         .map_err(Raise::raise)?;
+    let (results, pooled, records) = identified;
     let rows = sources
         .iter()
         .zip(results)
         .map(|(source, result)| match result {
-            Ok(flight) => (
+            Ok((flight, _)) => (
                 source.name(),
                 Some(flight_json(&flight, source.name()).to_string()),
                 None,
@@ -234,7 +263,7 @@ pub fn identify_records(
             Err(error) => (source.name(), None, Some(error.raise())),
         })
         .collect();
-    Ok((rows, pooled))
+    Ok((rows, pooled, Identified { records }))
 }
 
 /// The modes of a free decay, each column of `signals` an output sampled at `sr` Hz
@@ -286,18 +315,20 @@ fn vary(
 }
 
 /// Updates `model` against a measured-mode table (`modes`: its CSV text and where it
-/// came from) or the modes identified in `records`, as `beco update` does: the update
+/// came from), the modes `beco.identify` found (`identified`, made with this model) or
+/// the modes identified in `records`, as `beco update` does: the update
 /// (JSON, as `beco update --format json` prints it, with the identifications, pooled
 /// modes, targets, what was left out and the records' hashes) and the updated spec's
 /// text.
 #[pyfunction]
-#[pyo3(name = "update", signature = (model, records, modes, vary_springs, vary_inertia, damping, prior_pct))]
+#[pyo3(name = "update", signature = (model, records, modes, identified, vary_springs, vary_inertia, damping, prior_pct))]
 #[allow(clippy::too_many_arguments)]
 pub fn update_model(
     py: Python<'_>,
     model: &Model,
     records: Vec<Bound<'_, PyAny>>,
     modes: Option<(String, String)>,
+    identified: Option<Bound<'_, Identified>>,
     vary_springs: Option<&str>,
     vary_inertia: Option<&str>,
     damping: Option<&str>,
@@ -308,9 +339,10 @@ pub fn update_model(
     let updater = py
         .detach(|| Updater::new(&model.model, &vary, UpdateOptions::default()))
         .map_err(Raise::raise)?;
-    let (extra, result, hashes) = match &modes {
-        Some((text, origin)) => from_table(py, &updater, text, origin)?,
-        None => from_records(py, &updater, &sources)?,
+    let (extra, result, hashes) = match (&modes, identified) {
+        (Some((text, origin)), _) => from_table(py, &updater, text, origin)?,
+        (None, Some(identified)) => from_flights(py, &updater, identified.get().records.clone())?,
+        (None, None) => from_records(py, &updater, &sources)?,
     };
     let spec = &model.model;
     let text = raise(updated_spec_text(
@@ -362,36 +394,44 @@ fn from_table(py: Python<'_>, updater: &Updater, text: &str, origin: &str) -> Py
 fn from_records(py: Python<'_>, updater: &Updater, sources: &[Source<'_>]) -> PyResult<Updated> {
     if sources.is_empty() {
         return Err(PyValueError::new_err(
-            "give records (paths, beco.Record objects or arrays) or modes (a measured-mode table)",
+            "give records (paths, beco.Record objects or arrays) or modes (a measured-mode table, or what beco.identify found)",
         ));
     }
     let model = updater.model();
-    let done = py.detach(|| {
-        let identifier = Identifier::new(
-            model,
-            RecoveryOptions::default(),
-            IdentificationOptions::default(),
-        )
-        .map_err(|error| InRecord::new(model.origin().to_string(), error))?;
-        let flights = sources
-            .iter()
-            .map(|s| s.identify(&identifier, &ReadOptions::default()))
-            .collect::<Result<Vec<_>, InRecord>>()?;
-        let update = updater
-            .update_from_flights(flights)
-            .map_err(|e| InRecord::new(format!("{}: update", model.origin()), e.into()))?;
-        let hashes = sources
-            .iter()
-            .map(|s| s.hash().map_err(|error| InRecord::new(s.name(), error)))
-            .collect::<Result<Vec<_>, InRecord>>()?;
-        Ok::<_, InRecord>((update, hashes))
-    });
-    let (update, hashes) = done.map_err(Raise::raise)?;
+    let records = py
+        .detach(|| {
+            let identifier = Identifier::new(
+                model,
+                RecoveryOptions::default(),
+                IdentificationOptions::default(),
+            )
+            .map_err(|error| InRecord::new(model.origin().to_string(), error))?;
+            sources
+                .iter()
+                .map(|s| s.identify_and_hash(&identifier, &ReadOptions::default()))
+                .collect::<Result<Vec<_>, InRecord>>()
+        })
+        .map_err(Raise::raise)?;
+    from_flights(py, updater, records)
+}
+
+/// The update against identified records; their identifications, pooled modes,
+/// targets and what was left out.
+fn from_flights(
+    py: Python<'_>,
+    updater: &Updater,
+    records: Vec<IdentifiedRecord>,
+) -> PyResult<Updated> {
+    let (flights, hashes): (Vec<_>, Vec<_>) = records.into_iter().unzip();
+    let origin = updater.model().origin();
+    let update = py
+        .detach(|| updater.update_from_flights(flights))
+        .map_err(|e| InRecord::new(format!("{origin}: update"), e.into()).raise())?;
     let flights: Vec<Value> = update
         .flights
         .iter()
-        .zip(sources)
-        .map(|(f, s)| flight_json(f, s.name()))
+        .zip(&hashes)
+        .map(|(f, h)| flight_json(f, h.path.clone()))
         .collect();
     let value = json!({
         "flights": flights,

@@ -818,6 +818,7 @@ fn _beco(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("PipelineError", py.get_type::<PipelineError_>())?;
     m.add_class::<Model>()?;
     m.add_class::<Record>()?;
+    m.add_class::<identify::Identified>()?;
     m.add_function(wrap_pyfunction!(srs_peaks, m)?)?;
     m.add_function(wrap_pyfunction!(read_record, m)?)?;
     m.add_function(wrap_pyfunction!(deconvolve, m)?)?;

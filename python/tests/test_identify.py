@@ -240,6 +240,32 @@ def test_update_from_flights_moves_towards_the_perturbed_vehicle(flights, tmp_pa
                                rtol=1e-9)
 
 
+def test_update_takes_what_identify_found_without_identifying_again(flights, tmp_path):
+    """``beco.update(modes=beco.identify(...))``: the same update as from the records,
+    made from the identifications alone (the records are gone when it runs), with the
+    records' hashes in the updated spec; an identification made with another model is
+    refused."""
+    vary = "44-45,43-44,41-46"
+    copies = []
+    for path in flights:
+        copy = tmp_path / pathlib.Path(path).name
+        copy.write_bytes(pathlib.Path(path).read_bytes())
+        copies.append(str(copy))
+    from_records = beco.update(NOMINAL, records=copies, vary=vary, damping="uniform")
+    found = beco.identify(copies, spec=NOMINAL)
+    for copy in copies:
+        pathlib.Path(copy).unlink()
+    u = beco.update(NOMINAL, modes=found, vary=vary, damping="uniform")
+    assert u.to_json() == from_records.to_json()
+    assert [f.to_json() for f in u.flights] == [r.to_json() for r in found.records]
+    assert u.left_out == from_records.left_out and u.targets == from_records.targets
+    assert u.records == from_records.records
+    for path in flights:
+        assert hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest() in u.spec_text
+    with pytest.raises(beco.PipelineError, match="identified with another model"):
+        beco.update(NOMINAL, modes=beco.identify(flights, spec=PERTURBED), vary=vary)
+
+
 def test_update_from_a_table_equals_the_command_line():
     vary = ["44-45", "43-44", "41-46"]
     expected = json.loads(cli("update", NOMINAL, "--modes", SURVEY, "--vary", ",".join(vary),

@@ -260,11 +260,15 @@ impl Updater {
     /// model), pooled over them ([`targets_from_pooled`]). An identified mode that the
     /// record does not separate from another model mode (two model modes inside its
     /// half-power band) cannot say which of them it is, nor pin either's frequency: it
-    /// is left out.
+    /// is left out. A flight identified with another model (its model modes not this
+    /// model's) is refused: its pairing names another model's modes.
     pub fn update_from_flights(
         &self,
         flights: Vec<FlightIdentification>,
     ) -> Result<FlightUpdate, UpdateError> {
+        for flight in &flights {
+            self.check_identified_with_this_model(flight)?;
+        }
         let mut left_out = Vec::new();
         let resolved: Vec<Pairing> = flights
             .iter()
@@ -311,6 +315,36 @@ impl Updater {
 }
 
 impl Updater {
+    /// Whether `flight` was paired with this model's modes: each model mode it predicts
+    /// has this model's frequency (to 1e-9) and damping ratio.
+    fn check_identified_with_this_model(
+        &self,
+        flight: &FlightIdentification,
+    ) -> Result<(), UpdateError> {
+        let ours = |p: &PredictedMode| {
+            let r = self.modes.rigid_count + p.elastic_index - 1;
+            let zeta = self.model.damping().zeta(p.elastic_index);
+            (self.modes.frequency_hz.get(r).copied(), zeta)
+        };
+        let Some(p) = flight.predicted.iter().find(|p| {
+            let (frequency_hz, zeta) = ours(p);
+            !frequency_hz.is_some_and(|f| (f - p.frequency_hz).abs() <= 1e-9 * f)
+                || (zeta - p.damping_ratio).abs() > 1e-12
+        }) else {
+            return Ok(());
+        };
+        let (model_hz, model_zeta) = ours(p);
+        Err(UpdateError::OtherModel {
+            record: flight.record.clone(),
+            origin: self.model.origin().to_string(),
+            elastic_mode: p.elastic_index,
+            identified_hz: p.frequency_hz,
+            identified_zeta: p.damping_ratio,
+            model_hz,
+            model_zeta,
+        })
+    }
+
     /// Identifies the record files with this model, as `beco identify` does (the
     /// torque recovered with `recovery` finds the end of the forcing), and updates
     /// against their pooled modes. Records that cannot be identified are left out and

@@ -130,6 +130,21 @@ pub enum UpdateError {
         "mode tracking lost elastic mode {mode}: its shape overlap fell to {overlap:.2} at the spec's values"
     )]
     TrackingLost { mode: usize, overlap: f64 },
+    /// Modes identified against another model than the one to update: their pairing
+    /// names that model's modes.
+    #[error(
+        "{record}: identified with another model than {origin}: its elastic mode {elastic_mode} is at {identified_hz:.4} Hz, ζ {identified_zeta:.4}, this model's {}, ζ {model_zeta:.4}; identify the records with the spec to update",
+        model_hz.map_or("absent".to_string(), |f| format!("at {f:.4} Hz"))
+    )]
+    OtherModel {
+        record: String,
+        origin: String,
+        elastic_mode: usize,
+        identified_hz: f64,
+        identified_zeta: f64,
+        model_hz: Option<f64>,
+        model_zeta: f64,
+    },
     /// What to vary was asked for in a way the model cannot meet.
     #[error("{origin}: {problem}")]
     Request { origin: String, problem: String },
@@ -149,6 +164,7 @@ impl UpdateError {
             UpdateError::NoParameters
                 | UpdateError::BadParameter { .. }
                 | UpdateError::Request { .. }
+                | UpdateError::OtherModel { .. }
                 | UpdateError::Model(ModelError::UnknownPoint { .. })
         )
     }

@@ -386,3 +386,39 @@ fn qualify_update_model_runs_the_chain_with_the_model_the_flights_show() {
     assert!(after < 0.6 * before, "{before} → {after}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn flights_identified_with_another_model_are_refused_with_both_frequencies() {
+    let dir = common::scratch("update-records", "other-model");
+    let (nominal, truth) = (common::nominal_ranger(), common::perturbed_ranger());
+    let flight = common::synthetic_flight(&truth, &dir, 1, 30.0);
+    let identified = Identifier::new(
+        &truth,
+        RecoveryOptions::default(),
+        IdentificationOptions::default(),
+    )
+    .unwrap()
+    .identify(&flight.record)
+    .unwrap();
+    let vary = Vary::from_lists(Some("44-45"), None);
+    let updater = Updater::new(&nominal, &vary, UpdateOptions::default()).unwrap();
+    let error = updater
+        .update_from_flights(vec![identified.clone()])
+        .unwrap_err();
+    assert!(error.is_usage(), "{error}");
+    let first_elastic_hz = |m: &Model| {
+        let modes = beco::modal::solve(m).unwrap();
+        modes.frequency_hz[modes.rigid_count]
+    };
+    let message = error.to_string();
+    for hz in [first_elastic_hz(&truth), first_elastic_hz(&nominal)] {
+        assert!(message.contains(&format!("{hz:.4} Hz")), "{message}");
+    }
+    assert!(
+        message.contains("identified with another model"),
+        "{message}"
+    );
+    // The model it was identified with takes it.
+    let own = Updater::new(&truth, &vary, UpdateOptions::default()).unwrap();
+    assert!(own.update_from_flights(vec![identified]).is_ok());
+}
