@@ -413,14 +413,14 @@ impl Predictor {
             .sample(vehicles, self.options.seed)
             .into_par_iter()
             .map_init(
-                || ModalPlan::new(&self.model).ok(),
-                |plan, theta| -> Result<Vec<f64>, PipelineError> {
+                || (ModalPlan::new(&self.model).ok(), BandScratch::default()),
+                |(plan, scratch), theta| -> Result<Vec<f64>, PipelineError> {
                     let vehicle = distribution.model_at(&theta)?;
                     let modes = match plan {
                         Some(plan) => plan.solve_model(&vehicle)?.clone(),
                         None => modal::solve(&vehicle)?,
                     };
-                    self.vehicle_errors(&vehicle, &modes, which)
+                    self.vehicle_errors(&vehicle, &modes, which, scratch)
                 },
             )
             .collect::<Result<Vec<_>, PipelineError>>()?;
@@ -437,7 +437,12 @@ impl Predictor {
         vehicle: &Model,
         which: &[usize],
     ) -> Result<Vec<f64>, PipelineError> {
-        self.vehicle_errors(vehicle, &modal::solve(vehicle)?, which)
+        self.vehicle_errors(
+            vehicle,
+            &modal::solve(vehicle)?,
+            which,
+            &mut BandScratch::default(),
+        )
     }
 
     fn vehicle_errors(
@@ -445,6 +450,7 @@ impl Predictor {
         vehicle: &Model,
         modes: &Modes,
         which: &[usize],
+        scratch: &mut BandScratch,
     ) -> Result<Vec<f64>, PipelineError> {
         check_vehicle(&self.model, vehicle)?;
         let band = &self.band;
@@ -485,7 +491,7 @@ impl Predictor {
                     self.options.lambda,
                     Some(place.lambda_relative),
                 )?;
-                Ok(band.error(place, &forcing))
+                Ok(band.error(place, &forcing, scratch))
             })
             .collect()
     }
@@ -698,17 +704,23 @@ impl BandForm {
 
     /// The band-L2 relative error of `forcing` recovered at `place`: its bias summed
     /// over every `step`-th recorded sample (times `step`), its noise `m·σ²`.
-    fn error(&self, place: &BandPlace, forcing: &BandForcing) -> f64 {
-        let mut spectrum = vec![c64::new(0.0, 0.0); self.inverse.bins()];
+    fn error(&self, place: &BandPlace, forcing: &BandForcing, scratch: &mut BandScratch) -> f64 {
+        let BandScratch {
+            spectrum,
+            samples,
+            fft,
+        } = scratch;
+        spectrum.clear();
+        spectrum.resize(self.inverse.bins(), c64::new(0.0, 0.0));
         for (&k, &t) in place.plan.band_bins().iter().zip(&forcing.spectrum) {
             spectrum[k] = t;
         }
+        samples.resize(self.inverse.len(), 0.0);
+        self.inverse.inverse_into(spectrum, samples, fft);
         // The short transform of the band gives every `step`-th sample, times `step`.
         let step = self.step as f64;
         let bias = step
-            * self
-                .inverse
-                .inverse(&spectrum)
+            * samples
                 .iter()
                 .zip(&self.truth)
                 .map(|(t, b)| (t / step - b).powi(2))
@@ -716,6 +728,14 @@ impl BandForm {
         let noise = self.recorded as f64 * forcing.forcing_std.powi(2);
         ((bias + noise) / self.truth_energy).sqrt()
     }
+}
+
+/// The buffers of [`BandForm::error`], reused from one place and vehicle to the next.
+#[derive(Default)]
+struct BandScratch {
+    spectrum: Vec<c64>,
+    samples: Vec<f64>,
+    fft: Vec<c64>,
 }
 
 /// What [`Predictor::predict`] gives.

@@ -5,7 +5,7 @@ use super::{modal_damping, Output, ResponseError, MAX_SAMPLES};
 use crate::modal::Modes;
 use crate::model::{Damping, Model};
 use faer::linalg::matmul::matmul;
-use faer::{c64, Accum, Mat, MatRef, Par};
+use faer::{c64, Accum, MatMut, MatRef, Par};
 use std::f64::consts::PI;
 
 /// A frequency response function from a torque at one joint to one [`Output`], ready to
@@ -88,12 +88,24 @@ impl Frf {
         let (modes, bins) = (self.omega2.len(), frequency_hz.len());
         // Column-major, modes × 2·bins: the real parts, then the imaginary parts.
         let mut table = vec![0.0; modes * 2 * bins];
-        for (k, &f) in frequency_hz.iter().enumerate() {
+        let (re_part, im_part) = table.split_at_mut(modes * bins);
+        for ((&f, re), im) in frequency_hz
+            .iter()
+            .zip(re_part.chunks_exact_mut(modes.max(1)))
+            .zip(im_part.chunks_exact_mut(modes.max(1)))
+        {
             let w = 2.0 * PI * f;
-            for (r, (&wr2, &c)) in self.omega2.iter().zip(&self.two_zeta_omega).enumerate() {
-                let factor = c64::new(1.0, 0.0) / c64::new(wr2 - w * w, c * w);
-                table[k * modes + r] = factor.re;
-                table[(bins + k) * modes + r] = factor.im;
+            // 1/(a + ib) = (a − ib)/(a² + b²), one division per mode (vectorized).
+            for (((re, im), &wr2), &c) in re
+                .iter_mut()
+                .zip(im.iter_mut())
+                .zip(&self.omega2)
+                .zip(&self.two_zeta_omega)
+            {
+                let (a, b) = (wr2 - w * w, c * w);
+                let scale = 1.0 / (a * a + b * b);
+                *re = a * scale;
+                *im = -b * scale;
             }
         }
         PoleFactors {
@@ -116,30 +128,33 @@ impl Frf {
             return None;
         }
         let (modes, bins) = (factors.omega2.len(), factors.frequency_hz.len());
-        let gains: Vec<f64> = (0..modes)
-            .flat_map(|r| frfs.iter().map(move |f| f.gain[r]))
-            .collect();
-        let mut sums = Mat::<f64>::zeros(frfs.len(), 2 * bins);
-        matmul(
-            sums.as_mut(),
-            Accum::Replace,
-            MatRef::from_column_major_slice(&gains, frfs.len(), modes),
-            MatRef::from_column_major_slice(&factors.table, modes, 2 * bins),
-            1.0,
-            Par::Seq,
-        );
+        if bins == 0 {
+            return Some(vec![Vec::new(); frfs.len()]);
+        }
+        // Column-major, modes × outputs: an output's gains are a column.
+        let gains: Vec<f64> = frfs.iter().flat_map(|f| f.gain.iter().copied()).collect();
+        // 2·bins × outputs = tableᵀ · gains: an output's sums are one contiguous column,
+        // its real parts then its imaginary parts.
+        let mut sums = vec![0.0; 2 * bins * frfs.len()];
+        if modes > 0 {
+            matmul(
+                MatMut::from_column_major_slice_mut(&mut sums, 2 * bins, frfs.len()),
+                Accum::Replace,
+                MatRef::from_column_major_slice(&factors.table, modes, 2 * bins).transpose(),
+                MatRef::from_column_major_slice(&gains, modes, frfs.len()),
+                1.0,
+                Par::Seq,
+            );
+        }
+        let w: Vec<f64> = factors.frequency_hz.iter().map(|&f| 2.0 * PI * f).collect();
         Some(
             frfs.iter()
-                .enumerate()
-                .map(|(i, frf)| {
-                    factors
-                        .frequency_hz
-                        .iter()
-                        .enumerate()
-                        .map(|(k, &f)| {
-                            let elastic = c64::new(sums[(i, k)], sums[(i, bins + k)]);
-                            frf.with_rigid(2.0 * PI * f, elastic)
-                        })
+                .zip(sums.chunks_exact(2 * bins))
+                .map(|(frf, column)| {
+                    let (re, im) = column.split_at(bins);
+                    w.iter()
+                        .zip(re.iter().zip(im))
+                        .map(|(&w, (&re, &im))| frf.with_rigid(w, c64::new(re, im)))
                         .collect()
                 })
                 .collect(),

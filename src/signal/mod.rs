@@ -85,19 +85,27 @@ impl RealFft {
     /// Inverse transform of a half spectrum, normalized by `1/N`.
     pub fn inverse(&self, spectrum: &[c64]) -> Vec<f64> {
         let mut input = spectrum.to_vec();
-        // A real signal's DC and Nyquist bins are real; drop round-off imaginary parts.
-        input[0].im = 0.0;
-        if self.len % 2 == 0 {
-            let last = input.len() - 1;
-            input[last].im = 0.0;
-        }
         let mut output = vec![0.0; self.len];
+        self.inverse_into(&mut input, &mut output, &mut Vec::new());
+        output
+    }
+
+    /// [`Self::inverse`] of `spectrum` (a half spectrum, used as the transform's work
+    /// space) into `output` (the plan's length), with `scratch` grown as needed: for
+    /// many transforms that reuse the same buffers.
+    pub fn inverse_into(&self, spectrum: &mut [c64], output: &mut [f64], scratch: &mut Vec<c64>) {
+        // A real signal's DC and Nyquist bins are real; drop round-off imaginary parts.
+        spectrum[0].im = 0.0;
+        if self.len % 2 == 0 {
+            let last = spectrum.len() - 1;
+            spectrum[last].im = 0.0;
+        }
+        scratch.resize(self.inverse.get_scratch_len(), c64::new(0.0, 0.0));
         self.inverse
-            .process(&mut input, &mut output)
+            .process_with_scratch(spectrum, output, scratch)
             .expect("buffer lengths match the plan");
         let scale = 1.0 / self.len as f64;
         output.iter_mut().for_each(|v| *v *= scale);
-        output
     }
 
     /// Frequency of each bin, Hz.
