@@ -1,6 +1,7 @@
 //! Free-free modal solve: the two shipped models (one-off solve and a reused
 //! `ModalPlan`), random trees of 500 to 2000 joints (all modes, dense) and the lowest
-//! 13 modes by sparse Lanczos up to 10⁵ joints.
+//! 13 modes by sparse Lanczos up to 10⁵ joints; `crossover/{tree,dense}/N`, the two
+//! paths of a plan side by side near the size where the tree solve takes over.
 //!
 //! `cargo bench --bench modes` (add `-- tree/solve/2000` etc. to pick one). The random
 //! trees' specs are written to `target/bench-specs/` for `benches/peers.py eigen`
@@ -65,6 +66,30 @@ fn random_trees<M: Measurement>(c: &mut Criterion<M>) {
     group.finish();
 }
 
+/// Where the tree solve starts to win: a reused plan solved on the tree and densely,
+/// on the two shipped models and on random trees (all joints with inertia, as theirs)
+/// around [`modal::TREE_FROM_JOINTS`].
+fn crossover<M: Measurement>(c: &mut Criterion<M>) {
+    let mut group = c.benchmark_group("crossover");
+    let shipped = ["ranger_final.toml", "surveyor_final.toml"]
+        .map(|name| Model::load(common::spec_path(name), LoadOptions::default()).unwrap());
+    let random = [60usize, 70, 80, 100, 150].map(|n| {
+        let text = common::random_tree_spec(n, n as u64, 0.0);
+        Model::from_spec_str(&text, "tree", LoadOptions::default()).unwrap()
+    });
+    for model in shipped.iter().chain(&random) {
+        let k: Vec<f64> = model.springs().iter().map(|s| s.k).collect();
+        let mass: Vec<f64> = model.joints().iter().map(|j| j.mass_inertia).collect();
+        for (path, from) in [("tree", 0), ("dense", usize::MAX)] {
+            let mut plan = ModalPlan::with_tree_from(model, from).unwrap();
+            group.bench_function(BenchmarkId::new(path, model.len()), |b| {
+                b.iter(|| plan.solve(black_box(&k), black_box(&mass)).unwrap().omega2[1])
+            });
+        }
+    }
+    group.finish();
+}
+
 fn lowest_modes<M: Measurement>(c: &mut Criterion<M>) {
     let mut group = c.benchmark_group("lowest13");
     group.sample_size(10);
@@ -77,4 +102,4 @@ fn lowest_modes<M: Measurement>(c: &mut Criterion<M>) {
     group.finish();
 }
 
-cpu_clock::main_with_clock!(shipped, random_trees, lowest_modes);
+cpu_clock::main_with_clock!(shipped, random_trees, crossover, lowest_modes);

@@ -2,10 +2,11 @@
 //!
 //! The generalized eigenproblem `K φ = ω² M φ` (`M = diag(I/g)`) is solved in its
 //! symmetric form `D^{-1/2} K D^{-1/2} u = ω² u` with `faer`'s self-adjoint
-//! eigen-solver (when the springs form a tree, its eigenvalues only, and the vectors by
-//! inverse iteration on the tree: `tree.rs`). Joints of zero inertia are condensed out
-//! statically first (exactly: `K_c = K_mm − K_m0 K_00⁻¹ K_0m`) and recovered from
-//! `φ_0 = −K_00⁻¹ K_0m φ_m`.
+//! eigen-solver. Joints of zero inertia are condensed out statically first (exactly:
+//! `K_c = K_mm − K_m0 K_00⁻¹ K_0m`) and recovered from `φ_0 = −K_00⁻¹ K_0m φ_m`. A
+//! larger model whose springs form a tree is solved on the tree itself instead
+//! (`tree.rs`: eigenvalues by inertia counts and Rayleigh-quotient iteration, no dense
+//! matrix).
 //!
 //! Conventions of the result ([`Modes`]):
 //! - modes sorted by frequency; the first [`Modes::rigid_count`] are the rigid-body
@@ -23,7 +24,7 @@ mod tree;
 
 pub use compare::{compare, ComparedMode, Comparison};
 pub use lanczos::solve_lowest;
-pub use plan::ModalPlan;
+pub use plan::{ModalPlan, TREE_FROM_JOINTS};
 
 use crate::model::{JointId, Model};
 use crate::units::System;
@@ -530,19 +531,12 @@ impl EigenWork {
         let par = if n >= 256 { Par::rayon(0) } else { Par::Seq };
         let scratch = |params: SelfAdjointEvdParams| {
             evd::self_adjoint_evd_scratch::<f64>(n, ComputeEigenvectors::Yes, par, params.into())
-                .or(evd::self_adjoint_evd_scratch::<f64>(
-                    n,
-                    ComputeEigenvectors::No,
-                    par,
-                    params.into(),
-                ))
         };
         EigenWork {
             values: vec![0.0; n],
             vectors: Mat::zeros(n, n),
             diagonal: Diag::zeros(n),
             scratch: MemBuffer::new(scratch(qr).or(scratch(divide_and_conquer))),
-
             qr,
             divide_and_conquer,
             par,
@@ -561,30 +555,10 @@ impl EigenWork {
             params.into(),
         )
         .ok()?;
-        self.copy_values();
-        Some(())
-    }
-
-    /// The eigenvalues of `a` alone (ascending) into `values`: the tridiagonal reduction
-    /// and the QR iteration, without accumulating any vector.
-    pub(crate) fn run_values(&mut self, a: &Mat<f64>) -> Option<()> {
-        evd::self_adjoint_evd(
-            a.as_ref(),
-            self.diagonal.as_mut(),
-            None,
-            self.par,
-            MemStack::new(&mut self.scratch),
-            self.qr.into(),
-        )
-        .ok()?;
-        self.copy_values();
-        Some(())
-    }
-
-    fn copy_values(&mut self) {
         for (i, v) in self.values.iter_mut().enumerate() {
             *v = self.diagonal[i];
         }
+        Some(())
     }
 }
 
@@ -610,8 +584,7 @@ pub(crate) fn symmetric_eigen_into(a: &Mat<f64>, work: &mut EigenWork) -> Option
 }
 
 /// The nonzeros of a matrix by rows (a tree's mass-scaled stiffness has about 3 per row).
-#[derive(Default)]
-pub(crate) struct SparseRows {
+struct SparseRows {
     starts: Vec<usize>,
     columns: Vec<usize>,
     values: Vec<f64>,
@@ -619,44 +592,23 @@ pub(crate) struct SparseRows {
 
 impl SparseRows {
     fn of(a: &Mat<f64>) -> SparseRows {
-        let mut sparse = SparseRows::default();
-        sparse.refill(a);
-        sparse
-    }
-
-    /// The nonzeros of `a`, reusing the buffers.
-    pub(crate) fn refill(&mut self, a: &Mat<f64>) {
         let n = a.nrows();
-        self.starts.clear();
-        self.columns.clear();
-        self.values.clear();
-        self.starts.push(0);
+        let (mut starts, mut columns, mut values) = (vec![0], Vec::new(), Vec::new());
         for i in 0..n {
             for j in 0..n {
                 let v = a[(i, j)];
                 if v != 0.0 {
-                    self.columns.push(j);
-                    self.values.push(v);
+                    columns.push(j);
+                    values.push(v);
                 }
             }
-            self.starts.push(self.columns.len());
+            starts.push(columns.len());
         }
-    }
-
-    /// `‖A u − λ u‖` of one vector.
-    pub(crate) fn residual(&self, u: &[f64], lambda: f64) -> f64 {
-        (0..self.starts.len() - 1)
-            .map(|i| {
-                let range = self.starts[i]..self.starts[i + 1];
-                let au: f64 = self.columns[range.clone()]
-                    .iter()
-                    .zip(&self.values[range])
-                    .map(|(&j, v)| v * u[j])
-                    .sum();
-                (au - lambda * u[i]).powi(2)
-            })
-            .sum::<f64>()
-            .sqrt()
+        SparseRows {
+            starts,
+            columns,
+            values,
+        }
     }
 
     /// Columns `columns` of `A X` into the same columns of `y`.
@@ -676,7 +628,7 @@ impl SparseRows {
     }
 
     /// `‖A‖_∞`, an upper bound of `‖A‖₂`.
-    pub(crate) fn norm_inf(&self) -> f64 {
+    fn norm_inf(&self) -> f64 {
         (0..self.starts.len() - 1)
             .map(|i| {
                 self.values[self.starts[i]..self.starts[i + 1]]

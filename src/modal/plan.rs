@@ -1,19 +1,22 @@
 //! A modal solve planned once for a structure and run for many stiffness and inertia
 //! values (model updating, Monte Carlo), without allocating per solve.
 
-use super::tree::{self, Forest, TreeProblem, TreeWork};
+use super::tree::{self, Forest, TreeWork};
 use super::{
-    apply_sign_rule, symmetric_eigen_into, EigenWork, ModalError, Modes, SparseRows,
-    REFINED_RESIDUAL,
+    apply_sign_rule, symmetric_eigen_into, EigenWork, ModalError, Modes, REFINED_RESIDUAL,
 };
 use crate::model::Model;
 use faer::Mat;
 use std::f64::consts::PI;
 
-/// Joints with inertia from which a tree of springs is solved on the tree (`tree.rs`);
-/// smaller models take the dense eigen-solution with vectors, which is as fast there
-/// and keeps their results (the shipped records' last bits) as they were.
-const TREE_FROM_JOINTS: usize = 100;
+/// Joints with inertia from which [`ModalPlan::new`] solves a tree of springs on the
+/// tree (`tree.rs`); smaller models take the dense eigen-solution with vectors, which is
+/// as fast there and keeps their results (the shipped records' last bits) as they were.
+/// Measured by `cargo bench --bench modes -- crossover` (CPU time, one core, load 9),
+/// tree against dense per plan solve: Ranger 47 joints 220 against 146 µs, Surveyor 66
+/// 403 against 314 µs; random trees 70: 334 against 350 µs, 80: 492 against 442 µs,
+/// 100: 669 against 760 µs, 150: 1.46 against 1.96 ms.
+pub const TREE_FROM_JOINTS: usize = 100;
 
 /// The dense modal solve of every model that shares one structure: the joints (which
 /// of them are massless), the springs (which joints they join) and so the connected
@@ -46,11 +49,10 @@ pub struct ModalPlan {
     standard: Mat<f64>,
     work: EigenWork,
     modes: Modes,
-    /// The springs' forest, when they form no loop: the vectors then come from inverse
-    /// iteration on it (`tree.rs`), checked against `standard` (`sparse`).
+    /// The springs' forest, when they form no loop (and the model is large enough):
+    /// the eigenvalues and vectors then come from the tree itself (`tree.rs`).
     forest: Option<Forest>,
     tree_work: TreeWork,
-    sparse: SparseRows,
     /// The stiffness per spring and the mass per joint of the last solve.
     k: Vec<f64>,
     mass: Vec<f64>,
@@ -60,6 +62,13 @@ impl ModalPlan {
     /// The plan of `model`'s structure. Refused for a model with components in modal
     /// form (non-diagonal mass: use [`super::solve`]) and beyond the dense size limit.
     pub fn new(model: &Model) -> Result<ModalPlan, ModalError> {
+        ModalPlan::with_tree_from(model, TREE_FROM_JOINTS)
+    }
+
+    /// [`ModalPlan::new`] with the tree solve taken from `joints` joints with inertia on
+    /// (when the springs form no loop) instead of [`TREE_FROM_JOINTS`]: 0 for the tree
+    /// solve at every size, `usize::MAX` for the dense solve always.
+    pub fn with_tree_from(model: &Model, joints: usize) -> Result<ModalPlan, ModalError> {
         if !model.attached().is_empty() {
             return Err(ModalError::Unsupported {
                 model: model.origin().to_string(),
@@ -103,11 +112,10 @@ impl ModalPlan {
             standard: Mat::zeros(nm, nm),
             work: EigenWork::new(nm),
             modes: Modes::new(model, eigen, dof_names),
-            forest: (nm >= TREE_FROM_JOINTS)
+            forest: (nm >= joints)
                 .then(|| Forest::of(n, &springs, parts_count))
                 .flatten(),
-            tree_work: TreeWork::new(n),
-            sparse: SparseRows::default(),
+            tree_work: TreeWork::new(n, nm),
             k: vec![0.0; springs.len()],
             mass: vec![0.0; n],
             springs,
@@ -168,8 +176,8 @@ impl ModalPlan {
         self.finish()
     }
 
-    /// Checks the values and assembles the mass-scaled stiffness (the massive part,
-    /// when there are massless joints, is filled by condensation in `finish`).
+    /// Checks the values and keeps them (the mass-scaled stiffness is assembled by
+    /// [`ModalPlan::assemble`] when the dense solve needs it).
     fn fill(
         &mut self,
         k: impl Iterator<Item = f64>,
@@ -194,13 +202,7 @@ impl ModalPlan {
                 });
             }
         }
-        self.standard.fill(0.0);
-        let mut full = if self.massless.is_empty() {
-            None
-        } else {
-            Some(Mat::<f64>::zeros(self.joint_count(), self.joint_count()))
-        };
-        for (s, (&(a, b), k)) in self.springs.iter().zip(k).enumerate() {
+        for (s, k) in k.enumerate() {
             self.k[s] = k;
             if !(k.is_finite() && k > 0.0) {
                 return Err(ModalError::PlanMismatch {
@@ -208,6 +210,20 @@ impl ModalPlan {
                     problem: format!("a spring stiffness of {k}: it must be positive and finite"),
                 });
             }
+        }
+        Ok(())
+    }
+
+    /// The mass-scaled stiffness of the kept values into `standard` (the massive
+    /// part, when there are massless joints, by static condensation).
+    fn assemble(&mut self) -> Result<(), ModalError> {
+        self.standard.fill(0.0);
+        let mut full = if self.massless.is_empty() {
+            None
+        } else {
+            Some(Mat::<f64>::zeros(self.joint_count(), self.joint_count()))
+        };
+        for (&(a, b), &k) in self.springs.iter().zip(&self.k) {
             match (&mut full, self.row[a], self.row[b]) {
                 (None, Some(ra), Some(rb)) => {
                     self.standard[(ra, ra)] += k;
@@ -281,51 +297,38 @@ impl ModalPlan {
         Ok(&self.modes)
     }
 
-    /// The eigenvalues alone, then the elastic vectors by inverse iteration on the
-    /// springs' forest and the exact rigid-body ones, into the shapes. `Ok(false)` when
-    /// the springs close a loop, or a vector did not converge or has a residual
-    /// `‖Au − λu‖ / ‖A‖₂` above [`REFINED_RESIDUAL`] (`A` the mass-scaled stiffness,
-    /// `u = √m φ` on the joints with inertia).
+    /// The eigenvalues and the elastic vectors on the springs' forest (`tree.rs`), and
+    /// the exact rigid-body vectors, into the shapes. `Ok(false)` when the springs close
+    /// a loop (or the model is small), or the tree solve failed its checks (a count, a
+    /// vector not converged, a residual `‖Au − λu‖ / ‖A‖₂` above [`REFINED_RESIDUAL`]:
+    /// `A` the mass-scaled stiffness, `u = √m φ` on the joints with inertia).
     fn solve_on_tree(&mut self) -> Result<bool, ModalError> {
         let Some(forest) = &self.forest else {
             return Ok(false);
         };
-        let origin = &self.origin;
-        self.work
-            .run_values(&self.standard)
-            .ok_or_else(|| ModalError::NoConvergence {
-                model: origin.clone(),
-            })?;
-        let values = &self.work.values;
         let rigid_count = self.parts.len();
-        super::check_rigid_count(values, rigid_count, origin)?;
+        let values = &mut self.work.values;
+        values[..rigid_count].fill(0.0);
         let shapes = &mut self.modes.shapes;
+        let solved = tree::solve(
+            forest,
+            &self.k,
+            &self.mass,
+            rigid_count,
+            values,
+            shapes,
+            &mut self.tree_work,
+            REFINED_RESIDUAL,
+        );
+        if !solved {
+            return Ok(false);
+        }
+        super::check_rigid_count(values, rigid_count, &self.origin)?;
         for (p, part) in self.parts.iter().enumerate() {
             let total: f64 = part.iter().map(|&i| self.mass[i]).sum();
             shapes.col_mut(p).fill(0.0);
             part.iter()
                 .for_each(|&i| shapes[(i, p)] = 1.0 / total.sqrt());
-        }
-        let problem = TreeProblem {
-            forest,
-            k: &self.k,
-            mass: &self.mass,
-            parts: &self.parts,
-        };
-        if !tree::elastic_vectors(&problem, values, rigid_count, shapes, &mut self.tree_work) {
-            return Ok(false);
-        }
-        self.sparse.refill(&self.standard);
-        let largest = values.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
-        let u = &mut self.work.exact;
-        u.resize(self.massive.len(), 0.0);
-        for (c, &lambda) in values.iter().enumerate().skip(rigid_count) {
-            for (r, &i) in self.massive.iter().enumerate() {
-                u[r] = shapes[(i, c)] * self.sqrt_mass[r];
-            }
-            if self.sparse.residual(u, lambda) > REFINED_RESIDUAL * largest {
-                return Ok(false);
-            }
         }
         Ok(true)
     }
@@ -333,6 +336,7 @@ impl ModalPlan {
     /// The dense eigen-solution with vectors, its rigid-body vectors replaced by the
     /// exact ones, into the shapes (the massless joints by the static recovery).
     fn solve_dense(&mut self) -> Result<(), ModalError> {
+        self.assemble()?;
         let origin = &self.origin;
         let nm = self.massive.len();
         symmetric_eigen_into(&self.standard, &mut self.work).ok_or_else(|| {

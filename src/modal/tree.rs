@@ -1,19 +1,25 @@
-//! Eigenvectors of a forest of springs with diagonal mass, by inverse iteration on the
-//! tree itself.
+//! Eigenvalues and eigenvectors of a forest of springs with diagonal mass, on the tree
+//! itself.
 //!
-//! When the springs form a forest (no loop), `K − λM` has the tree's sparsity, and its
-//! `LDLᵀ` factorization taken children before parents makes no fill: `O(n)` per
-//! eigenvalue. Given the eigenvalues (from the dense values-only solve), each elastic
-//! eigenvector is found by inverse iteration `(K − λM) x = M φ` on every joint, massless
-//! ones included (their rows of `M` are zero, so the static condensation is implied and
-//! their rotations come out of the same solve), as LAPACK's `dstein` does for a
-//! tridiagonal matrix: a zero or tiny pivot replaced by `ε` times its row's scale,
-//! a fixed pseudo-random start, a few steps, and Gram–Schmidt (in the `M` inner product)
-//! against the exact rigid-body modes and against the vectors of the eigenvalues just
-//! below (see [`CLUSTER_WIDTH`]). That is `O(n²)` for all the vectors where a
-//! dense solver spends `O(n³)` accumulating and back-transforming them.
+//! When the springs form a forest (no loop), `K − σM` has the tree's sparsity, and its
+//! `LDLᵀ` factorization taken children before parents makes no fill: `O(n)` per shift.
+//! By Sylvester's law of inertia its number of negative pivots is the number of
+//! eigenvalues below `σ` (massless joints included: their block `K_00` is positive
+//! definite, so they add positive pivots only, and the count is that of the condensed
+//! problem). The eigenvalues are isolated by bisection on these counts (geometric
+//! splits, for the graded spectra of launch vehicles), then each one and its vector
+//! come from Rayleigh-quotient iteration `(K − σM) x = M φ`, `σ ← φᵀKφ / φᵀMφ`, kept
+//! inside the eigenvalue's bracket (each factorization's count narrows it; a quotient
+//! outside it is replaced by a split), with Gram–Schmidt (in the `M` inner product)
+//! against the exact rigid-body modes and the vectors of nearby eigenvalues (see
+//! [`CLUSTER_WIDTH`]). A bracket that narrows to [`CLUSTER_TOLERANCE`] still holding
+//! several eigenvalues is a repeated one: its vectors come from distinct starts, each
+//! orthogonalized against those before. Pivots smaller than `ε` times their row's scale
+//! are replaced by that, as LAPACK's `dstein` does. Everything is `O(n)` per shift and
+//! `O(n²)` in all, where a dense solver spends `O(n³)`.
 
 use faer::Mat;
+use std::ops::Range;
 
 /// Each vector is orthogonalized against the vectors of the eigenvalues below it within
 /// a relative distance `CLUSTER_WIDTH · (λ_max/λ)^CLUSTER_GRADING` (at most 1) of its
@@ -25,22 +31,30 @@ use faer::Mat;
 const CLUSTER_WIDTH: f64 = 0.01;
 /// See [`CLUSTER_WIDTH`].
 const CLUSTER_GRADING: f64 = 0.35;
-/// The absolute part of the window, as a fraction of `λ_max`: eigenvalues nearer than
-/// this are not told apart by the dense values-only solve.
+/// The absolute part of the window, as a fraction of `λ_max`.
 const CLUSTER_FLOOR: f64 = 1e-12;
-/// Inverse-iteration steps at most per vector.
-const MAX_STEPS: usize = 6;
+/// A bracket narrower than this fraction of its upper end is not split further: the
+/// eigenvalues in it are taken as one repeated eigenvalue.
+const CLUSTER_TOLERANCE: f64 = 1e-14;
+/// The relative width to which the largest eigenvalue is bracketed for the scale of the
+/// residual tests (see [`largest_eigenvalue_floor`]).
+const LARGEST_WIDTH: f64 = 1e-6;
+/// Shifts at most per eigenvalue.
+const MAX_STEPS: usize = 16;
 /// A step whose growth `‖x‖_M / ‖φ‖_M` is at least this over `λ_max` has a residual
-/// `‖Au − λu‖ ≤ λ_max / growth` below the bar; one more step follows it.
+/// `‖Au − σu‖ ≤ λ_max / growth` below the bar; one more step follows it.
 const CONVERGED_GROWTH: f64 = 1e12;
 
-/// The structure of a forest of springs: joints in an order that visits every child
-/// before its parent, and each joint's parent and the spring to it.
+/// The structure of a forest of springs: its joints in positions that put every child
+/// before its parent, each part's positions contiguous.
 pub(crate) struct Forest {
-    /// Joints, children before parents (each part's breadth-first order, reversed).
-    order: Vec<usize>,
-    /// Per joint: `(parent joint, spring index)`, `None` at the root of a part.
+    /// The joint at each position.
+    joint: Vec<usize>,
+    /// Per position: the parent's position and the spring to it; `None` at the root of
+    /// a part (the last position of the part).
     parent: Vec<Option<(usize, usize)>>,
+    /// The positions of each connected part.
+    parts: Vec<Range<usize>>,
 }
 
 impl Forest {
@@ -65,9 +79,10 @@ impl Forest {
             neighbours[fill[b]] = (a, s);
             fill[b] += 1;
         }
-        let mut parent = vec![None; joints];
+        let mut parent_joint = vec![None; joints];
         let mut seen = vec![false; joints];
         let mut order = Vec::with_capacity(joints);
+        let mut ranges = Vec::new();
         for root in 0..joints {
             if seen[root] {
                 continue;
@@ -82,89 +97,150 @@ impl Forest {
                 for &(j, s) in &neighbours[starts[i]..starts[i + 1]] {
                     if !seen[j] {
                         seen[j] = true;
-                        parent[j] = Some((i, s));
+                        parent_joint[j] = Some((i, s));
                         order.push(j);
                     }
                 }
             }
             order[first..].reverse();
+            ranges.push(first..order.len());
         }
-        (order.len() == joints).then_some(Forest { order, parent })
+        if order.len() != joints || ranges.len() != parts {
+            return None;
+        }
+        let mut position = vec![0usize; joints];
+        for (p, &j) in order.iter().enumerate() {
+            position[j] = p;
+        }
+        let parent = order
+            .iter()
+            .map(|&j| parent_joint[j].map(|(i, s)| (position[i], s)))
+            .collect();
+        Some(Forest {
+            joint: order,
+            parent,
+            parts: ranges,
+        })
     }
 }
 
-/// The buffers of the inverse iterations of one forest.
+/// The buffers of the tree solve of one forest, all by position.
 pub(crate) struct TreeWork {
-    /// `K_ii` per joint.
-    stiffness_diagonal: Vec<f64>,
-    /// `1/d_i` of `K − λM = L D Lᵀ`, per joint.
+    /// Stiffness of the spring to the parent (0 at a root), and its square.
+    k_up: Vec<f64>,
+    k_up_squared: Vec<f64>,
+    /// `K_ii`.
+    diagonal: Vec<f64>,
+    mass: Vec<f64>,
+    /// `1/d_i` of `K − σM = L D Lᵀ`.
     pivot_inverse: Vec<f64>,
-    /// `L_{parent(i), i}` per joint.
+    /// `L_{parent(i), i}`.
     multiplier: Vec<f64>,
     x: Vec<f64>,
+    /// The current vector of an iteration.
+    phi: Vec<f64>,
+    /// The elastic vectors found so far, one column per mode (rigid columns unused).
+    vectors: Mat<f64>,
+    /// The bracket of each eigenvalue, and whether it holds that eigenvalue alone.
+    brackets: Vec<(f64, f64, bool)>,
+    /// The brackets still to split: `(lo, hi, count at lo, count at hi)`.
+    stack: Vec<(f64, f64, usize, usize)>,
 }
 
 impl TreeWork {
-    pub(crate) fn new(joints: usize) -> TreeWork {
+    pub(crate) fn new(joints: usize, modes: usize) -> TreeWork {
         TreeWork {
-            stiffness_diagonal: vec![0.0; joints],
+            k_up: vec![0.0; joints],
+            k_up_squared: vec![0.0; joints],
+            diagonal: vec![0.0; joints],
+            mass: vec![0.0; joints],
             pivot_inverse: vec![0.0; joints],
             multiplier: vec![0.0; joints],
             x: vec![0.0; joints],
+            phi: vec![0.0; joints],
+            vectors: Mat::zeros(joints, modes),
+            brackets: Vec::with_capacity(modes),
+            stack: Vec::new(),
         }
     }
-}
 
-/// What the inverse iterations need of one model of the forest's structure.
-pub(crate) struct TreeProblem<'a> {
-    pub forest: &'a Forest,
-    /// Spring stiffnesses, in the order of the forest's springs.
-    pub k: &'a [f64],
-    /// Mass per joint (zero for a massless one).
-    pub mass: &'a [f64],
-    /// The connected parts (their uniform rotations are the rigid-body modes).
-    pub parts: &'a [Vec<usize>],
-}
-
-impl TreeProblem<'_> {
-    /// `K − λM = L D Lᵀ` into `work`, children first; a pivot smaller than `ε` times its
-    /// row's scale `K_ii + |λ| m_i` is replaced by that (with its sign).
-    fn factor(&self, lambda: f64, work: &mut TreeWork) {
-        let forest = self.forest;
-        for &i in &forest.order {
-            work.x[i] = work.stiffness_diagonal[i] - lambda * self.mass[i];
-        }
-        for &i in &forest.order {
-            let scale = f64::EPSILON * (work.stiffness_diagonal[i] + lambda.abs() * self.mass[i]);
-            let mut d = work.x[i];
-            if d.abs() < scale {
-                d = if d < 0.0 { -scale } else { scale };
-            }
-            let d = if d == 0.0 { f64::MIN_POSITIVE } else { d };
-            work.pivot_inverse[i] = 1.0 / d;
-            if let Some((p, s)) = forest.parent[i] {
-                let off = -self.k[s];
-                let l = off / d;
-                work.multiplier[i] = l;
-                work.x[p] -= off * l;
+    /// The stiffness and mass of one model, by position.
+    fn load(&mut self, forest: &Forest, k: &[f64], mass: &[f64]) {
+        self.diagonal.fill(0.0);
+        for (p, link) in forest.parent.iter().enumerate() {
+            self.mass[p] = mass[forest.joint[p]];
+            let k_up = link.map_or(0.0, |(_, s)| k[s]);
+            self.k_up[p] = k_up;
+            self.k_up_squared[p] = k_up * k_up;
+            self.diagonal[p] += k_up;
+            if let Some((parent, _)) = *link {
+                self.diagonal[parent] += k_up;
             }
         }
+    }
+
+    /// The pivot `d` of a row of scale `K_ii + |σ| m_i`, kept away from zero.
+    fn pivot(d: f64, scale: f64) -> f64 {
+        let floor = (f64::EPSILON * scale).max(f64::MIN_POSITIVE);
+        if d.abs() >= floor {
+            d
+        } else if d < 0.0 {
+            -floor
+        } else {
+            floor
+        }
+    }
+
+    /// The number of eigenvalues below `sigma`: the negative pivots of `K − σM`.
+    fn count(&mut self, forest: &Forest, sigma: f64) -> usize {
+        let x = &mut self.x;
+        for (p, x) in x.iter_mut().enumerate() {
+            *x = self.diagonal[p] - sigma * self.mass[p];
+        }
+        let mut negatives = 0;
+        for (p, link) in forest.parent.iter().enumerate() {
+            let d = Self::pivot(x[p], self.diagonal[p] + sigma.abs() * self.mass[p]);
+            negatives += usize::from(d < 0.0);
+            if let Some((parent, _)) = *link {
+                x[parent] -= self.k_up_squared[p] / d;
+            }
+        }
+        negatives
+    }
+
+    /// `K − σM = L D Lᵀ`, children first; returns the number of negative pivots.
+    fn factor(&mut self, forest: &Forest, sigma: f64) -> usize {
+        let x = &mut self.x;
+        for (p, x) in x.iter_mut().enumerate() {
+            *x = self.diagonal[p] - sigma * self.mass[p];
+        }
+        let mut negatives = 0;
+        for (p, link) in forest.parent.iter().enumerate() {
+            let d = Self::pivot(x[p], self.diagonal[p] + sigma.abs() * self.mass[p]);
+            negatives += usize::from(d < 0.0);
+            self.pivot_inverse[p] = 1.0 / d;
+            if let Some((parent, _)) = *link {
+                let l = -self.k_up[p] / d;
+                self.multiplier[p] = l;
+                x[parent] += self.k_up[p] * l;
+            }
+        }
+        negatives
     }
 
     /// Solves `L D Lᵀ x = r` in place.
-    fn solve_in_place(&self, work: &TreeWork, r: &mut [f64]) {
-        let forest = self.forest;
-        for &i in &forest.order {
-            if let Some((p, _)) = forest.parent[i] {
-                r[p] -= work.multiplier[i] * r[i];
+    fn solve_in_place(&self, forest: &Forest, r: &mut [f64]) {
+        for (p, link) in forest.parent.iter().enumerate() {
+            if let Some((parent, _)) = *link {
+                r[parent] -= self.multiplier[p] * r[p];
             }
         }
-        for &i in &forest.order {
-            r[i] *= work.pivot_inverse[i];
+        for (r, d) in r.iter_mut().zip(&self.pivot_inverse) {
+            *r *= d;
         }
-        for &i in forest.order.iter().rev() {
-            if let Some((p, _)) = forest.parent[i] {
-                r[i] -= work.multiplier[i] * r[p];
+        for (p, link) in forest.parent.iter().enumerate().rev() {
+            if let Some((parent, _)) = *link {
+                r[p] -= self.multiplier[p] * r[parent];
             }
         }
     }
@@ -178,104 +254,321 @@ impl TreeProblem<'_> {
             .sum()
     }
 
+    /// `xᵀ K x`: the strain energy of the springs, doubled.
+    fn k_dot(&self, forest: &Forest, x: &[f64]) -> f64 {
+        forest
+            .parent
+            .iter()
+            .enumerate()
+            .filter_map(|(p, link)| {
+                link.map(|(parent, _)| self.k_up[p] * (x[p] - x[parent]).powi(2))
+            })
+            .sum()
+    }
+
     /// Removes from `x` its `M`-projection on the rigid-body modes (the uniform
     /// rotation of each part).
-    fn remove_rigid(&self, x: &mut [f64]) {
-        for part in self.parts {
-            let (moment, mass) = part.iter().fold((0.0, 0.0), |(s, t), &i| {
-                (s + self.mass[i] * x[i], t + self.mass[i])
+    fn remove_rigid(&self, forest: &Forest, x: &mut [f64]) {
+        for part in &forest.parts {
+            let (moment, mass) = part.clone().fold((0.0, 0.0), |(s, t), p| {
+                (s + self.mass[p] * x[p], t + self.mass[p])
             });
             let mean = moment / mass;
-            part.iter().for_each(|&i| x[i] -= mean);
+            x[part.clone()].iter_mut().for_each(|x| *x -= mean);
         }
+    }
+
+    /// Whether `φ` (mass-normalized, by position) and `λ` leave a residual
+    /// `‖M^{-1/2}(Kφ − λMφ)‖` on the joints with inertia of at most `bar · largest`, and
+    /// on the massless ones (their static equilibrium) `|(Kφ)_i| ≤ bar · K_ii · max|φ|`.
+    fn residual_ok(
+        &mut self,
+        forest: &Forest,
+        phi: &[f64],
+        lambda: f64,
+        largest: f64,
+        bar: f64,
+    ) -> bool {
+        let y = &mut self.x;
+        for (p, y) in y.iter_mut().enumerate() {
+            *y = (self.diagonal[p] - lambda * self.mass[p]) * phi[p];
+        }
+        for (p, link) in forest.parent.iter().enumerate() {
+            if let Some((parent, _)) = *link {
+                y[p] -= self.k_up[p] * phi[parent];
+                y[parent] -= self.k_up[p] * phi[p];
+            }
+        }
+        let peak = phi.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
+        let (mut massive, mut massless) = (0.0f64, 0.0f64);
+        for (p, &r) in y.iter().enumerate() {
+            if self.mass[p] > 0.0 {
+                massive += r * r / self.mass[p];
+            } else {
+                massless = massless.max(r.abs() / (self.diagonal[p] * peak));
+            }
+        }
+        massive.sqrt() <= bar * largest && massless <= bar
+    }
+
+    /// An upper bound of the eigenvalues: Gershgorin's on the mass-scaled stiffness of
+    /// the joints with inertia (condensing the massless ones only lowers it).
+    fn upper_bound(&mut self, forest: &Forest) -> f64 {
+        let scaled = &mut self.x;
+        for (p, s) in scaled.iter_mut().enumerate() {
+            *s = if self.mass[p] > 0.0 {
+                self.diagonal[p] / self.mass[p]
+            } else {
+                0.0
+            };
+        }
+        for (p, link) in forest.parent.iter().enumerate() {
+            if let Some((parent, _)) = *link {
+                if self.mass[p] > 0.0 && self.mass[parent] > 0.0 {
+                    let off = self.k_up[p] / (self.mass[p] * self.mass[parent]).sqrt();
+                    scaled[p] += off;
+                    scaled[parent] += off;
+                }
+            }
+        }
+        scaled.iter().fold(0.0, |a: f64, &b| a.max(b)) * (1.0 + 1e-12)
     }
 }
 
-/// The mass-normalized elastic eigenvectors of `problem` for `values` (ascending, the
-/// first `rigid_count` rigid-body ones skipped), into columns `rigid_count..` of
-/// `shapes` (`joints × values.len()`). Returns `false` if a vector did not converge (its
-/// growth never reached [`CONVERGED_GROWTH`]`/λ_max`).
-pub(crate) fn elastic_vectors(
-    problem: &TreeProblem,
-    values: &[f64],
+/// A point inside `(lo, hi)`: geometric for a wide bracket above zero.
+fn split(lo: f64, hi: f64) -> f64 {
+    if lo <= 0.0 {
+        hi / 16.0
+    } else if hi > 4.0 * lo {
+        (lo * hi).sqrt()
+    } else {
+        0.5 * (lo + hi)
+    }
+}
+
+/// The eigenvalues `values` (ascending; the first `rigid_count` are the rigid-body
+/// zeros, left as they are) and the mass-normalized elastic eigenvectors, into columns
+/// `rigid_count..` of `shapes` (one row per joint) of the forest with spring stiffnesses
+/// `k` and joint masses `mass` (zero for a massless joint). `false` if the counts do not
+/// add up, a vector did not converge inside its eigenvalue's bracket, or a residual is
+/// above `bar` (see [`residual_ok`]).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn solve(
+    forest: &Forest,
+    k: &[f64],
+    mass: &[f64],
     rigid_count: usize,
+    values: &mut [f64],
     shapes: &mut Mat<f64>,
     work: &mut TreeWork,
+    bar: f64,
 ) -> bool {
-    work.stiffness_diagonal.fill(0.0);
-    for (j, link) in problem.forest.parent.iter().enumerate() {
-        if let Some((p, s)) = *link {
-            work.stiffness_diagonal[j] += problem.k[s];
-            work.stiffness_diagonal[p] += problem.k[s];
-        }
+    work.load(forest, k, mass);
+    let modes = values.len();
+    let upper = work.upper_bound(forest);
+    if !(upper.is_finite() && upper > 0.0) || work.count(forest, upper) != modes {
+        return false;
     }
-    let largest = values
-        .last()
-        .map_or(0.0, |v| v.abs())
-        .max(f64::MIN_POSITIVE);
-    let mut cluster_start = rigid_count;
-    for c in rigid_count..values.len() {
-        let lambda = values[c];
-        let grading = largest / lambda.abs().max(f64::MIN_POSITIVE);
-        let width = (CLUSTER_WIDTH * grading.powf(CLUSTER_GRADING)).min(1.0);
-        let reach = width * lambda.abs() + CLUSTER_FLOOR * largest;
-        while values[cluster_start] < lambda - reach {
-            cluster_start += 1;
-        }
-        problem.factor(lambda, work);
-        start_vector(c, column_mut(shapes, c));
-        let mut x = std::mem::take(&mut work.x);
-        let mut converged_at = None;
-        for step in 0..MAX_STEPS {
-            let phi = column(shapes, c);
-            x.iter_mut()
-                .zip(phi)
-                .zip(problem.mass)
-                .for_each(|((x, p), m)| *x = m * p);
-            problem.solve_in_place(work, &mut x);
-            problem.remove_rigid(&mut x);
-            for previous in cluster_start..c {
-                let column = column(shapes, previous);
-                let dot = problem.m_dot(column, &x);
-                x.iter_mut().zip(column).for_each(|(a, b)| *a -= dot * b);
-            }
-            let growth = problem.m_dot(&x, &x).sqrt();
-            if !(growth.is_finite() && growth > 0.0) {
-                break;
-            }
-            column_mut(shapes, c)
-                .iter_mut()
-                .zip(&x)
-                .for_each(|(p, x)| *p = x / growth);
-            if converged_at.is_none() && growth * largest >= CONVERGED_GROWTH {
-                converged_at = Some(step);
-            }
-            if converged_at.is_some_and(|s| step > s) {
+    isolate(forest, work, upper, rigid_count, modes);
+    let largest = largest_eigenvalue_floor(forest, work, modes).unwrap_or(upper);
+    let mut vectors = std::mem::replace(&mut work.vectors, Mat::zeros(0, 0));
+    let mut phi = std::mem::take(&mut work.phi);
+    let mut ok = true;
+    for j in rigid_count..modes {
+        match eigenpair(
+            forest,
+            work,
+            &mut vectors,
+            &mut phi,
+            j,
+            rigid_count,
+            values,
+            largest,
+        ) {
+            Some(value) => values[j] = value.max(values[j - 1]),
+            None => {
+                ok = false;
                 break;
             }
         }
-        work.x = x;
-        if converged_at.is_none() {
-            return false;
+        if !work.residual_ok(forest, column(&mut vectors, j), values[j], largest, bar) {
+            ok = false;
+            break;
         }
     }
-    true
+    if ok {
+        for c in rigid_count..modes {
+            for (p, &joint) in forest.joint.iter().enumerate() {
+                shapes[(joint, c)] = vectors[(p, c)];
+            }
+        }
+    }
+    work.vectors = vectors;
+    work.phi = phi;
+    ok
 }
 
-fn column(shapes: &Mat<f64>, c: usize) -> &[f64] {
-    shapes
-        .col(c)
-        .try_as_col_major()
-        .expect("a column of a Mat")
-        .as_slice()
+/// Brackets of the elastic eigenvalues into `work.brackets` (index `j − rigid_count`),
+/// by bisection on the counts of `(0, upper)`.
+fn isolate(forest: &Forest, work: &mut TreeWork, upper: f64, rigid_count: usize, modes: usize) {
+    work.brackets.clear();
+    let mut stack = std::mem::take(&mut work.stack);
+    stack.push((0.0, upper, rigid_count, modes));
+    while let Some((lo, hi, below, up_to)) = stack.pop() {
+        if up_to == below {
+            continue;
+        }
+        if up_to - below == 1 || hi - lo <= CLUSTER_TOLERANCE * hi {
+            let alone = up_to - below == 1;
+            work.brackets
+                .extend(std::iter::repeat_n((lo, hi, alone), up_to - below));
+            continue;
+        }
+        let sigma = split(lo, hi);
+        let count = work.count(forest, sigma).clamp(below, up_to);
+        stack.push((sigma, hi, count, up_to));
+        stack.push((lo, sigma, below, count));
+    }
+    work.stack = stack;
 }
 
-fn column_mut(shapes: &mut Mat<f64>, c: usize) -> &mut [f64] {
-    shapes
+/// A lower bound of the largest eigenvalue `λ_max` within [`LARGEST_WIDTH`] of it, by
+/// bisection of the top bracket; `None` without elastic modes.
+///
+/// `λ_max` is `‖A‖₂` of the mass-scaled stiffness `A` (positive semi-definite), the
+/// scale every residual bar and convergence test here is relative to, as LAPACK's
+/// residual tests and `benches/peers.py` measure it. Gershgorin's bound, which the
+/// bisection starts from, can be well above it (1.4 λ_max on a 1,000-joint tree): a
+/// bar relative to it would let residuals through that are above the bar by that
+/// factor. A lower bound makes every test at least as strict as stated.
+fn largest_eigenvalue_floor(forest: &Forest, work: &mut TreeWork, modes: usize) -> Option<f64> {
+    let &(mut lo, mut hi, _) = work.brackets.last()?;
+    while hi - lo > LARGEST_WIDTH * hi {
+        let sigma = split(lo, hi);
+        if work.count(forest, sigma) < modes {
+            lo = sigma;
+        } else {
+            hi = sigma;
+        }
+    }
+    (lo > 0.0).then_some(lo)
+}
+
+/// Eigenvalue `j` and its vector (into column `j` of `vectors`, by position), by
+/// Rayleigh-quotient iteration in its bracket; `None` if it did not converge there.
+#[allow(clippy::too_many_arguments)]
+fn eigenpair(
+    forest: &Forest,
+    work: &mut TreeWork,
+    vectors: &mut Mat<f64>,
+    phi: &mut [f64],
+    j: usize,
+    rigid_count: usize,
+    values: &[f64],
+    largest: f64,
+) -> Option<f64> {
+    let (mut lo, mut hi, alone) = work.brackets[j - rigid_count];
+    let (lo0, hi0) = (lo, hi);
+    start_vector(j, phi);
+    let mut sigma = split(lo, hi);
+    let mut converged = false;
+    for _ in 0..MAX_STEPS {
+        let negatives = work.factor(forest, sigma);
+        let x = column(vectors, j);
+        x.iter_mut()
+            .zip(phi.iter())
+            .zip(&work.mass)
+            .for_each(|((x, p), m)| *x = m * p);
+        work.solve_in_place(forest, x);
+        work.remove_rigid(forest, x);
+        if converged || !alone {
+            // Twice: one pass leaves what the solve's growth amplified (Kahan's "twice is enough").
+            orthogonalize(work, vectors, j, rigid_count, values, sigma, largest);
+            orthogonalize(work, vectors, j, rigid_count, values, sigma, largest);
+        }
+        let x = column(vectors, j);
+        let growth = work.m_dot(x, x).sqrt();
+        if !(growth.is_finite() && growth > 0.0) {
+            return None;
+        }
+        x.iter_mut().for_each(|x| *x /= growth);
+        phi.copy_from_slice(x);
+        let rho = work.k_dot(forest, phi);
+        if converged {
+            let slack = CLUSTER_FLOOR * largest;
+            return (rho >= lo0 - slack && rho <= hi0 + slack).then_some(rho);
+        }
+        // Converged only to an eigenvalue of the bracket: a neighbour just outside it
+        // also makes the growth large.
+        converged = growth * largest >= CONVERGED_GROWTH && (!alone || (rho > lo && rho < hi));
+        // Near convergence `σ` is within round-off of the eigenvalue and its count
+        // may fall either side: the bracket is narrowed by earlier shifts only.
+        if alone && !converged {
+            if negatives <= j {
+                lo = lo.max(sigma);
+            } else {
+                hi = hi.min(sigma);
+            }
+        }
+        sigma = if rho > lo && rho < hi {
+            rho
+        } else {
+            split(lo, hi)
+        };
+    }
+    None
+}
+
+/// Gram–Schmidt (`M` inner product) of column `j` of `vectors` against the columns of
+/// the eigenvalues below it within [`window`] of `sigma`.
+fn orthogonalize(
+    work: &TreeWork,
+    vectors: &mut Mat<f64>,
+    j: usize,
+    rigid_count: usize,
+    values: &[f64],
+    sigma: f64,
+    largest: f64,
+) {
+    let reach = window(sigma, largest);
+    let first = rigid_count + values[rigid_count..j].partition_point(|&v| v < sigma - reach);
+    for previous in first..j {
+        let (before, x) = columns(vectors, previous, j);
+        let dot = work.m_dot(before, x);
+        x.iter_mut().zip(before).for_each(|(a, b)| *a -= dot * b);
+    }
+}
+
+/// The half-width of the window of eigenvalues whose vectors a vector near `lambda` is
+/// orthogonalized against (see [`CLUSTER_WIDTH`]).
+fn window(lambda: f64, largest: f64) -> f64 {
+    let grading = largest / lambda.abs().max(f64::MIN_POSITIVE);
+    let width = (CLUSTER_WIDTH * grading.powf(CLUSTER_GRADING)).min(1.0);
+    width * lambda.abs() + CLUSTER_FLOOR * largest
+}
+
+fn column(vectors: &mut Mat<f64>, c: usize) -> &mut [f64] {
+    vectors
         .col_mut(c)
         .try_as_col_major_mut()
         .expect("a column of a Mat")
         .as_slice_mut()
+}
+
+/// Column `a` (read) and column `b > a` (written) of `vectors`.
+fn columns(vectors: &mut Mat<f64>, a: usize, b: usize) -> (&[f64], &mut [f64]) {
+    let (left, right) = vectors.as_mut().split_at_col_mut(b);
+    let read = left
+        .col(a)
+        .try_as_col_major()
+        .expect("a column of a Mat")
+        .as_slice();
+    let write = right
+        .col_mut(0)
+        .try_as_col_major_mut()
+        .expect("a column of a Mat")
+        .as_slice_mut();
+    (read, write)
 }
 
 /// A fixed pseudo-random start in [−½, ½) per component (xorshift, seeded by the mode).

@@ -273,6 +273,51 @@ fn trees_with_repeated_eigenvalues_keep_lapack_residuals_and_orthogonality() {
     }
 }
 
+/// Two random trees of `n` joints each, not joined: a forest of two parts.
+fn forest_spec(n: usize) -> String {
+    let shift = |line: &str| -> String {
+        let number = |text: &str| text.trim().parse::<usize>().unwrap() + n;
+        if let Some(id) = line.strip_prefix("id = ") {
+            format!("id = {}", number(id))
+        } else if let Some(pair) = line.strip_prefix("between = [") {
+            let (a, b) = pair.trim_end_matches(']').split_once(',').unwrap();
+            format!("between = [{}, {}]", number(a), number(b))
+        } else {
+            line.to_string()
+        }
+    };
+    let second: String = common::random_tree_spec(n, 32, 0.1)
+        .lines()
+        .skip(1)
+        .map(|line| shift(line) + "\n")
+        .collect();
+    common::random_tree_spec(n, 31, 0.1) + &second
+}
+
+#[test]
+fn a_forest_of_two_trees_keeps_lapack_residuals_and_nalgebras_eigenvalues() {
+    let model = Model::from_spec_str(
+        &forest_spec(150),
+        "forest.toml",
+        LoadOptions {
+            allow_disconnected: true,
+        },
+    )
+    .unwrap();
+    let modes = modal::solve(&model).unwrap();
+    assert_eq!(modes.rigid_count, 2);
+    let (residual, orthogonality) = standard_residual_and_orthogonality(&model, &modes);
+    assert!(residual <= 1e-13, "residual {residual:e}");
+    assert!(orthogonality <= 1e-13, "orthogonality {orthogonality:e}");
+    let (full_residual, _) = residual_and_orthogonality(&model, &modes);
+    assert!(full_residual <= 1e-13, "full residual {full_residual:e}");
+    let (values, _) = nalgebra_modes(&model);
+    let largest = values.last().copied().unwrap();
+    for (r, (a, b)) in modes.omega2.iter().zip(&values).enumerate() {
+        assert!((a - b).abs() <= 1e-12 * largest, "mode {r}: {a:e} vs {b:e}");
+    }
+}
+
 #[test]
 fn random_trees_agree_with_nalgebra() {
     for (n, seed, massless) in [(40, 11, 0.0), (120, 12, 0.15)] {
