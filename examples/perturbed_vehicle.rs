@@ -88,8 +88,8 @@ fn main() -> Result<(), Error> {
                     .torque
                     .iter()
                     .zip(&reference)
-                    .zip(&spread.model_std_in_lb)
-                    .filter(|((t, r), m)| (*t - *r).abs() <= 2.0 * m.hypot(spread.noise_std_in_lb))
+                    .zip(&spread.model_std)
+                    .filter(|((t, r), m)| (*t - *r).abs() <= 2.0 * m.hypot(spread.noise_std))
                     .count();
                 coverage[k] += inside as f64 / reference.len() as f64 / 4.0;
             }

@@ -272,10 +272,10 @@ fn recover_one(
             "samples": spread.samples,
             "failed": spread.failed,
             "seed": args.monte_carlo.mc_seed,
-            format!("model_std_peak_{u}"): spread.model_std_peak_in_lb,
-            format!("model_std_rms_{u}"): spread.model_std_rms_in_lb,
-            format!("model_bias_peak_{u}"): spread.model_bias_peak_in_lb(),
-            format!("noise_std_{u}"): spread.noise_std_in_lb,
+            format!("model_std_peak_{u}"): spread.model_std_peak,
+            format!("model_std_rms_{u}"): spread.model_std_rms,
+            format!("model_bias_peak_{u}"): spread.model_bias_peak(),
+            format!("noise_std_{u}"): spread.noise_std,
         });
     }
     Ok(row)
@@ -455,10 +455,10 @@ fn write_csv(path: &Path, recovery: &Recovery, spread: Option<&TorqueSpread>) ->
             torque + std,
         );
         if let Some(spread) = spread {
-            let model = spread.model_std_in_lb[n];
+            let model = spread.model_std[n];
             text += &format!(
                 ",{model:?},{:?},{:?}",
-                spread.model_bias_in_lb[n],
+                spread.model_bias[n],
                 model.hypot(std)
             );
         }

@@ -281,7 +281,7 @@ fn table(path: &Path, flight: &FlightIdentification) -> String {
     let _ = writeln!(
         out,
         "torque after the forcing: RMS {:.0} in·lb against its 1σ band {:.0} ({:.1}×)\n",
-        t.rms_in_lb, t.std_in_lb, t.ratio
+        t.rms, t.std, t.ratio
     );
     out
 }

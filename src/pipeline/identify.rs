@@ -97,9 +97,11 @@ pub enum WindowSource {
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TorqueAfterForcing {
     /// RMS of the torque's departure from its mean over the window, in·lb.
-    pub rms_in_lb: f64,
+    #[serde(rename = "rms_in_lb")]
+    pub rms: f64,
     /// The recovered torque's 1σ band, in·lb.
-    pub std_in_lb: f64,
+    #[serde(rename = "std_in_lb")]
+    pub std: f64,
     /// `rms / std`: about 1 when the model explains the free response.
     pub ratio: f64,
     /// The strongest lines of its spectrum, Hz (strongest first).
@@ -295,8 +297,8 @@ impl ModelChecker {
                 window_s.0,
                 window_s.1,
                 torque_after_forcing.ratio,
-                torque_after_forcing.rms_in_lb,
-                torque_after_forcing.std_in_lb,
+                torque_after_forcing.rms,
+                torque_after_forcing.std,
                 lines.join(", ")
             ));
         }
@@ -447,8 +449,8 @@ fn torque_after_forcing(recovery: &Recovery, first: usize, last: usize) -> Torqu
     let part = &recovery.torque[first..last];
     let n = part.len();
     let mean = part.iter().sum::<f64>() / n as f64;
-    let rms_in_lb = (part.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
-    let std_in_lb = recovery.deconvolution.forcing_std;
+    let rms = (part.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
+    let std = recovery.deconvolution.forcing_std;
     // Lines: local maxima of the Hann-windowed periodogram (zero-padded ×4), above
     // ten times its median, strongest first.
     let fft = RealFft::new(crate::signal::fast_len(4 * n));
@@ -469,13 +471,9 @@ fn torque_after_forcing(recovery: &Recovery, first: usize, last: usize) -> Torqu
         .collect();
     peaks.sort_by(|a, b| b.0.total_cmp(&a.0));
     TorqueAfterForcing {
-        rms_in_lb,
-        std_in_lb,
-        ratio: if std_in_lb > 0.0 {
-            rms_in_lb / std_in_lb
-        } else {
-            f64::INFINITY
-        },
+        rms,
+        std,
+        ratio: if std > 0.0 { rms / std } else { f64::INFINITY },
         lines_hz: peaks.iter().take(4).map(|p| p.1).collect(),
     }
 }

@@ -146,15 +146,18 @@ pub struct TorqueSpread {
     pub first_failure: Option<String>,
     /// Mean over the samples minus the nominal torque, per record sample, in·lb.
     #[serde(skip)]
-    pub model_bias_in_lb: Vec<f64>,
+    pub model_bias: Vec<f64>,
     /// Standard deviation over the samples, per record sample, in·lb.
     #[serde(skip)]
-    pub model_std_in_lb: Vec<f64>,
+    pub model_std: Vec<f64>,
     /// The noise part (the deconvolution's constant σ), in·lb.
-    pub noise_std_in_lb: f64,
+    #[serde(rename = "noise_std_in_lb")]
+    pub noise_std: f64,
     /// Largest model σ and its RMS over the record, in·lb.
-    pub model_std_peak_in_lb: f64,
-    pub model_std_rms_in_lb: f64,
+    #[serde(rename = "model_std_peak_in_lb")]
+    pub model_std_peak: f64,
+    #[serde(rename = "model_std_rms_in_lb")]
+    pub model_std_rms: f64,
 }
 
 /// The recovered torque of `record` over `options.samples` models drawn from
@@ -193,24 +196,22 @@ pub fn torque_spread(
 
 impl TorqueSpread {
     /// Largest |mean over the samples − nominal|, in·lb.
-    pub fn model_bias_peak_in_lb(&self) -> f64 {
-        self.model_bias_in_lb
-            .iter()
-            .fold(0.0, |a: f64, b| a.max(b.abs()))
+    pub fn model_bias_peak(&self) -> f64 {
+        self.model_bias.iter().fold(0.0, |a: f64, b| a.max(b.abs()))
     }
 }
 
-fn torque_spread_of(moments: &Moments, failures: &Failures, noise_std_in_lb: f64) -> TorqueSpread {
+fn torque_spread_of(moments: &Moments, failures: &Failures, noise_std: f64) -> TorqueSpread {
     let (bias, std) = moments.mean_std();
     TorqueSpread {
         samples: moments.count,
         failed: failures.count,
         first_failure: failures.first.clone(),
-        model_std_peak_in_lb: std.iter().fold(0.0, |a: f64, &s| a.max(s)),
-        model_std_rms_in_lb: rms(&std),
-        model_bias_in_lb: bias,
-        model_std_in_lb: std,
-        noise_std_in_lb,
+        model_std_peak: std.iter().fold(0.0, |a: f64, &s| a.max(s)),
+        model_std_rms: rms(&std),
+        model_bias: bias,
+        model_std: std,
+        noise_std,
     }
 }
 

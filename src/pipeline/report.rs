@@ -887,10 +887,10 @@ fn write_monte_carlo_section(md: &mut String, flights: &[FlightAnalysis], spread
             md,
             "| {} | {:.0} | {:.0} / {:.0} | {:.0} |",
             flight.name,
-            t.noise_std_in_lb,
-            t.model_std_peak_in_lb,
-            t.model_std_rms_in_lb,
-            t.model_bias_peak_in_lb()
+            t.noise_std,
+            t.model_std_peak,
+            t.model_std_rms,
+            t.model_bias_peak()
         );
     }
     let worst = |values: &[f64]| {

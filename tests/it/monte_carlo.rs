@@ -146,13 +146,13 @@ fn the_model_spread_is_the_linear_propagation_for_a_small_sigma() {
         NO_PROGRESS,
     );
     assert_eq!((spread.samples, spread.failed), (400, 0));
-    let (mc, lin) = (rms(&spread.model_std_in_lb), rms(&linear));
+    let (mc, lin) = (rms(&spread.model_std), rms(&linear));
     assert!(
         (mc / lin - 1.0).abs() < 0.1,
         "Monte Carlo σ RMS {mc:.1} in·lb against linear {lin:.1}"
     );
     assert!(lin > 1.0, "the spring must matter: {lin} in·lb");
-    assert_eq!(spread.noise_std_in_lb, recovery.deconvolution.forcing_std);
+    assert_eq!(spread.noise_std, recovery.deconvolution.forcing_std);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -191,9 +191,9 @@ fn a_seed_gives_the_same_numbers_on_any_number_of_threads() {
     let d = Distribution::of_spec(&nominal, 12).unwrap();
     let one = spread_on(1, &recoverer, &d, &record);
     let three = spread_on(3, &recoverer, &d, &record);
-    assert_eq!(one.model_std_in_lb, three.model_std_in_lb);
-    assert_eq!(one.model_bias_in_lb, three.model_bias_in_lb);
-    assert!(one.model_std_peak_in_lb > 0.0);
+    assert_eq!(one.model_std, three.model_std);
+    assert_eq!(one.model_bias, three.model_bias);
+    assert!(one.model_std_peak > 0.0);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
