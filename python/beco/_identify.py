@@ -240,8 +240,8 @@ class RecordIdentification:
         self.band_hz: Tuple[float, float] = tuple(identification["band_hz"])
         self.decimation: int = identification["decimation"]
         self.torque_after_forcing: dict = raw["torque_after_forcing"]
-        """rms_in_lb, std_in_lb, ratio (about 1 when the model explains the free
-        response) and lines_hz."""
+        """rms_in_lb, std_in_lb (rms_n_m, std_n_m for an SI spec), ratio (about 1
+        when the model explains the free response) and lines_hz."""
         self.disagreements: List[dict] = raw["disagreements"]
         self.warnings: List[str] = raw["warnings"]
         rows = raw["comparisons"]

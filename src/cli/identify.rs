@@ -280,8 +280,11 @@ fn table(path: &Path, flight: &FlightIdentification) -> String {
     let t = &flight.torque_after_forcing;
     let _ = writeln!(
         out,
-        "torque after the forcing: RMS {:.0} in·lb against its 1σ band {:.0} ({:.1}×)\n",
-        t.rms, t.std, t.ratio
+        "torque after the forcing: RMS {:.0} {unit} against its 1σ band {:.0} ({:.1}×)\n",
+        t.rms,
+        t.std,
+        t.ratio,
+        unit = t.units.torque_display()
     );
     out
 }

@@ -499,9 +499,7 @@ impl Batch {
         let dir = record_dir(out, &input.key);
         if !self.options.force {
             if let Some(mut row) = complete_row(&dir, &hash) {
-                // A folder written before the torques were named by the spec's units
-                // says `_in_lb` for values in the spec's unit: they keep their values.
-                row.torque.units = self.units();
+                row.label_torques(self.units());
                 return (row, true, None);
             }
         }

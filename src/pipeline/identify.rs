@@ -25,7 +25,7 @@
 //! vehicle's leaves lines there at the vehicle's frequencies, while the re-predicted
 //! acceleration matches the record whatever the model (the deconvolution fits it).
 
-use super::{PipelineError, Recoverer, Recovery, RecoveryOptions};
+use super::{torque_keys, PipelineError, Recoverer, Recovery, RecoveryOptions};
 use crate::flight::{convert, FlightRecord};
 use crate::modal::pairing::{
     self, Absence, CheckThresholds, Disagreement, Forcing, Pairing, PooledMode, PredictedMode,
@@ -34,6 +34,7 @@ use crate::modal::{self, Modes};
 use crate::model::Model;
 use crate::signal::identify::{self, Identification, IdentifyOptions};
 use crate::signal::RealFft;
+use crate::units::System;
 
 /// The free-response window of a record.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -93,19 +94,94 @@ pub enum WindowSource {
     },
 }
 
-/// The recovered torque over the free-response window.
+/// The recovered torque over the free-response window, in the spec's torque unit
+/// (`units`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(from = "AfterForcingJson", into = "AfterForcingJson")]
 pub struct TorqueAfterForcing {
-    /// RMS of the torque's departure from its mean over the window, in·lb.
-    #[serde(rename = "rms_in_lb")]
+    pub units: System,
+    /// RMS of the torque's departure from its mean over the window.
     pub rms: f64,
-    /// The recovered torque's 1σ band, in·lb.
-    #[serde(rename = "std_in_lb")]
+    /// The recovered torque's 1σ band.
     pub std: f64,
     /// `rms / std`: about 1 when the model explains the free response.
     pub ratio: f64,
     /// The strongest lines of its spectrum, Hz (strongest first).
     pub lines_hz: Vec<f64>,
+}
+
+/// [`TorqueAfterForcing`] as written: `rms_in_lb`, `std_in_lb` (`_n_m` for an SI
+/// spec), `ratio`, `lines_hz`.
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+struct AfterForcingJson {
+    #[serde(flatten)]
+    torque: AfterForcingTorque,
+    ratio: f64,
+    lines_hz: Vec<f64>,
+}
+
+#[derive(Clone, Copy)]
+struct AfterForcingTorque {
+    units: System,
+    rms: f64,
+    std: f64,
+}
+
+const AFTER_FORCING_STEMS: [&str; 2] = ["rms", "std"];
+
+impl serde::Serialize for AfterForcingTorque {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let [rms, std] = AFTER_FORCING_STEMS;
+        torque_keys::serialize(
+            serializer,
+            self.units,
+            &[(rms, &self.rms), (std, &self.std)],
+        )
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for AfterForcingTorque {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let (units, [rms, std]) =
+            torque_keys::deserialize::<_, f64, 2>(deserializer, AFTER_FORCING_STEMS)?;
+        let required = |value: Option<f64>, stem: &str| {
+            value.ok_or_else(|| {
+                <D::Error as serde::de::Error>::custom(format!("no `{stem}_in_lb` or `{stem}_n_m`"))
+            })
+        };
+        Ok(AfterForcingTorque {
+            units,
+            rms: required(rms, "rms")?,
+            std: required(std, "std")?,
+        })
+    }
+}
+
+impl From<AfterForcingJson> for TorqueAfterForcing {
+    fn from(json: AfterForcingJson) -> Self {
+        let AfterForcingTorque { units, rms, std } = json.torque;
+        TorqueAfterForcing {
+            units,
+            rms,
+            std,
+            ratio: json.ratio,
+            lines_hz: json.lines_hz,
+        }
+    }
+}
+
+impl From<TorqueAfterForcing> for AfterForcingJson {
+    fn from(t: TorqueAfterForcing) -> Self {
+        AfterForcingJson {
+            torque: AfterForcingTorque {
+                units: t.units,
+                rms: t.rms,
+                std: t.std,
+            },
+            ratio: t.ratio,
+            lines_hz: t.lines_hz,
+        }
+    }
 }
 
 /// One record's identification, paired with the model.
@@ -293,12 +369,13 @@ impl ModelChecker {
                 .map(|f| format!("{f:.1}"))
                 .collect();
             warnings.push(format!(
-                "model against record: after the forcing ({:.3}–{:.3} s) the recovered torque fluctuates {:.1}× its 1σ band ({:.0} against {:.0} in·lb), with lines at {} Hz: the model does not explain the record's free response",
+                "model against record: after the forcing ({:.3}–{:.3} s) the recovered torque fluctuates {:.1}× its 1σ band ({:.0} against {:.0} {}), with lines at {} Hz: the model does not explain the record's free response",
                 window_s.0,
                 window_s.1,
                 torque_after_forcing.ratio,
                 torque_after_forcing.rms,
                 torque_after_forcing.std,
+                recovery.units.torque_display(),
                 lines.join(", ")
             ));
         }
@@ -471,6 +548,7 @@ fn torque_after_forcing(recovery: &Recovery, first: usize, last: usize) -> Torqu
         .collect();
     peaks.sort_by(|a, b| b.0.total_cmp(&a.0));
     TorqueAfterForcing {
+        units: recovery.units,
         rms,
         std,
         ratio: if std > 0.0 { rms / std } else { f64::INFINITY },
@@ -627,5 +705,48 @@ impl FlightIdentification {
             &self.record,
             path,
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn after_forcing(units: System) -> TorqueAfterForcing {
+        TorqueAfterForcing {
+            units,
+            rms: 120.5,
+            std: 60.25,
+            ratio: 2.0,
+            lines_hz: vec![21.5, 44.0],
+        }
+    }
+
+    #[test]
+    fn the_torque_after_the_forcing_is_written_under_its_units_names_and_read_back() {
+        for (units, u) in [(System::InchPound, "in_lb"), (System::Si, "n_m")] {
+            let t = after_forcing(units);
+            let text = serde_json::to_string(&t).unwrap();
+            assert_eq!(
+                text,
+                format!(
+                    r#"{{"rms_{u}":120.5,"std_{u}":60.25,"ratio":2.0,"lines_hz":[21.5,44.0]}}"#
+                )
+            );
+            assert_eq!(
+                serde_json::from_str::<TorqueAfterForcing>(&text).unwrap(),
+                t
+            );
+        }
+        // Written before the keys followed the units: read as in·lb-named (a batch
+        // relabels its rows with the spec's units).
+        let old = r#"{"rms_in_lb":120.5,"std_in_lb":60.25,"ratio":2.0,"lines_hz":[21.5,44.0]}"#;
+        assert_eq!(
+            serde_json::from_str::<TorqueAfterForcing>(old).unwrap(),
+            after_forcing(System::InchPound)
+        );
+        let torn = r#"{"rms_in_lb":120.5,"ratio":2.0,"lines_hz":[]}"#;
+        let error = serde_json::from_str::<TorqueAfterForcing>(torn).unwrap_err();
+        assert!(error.to_string().contains("std_in_lb"), "{error}");
     }
 }

@@ -17,11 +17,12 @@
 //! result says how many and why).
 
 use super::qualify::{FlightAnalysis, FlightChain};
-use super::{Carrier, PipelineError, Recoverer, Recovery};
+use super::{torque_keys, Carrier, PipelineError, Recoverer, Recovery};
 use crate::flight::FlightRecord;
 use crate::modal::{self, ModalPlan, Modes};
 use crate::model::Model;
 use crate::shock::{SpecOptions, Specification};
+use crate::units::System;
 use crate::update::Distribution;
 use rayon::prelude::*;
 
@@ -136,28 +137,48 @@ impl Moments {
     }
 }
 
-/// The spread of one recovered torque over model samples.
-#[derive(Debug, Clone, serde::Serialize)]
+/// The spread of one recovered torque over model samples, in the torque's unit
+/// (`units`, the spec's).
+#[derive(Debug, Clone)]
 pub struct TorqueSpread {
     /// Samples used and samples that failed (their model could not be solved or
     /// deconvolved); the first failure's reason.
     pub samples: usize,
     pub failed: usize,
     pub first_failure: Option<String>,
-    /// Mean over the samples minus the nominal torque, per record sample, in·lb.
-    #[serde(skip)]
+    pub units: System,
+    /// Mean over the samples minus the nominal torque, per record sample.
     pub model_bias: Vec<f64>,
-    /// Standard deviation over the samples, per record sample, in·lb.
-    #[serde(skip)]
+    /// Standard deviation over the samples, per record sample.
     pub model_std: Vec<f64>,
-    /// The noise part (the deconvolution's constant σ), in·lb.
-    #[serde(rename = "noise_std_in_lb")]
+    /// The noise part (the deconvolution's constant σ).
     pub noise_std: f64,
-    /// Largest model σ and its RMS over the record, in·lb.
-    #[serde(rename = "model_std_peak_in_lb")]
+    /// Largest model σ and its RMS over the record.
     pub model_std_peak: f64,
-    #[serde(rename = "model_std_rms_in_lb")]
     pub model_std_rms: f64,
+}
+
+/// The counts, then the torques under unit-named keys (`noise_std_in_lb`,
+/// `model_std_peak_in_lb`, `model_std_rms_in_lb`; `_n_m` for an SI spec); not the
+/// per-sample histories.
+impl serde::Serialize for TorqueSpread {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut map = serializer.serialize_map(Some(6))?;
+        map.serialize_entry("samples", &self.samples)?;
+        map.serialize_entry("failed", &self.failed)?;
+        map.serialize_entry("first_failure", &self.first_failure)?;
+        torque_keys::serialize_entries(
+            &mut map,
+            self.units,
+            &[
+                ("noise_std", &self.noise_std),
+                ("model_std_peak", &self.model_std_peak),
+                ("model_std_rms", &self.model_std_rms),
+            ],
+        )?;
+        map.end()
+    }
 }
 
 /// The recovered torque of `record` over `options.samples` models drawn from
@@ -191,19 +212,20 @@ pub fn torque_spread(
         },
         progress,
     );
-    torque_spread_of(&moments, &failures, nominal.deconvolution.forcing_std)
+    torque_spread_of(&moments, &failures, nominal)
 }
 
 impl TorqueSpread {
-    /// Largest |mean over the samples − nominal|, in·lb.
+    /// Largest |mean over the samples − nominal|.
     pub fn model_bias_peak(&self) -> f64 {
         self.model_bias.iter().fold(0.0, |a: f64, b| a.max(b.abs()))
     }
 }
 
-fn torque_spread_of(moments: &Moments, failures: &Failures, noise_std: f64) -> TorqueSpread {
+fn torque_spread_of(moments: &Moments, failures: &Failures, nominal: &Recovery) -> TorqueSpread {
     let (bias, std) = moments.mean_std();
     TorqueSpread {
+        units: nominal.units,
         samples: moments.count,
         failed: failures.count,
         first_failure: failures.first.clone(),
@@ -211,7 +233,7 @@ fn torque_spread_of(moments: &Moments, failures: &Failures, noise_std: f64) -> T
         model_std_rms: rms(&std),
         model_bias: bias,
         model_std: std,
-        noise_std,
+        noise_std: nominal.deconvolution.forcing_std,
     }
 }
 
@@ -435,13 +457,7 @@ pub fn chain_spread(
         .torque
         .iter()
         .zip(flights)
-        .map(|(moments, f)| {
-            torque_spread_of(
-                moments,
-                &gathered.failures,
-                f.recovery.deconvolution.forcing_std,
-            )
-        })
+        .map(|(moments, f)| torque_spread_of(moments, &gathered.failures, &f.recovery))
         .collect();
     let model = LevelSpread::from_levels(&gathered.levels, nominal_level, gathered.failures);
 
@@ -510,4 +526,33 @@ fn spectrum(
 ) -> Result<Vec<f64>, PipelineError> {
     let carried = carrier.carry(torque, chain.recoverer.model().units().system, dt_s)?;
     chain.srs(&carried.accel_rad_s2, dt_s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_torque_spread_is_written_under_its_units_names() {
+        for (units, u) in [(System::InchPound, "in_lb"), (System::Si, "n_m")] {
+            let spread = TorqueSpread {
+                samples: 3,
+                failed: 1,
+                first_failure: Some("singular".into()),
+                units,
+                model_bias: vec![1.0, -4.0],
+                model_std: vec![2.0, 1.0],
+                noise_std: 0.5,
+                model_std_peak: 2.0,
+                model_std_rms: 1.5,
+            };
+            let text = serde_json::to_string(&spread).unwrap();
+            assert_eq!(
+                text,
+                format!(
+                    r#"{{"samples":3,"failed":1,"first_failure":"singular","noise_std_{u}":0.5,"model_std_peak_{u}":2.0,"model_std_rms_{u}":1.5}}"#
+                )
+            );
+        }
+    }
 }

@@ -16,10 +16,20 @@ pub(crate) fn serialize<S: Serializer, T: Serialize>(
     entries: &[(&str, &T)],
 ) -> Result<S::Ok, S::Error> {
     let mut map = serializer.serialize_map(Some(entries.len()))?;
+    serialize_entries(&mut map, units, entries)?;
+    map.end()
+}
+
+/// Writes `entries` (stem, value) into `map`, each key `stem` with `units`' suffix.
+pub(crate) fn serialize_entries<M: SerializeMap, T: Serialize>(
+    map: &mut M,
+    units: System,
+    entries: &[(&str, &T)],
+) -> Result<(), M::Error> {
     for (stem, value) in entries {
         map.serialize_entry(&units.torque_name(stem), value)?;
     }
-    map.end()
+    Ok(())
 }
 
 /// Reads the values of `stems` from a map whose keys carry a torque suffix (other keys

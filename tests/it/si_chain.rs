@@ -5,7 +5,6 @@
 
 use crate::common;
 use std::path::Path;
-use std::process::Command;
 
 const N_M_PER_IN_LB: f64 = 4.448_221_615_260_5 * 0.0254;
 
@@ -13,16 +12,13 @@ fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// Runs beco in the package root; its stderr.
-fn beco(args: &[&str]) -> String {
-    let output = Command::new(env!("CARGO_BIN_EXE_beco"))
-        .current_dir(root())
-        .args(args)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+/// Runs beco in the package root, which must succeed; its stdout and stderr.
+fn beco(args: &[&str]) -> (String, String) {
+    let output = common::beco(args);
+    let text = |bytes: &[u8]| String::from_utf8_lossy(bytes).into_owned();
+    let (stdout, stderr) = (text(&output.stdout), text(&output.stderr));
     assert!(output.status.success(), "{args:?}: {stderr}");
-    stderr
+    (stdout, stderr)
 }
 
 /// The Ranger spec in SI units, sensors included (radii in m).
@@ -122,7 +118,7 @@ fn an_si_spec_gives_n_m_names_and_values_in_every_output() {
             qualify,
         ]);
         let batch = out.join("batch");
-        let console = beco(&[
+        let (_, console) = beco(&[
             "batch",
             record,
             "--spec",
@@ -132,6 +128,15 @@ fn an_si_spec_gives_n_m_names_and_values_in_every_output() {
         ]);
         let unit = if si { "N·m" } else { "in·lb" };
         assert!(console.contains(&format!(" {unit}, λ")), "{console}");
+        let (identified, _) = beco(&["identify", record, "--spec", &spec(si)]);
+        let after = identified
+            .split("torque after the forcing: RMS ")
+            .nth(1)
+            .unwrap_or_else(|| panic!("{identified}"));
+        assert!(
+            after.contains(&format!(" {unit} against its 1σ band")),
+            "{identified}"
+        );
     }
     let (ip, si) = (dir.join("ip"), dir.join("si"));
 
@@ -255,6 +260,22 @@ fn an_si_spec_gives_n_m_names_and_values_in_every_output() {
         b_csv.0
     );
     assert_eq!(b["units"], "Si");
+    // The model check's torque after the forcing, in the records' rows.
+    let (i, s) = (
+        &a["records"][0]["model_check"]["torque_after_forcing"],
+        &b["records"][0]["model_check"]["torque_after_forcing"],
+    );
+    for stem in ["rms", "std"] {
+        let (i, s) = (
+            i[format!("{stem}_in_lb")].as_f64().unwrap(),
+            s[format!("{stem}_n_m")].as_f64().unwrap(),
+        );
+        assert!(
+            (s - i * N_M_PER_IN_LB).abs() <= 1e-6 * s.abs(),
+            "torque after the forcing, {stem}: {s} against {i}"
+        );
+    }
+    assert!(s.get("rms_in_lb").is_none(), "{s}");
 
     // A record folder written when every torque was `_in_lb` (values in N·m) is up to
     // date, and the summary names its values in N·m.
@@ -264,7 +285,7 @@ fn an_si_spec_gives_n_m_names_and_values_in_every_output() {
     assert_ne!(old, text);
     std::fs::write(&record_json, old).unwrap();
     let batch = si.join("batch");
-    let console = beco(&[
+    let (_, console) = beco(&[
         "batch",
         "flight_data/ranger_vi.mcap",
         "--spec",

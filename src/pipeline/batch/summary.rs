@@ -82,6 +82,16 @@ pub struct RecordRow {
 }
 
 impl RecordRow {
+    /// Names its torques in `units`, without changing their values: a row read from a
+    /// record folder written before the names followed the units says `_in_lb` for
+    /// values in the spec's torque unit.
+    pub fn label_torques(&mut self, units: System) {
+        self.torque.units = units;
+        if let Some(check) = &mut self.model_check {
+            check.torque_after_forcing.units = units;
+        }
+    }
+
     /// A failed row: only the key, the hash and the reason (and the spec's units,
     /// which name its empty torque fields).
     pub fn failed(record: &str, hash: &str, error: String, units: System) -> RecordRow {
