@@ -431,19 +431,15 @@ fn print_summary(args: &Args, rows: &[Value], band: (f64, f64), units: System) -
 }
 
 fn write_csv(path: &Path, recovery: &Recovery, spread: Option<&TorqueSpread>) -> Result<()> {
-    let torque = format!(
-        "torque_{}_{{}}{}",
-        recovery.input_joint,
-        recovery.units.torque_suffix()
-    );
-    let mut names = vec!["", "std_", "lo_", "hi_"];
-    if spread.is_some() {
-        names.extend(["model_std_", "model_bias_", "total_std_"]);
-    }
+    let parts = if spread.is_some() {
+        &report::TORQUE_BAND[..]
+    } else {
+        &report::TORQUE_BAND[..3]
+    };
     let mut text = String::from("time_s");
-    for name in names {
+    for part in std::iter::once(None).chain(parts.iter().map(|p| Some(*p))) {
         text += ",";
-        text += &torque.replace("{}", name);
+        text += &report::torque_column(recovery.input_joint, part, recovery.units);
     }
     text += "\n";
     let std = recovery.deconvolution.forcing_std;

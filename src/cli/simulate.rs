@@ -6,6 +6,7 @@ use super::{load_model, resolve_points, UsageError};
 use anyhow::Result;
 use beco::modal;
 use beco::model::Model;
+use beco::pipeline::report;
 use beco::response::{
     ModeSelection, Output, Response, Shape, TimeHistory, TransientPlan, Truncation,
 };
@@ -25,7 +26,8 @@ pub struct Args {
     /// column; a built-in shape acts at each).
     #[arg(long)]
     input: String,
-    /// Torque history: a CSV file (`time_s`, then one column per input, in·lb) or a shape:
+    /// Torque history: a CSV file (`time_s`, then one column per input, in the spec's
+    /// torque unit) or a shape:
     /// step:AMP, ramp:AMP:RISE_S, halfsine:AMP:DURATION_S, decaysine:AMP:FREQ_HZ:ZETA, beco.
     #[arg(long, value_name = "FILE.csv|SHAPE")]
     force: String,
@@ -260,14 +262,7 @@ fn forcing(args: &Args, inputs: usize) -> Result<(f64, f64, Vec<Vec<f64>>)> {
 /// The torque column of a history `beco deconvolve` wrote (`torque_41_UNIT`, then its
 /// band `torque_41_std_UNIT`, `torque_41_lo_UNIT`, ...): the torque alone acts.
 fn recovered_torque(names: &[String]) -> Option<Vec<String>> {
-    let (torque, band) = names.split_first()?;
-    torque.strip_prefix("torque_")?;
-    let is_band = |n: &String| {
-        ["std", "lo", "hi", "model_std", "model_bias", "total_std"]
-            .iter()
-            .any(|part| n.replacen(&format!("_{part}_"), "_", 1) == *torque)
-    };
-    (!band.is_empty() && band.iter().all(is_band)).then(|| vec![torque.clone()])
+    report::recovered_torque_column(names).map(|torque| vec![torque.to_string()])
 }
 
 fn summary(

@@ -53,7 +53,7 @@ pub use summary::{
 
 use super::deadline::{run_with_deadlines, Ended};
 use super::identify::{IdentificationOptions, ModelChecker};
-use super::{Carrier, PipelineError, PlanCache, Recoverer, RecoveryOptions};
+use super::{report, Carrier, PipelineError, PlanCache, Recoverer, RecoveryOptions};
 use crate::flight::csv::Table;
 use crate::flight::{read_record, FlightRecord, ProblemKind, ReadOptions};
 use crate::io::{OutputError, OutputLock};
@@ -705,11 +705,11 @@ impl Batch {
         let std = d.forcing_std;
         let lo: Vec<f64> = recovery.torque.iter().map(|t| t - std).collect();
         let hi: Vec<f64> = recovery.torque.iter().map(|t| t + std).collect();
-        let (input, u) = (recovery.input_joint, recovery.units.torque_suffix());
+        let name = |part| report::torque_column(recovery.input_joint, part, recovery.units);
         let torque = table(vec![
-            (format!("torque_{input}_{u}"), &recovery.torque),
-            (format!("torque_{input}_lo_{u}"), &lo),
-            (format!("torque_{input}_hi_{u}"), &hi),
+            (name(None), &recovery.torque),
+            (name(Some("lo")), &lo),
+            (name(Some("hi")), &hi),
         ]);
         // `theta43_measured_rad_s2`, `torque_43_44_measured_in_lb`.
         let stem = |o: &super::RecoveredOutput| o.name.replacen("_ddot", "", 1);

@@ -8,10 +8,12 @@ use super::{PipelineError, Recovery};
 use crate::flight::csv::{write_csv, Table};
 use crate::flight::{FlightError, McapWriter, SampleTimes};
 use crate::io::csv;
+use crate::model::JointId;
 use crate::plot::{
     plot_spec, plot_time_panels, FigureFile, PlotError, PlotFormat, SpecPlot, TimePanel, Trace,
 };
 use crate::shock::fourier_amplitude;
+use crate::units::System;
 use serde_json::json;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -48,37 +50,51 @@ pub fn recovery_columns(recovery: &Recovery) -> Vec<Column> {
             &output.predicted,
         ));
     }
-    let (u, unit) = (
-        recovery.units.torque_suffix(),
-        recovery.units.torque_label(),
-    );
-    columns.extend([
-        column(
-            format!("torque_{input}_{u}"),
-            format!("/derived/torque_{input}_{u}"),
-            unit,
-            &recovery.torque,
-        ),
-        column(
-            format!("torque_{input}_std_{u}"),
-            format!("/derived/torque_{input}_std_{u}"),
-            unit,
-            &band,
-        ),
-        column(
-            format!("torque_{input}_lo_{u}"),
-            format!("/derived/torque_{input}_lo_{u}"),
-            unit,
-            &lo,
-        ),
-        column(
-            format!("torque_{input}_hi_{u}"),
-            format!("/derived/torque_{input}_hi_{u}"),
-            unit,
-            &hi,
-        ),
-    ]);
+    let units = recovery.units;
+    for (part, values) in [
+        (None, &recovery.torque),
+        (Some("std"), &band),
+        (Some("lo"), &lo),
+        (Some("hi"), &hi),
+    ] {
+        let name = torque_column(input, part, units);
+        columns.push(column(
+            name.clone(),
+            format!("/derived/{name}"),
+            units.torque_label(),
+            values,
+        ));
+    }
     columns
+}
+
+/// The parts of the recovered torque's band, in the order they are written: its 1σ,
+/// torque ∓ 1σ, and with a Monte Carlo the model's σ, the model's mean − nominal and
+/// `√(model² + noise²)`.
+pub const TORQUE_BAND: [&str; 6] = ["std", "lo", "hi", "model_std", "model_bias", "total_std"];
+
+/// The column (and topic) name of the torque recovered at joint `input`, or of `part`
+/// of its band ([`TORQUE_BAND`]), in `units`: `torque_41_in_lb`, `torque_41_std_in_lb`,
+/// `torque_41_lo_n_m`.
+pub fn torque_column(input: JointId, part: Option<&str>, units: System) -> String {
+    match part {
+        None => units.torque_name(&format!("torque_{input}")),
+        Some(part) => units.torque_name(&format!("torque_{input}_{part}")),
+    }
+}
+
+/// The recovered torque's column, when `names` are a recovered torque's columns as
+/// [`torque_column`] names them: the torque, then one or more parts of its band.
+pub fn recovered_torque_column(names: &[String]) -> Option<&str> {
+    let (torque, band) = names.split_first()?;
+    let (stem, units) = System::split_torque_name(torque)?;
+    let input: JointId = stem.strip_prefix("torque_")?.parse().ok()?;
+    let is_band = |name: &String| {
+        TORQUE_BAND
+            .iter()
+            .any(|part| torque_column(input, Some(part), units) == *name)
+    };
+    (!band.is_empty() && band.iter().all(is_band)).then_some(torque.as_str())
 }
 
 fn column(csv_name: String, topic: String, unit: &'static str, values: &[f64]) -> Column {
@@ -944,4 +960,51 @@ fn min(values: &[f64]) -> f64 {
 
 fn max(values: &[f64]) -> f64 {
     values.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(list: &[&str]) -> Vec<String> {
+        list.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn the_recovered_torque_is_found_among_its_band_as_documented() {
+        let csv = names(&[
+            "torque_41_in_lb",
+            "torque_41_std_in_lb",
+            "torque_41_lo_in_lb",
+            "torque_41_hi_in_lb",
+        ]);
+        assert_eq!(recovered_torque_column(&csv), Some("torque_41_in_lb"));
+        let monte_carlo = names(&[
+            "torque_41_n_m",
+            "torque_41_std_n_m",
+            "torque_41_lo_n_m",
+            "torque_41_hi_n_m",
+            "torque_41_model_std_n_m",
+            "torque_41_model_bias_n_m",
+            "torque_41_total_std_n_m",
+        ]);
+        assert_eq!(recovered_torque_column(&monte_carlo), Some("torque_41_n_m"));
+        for not_a_band in [
+            &["torque_41_in_lb"][..],
+            &["torque_41_in_lb", "torque_41_std_n_m"],
+            &["torque_41_in_lb", "torque_42_std_in_lb"],
+            &[
+                "torque_41_in_lb",
+                "torque_41_std_in_lb",
+                "theta43_ddot_rad_s2",
+            ],
+            &["theta43_ddot_rad_s2", "theta43_ddot_std_rad_s2"],
+        ] {
+            assert_eq!(
+                recovered_torque_column(&names(not_a_band)),
+                None,
+                "{not_a_band:?}"
+            );
+        }
+    }
 }

@@ -106,6 +106,19 @@ fn an_si_spec_gives_n_m_names_and_values_in_every_output() {
             "--out",
             csv.to_str().unwrap(),
         ]);
+        // simulate takes deconvolve's CSV as it is (its torque acts, not its band).
+        beco(&[
+            "simulate",
+            &spec(si),
+            "--input",
+            "gimbal_block",
+            "--force",
+            csv.to_str().unwrap(),
+            "--output",
+            "adapter_accelerometers",
+            "--out",
+            out.join("simulated.csv").to_str().unwrap(),
+        ]);
         let qualify = out.join("qualify");
         let qualify = qualify.to_str().unwrap();
         beco(&[
@@ -158,6 +171,14 @@ fn an_si_spec_gives_n_m_names_and_values_in_every_output() {
         );
     }
     assert!(!b.0.iter().any(|h| h.contains("in_lb")), "{:?}", b.0);
+    // The N·m torque on the SI model moves joint 43 as the in·lb one the inch-pound model.
+    let (a, b) = (
+        read_csv(&ip.join("simulated.csv")),
+        read_csv(&si.join("simulated.csv")),
+    );
+    assert_eq!(a.0, b.0);
+    let accel = a.0.iter().find(|h| h.contains("ddot")).unwrap();
+    assert_scaled(column(&b, accel), column(&a, accel), 1.0, accel);
 
     // qualify's flight CSV, MCAP, summary.json and report.
     let flight = |dir: &Path| read_csv(&dir.join("qualify/flights/ranger_vi.csv"));
