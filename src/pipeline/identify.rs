@@ -20,8 +20,9 @@
 //! **The check.** Each record's identified modes are compared with the model's
 //! ([`crate::modal::pairing::disagreements`]: frequency and damping beyond 4σ of the
 //! identification, visible model modes missing, identified modes the model lacks),
-//! and the recovered torque after the forcing, which is constant if the model explains
-//! the record, is compared with its 1σ band: a model whose frequencies are not the
+//! and the recovered torque after the forcing (from one settling block into the
+//! window), which is constant if the model explains the record, is compared with its
+//! 1σ band: a model whose frequencies are not the
 //! vehicle's leaves lines there at the vehicle's frequencies, while the re-predicted
 //! acceleration matches the record whatever the model (the deconvolution fits it).
 
@@ -94,8 +95,8 @@ pub enum WindowSource {
     },
 }
 
-/// The recovered torque over the free-response window, in the spec's torque unit
-/// (`units`).
+/// The recovered torque over the free-response window, less its first settling block
+/// (where the forcing may end), in the spec's torque unit (`units`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(from = "AfterForcingJson", into = "AfterForcingJson")]
 pub struct TorqueAfterForcing {
@@ -357,7 +358,12 @@ impl ModelChecker {
             &pairing,
             &self.options.thresholds,
         );
-        let torque_after_forcing = torque_after_forcing(recovery, first, last);
+        // The check starts one settling block into the window: the forcing's end can lie
+        // in the first block below the settling threshold (a ramp's last 5 ms still
+        // depart by ~4 % of the step), which the identification tolerates but a torque
+        // held to its noise band does not.
+        let checked_from = (first + settle_block(recovery)).min(last - 16);
+        let torque_after_forcing = torque_after_forcing(recovery, checked_from, last);
         let mut warnings: Vec<String> = disagreements
             .iter()
             .map(|d| format!("model against record: {}", d.message))
@@ -370,7 +376,7 @@ impl ModelChecker {
                 .collect();
             warnings.push(format!(
                 "model against record: after the forcing ({:.3}–{:.3} s) the recovered torque fluctuates {:.1}× its 1σ band ({:.0} against {:.0} {}), with lines at {} Hz: the model does not explain the record's free response",
-                window_s.0,
+                checked_from as f64 * recovery.dt_s,
                 window_s.1,
                 torque_after_forcing.ratio,
                 torque_after_forcing.rms,
@@ -495,6 +501,11 @@ fn record_name(record: &FlightRecord) -> String {
         .unwrap_or_else(|| "the record".into())
 }
 
+/// The samples of a settling block ([`SETTLE_BLOCK_S`]) of the recovered torque.
+fn settle_block(recovery: &Recovery) -> usize {
+    ((SETTLE_BLOCK_S / recovery.dt_s).round() as usize).max(4)
+}
+
 /// When the recovered torque has settled: the end of the last 10 ms block after the
 /// onset whose RMS departure from the final level (the median of the last third)
 /// exceeds `max(3σ, 5 % of the largest block's)`, s from the record's start.
@@ -502,7 +513,7 @@ pub fn settle_time(recovery: &Recovery) -> f64 {
     let torque = &recovery.torque;
     let n = torque.len();
     let onset = ((recovery.onset_s() / recovery.dt_s).round().max(0.0) as usize).min(n - 1);
-    let block = ((SETTLE_BLOCK_S / recovery.dt_s).round() as usize).max(4);
+    let block = settle_block(recovery);
     let after = &torque[onset..];
     let mut tail = after[after.len() * 2 / 3..].to_vec();
     tail.sort_by(f64::total_cmp);

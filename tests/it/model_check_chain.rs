@@ -187,3 +187,52 @@ fn batch_rows_and_qualify_flights_carry_the_check() {
     assert_nominal(&flight("nominal.mcap")["model_check"]);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Records of the nominal vehicle at other noise levels and seeds than the one above
+/// (30 dB, seed 5), read with the nominal spec: no model-check warning. 40 dB seeds 1
+/// and 3 warned before the torque check started one settling block into the window
+/// (the ramp's last 6 ms in it made the torque "fluctuate" 2.0–2.2× its band).
+#[test]
+fn records_of_the_nominal_vehicle_at_other_noise_and_seeds_do_not_warn() {
+    let dir = common::scratch("model-check-chain", "nominal-grid");
+    for (snr_db, seed) in [
+        ("40", "1"),
+        ("40", "3"),
+        ("40", "7"),
+        ("30", "11"),
+        ("30", "2"),
+    ] {
+        let path = dir.join(format!("nominal_{snr_db}_{seed}.mcap"));
+        let path = path.to_str().unwrap();
+        let synth = common::beco(&[
+            "synth",
+            "specs/ranger_final.toml",
+            "--seed",
+            seed,
+            "--snr-db",
+            snr_db,
+            "--out",
+            path,
+        ]);
+        assert!(synth.status.success(), "{}", stderr(&synth));
+        let output = common::beco(&[
+            "deconvolve",
+            path,
+            "--spec",
+            "specs/ranger_final.toml",
+            "--format",
+            "json",
+        ]);
+        assert!(output.status.success(), "{}", stderr(&output));
+        let row: Value = serde_json::from_slice(&output.stdout).unwrap();
+        let check = &row["model_check"];
+        assert_nominal(check);
+        let ratio = check["torque_after_forcing"]["ratio"].as_f64().unwrap();
+        assert!(ratio < 1.6, "{snr_db} dB seed {seed}: {check:#}");
+        assert!(
+            !stderr(&output).contains("model against record"),
+            "{snr_db} dB seed {seed}: {}",
+            stderr(&output)
+        );
+    }
+}
