@@ -18,7 +18,7 @@
 //! transformed. On the plan's in-band bins its noise-free data is the model's prepared
 //! spectrum plus `(H_vehicle − H_model)·T̃` (`T̃` the BECO torque held at its last value
 //! and rolled off as a record's end is continued, `H_vehicle` from the vehicle's modes
-//! through [`Frf::eval_factored`]); λ is chosen by the same criterion on those bins
+//! through [`Frf::eval_grid`]); λ is chosen by the same criterion on those bins
 //! (GCV: the nearest minimum downhill from the model's λ at that place,
 //! [`InBand::expected`]) with the residual outside the band and the
 //! noise level of the model's record; the error is summed over the recorded samples
@@ -471,11 +471,7 @@ impl Predictor {
                 Ok(Frf::new(vehicle, modes, input, output, vehicle.damping())?)
             })
             .collect::<Result<Vec<_>, PipelineError>>()?;
-        let Some(first) = frfs.first() else {
-            return Ok(Vec::new());
-        };
-        let frf_of = Frf::eval_factored(&frfs, &first.pole_factors(&band.frequency_hz))
-            .expect("the outputs of one model share its poles");
+        let frf_of = Frf::eval_grid(&frfs, &band.frequency_hz);
         places
             .iter()
             .zip(&frf_of)

@@ -908,13 +908,12 @@ impl Recoverer {
                         )
                     })
                     .collect::<Result<Vec<Frf>, _>>()?;
-                let closures: Vec<Box<dyn Fn(f64) -> faer::c64 + '_>> = frfs
-                    .iter()
-                    .map(|frf| Box::new(move |f| frf.eval(f)) as Box<dyn Fn(f64) -> faer::c64>)
-                    .collect();
-                let refs: Vec<&dyn Fn(f64) -> faer::c64> =
-                    closures.iter().map(|c| c.as_ref()).collect();
-                Ok(DeconvolutionPlan::new_multi(padded, dt_s, &refs, band_hz)?)
+                Ok(DeconvolutionPlan::from_grid(
+                    padded,
+                    dt_s,
+                    band_hz,
+                    |frequency_hz| Frf::eval_grid(&frfs, frequency_hz),
+                )?)
             })
     }
 }

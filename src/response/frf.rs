@@ -161,6 +161,31 @@ impl Frf {
         )
     }
 
+    /// Each of `frfs` at each of `frequency_hz`: in blocks of `GRID_BLOCK` (4096)
+    /// frequencies by [`Frf::eval_factored`] where they share their poles (outputs of
+    /// one model, input and damping), else one [`Frf::eval`] at a time.
+    pub fn eval_grid(frfs: &[Frf], frequency_hz: &[f64]) -> Vec<Vec<c64>> {
+        let Some(first) = frfs.first() else {
+            return Vec::new();
+        };
+        let mut values = vec![Vec::with_capacity(frequency_hz.len()); frfs.len()];
+        for block in frequency_hz.chunks(GRID_BLOCK) {
+            match Frf::eval_factored(frfs, &first.pole_factors(block)) {
+                Some(factored) => {
+                    for (v, f) in values.iter_mut().zip(factored) {
+                        v.extend(f);
+                    }
+                }
+                None => {
+                    for (v, frf) in values.iter_mut().zip(frfs) {
+                        v.extend(block.iter().map(|&f| frf.eval(f)));
+                    }
+                }
+            }
+        }
+        values
+    }
+
     /// The output's response at `w` rad/s from the elastic modes' sum (of the angle form).
     fn with_rigid(&self, w: f64, elastic: c64) -> c64 {
         let w2 = w * w;
@@ -195,6 +220,10 @@ impl Frf {
         Ok(frequency_hz.iter().map(|&f| self.eval(f)).collect())
     }
 }
+
+/// Frequencies per block of [`Frf::eval_grid`] (its pole factors and sums stay a few
+/// MB whatever the grid).
+const GRID_BLOCK: usize = 4096;
 
 /// The elastic modes' factors of one model on a frequency grid (see
 /// [`Frf::pole_factors`]), row by mode.

@@ -264,6 +264,23 @@ impl DeconvolutionPlan {
         h: &[&dyn Fn(f64) -> c64],
         band_hz: (f64, f64),
     ) -> Result<DeconvolutionPlan, SignalError> {
+        Self::from_grid(len, dt_s, band_hz, |frequencies| {
+            h.iter()
+                .map(|h| frequencies.iter().map(|&f| h(f)).collect())
+                .collect()
+        })
+    }
+
+    /// As [`Self::new_multi`], with every output's transfer function evaluated at once
+    /// on the plan's frequency grid by `h` (one value per grid frequency, per output):
+    /// for transfer functions that are cheaper evaluated together (one model's FRFs,
+    /// [`crate::response::Frf::eval_grid`]).
+    pub fn from_grid(
+        len: usize,
+        dt_s: f64,
+        band_hz: (f64, f64),
+        h: impl FnOnce(&[f64]) -> Vec<Vec<c64>>,
+    ) -> Result<DeconvolutionPlan, SignalError> {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return Err(SignalError::Value {
                 what: "the sampling step".into(),
@@ -276,11 +293,6 @@ impl DeconvolutionPlan {
                 "a record of {len} samples is too short to deconvolve"
             )));
         }
-        if h.is_empty() {
-            return Err(SignalError::Lengths(
-                "a deconvolution needs at least one output".into(),
-            ));
-        }
         let (low, high) = band_hz;
         let nyquist = 0.5 / dt_s;
         if !(low >= 0.0 && high > low && low < nyquist) {
@@ -290,10 +302,20 @@ impl DeconvolutionPlan {
         }
         let fft = RealFft::new(len);
         let frequencies = fft.frequencies_hz(dt_s);
-        let h: Vec<Arc<[c64]>> = h
-            .iter()
-            .map(|h| frequencies.iter().map(|&f| h(f)).collect())
-            .collect();
+        let h = h(&frequencies);
+        if h.is_empty() {
+            return Err(SignalError::Lengths(
+                "a deconvolution needs at least one output".into(),
+            ));
+        }
+        if let Some(bad) = h.iter().find(|h| h.len() != frequencies.len()) {
+            return Err(SignalError::Lengths(format!(
+                "a transfer function of {} values for a grid of {}",
+                bad.len(),
+                frequencies.len()
+            )));
+        }
+        let h: Vec<Arc<[c64]>> = h.into_iter().map(Arc::from).collect();
         let band_bins: Vec<usize> = (0..frequencies.len())
             .filter(|&k| {
                 let f = frequencies[k];
@@ -949,13 +971,13 @@ impl Combined {
                 if filter[j] == 0.0 || p == 0.0 {
                     return c64::new(0.0, 0.0);
                 }
-                // var T_k = f² · (noise power of B) / P², spread over the m samples.
-                variance += data.bin_weights[j] * filter[j].powi(2) * self.forcing_noise[j]
-                    / (m as f64 * p * p);
-                self.cross[j] * (filter[j] / p)
+                // var T_k = (f/P)² · (noise power of B), spread over the m samples.
+                let gain = filter[j] / p;
+                variance += data.bin_weights[j] * gain * gain * self.forcing_noise[j];
+                self.cross[j] * gain
             })
             .collect();
-        (forcing, (variance / data.len).sqrt())
+        (forcing, (variance / (m as f64 * data.len)).sqrt())
     }
 }
 
