@@ -322,6 +322,12 @@ fn csv(study: &Placement) -> String {
                 d.map_or(String::new(), |d| d.to_string())
             );
         }
+        match c.robustness {
+            Some(r) => {
+                let _ = write!(text, ",{:e},{:e},{:e},{:e}", r.p5, r.median, r.p95, r.worst);
+            }
+            None => text.push_str(",,,,"),
+        }
         text.push('\n');
     }
     text

@@ -258,6 +258,25 @@ fn the_sensors_command_ranks_places_and_refuses_what_it_cannot_do() {
             .filter(|j| j.mass_inertia > 0.0)
             .count()
     );
+    // Every row has the header's columns; the Monte Carlo's are empty without one and
+    // filled with one.
+    for (monte_carlo, filled) in [("0", false), ("3", true)] {
+        let out = std::process::Command::new(beco)
+            .args(["sensors", spec.to_str().unwrap(), "--candidates", "springs"])
+            .args(["--format", "csv", "--monte-carlo", monte_carlo])
+            .output()
+            .unwrap();
+        assert!(out.status.success());
+        let text = String::from_utf8(out.stdout).unwrap();
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let median = header.iter().position(|h| *h == "mc_median").unwrap();
+        for line in lines {
+            let fields: Vec<&str> = line.split(',').collect();
+            assert_eq!(fields.len(), header.len(), "{line}");
+            assert_eq!(fields[median].parse::<f64>().is_ok(), filled, "{line}");
+        }
+    }
 
     for bad in [
         &["--snr-db", "nan"][..],
