@@ -193,41 +193,49 @@ impl TreeWork {
 
     /// The number of eigenvalues below `sigma`: the negative pivots of `K − σM`.
     fn count(&mut self, forest: &Forest, sigma: f64) -> usize {
-        let x = &mut self.x;
-        for (p, x) in x.iter_mut().enumerate() {
-            *x = self.diagonal[p] - sigma * self.mass[p];
-        }
-        let mut negatives = 0;
-        for (p, link) in forest.parent.iter().enumerate() {
-            let d = Self::pivot(x[p], self.diagonal[p] + sigma.abs() * self.mass[p]);
-            negatives += usize::from(d < 0.0);
-            if let Some((parent, _)) = *link {
-                x[parent] -= self.k_up_squared[p] / d;
-            }
-        }
-        negatives
+        let k_up_squared = &self.k_up_squared;
+        let (x, diagonal, mass) = (&mut self.x, &self.diagonal, &self.mass);
+        Self::eliminate(x, diagonal, mass, forest, sigma, |p, d| k_up_squared[p] / d)
     }
 
     /// `K − σM = L D Lᵀ`, children first; returns the number of negative pivots.
     fn factor(&mut self, forest: &Forest, sigma: f64) -> usize {
-        let x = &mut self.x;
+        let (k_up, pivot_inverse, multiplier) =
+            (&self.k_up, &mut self.pivot_inverse, &mut self.multiplier);
+        let (x, diagonal, mass) = (&mut self.x, &self.diagonal, &self.mass);
+        Self::eliminate(x, diagonal, mass, forest, sigma, |p, d| {
+            pivot_inverse[p] = 1.0 / d;
+            let l = -k_up[p] / d;
+            multiplier[p] = l;
+            -(k_up[p] * l)
+        })
+    }
+
+    /// Gaussian elimination of `K − σM` on the tree, children first, into `x`: each
+    /// row's pivot `d` goes to `eliminated(p, d)`, whose answer is taken from the parent's
+    /// diagonal. Returns the number of negative pivots (eigenvalues below `σ`).
+    fn eliminate(
+        x: &mut [f64],
+        diagonal: &[f64],
+        mass: &[f64],
+        forest: &Forest,
+        sigma: f64,
+        mut eliminated: impl FnMut(usize, f64) -> f64,
+    ) -> usize {
         for (p, x) in x.iter_mut().enumerate() {
-            *x = self.diagonal[p] - sigma * self.mass[p];
+            *x = diagonal[p] - sigma * mass[p];
         }
         let mut negatives = 0;
         for (p, link) in forest.parent.iter().enumerate() {
-            let d = Self::pivot(x[p], self.diagonal[p] + sigma.abs() * self.mass[p]);
+            let d = Self::pivot(x[p], diagonal[p] + sigma.abs() * mass[p]);
             negatives += usize::from(d < 0.0);
-            self.pivot_inverse[p] = 1.0 / d;
+            let fill = eliminated(p, d);
             if let Some((parent, _)) = *link {
-                let l = -self.k_up[p] / d;
-                self.multiplier[p] = l;
-                x[parent] += self.k_up[p] * l;
+                x[parent] -= fill;
             }
         }
         negatives
     }
-
     /// Solves `L D Lᵀ x = r` in place.
     fn solve_in_place(&self, forest: &Forest, r: &mut [f64]) {
         for (p, link) in forest.parent.iter().enumerate() {
