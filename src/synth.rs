@@ -399,7 +399,7 @@ pub fn write_mcap(
 /// its unit), then the truth (`truth_torque_in_lb`, `truth_thetaN_ddot_rad_s2`,
 /// `truth_torque_A_B_in_lb`).
 pub fn write_csv(path: &Path, model: &Model, synthetic: &Synthetic) -> Result<(), SynthError> {
-    let suffix = convert::torque_suffix(model);
+    let suffix = model.units().system.torque_suffix();
     let spring_names: Vec<String> = synthetic
         .truth_spring_torques
         .iter()

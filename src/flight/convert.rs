@@ -70,20 +70,12 @@ pub struct SpringSeries {
 impl SpringSeries {
     /// The CSV column name, with the spec's torque unit: `torque_43_44_in_lb`.
     pub fn column_name(&self, model: &Model) -> String {
-        format!("{}_{}", self.name, torque_suffix(model))
+        format!("{}_{}", self.name, model.units().system.torque_suffix())
     }
 
     /// The MCAP topic: `/derived/torque_43_44`.
     pub fn topic(&self) -> String {
         format!("/derived/{}", self.name)
-    }
-}
-
-/// `in_lb` or `n_m`: the spec's torque unit as a column-name suffix.
-pub fn torque_suffix(model: &Model) -> &'static str {
-    match model.units().system {
-        crate::units::System::InchPound => "in_lb",
-        crate::units::System::Si => "n_m",
     }
 }
 
