@@ -18,17 +18,23 @@
 //! amplitude term capped at 9), with a penalty of 9 for a model mode the model says is
 //! invisible at the outputs and a cost of 25 (a 10 % frequency difference) for leaving
 //! an identified mode unpaired; no pair is more than 10 % apart in frequency. A visible
-//! model mode left unpaired within the half-power bandwidth of a paired identified mode
-//! is reported as *unresolved* with it (the record cannot separate them), and the
-//! comparison then takes the span of the model modes it merges, widened on each side
-//! by the paired model mode's half bandwidth `ζf` (the one pole fitted to two modes the
-//! record does not separate may sit that far outside them).
+//! model mode left unpaired that is a neighbour of a paired model mode (closer than the
+//! sum of their half-power bandwidths plus two frequency resolutions of the window,
+//! [`identify::neighbours`], the paired one's bandwidth the wider of the model's and the
+//! identified mode's) is reported as *unresolved* with it: the window cannot be relied
+//! on to separate them (at 20 dB the Ranger's 171.3 and 177.6 Hz modes show as one
+//! pole, the other left below the significance threshold, while the deconvolved torque's
+//! noise makes the model predict the lost one several times above what the record could
+//! detect), so the record is not asked to show it alone. The comparison then takes the
+//! span of the model modes it merges, widened on each side by the paired model mode's
+//! half bandwidth `ζf` (the one pole fitted to two modes the record does not separate
+//! may sit that far outside them), and does not judge the merged pole's damping.
 //!
 //! [`IdentifyOptions::min_significance`]: crate::signal::identify::IdentifyOptions
 
 use super::Modes;
 use crate::model::Model;
-use crate::signal::identify::{Identification, IdentifiedMode, PooledEstimate};
+use crate::signal::identify::{self, Identification, IdentifiedMode, PooledEstimate};
 use faer::c64;
 
 /// A model mode as the record's outputs should show it.
@@ -170,8 +176,8 @@ pub struct ModePair {
     pub delta_damping: f64,
     /// Identified over predicted amplitude at each output.
     pub amplitude_ratio: Vec<f64>,
-    /// Other model modes (indices into the predicted modes) inside this mode's
-    /// half-power bandwidth that the record does not separate from it.
+    /// Other model modes (indices into the predicted modes), neighbours of this one,
+    /// that the record does not show apart from it (see the module docs).
     pub unresolved: Vec<usize>,
 }
 
@@ -251,12 +257,15 @@ pub fn pair(identified: &Identification, predicted: &[PredictedMode]) -> Pairing
             unpaired_model.push((r, Absence::Invisible));
             continue;
         }
-        let resolution = 1.0 / identified.duration_s().max(f64::MIN_POSITIVE);
+        let window_s = identified.duration_s().max(f64::MIN_POSITIVE);
         let merged = pairs.iter_mut().find(|pair| {
-            let m = &modes[pair.identified];
-            let bandwidth = (2.0 * m.damping_ratio * m.frequency_hz).max(resolution);
-            (m.frequency_hz - p.frequency_hz).abs() <= bandwidth
-                && (predicted[pair.model].frequency_hz - p.frequency_hz).abs() <= 2.0 * bandwidth
+            let q = &predicted[pair.model];
+            let zeta = q.damping_ratio.max(modes[pair.identified].damping_ratio);
+            identify::neighbours(
+                (q.frequency_hz, zeta),
+                (p.frequency_hz, p.damping_ratio),
+                window_s,
+            )
         });
         match merged {
             Some(pair) => {

@@ -258,9 +258,9 @@ pub struct FlightUpdate {
 impl Updater {
     /// Updates the model against the modes of `flights` (identified with this
     /// model), pooled over them ([`targets_from_pooled`]). An identified mode that the
-    /// record does not separate from another model mode (two model modes inside its
-    /// half-power band) cannot say which of them it is, nor pin either's frequency: it
-    /// is left out. A flight identified with another model (its model modes not this
+    /// record does not separate from another model mode (a neighbour, see
+    /// [`crate::modal::pairing`]) cannot say which of them it is, nor pin either's
+    /// frequency: it is left out. A flight identified with another model (its model modes not this
     /// model's) is refused: its pairing names another model's modes.
     pub fn update_from_flights(
         &self,

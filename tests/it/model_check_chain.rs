@@ -188,6 +188,38 @@ fn batch_rows_and_qualify_flights_carry_the_check() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A record of `spec` synthesized at `snr_db` with `seed` in `dir`, and the
+/// `model_check` of its deconvolution with the nominal spec, with the run's stderr.
+fn check_of(dir: &Path, spec: &str, snr_db: &str, seed: &str) -> (Value, String) {
+    let path = dir.join(format!("{snr_db}_{seed}.mcap"));
+    let path = path.to_str().unwrap();
+    let synth = common::beco(&[
+        "synth", spec, "--seed", seed, "--snr-db", snr_db, "--out", path,
+    ]);
+    assert!(synth.status.success(), "{}", stderr(&synth));
+    let output = common::beco(&[
+        "deconvolve",
+        path,
+        "--spec",
+        "specs/ranger_final.toml",
+        "--format",
+        "json",
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let row: Value = serde_json::from_slice(&output.stdout).unwrap();
+    (row["model_check"].clone(), stderr(&output))
+}
+
+fn assert_quiet(check: &Value, err: &str, case: &str) {
+    assert!(
+        check["warnings"].as_array().unwrap().is_empty(),
+        "{case}: {check:#}"
+    );
+    let ratio = check["torque_after_forcing"]["ratio"].as_f64().unwrap();
+    assert!(ratio < 1.6, "{case}: {check:#}");
+    assert!(!err.contains("model against record"), "{case}: {err}");
+}
+
 /// Records of the nominal vehicle at other noise levels and seeds than the one above
 /// (30 dB, seed 5), read with the nominal spec: no model-check warning. 40 dB seeds 1
 /// and 3 warned before the torque check started one settling block into the window
@@ -202,37 +234,83 @@ fn records_of_the_nominal_vehicle_at_other_noise_and_seeds_do_not_warn() {
         ("30", "11"),
         ("30", "2"),
     ] {
-        let path = dir.join(format!("nominal_{snr_db}_{seed}.mcap"));
-        let path = path.to_str().unwrap();
-        let synth = common::beco(&[
-            "synth",
-            "specs/ranger_final.toml",
-            "--seed",
-            seed,
-            "--snr-db",
-            snr_db,
-            "--out",
-            path,
-        ]);
-        assert!(synth.status.success(), "{}", stderr(&synth));
-        let output = common::beco(&[
-            "deconvolve",
-            path,
-            "--spec",
-            "specs/ranger_final.toml",
-            "--format",
-            "json",
-        ]);
-        assert!(output.status.success(), "{}", stderr(&output));
-        let row: Value = serde_json::from_slice(&output.stdout).unwrap();
-        let check = &row["model_check"];
-        assert_nominal(check);
-        let ratio = check["torque_after_forcing"]["ratio"].as_f64().unwrap();
-        assert!(ratio < 1.6, "{snr_db} dB seed {seed}: {check:#}");
+        let (check, err) = check_of(&dir, "specs/ranger_final.toml", snr_db, seed);
+        assert_nominal(&check);
+        assert_quiet(&check, &err, &format!("{snr_db} dB seed {seed}"));
+    }
+}
+
+/// At 20 dB the nominal vehicle's 171.3 and 177.6 Hz modes (6.3 Hz apart, half-power
+/// bandwidths 3.4 and 3.6 Hz, a 0.94 s window) show as one pole: seeds 1, 3 and 8
+/// warned that mode 10 "should show" (the deconvolved torque's noise put its predicted
+/// amplitude at 4–9× the detectable), seeds 4 and 5 that mode 9's damping was off
+/// (the one pole standing for both). Neighbours the window cannot be relied on to
+/// separate are now unresolved, not missing. Mode 1 is not always seen at 20 dB (seed
+/// 7): only the warnings are checked.
+#[test]
+fn nominal_records_at_20_db_do_not_warn_of_modes_the_window_cannot_separate() {
+    let dir = common::scratch("model-check-chain", "nominal-20db");
+    for seed in ["1", "3", "4", "5", "8"] {
+        let (check, err) = check_of(&dir, "specs/ranger_final.toml", "20", seed);
+        assert_quiet(&check, &err, &format!("20 dB seed {seed}"));
+    }
+}
+
+/// Records of the perturbed vehicle at 20 dB still warn: the torque after the forcing
+/// is within 2× its (larger) band there, but mode 4 is 0.9 % low at 13–19σ.
+#[test]
+fn perturbed_records_at_20_db_still_warn() {
+    let dir = common::scratch("model-check-chain", "perturbed-20db");
+    let spec = dir.join("true.toml");
+    std::fs::write(&spec, common::perturbed_ranger_text()).unwrap();
+    for seed in ["1", "2"] {
+        let (check, err) = check_of(&dir, spec.to_str().unwrap(), "20", seed);
+        let mode_4 = checked(&check, 4);
+        let delta = mode_4["delta_frequency_pct"].as_f64().unwrap();
+        // 66.946 Hz against the nominal 67.538: −0.88 %.
+        assert!((delta + 0.88).abs() < 0.2, "seed {seed}: {mode_4:#}");
         assert!(
-            !stderr(&output).contains("model against record"),
-            "{snr_db} dB seed {seed}: {}",
-            stderr(&output)
+            err.contains(
+                "model against record: mode 4 of the model at 67.54 Hz: the record shows 66."
+            ),
+            "seed {seed}: {err}"
         );
     }
+}
+
+/// A nominal record at a high sample rate does not warn. At 100 kHz the torque's 1σ
+/// band is 14 in·lb (at 1 MHz 4 in·lb, against 64 at 4 kHz), and the forcing ramp's
+/// last milliseconds, under the settling threshold but inside the window's first
+/// settling block, were 40 in·lb of "fluctuation": 3.0× the band at 100 kHz, 9.4× at
+/// 1 MHz, before the check started one settling block (a fixed 10 ms, whatever the
+/// rate) into the window. Now 0.7× at 100 kHz (1.1× at 1 MHz).
+#[test]
+fn a_nominal_record_at_a_high_sample_rate_does_not_warn() {
+    let dir = common::scratch("model-check-chain", "high-rate");
+    let path = dir.join("100khz.mcap");
+    let path = path.to_str().unwrap();
+    let synth = common::beco(&[
+        "synth",
+        "specs/ranger_final.toml",
+        "--rate",
+        "1e5",
+        "--out",
+        path,
+    ]);
+    assert!(synth.status.success(), "{}", stderr(&synth));
+    let output = common::beco(&[
+        "deconvolve",
+        path,
+        "--spec",
+        "specs/ranger_final.toml",
+        "--format",
+        "json",
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let row: Value = serde_json::from_slice(&output.stdout).unwrap();
+    let check = &row["model_check"];
+    let band = check["torque_after_forcing"]["std_in_lb"].as_f64().unwrap();
+    assert!(band < 20.0, "{check:#}");
+    assert_nominal(check);
+    assert_quiet(check, &stderr(&output), "100 kHz");
 }

@@ -489,26 +489,35 @@ struct Failing {
     clear: bool,
 }
 
+/// Whether a free decay `window_s` long cannot be relied on to separate two modes,
+/// each `(frequency_hz, damping_ratio)`: their frequencies are closer than the sum of
+/// their half-power bandwidths (2ζf) plus two frequency resolutions of the window
+/// (2/T). Such neighbours can share one identified pole, or split one mode between two
+/// poles neither of which is significant alone.
+pub fn neighbours(a: (f64, f64), b: (f64, f64), window_s: f64) -> bool {
+    let bandwidth = |(frequency_hz, damping_ratio): (f64, f64)| 2.0 * damping_ratio * frequency_hz;
+    (a.0 - b.0).abs() < bandwidth(a) + bandwidth(b) + 2.0 / window_s
+}
+
 /// The failing candidates (`failing`, weakest first) that leave the fit before it is
-/// redone: the weakest, and each other that fails clearly and is not a neighbour of one
-/// already going. Two candidates that share a mode (a mode split between them) can both
-/// be insignificant while together they are the mode: only one of them goes at a time,
-/// and the other is judged again without it. Neighbours: frequencies closer than the
-/// sum of their half-power bandwidths (2ζf, ζ at most `max_damping`) plus two
-/// frequency resolutions of the window. Dropping the clearly failing together saves a
-/// refinement of the whole record per candidate.
+/// redone: the weakest, and each other that fails clearly and is not a [`neighbours`]
+/// of one already going (ζ taken at most `max_damping`). Two candidates that share a
+/// mode (a mode split between them) can both be insignificant while together they are
+/// the mode: only one of them goes at a time, and the other is judged again without
+/// it. Dropping the clearly failing together saves a refinement of the whole record per
+/// candidate.
 fn going(fit: &Fit, failing: &[Failing], max_damping: f64, window_s: f64) -> Vec<Failing> {
-    let reach = |m: usize| {
+    let mode = |m: usize| {
         let (f, _, zeta, _) = fit.frequency_and_damping(m);
-        (f, 2.0 * zeta.clamp(0.0, max_damping) * f)
-    };
-    let neighbours = |a: usize, b: usize| {
-        let ((fa, wa), (fb, wb)) = (reach(a), reach(b));
-        (fa - fb).abs() < wa + wb + 2.0 / window_s
+        (f, zeta.clamp(0.0, max_damping))
     };
     let mut going = vec![failing[0]];
     for &candidate in &failing[1..] {
-        if candidate.clear && !going.iter().any(|g| neighbours(g.mode, candidate.mode)) {
+        if candidate.clear
+            && !going
+                .iter()
+                .any(|g| neighbours(mode(g.mode), mode(candidate.mode), window_s))
+        {
             going.push(candidate);
         }
     }
