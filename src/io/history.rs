@@ -58,7 +58,7 @@ impl TimeHistory {
         if names.len() < 2 {
             return Err(error(header_line, "no torque column after `time_s`".into()));
         }
-        let mut time = Vec::new();
+        let mut clock = Clock::default();
         let mut columns = vec![Vec::new(); names.len() - 1];
         let mut accept = |line: usize, c: usize, value: f64| {
             if !value.is_finite() {
@@ -71,8 +71,7 @@ impl TimeHistory {
                 ));
             }
             if c == 0 {
-                check_time(&time, value).map_err(|p| error(line, p))?;
-                time.push(value);
+                clock.tick(value).map_err(|p| error(line, p))?;
             } else {
                 columns[c - 1].push(value);
             }
@@ -116,15 +115,14 @@ impl TimeHistory {
                 accept(line, c, value)?;
             }
         }
-        if time.len() < 2 {
+        let Some((start_s, dt_s)) = clock.uniform() else {
             return Err(error(
                 last_line,
-                format!("{} sample(s); a time history needs at least 2", time.len()),
+                format!("{} sample(s); a time history needs at least 2", clock.count),
             ));
-        }
-        let dt_s = (time[time.len() - 1] - time[0]) / (time.len() - 1) as f64;
+        };
         Ok(TimeHistory {
-            start_s: time[0],
+            start_s,
             dt_s,
             names: names[1..].to_vec(),
             columns,
@@ -132,25 +130,49 @@ impl TimeHistory {
     }
 }
 
-/// Checks that `t` continues the increasing, uniform time `previous`.
-fn check_time(previous: &[f64], t: f64) -> Result<(), String> {
-    let Some(&last) = previous.last() else {
-        return Ok(());
-    };
-    if t <= last {
-        return Err(format!(
-            "time {t} s does not follow {last} s; time must increase"
-        ));
-    }
-    if previous.len() >= 2 {
-        let first_step = previous[1] - previous[0];
-        let step = t - last;
-        if (step - first_step).abs() > UNIFORM_TOLERANCE * first_step {
+/// The time column as read so far: what its checks need, not every time.
+#[derive(Debug, Default)]
+struct Clock {
+    count: usize,
+    first: f64,
+    first_step: f64,
+    last: f64,
+}
+
+impl Clock {
+    /// Takes the next time `t` when it continues the increasing, uniform time so far.
+    fn tick(&mut self, t: f64) -> Result<(), String> {
+        let last = self.last;
+        if self.count > 0 && t <= last {
             return Err(format!(
-                "time step {step} s (from {last} s to {t} s) differs from the first step \
-                 {first_step} s; the time must be uniformly sampled"
+                "time {t} s does not follow {last} s; time must increase"
             ));
         }
+        match self.count {
+            0 => self.first = t,
+            1 => self.first_step = t - last,
+            _ => {
+                let (step, first_step) = (t - last, self.first_step);
+                if (step - first_step).abs() > UNIFORM_TOLERANCE * first_step {
+                    return Err(format!(
+                        "time step {step} s (from {last} s to {t} s) differs from the first step \
+                         {first_step} s; the time must be uniformly sampled"
+                    ));
+                }
+            }
+        }
+        self.last = t;
+        self.count += 1;
+        Ok(())
     }
-    Ok(())
+
+    /// The start and the mean step, once there are two times.
+    fn uniform(&self) -> Option<(f64, f64)> {
+        (self.count >= 2).then(|| {
+            (
+                self.first,
+                (self.last - self.first) / (self.count - 1) as f64,
+            )
+        })
+    }
 }
