@@ -14,6 +14,7 @@ use crate::modal;
 use crate::model::{JointId, Model, Sensor};
 use crate::response::SpringRef;
 use crate::response::{BecoTorque, Output, ResponseError, TransientPlan, Truncation};
+use crate::units::System;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -90,7 +91,8 @@ pub struct Synthetic {
     pub times_ns: Vec<i64>,
     /// Each sensor and its samples, in the sensor's unit (g, or the gauge's torque unit).
     pub channels: Vec<(Sensor, Vec<f64>)>,
-    /// The torque at the gimbal block, in·lb.
+    /// The torque at the gimbal block, in the spec's torque unit (the BECO torque's
+    /// in·lb level converted: an SI copy of a spec is given the same physical torque).
     pub truth_torque: Vec<f64>,
     /// The noise-free angular acceleration of each accelerometer joint, rad/s².
     pub truth_accelerations: Vec<(JointId, Vec<f64>)>,
@@ -129,8 +131,9 @@ pub fn synthesize(model: &Model, options: &SynthOptions) -> Result<Synthetic, Sy
     let dt_s = 1.0 / options.sample_rate_hz;
     let samples = (options.duration_s * options.sample_rate_hz).round() as usize;
     let torque = flight_torque(options.seed, options.onset_s);
+    let to_spec = System::InchPound.torque_factor_to(model.units().system);
     let truth_torque: Vec<f64> = (0..samples)
-        .map(|n| torque.sample(n as f64 * dt_s))
+        .map(|n| torque.sample(n as f64 * dt_s) * to_spec)
         .collect();
     let gimbal = model
         .resolve_point("gimbal_block")
@@ -355,9 +358,17 @@ pub fn metadata(options: &SynthOptions, synthetic: &Synthetic, command: &str) ->
     flight
 }
 
+/// Topic of the true torque at the gimbal block in a synthetic MCAP record (its `unit`
+/// metadata: the spec's torque unit).
+pub const TRUTH_TORQUE_TOPIC: &str = "/truth/torque";
+
+/// Stem of the true torque's column in a synthetic CSV record: `truth_torque_in_lb`,
+/// `truth_torque_n_m` ([`System::torque_name`]).
+pub const TRUTH_TORQUE_STEM: &str = "truth_torque";
+
 /// Writes the record as MCAP: the sensors on their topics (`unit` metadata: g, or the
-/// gauge's torque unit), the truth on `/truth/torque` (in·lb), `/truth/thetaN_ddot`
-/// (rad/s²) and `/truth/torque_A_B` (the spec's torque unit), the spec attached.
+/// gauge's torque unit), the truth on `/truth/torque` and `/truth/torque_A_B` (the
+/// spec's torque unit) and `/truth/thetaN_ddot` (rad/s²), the spec attached.
 pub fn write_mcap(
     path: &Path,
     model: &Model,
@@ -372,11 +383,15 @@ pub fn write_mcap(
         .iter()
         .map(|(s, v)| (s.topic.clone(), s.unit_label(), v.as_slice()))
         .collect();
-    series.push(("/truth/torque".into(), "in*lb", &synthetic.truth_torque));
+    let torque_unit = model.units().system.torque_label();
+    series.push((
+        TRUTH_TORQUE_TOPIC.into(),
+        torque_unit,
+        &synthetic.truth_torque,
+    ));
     for (joint, values) in &synthetic.truth_accelerations {
         series.push((format!("/truth/theta{joint}_ddot"), "rad/s^2", values));
     }
-    let torque_unit = model.units().system.torque_label();
     for ([a, b], values) in &synthetic.truth_spring_torques {
         series.push((format!("/truth/torque_{a}_{b}"), torque_unit, values));
     }
@@ -397,9 +412,10 @@ pub fn write_mcap(
 
 /// Writes the record as CSV: `time_s`, one column per sensor (named by the sensor, in
 /// its unit), then the truth (`truth_torque_in_lb`, `truth_thetaN_ddot_rad_s2`,
-/// `truth_torque_A_B_in_lb`).
+/// `truth_torque_A_B_in_lb`; `_n_m` for an SI spec).
 pub fn write_csv(path: &Path, model: &Model, synthetic: &Synthetic) -> Result<(), SynthError> {
-    let suffix = model.units().system.torque_suffix();
+    let system = model.units().system;
+    let suffix = system.torque_suffix();
     let spring_names: Vec<String> = synthetic
         .truth_spring_torques
         .iter()
@@ -415,7 +431,10 @@ pub fn write_csv(path: &Path, model: &Model, synthetic: &Synthetic) -> Result<()
         .iter()
         .map(|(s, v)| (s.name.clone(), v.as_slice()))
         .collect();
-    columns.push(("truth_torque_in_lb".into(), &synthetic.truth_torque));
+    columns.push((
+        system.torque_name(TRUTH_TORQUE_STEM),
+        &synthetic.truth_torque,
+    ));
     for (name, (_, values)) in names.iter().zip(&synthetic.truth_accelerations) {
         columns.push((name.clone(), values));
     }

@@ -3,6 +3,7 @@
 use super::{load_model, UsageError};
 use anyhow::Result;
 use beco::synth::{self, SynthOptions};
+use beco::units::System;
 use std::path::PathBuf;
 
 #[derive(Debug, clap::Args)]
@@ -112,12 +113,14 @@ pub fn run(args: Args) -> Result<()> {
         .zip(&synthetic.noise_std)
         .map(|((sensor, _), sigma)| format!("{} {sigma:.2e} {}", sensor.name, sensor.unit_label()))
         .collect();
+    let system = model.units().system;
     eprintln!(
-        "beco: wrote {} ({} samples per channel at {} Hz; torque {:.0} in*lb, pulsation {:.1} Hz; noise {})",
+        "beco: wrote {} ({} samples per channel at {} Hz; torque {:.0} {}, pulsation {:.1} Hz; noise {})",
         args.out.display(),
         synthetic.times_ns.len(),
         args.rate,
-        synthetic.torque.level_in_lb,
+        synthetic.torque.level_in_lb * System::InchPound.torque_factor_to(system),
+        system.torque_display(),
         synthetic.torque.pulsation_hz,
         noise.join(", ")
     );

@@ -20,14 +20,10 @@ use crate::shock::{
     band_frequencies, smooth, Envelope, LimitCheck, ShakerLimits, ShockError, SpecOptions,
     Specification, SrsOptions, SrsPlan, Synthesis, SynthesisOptions,
 };
+use crate::synth::{TRUTH_TORQUE_STEM, TRUTH_TORQUE_TOPIC};
 use crate::units::{System, TorqueUnit};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
-
-/// Topic of the true torque in synthetic MCAP records.
-pub const TRUTH_TORQUE_TOPIC: &str = "/truth/torque";
-/// Its column in synthetic CSV records.
-pub const TRUTH_TORQUE_COLUMN: &str = "truth_torque_in_lb";
 
 /// Spectra settings: natural frequencies `fmin·2^(k/octave)` up to `fmax`, and `fmax`
 /// itself ([`band_frequencies`]), Q.
@@ -236,13 +232,20 @@ impl FlightChain {
     }
 }
 
-/// The record's true torque, when it carries one sample per converted sample, in
-/// `units`' torque unit (the channel's is its `unit`, in·lb when it has none).
+/// The record's true torque (topic [`TRUTH_TORQUE_TOPIC`], or a column
+/// `truth_torque_in_lb`/`truth_torque_n_m`/...), when it carries one sample per
+/// converted sample, in `units`' torque unit (the channel's is its `unit`: its metadata,
+/// or its column's suffix; in·lb when it has none, as records written before the truth
+/// was labelled in the spec's unit).
 fn truth_torque(record: &FlightRecord, samples: usize, units: System) -> Option<Vec<f64>> {
+    let is_truth = |c: &&crate::flight::Channel| {
+        c.topic.as_deref() == Some(TRUTH_TORQUE_TOPIC)
+            || System::split_torque_name(&c.name).map(|(stem, _)| stem) == Some(TRUTH_TORQUE_STEM)
+    };
     let channel = record
         .channels
         .iter()
-        .find(|c| c.topic.as_deref() == Some(TRUTH_TORQUE_TOPIC) || c.name == TRUTH_TORQUE_COLUMN)
+        .find(is_truth)
         .filter(|c| c.values.len() == samples)?;
     let unit = channel.unit.as_deref().and_then(TorqueUnit::parse);
     let factor = unit.unwrap_or(TorqueUnit::InLb).to_system(units);

@@ -318,3 +318,87 @@ fn an_si_spec_gives_n_m_names_and_values_in_every_output() {
     assert_eq!(batch_summary(&si), b);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn synth_on_an_si_spec_labels_its_truth_in_n_m_and_qualify_reads_it_so() {
+    let dir = common::scratch("si", "synth");
+    let si_spec = dir.join("ranger_si.toml");
+    std::fs::write(&si_spec, ranger_in_si()).unwrap();
+    let si_spec = si_spec.to_str().unwrap();
+    let path = |name: &str| dir.join(name).to_str().unwrap().to_string();
+    for (spec, tag) in [("specs/ranger_final.toml", "ip"), (si_spec, "si")] {
+        for extension in ["csv", "mcap"] {
+            let out = path(&format!("{tag}.{extension}"));
+            let (_, console) = beco(&["synth", spec, "--seed", "6", "--out", &out]);
+            let unit = if tag == "si" { "N·m" } else { "in·lb" };
+            assert!(
+                console.contains(&format!(" {unit}, pulsation")),
+                "{console}"
+            );
+        }
+        let qualify = path(&format!("qualify_{tag}"));
+        let record = path(&format!("{tag}.csv"));
+        beco(&[
+            "qualify",
+            &record,
+            "--spec",
+            spec,
+            "--envelope",
+            "max",
+            "--plots",
+            "none",
+            "--out",
+            &qualify,
+        ]);
+    }
+    // The same physical flight: the truth × 0.1129848 under an N·m name, the
+    // accelerometers as they were (to a converter step: the SI model's modes differ at
+    // round-off, and 12 bits of 0.25 g are 1.2e-4 g).
+    let (ip, si) = (read_csv(&dir.join("ip.csv")), read_csv(&dir.join("si.csv")));
+    assert_scaled(
+        column(&si, "truth_torque_n_m"),
+        column(&ip, "truth_torque_in_lb"),
+        N_M_PER_IN_LB,
+        "synth truth",
+    );
+    assert!(!si.0.iter().any(|h| h.contains("in_lb")), "{:?}", si.0);
+    let step_g = 0.25 / 2048.0;
+    for channel in ["ch11", "ch12"] {
+        for (s, i) in column(&si, channel).iter().zip(column(&ip, channel)) {
+            assert!((s - i).abs() <= 1.01 * step_g, "{channel}: {s} against {i}");
+        }
+    }
+    let output = common::beco(&["replay", &path("si.mcap"), "--format", "json"]);
+    let summary: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let truth = summary["channels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["name"] == "/truth/torque");
+    assert_eq!(
+        truth.map(|c| c["unit"].clone()),
+        Some("N*m".into()),
+        "{summary}"
+    );
+    // qualify reads the N·m truth as N·m: the recovered torque's error against it is
+    // the inch-pound run's (not 1 − 0.113 of the truth off).
+    let flight = |tag: &str| read_csv(&dir.join(format!("qualify_{tag}/flights/{tag}.csv")));
+    let (a, b) = (flight("ip"), flight("si"));
+    assert_scaled(
+        column(&b, "truth_torque_41_n_m"),
+        column(&a, "truth_torque_41_in_lb"),
+        N_M_PER_IN_LB,
+        "qualify's truth",
+    );
+    let error = |tag: &str| -> f64 {
+        let text =
+            std::fs::read_to_string(dir.join(format!("qualify_{tag}/summary.json"))).unwrap();
+        let summary: serde_json::Value = serde_json::from_str(&text).unwrap();
+        summary["flights"][0]["truth"]["torque_relative_error"]
+            .as_f64()
+            .unwrap()
+    };
+    let (a, b) = (error("ip"), error("si"));
+    assert!(a < 0.5 && (a - b).abs() <= 1e-3 * a, "in·lb {a}, SI {b}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
