@@ -38,10 +38,7 @@ impl System {
 
     /// A torque's unit in column and topic names: `in_lb`, `n_m`.
     pub fn torque_suffix(self) -> &'static str {
-        match self {
-            System::InchPound => "in_lb",
-            System::Si => "n_m",
-        }
+        TorqueUnit::of(self).suffix()
     }
 
     /// The name of a torque quantity in this system: `stem` and the torque suffix
@@ -264,6 +261,26 @@ impl TorqueUnit {
         }
     }
 
+    /// The unit in column and topic names: `in_lb`, `ft_lb`, `n_m`.
+    pub fn suffix(self) -> &'static str {
+        match self {
+            Self::InLb => "in_lb",
+            Self::FtLb => "ft_lb",
+            Self::NM => "n_m",
+        }
+    }
+
+    /// The torque unit a column's name states by its suffix (`torque_41_n_m`: N·m;
+    /// any case), if any.
+    pub fn of_name(name: &str) -> Option<Self> {
+        let lower = name.to_ascii_lowercase();
+        [Self::InLb, Self::FtLb, Self::NM].into_iter().find(|unit| {
+            lower
+                .strip_suffix(unit.suffix())
+                .is_some_and(|stem| stem.len() > 1 && stem.ends_with('_'))
+        })
+    }
+
     /// Factor from this unit to the torque unit of `system`.
     pub fn to_system(self, system: System) -> f64 {
         let in_lb = match self {
@@ -334,6 +351,27 @@ fn normalize(text: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_columns_torque_unit_is_its_names_suffix() {
+        for (name, unit) in [
+            ("torque_41_in_lb", Some(TorqueUnit::InLb)),
+            ("Torque_N_M", Some(TorqueUnit::NM)),
+            ("t_ft_lb", Some(TorqueUnit::FtLb)),
+            ("torque_41_std_n_m", Some(TorqueUnit::NM)),
+            ("in_lb", None),
+            ("_n_m", None),
+            ("torque_nm", None),
+            ("theta43_ddot_rad_s2", None),
+            ("torque", None),
+        ] {
+            assert_eq!(TorqueUnit::of_name(name), unit, "{name}");
+        }
+        for system in System::ALL {
+            let name = system.torque_name("torque_41");
+            assert_eq!(TorqueUnit::of_name(&name), Some(TorqueUnit::of(system)));
+        }
+    }
 
     #[test]
     fn unit_spellings() {

@@ -27,7 +27,8 @@ pub struct Args {
     #[arg(long)]
     input: String,
     /// Torque history: a CSV file (`time_s`, then one column per input, in the spec's
-    /// torque unit) or a shape:
+    /// torque unit; a column named in another, `_n_m` on an inch-pound spec or `_in_lb`
+    /// on an SI one, is refused) or a shape:
     /// step:AMP, ramp:AMP:RISE_S, halfsine:AMP:DURATION_S, decaysine:AMP:FREQ_HZ:ZETA, beco.
     #[arg(long, value_name = "FILE.csv|SHAPE")]
     force: String,
@@ -96,7 +97,7 @@ pub fn run(args: Args) -> Result<()> {
         return Err(UsageError("--input names no point".into()).into());
     }
     let outputs = outputs(&model, &args)?;
-    let (start_s, dt_s, torques) = forcing(&args, inputs.len())?;
+    let (start_s, dt_s, torques) = forcing(&args, &model, inputs.len())?;
     let damping = damping_with_override(&model, args.zeta);
     let truncation = Truncation {
         keep: match (args.modes, args.max_freq) {
@@ -230,7 +231,7 @@ fn outputs(model: &Model, args: &Args) -> Result<Vec<Output>> {
 }
 
 /// The torque histories: (start time s, time step s, one history per input).
-fn forcing(args: &Args, inputs: usize) -> Result<(f64, f64, Vec<Vec<f64>>)> {
+fn forcing(args: &Args, model: &Model, inputs: usize) -> Result<(f64, f64, Vec<Vec<f64>>)> {
     let path = Path::new(&args.force);
     let is_file = args.force.to_ascii_lowercase().ends_with(".csv") || path.is_file();
     if is_file {
@@ -251,6 +252,7 @@ fn forcing(args: &Args, inputs: usize) -> Result<(f64, f64, Vec<Vec<f64>>)> {
             None => history,
         };
         history.check_columns(inputs, &args.force)?;
+        history.check_torque_units(model.units().system, &args.force)?;
         return Ok((history.start_s, history.dt_s, history.columns));
     }
     let shape = Shape::parse(&args.force)?;

@@ -2,6 +2,7 @@
 //! from CSV.
 
 use super::{ResponseError, MAX_SAMPLES};
+use crate::units::{System, TorqueUnit};
 use std::f64::consts::PI;
 
 /// The BECO torque model of the synthetic flight records: the change of the roll torque
@@ -237,6 +238,29 @@ impl TimeHistory {
         self.names = names.to_vec();
         self.columns = columns;
         Ok(self)
+    }
+
+    /// Checks that no column's name states a torque unit (`_in_lb`, `_ft_lb`, `_n_m`)
+    /// other than `system`'s, in which the history acts: a column `torque_41_n_m` on an
+    /// inch-pound model would be 8.85 times too weak. A name that states no unit is
+    /// taken in `system`'s. `origin` names the history in the error.
+    pub fn check_torque_units(&self, system: System, origin: &str) -> Result<(), ResponseError> {
+        let expected = TorqueUnit::of(system);
+        let stated = |name: &String| Some((name.clone(), TorqueUnit::of_name(name)?));
+        match self
+            .names
+            .iter()
+            .filter_map(stated)
+            .find(|(_, unit)| *unit != expected)
+        {
+            None => Ok(()),
+            Some((column, unit)) => Err(ResponseError::TorqueUnit {
+                path: origin.to_string(),
+                column,
+                unit: unit.label(),
+                expected: expected.label(),
+            }),
+        }
     }
 
     /// Checks that the history has one column per input; `origin` names it in the error.

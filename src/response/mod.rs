@@ -92,6 +92,16 @@ pub enum ResponseError {
         names: String,
         expected: usize,
     },
+    #[error(
+        "{path}: column `{column}` is in {unit}, but the model's torques are in {expected}; \
+         convert it (or give a spec in {unit}'s unit system)"
+    )]
+    TorqueUnit {
+        path: String,
+        column: String,
+        unit: &'static str,
+        expected: &'static str,
+    },
     #[error("{path}, line {line}: {problem}")]
     Csv {
         path: String,

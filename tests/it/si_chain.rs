@@ -402,3 +402,52 @@ fn synth_on_an_si_spec_labels_its_truth_in_n_m_and_qualify_reads_it_so() {
     assert!(a < 0.5 && (a - b).abs() <= 1e-3 * a, "in·lb {a}, SI {b}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn simulate_refuses_a_force_column_in_the_other_unit_system() {
+    let dir = common::scratch("si", "force-units");
+    let si_spec = dir.join("ranger_si.toml");
+    std::fs::write(&si_spec, ranger_in_si()).unwrap();
+    let history = |name: &str| {
+        let path = dir.join(format!("{name}.csv"));
+        std::fs::write(&path, format!("time_s,{name}\n0,0\n0.001,100\n0.002,100\n")).unwrap();
+        path.to_str().unwrap().to_string()
+    };
+    let (n_m, in_lb, plain) = (
+        history("torque_41_n_m"),
+        history("torque_41_in_lb"),
+        history("t"),
+    );
+    let simulate = |spec: &str, force: &str| {
+        common::beco(&[
+            "simulate", spec, "--input", "41", "--force", force, "--output", "43",
+        ])
+    };
+    let si_spec = si_spec.to_str().unwrap();
+    for (spec, force, column, unit) in [
+        ("specs/ranger_final.toml", &n_m, "torque_41_n_m", "N*m"),
+        (si_spec, &in_lb, "torque_41_in_lb", "in*lb"),
+    ] {
+        let output = simulate(spec, force);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(3), "{stderr}");
+        assert!(
+            stderr.contains(force.as_str()) && stderr.contains(&format!("`{column}` is in {unit}")),
+            "{stderr}"
+        );
+    }
+    // A column in the spec's unit, or one whose name states none, acts as before.
+    for (spec, force) in [
+        ("specs/ranger_final.toml", &in_lb),
+        (si_spec, &n_m),
+        (si_spec, &plain),
+    ] {
+        let output = simulate(spec, force);
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
