@@ -97,8 +97,11 @@ for round in $(seq "$ROUNDS"); do
     done
     for side in "${sides[@]}"; do
         beco="$(tree_of "$side")/target/release/beco"
+        # 1 Hz to a tenth of the 10 kHz rate at 1/12 octave (the SRS default before
+        # `--fmin/--fmax` were one setting for every command): 120 frequencies, 121
+        # where --fmax is itself one of them.
         timed "$side" "beco srs target/srs_bench_signal.csv (1e6 samples, whole process)" 7 \
-            /dev/null "$beco" srs "$CSV"
+            /dev/null "$beco" srs "$CSV" --fmin 1 --fmax 1000
     done
     for side in "${sides[@]}"; do
         tree=$(tree_of "$side")

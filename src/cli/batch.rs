@@ -16,7 +16,7 @@ use beco::pipeline::batch::{
     self, collect_inputs, merge, parse_map, parse_shard, Batch, BatchOptions, Event, RecordOptions,
     Status, Summary,
 };
-use beco::shock::octave_frequencies;
+use beco::shock::SrsOptions;
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::sync::Mutex;
@@ -71,18 +71,8 @@ pub struct Args {
     /// (their accelerometers), springs `A-B` (their strain gauges), sensor names, `all`.
     #[arg(long, default_value = "adapter_accelerometers")]
     output: String,
-    /// SRS quality factor.
-    #[arg(long, default_value_t = 10.0)]
-    q: f64,
-    /// SRS frequencies per octave.
-    #[arg(long, alias = "srs-octave", value_name = "N", default_value_t = batch::DEFAULT_SRS.2)]
-    octave: u32,
-    /// Lowest SRS frequency, Hz.
-    #[arg(long, alias = "srs-fmin", value_name = "F", default_value_t = batch::DEFAULT_SRS.0)]
-    fmin: f64,
-    /// Highest SRS frequency, Hz.
-    #[arg(long, alias = "srs-fmax", value_name = "F", default_value_t = batch::DEFAULT_SRS.1)]
-    fmax: f64,
+    #[command(flatten)]
+    srs: super::SrsArgs,
     /// Where the torque is applied on the target.
     #[arg(long, default_value = "gimbal_block")]
     target_input: String,
@@ -123,11 +113,9 @@ pub fn run(args: Args) -> Result<()> {
         .as_ref()
         .map(|p| load_model(p, false))
         .transpose()?;
-    let srs_frequency_hz = octave_frequencies(args.fmin, args.fmax, args.octave)?;
     let options = BatchOptions {
         recovery: args.deconvolution.options(&args.output)?,
-        srs_frequency_hz,
-        srs_q: args.q,
+        srs: args.srs.settings(SrsOptions::DEFAULT)?,
         target_input: args.target_input.clone(),
         target_field: args.target_field.clone(),
         allow_partial: args.allow_partial,

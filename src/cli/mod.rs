@@ -24,6 +24,7 @@ use anyhow::Result;
 use beco::error::ErrorKind;
 use beco::model::{LoadOptions, Model};
 use beco::plot::FigureFile;
+use beco::shock::SrsSettings;
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -270,6 +271,45 @@ impl DeconvolutionArgs {
             lambda,
             band_hz: parse_band(&self.band)?,
         })
+    }
+}
+
+/// The SRS flags that `srs`, `batch` and `qualify` share, with one meaning and one set
+/// of defaults ([`beco::shock::SrsSettings::DEFAULT`]: Q = 10, 1/12 octave, 5–200 Hz).
+#[derive(Debug, clap::Args)]
+pub struct SrsArgs {
+    /// SRS quality factor Q = 1/(2ζ).
+    #[arg(long, default_value_t = SrsSettings::DEFAULT.options.q)]
+    pub q: f64,
+    /// SRS frequencies per octave: f_k = fmin·2^(k/N) up to fmax, and fmax itself.
+    #[arg(long, alias = "srs-octave", value_name = "N",
+          default_value_t = SrsSettings::DEFAULT.per_octave)]
+    pub octave: u32,
+    /// Lowest SRS natural frequency, Hz.
+    #[arg(long, alias = "srs-fmin", value_name = "HZ",
+          default_value_t = SrsSettings::DEFAULT.fmin_hz)]
+    pub fmin: f64,
+    /// Highest SRS natural frequency, Hz (always one of the frequencies).
+    #[arg(long, alias = "srs-fmax", value_name = "HZ",
+          default_value_t = SrsSettings::DEFAULT.fmax_hz)]
+    pub fmax: f64,
+}
+
+impl SrsArgs {
+    /// The settings, with the filters' other options from `options`; checked (a bad Q or
+    /// frequency range is the request's, before any record is read).
+    pub fn settings(&self, options: beco::shock::SrsOptions) -> Result<SrsSettings> {
+        let settings = SrsSettings {
+            fmin_hz: self.fmin,
+            fmax_hz: self.fmax,
+            per_octave: self.octave,
+            options: beco::shock::SrsOptions {
+                q: self.q,
+                ..options
+            },
+        };
+        settings.check()?;
+        Ok(settings)
     }
 }
 

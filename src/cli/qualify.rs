@@ -5,10 +5,10 @@ use super::UsageError;
 use anyhow::{Context, Result};
 use beco::pipeline::batch::{links_not_followed_note, record_files};
 use beco::pipeline::monte_carlo::{self, ChainDistributions, ChainSpread};
-use beco::pipeline::qualify::{self, DerivationOptions, FlightChain, SpectrumOptions};
+use beco::pipeline::qualify::{self, DerivationOptions, FlightChain};
 use beco::pipeline::report::{self, RunInputs};
 use beco::pipeline::update::{self, ModelAgainstFlight, Updater};
-use beco::shock::SpecOptions;
+use beco::shock::{SpecOptions, SrsOptions};
 use beco::update::UpdateOptions;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -43,18 +43,8 @@ pub struct Args {
     /// The target's joint where the shaker drives the test article.
     #[arg(long, default_value = "field_joint")]
     field_joint: String,
-    /// SRS quality factor.
-    #[arg(long, default_value_t = 10.0)]
-    q: f64,
-    /// SRS frequencies per octave.
-    #[arg(long, default_value_t = 12)]
-    octave: u32,
-    /// Lowest SRS frequency, Hz.
-    #[arg(long, default_value_t = 5.0)]
-    fmin: f64,
-    /// Highest SRS frequency, Hz.
-    #[arg(long, default_value_t = 200.0)]
-    fmax: f64,
+    #[command(flatten)]
+    srs: super::SrsArgs,
     #[command(flatten)]
     envelope: super::stages::EnvelopeArgs,
     /// Most straight-line segments of the specification.
@@ -366,14 +356,7 @@ fn plan(args: &Args) -> Result<(FlightChain, DerivationOptions)> {
     let source = super::load_model(&args.spec, false)?;
     let target = super::load_model(&args.target, false)?;
     let recovery = args.deconvolution.options(&args.output)?;
-    let spectrum = SpectrumOptions {
-        q: args.q,
-        octave: args.octave,
-        fmin_hz: args.fmin,
-        fmax_hz: args.fmax,
-        ..SpectrumOptions::default()
-    };
-    spectrum.check()?;
+    let spectrum = args.srs.settings(SrsOptions::DEFAULT)?;
     let mut chain = FlightChain::new(
         &source,
         &target,
@@ -395,9 +378,9 @@ fn plan(args: &Args) -> Result<(FlightChain, DerivationOptions)> {
         chain,
         DerivationOptions {
             spec,
-            synthesis: args.transient.synthesis(args.q)?,
+            synthesis: args.transient.synthesis(args.srs.q)?,
             shaker: args.transient.shaker()?,
-            transient_octave: args.octave,
+            transient_octave: args.srs.octave,
         },
     ))
 }
@@ -413,10 +396,10 @@ fn options_table(args: &Args) -> Vec<(String, String)> {
         ("field_joint", args.field_joint.clone()),
         ("lambda", args.deconvolution.lambda.clone()),
         ("band_hz", args.deconvolution.band.clone()),
-        ("q", args.q.to_string()),
-        ("octave", format!("1/{}", args.octave)),
-        ("fmin_hz", args.fmin.to_string()),
-        ("fmax_hz", args.fmax.to_string()),
+        ("q", args.srs.q.to_string()),
+        ("octave", format!("1/{}", args.srs.octave)),
+        ("fmin_hz", args.srs.fmin.to_string()),
+        ("fmax_hz", args.srs.fmax.to_string()),
         ("envelope", args.envelope.method.clone()),
         ("margin_db", args.envelope.margin_db.to_string()),
         ("segments", args.segments.to_string()),

@@ -5,13 +5,10 @@ use super::{load_model, Format, UsageError};
 use anyhow::Result;
 use beco::flight::{convert, read_record, ReadOptions, RecordFormat};
 use beco::response::TimeHistory;
-use beco::shock::{self, Peaks, Srs, SrsOptions, SrsPlan, SrsType};
+use beco::shock::{Peaks, Srs, SrsOptions, SrsPlan, SrsSettings, SrsType};
 use serde_json::json;
 use std::fmt::Write as _;
 use std::path::PathBuf;
-
-/// Lowest natural frequency by default, Hz.
-const DEFAULT_FMIN_HZ: f64 = 1.0;
 
 /// The response a spectrum is taken of.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -65,18 +62,8 @@ pub struct Args {
     /// (name or id).
     #[arg(long, default_value = "adapter_accelerometers")]
     joint: String,
-    /// Quality factor Q = 1/(2ζ).
-    #[arg(long, default_value_t = 10.0)]
-    q: f64,
-    /// Frequencies per octave: f_k = fmin·2^(k/N) up to fmax.
-    #[arg(long, value_name = "N", default_value_t = 12)]
-    octave: u32,
-    /// Lowest natural frequency, Hz [default: 1].
-    #[arg(long, value_name = "F")]
-    fmin: Option<f64>,
-    /// Highest natural frequency, Hz [default: a tenth of the sampling rate].
-    #[arg(long, value_name = "F")]
-    fmax: Option<f64>,
+    #[command(flatten)]
+    srs: super::SrsArgs,
     /// Natural frequencies as a comma-separated list, Hz (instead of octaves).
     #[arg(long, value_name = "F,F,...", conflicts_with_all = ["octave", "fmin", "fmax"])]
     freqs: Option<String>,
@@ -101,13 +88,13 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let history = load(&args)?;
-    let frequency_hz = frequencies(&args, history.dt_s)?;
-    let options = SrsOptions {
-        q: args.q,
+    let settings = args.srs.settings(SrsOptions {
         min_points_per_cycle: args.min_points_per_cycle,
         upsample: !args.no_upsample,
-    };
-    let plan = SrsPlan::new(&frequency_hz, history.dt_s, &options)?;
+        ..SrsOptions::DEFAULT
+    })?;
+    let frequency_hz = frequencies(&args, &settings)?;
+    let plan = SrsPlan::new(&frequency_hz, history.dt_s, &settings.options)?;
     let spectra = history
         .columns
         .iter()
@@ -132,7 +119,7 @@ pub fn run(args: Args) -> Result<()> {
             .zip(&spectra)
             .map(|(name, srs)| {
                 (
-                    format!("{name}, {}, Q = {}", args.kind.name(), args.q),
+                    format!("{name}, {}, Q = {}", args.kind.name(), args.srs.q),
                     maximax(&args, srs),
                 )
             })
@@ -232,7 +219,7 @@ fn uff_histories(args: &Args) -> Result<TimeHistory> {
 }
 
 /// The natural frequencies: the list given, or octave fractions between the bounds.
-fn frequencies(args: &Args, dt_s: f64) -> Result<Vec<f64>> {
+fn frequencies(args: &Args, settings: &SrsSettings) -> Result<Vec<f64>> {
     if let Some(list) = &args.freqs {
         return list
             .split(',')
@@ -245,9 +232,7 @@ fn frequencies(args: &Args, dt_s: f64) -> Result<Vec<f64>> {
             })
             .collect();
     }
-    let fmin_hz = args.fmin.unwrap_or(DEFAULT_FMIN_HZ);
-    let fmax_hz = args.fmax.unwrap_or(0.1 / dt_s);
-    Ok(shock::octave_frequencies(fmin_hz, fmax_hz, args.octave)?)
+    Ok(settings.frequencies_hz()?)
 }
 
 fn maximax(args: &Args, srs: &Srs) -> Vec<f64> {
@@ -261,7 +246,7 @@ fn describe(args: &Args, plan: &SrsPlan) -> String {
         Some(_) => format!("{} given frequencies", f.len()),
         None => format!(
             "1/{} octave, {} frequencies from {} Hz to {:.6} Hz",
-            args.octave,
+            args.srs.octave,
             f.len(),
             f[0],
             f[f.len() - 1]
@@ -271,7 +256,7 @@ fn describe(args: &Args, plan: &SrsPlan) -> String {
         "SRS of {}: {} maximax (primary and residual), Q = {}, {grid}, dt = {} s",
         args.file.display(),
         args.kind.name(),
-        args.q,
+        args.srs.q,
         plan.dt_s()
     );
     if plan.upsampling() > 1 {
@@ -335,7 +320,7 @@ fn to_json(args: &Args, plan: &SrsPlan, names: &[String], spectra: &[Srs]) -> se
     json!({
         "file": args.file.display().to_string(),
         "type": args.kind.name(),
-        "q": args.q,
+        "q": args.srs.q,
         "dt_s": plan.dt_s(),
         "upsampling": plan.upsampling(),
         "negative_is": "the magnitude of the most negative value",

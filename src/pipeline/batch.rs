@@ -58,7 +58,7 @@ use crate::flight::csv::Table;
 use crate::flight::{read_record, FlightRecord, ProblemKind, ReadOptions};
 use crate::io::{OutputError, OutputLock};
 use crate::model::{JointId, Model};
-use crate::shock::{octave_frequencies, ShockError, SrsOptions, SrsPlan};
+use crate::shock::{ShockError, SrsPlan, SrsSettings};
 use crate::units::System;
 use serde_json::json;
 use sha2::{Digest, Sha256};
@@ -122,9 +122,8 @@ impl BatchError {
 #[derive(Debug, Clone)]
 pub struct BatchOptions {
     pub recovery: RecoveryOptions,
-    /// Natural frequencies of the spectra, Hz.
-    pub srs_frequency_hz: Vec<f64>,
-    pub srs_q: f64,
+    /// The spectra of θ̈ and of the target's response.
+    pub srs: SrsSettings,
     /// Where the torque acts on the target, and its field joint (point names or ids).
     pub target_input: String,
     pub target_field: String,
@@ -153,18 +152,11 @@ fn record_size_allowance(path: &Path) -> Duration {
     Duration::from_secs_f64(bytes as f64 / 1e6)
 }
 
-/// Lowest, highest natural frequency (Hz) and frequencies per octave of the default
-/// spectra: 1/6 octave from 5 to 500 Hz (40 frequencies, the last 448.98 Hz), Q = 10.
-pub const DEFAULT_SRS: (f64, f64, u32) = (5.0, 500.0, 6);
-
 impl Default for BatchOptions {
     fn default() -> Self {
-        let (fmin, fmax, per_octave) = DEFAULT_SRS;
         BatchOptions {
             recovery: RecoveryOptions::default(),
-            srs_frequency_hz: octave_frequencies(fmin, fmax, per_octave)
-                .expect("the default frequencies are valid"),
-            srs_q: 10.0,
+            srs: SrsSettings::DEFAULT,
             target_input: "gimbal_block".into(),
             target_field: "field_joint".into(),
             allow_partial: false,
@@ -208,6 +200,8 @@ pub struct Batch {
     fingerprint: String,
     measured_joint: Option<JointId>,
     target_joint: Option<JointId>,
+    /// The spectra's natural frequencies ([`SrsSettings::frequencies_hz`]).
+    srs_frequency_hz: Vec<f64>,
     srs_plans: PlanCache<u64, SrsPlan>,
 }
 
@@ -229,14 +223,8 @@ impl Batch {
         options: BatchOptions,
     ) -> Result<Batch, BatchError> {
         // Checked here, so that a bad Q or frequency is a usage error, not every record's.
-        SrsPlan::new(
-            &options.srs_frequency_hz,
-            1e-6,
-            &SrsOptions {
-                q: options.srs_q,
-                ..SrsOptions::default()
-            },
-        )?;
+        options.srs.check()?;
+        let srs_frequency_hz = options.srs.frequencies_hz()?;
         let recoverer = Recoverer::new(model, options.recovery.clone())?;
         let carrier = target
             .map(|t| Carrier::new(t, &options.target_input, &options.target_field))
@@ -252,7 +240,7 @@ impl Batch {
             "output": options.recovery.output,
             "lambda": format!("{:?}", options.recovery.lambda),
             "band_hz": [band.0, band.1],
-            "srs_q": options.srs_q,
+            "srs_q": options.srs.options.q,
             "target_input": target.map(|_| options.target_input.clone()),
             "target_field": target.map(|_| options.target_field.clone()),
             "allow_partial": options.allow_partial,
@@ -263,7 +251,7 @@ impl Batch {
             env!("CARGO_PKG_VERSION"),
             serde_json::to_string(&options_json).expect("options serialize")
         );
-        for f in &options.srs_frequency_hz {
+        for f in &srs_frequency_hz {
             let _ = write!(seed, "{:016x} ", f.to_bits());
         }
         seed += "\nspec\n";
@@ -292,6 +280,7 @@ impl Batch {
             fingerprint: sha256_hex(seed.as_bytes()),
             measured_joint,
             options,
+            srs_frequency_hz,
             srs_plans: PlanCache::default(),
         })
     }
@@ -335,8 +324,8 @@ impl Batch {
             target_joint: self.target_joint,
             srs: SrsInfo {
                 kind: "absolute acceleration, maximax over primary and residual".into(),
-                q: self.options.srs_q,
-                frequency_hz: self.options.srs_frequency_hz.clone(),
+                q: self.options.srs.options.q,
+                frequency_hz: self.srs_frequency_hz.clone(),
             },
             shard: None,
             counts: Counts::default(),
@@ -533,11 +522,7 @@ impl Batch {
 
     fn srs_plan(&self, dt_s: f64) -> Result<Arc<SrsPlan>, ShockError> {
         self.srs_plans.get_or_make(dt_s.to_bits(), || {
-            let options = SrsOptions {
-                q: self.options.srs_q,
-                ..SrsOptions::default()
-            };
-            SrsPlan::new(&self.options.srs_frequency_hz, dt_s, &options)
+            SrsPlan::new(&self.srs_frequency_hz, dt_s, &self.options.srs.options)
         })
     }
 

@@ -17,62 +17,13 @@ use super::{Carried, Carrier, PipelineError, PlanCache, Recoverer, Recovery, Rec
 use crate::flight::{read_record, FlightRecord, ReadOptions};
 use crate::model::Model;
 use crate::shock::{
-    band_frequencies, smooth, Envelope, LimitCheck, ShakerLimits, ShockError, SpecOptions,
-    Specification, SrsOptions, SrsPlan, Synthesis, SynthesisOptions,
+    smooth, Envelope, LimitCheck, ShakerLimits, ShockError, SpecOptions, Specification, SrsPlan,
+    SrsSettings, Synthesis, SynthesisOptions,
 };
 use crate::synth::{TRUTH_TORQUE_STEM, TRUTH_TORQUE_TOPIC};
 use crate::units::{System, TorqueUnit};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
-
-/// Spectra settings: natural frequencies `fmin·2^(k/octave)` up to `fmax`, and `fmax`
-/// itself ([`band_frequencies`]), Q.
-#[derive(Debug, Clone)]
-pub struct SpectrumOptions {
-    pub q: f64,
-    pub octave: u32,
-    pub fmin_hz: f64,
-    pub fmax_hz: f64,
-    pub min_points_per_cycle: f64,
-}
-
-impl Default for SpectrumOptions {
-    /// Q = 10, 1/12 octave from 5 to 200 Hz (the band of the recovered torque).
-    fn default() -> Self {
-        SpectrumOptions {
-            q: 10.0,
-            octave: 12,
-            fmin_hz: 5.0,
-            fmax_hz: 200.0,
-            min_points_per_cycle: 10.0,
-        }
-    }
-}
-
-impl SpectrumOptions {
-    pub fn frequencies_hz(&self) -> Result<Vec<f64>, ShockError> {
-        band_frequencies(self.fmin_hz, self.fmax_hz, self.octave)
-    }
-
-    fn srs_options(&self) -> SrsOptions {
-        SrsOptions {
-            q: self.q,
-            min_points_per_cycle: self.min_points_per_cycle,
-            upsample: true,
-        }
-    }
-
-    /// Checks the options before any record is read: the frequencies and the SRS
-    /// options.
-    pub fn check(&self) -> Result<(), ShockError> {
-        self.frequencies_hz()?;
-        self.srs_options().check()
-    }
-
-    fn plan(&self, dt_s: f64) -> Result<SrsPlan, ShockError> {
-        SrsPlan::new(&self.frequencies_hz()?, dt_s, &self.srs_options())
-    }
-}
 
 /// One flight through the chain.
 #[derive(Debug, Clone)]
@@ -110,7 +61,7 @@ pub struct TruthRun {
 pub struct FlightChain {
     pub recoverer: Recoverer,
     pub carrier: Carrier,
-    pub spectrum: SpectrumOptions,
+    pub spectrum: SrsSettings,
     /// Checks each record against the source model (`None`: no check).
     pub checker: Option<ModelChecker>,
     srs_plans: PlanCache<u64, SrsPlan>,
@@ -123,7 +74,7 @@ impl FlightChain {
         recovery: RecoveryOptions,
         target_input: &str,
         field_joint: &str,
-        spectrum: SpectrumOptions,
+        spectrum: SrsSettings,
     ) -> Result<FlightChain, PipelineError> {
         spectrum.frequencies_hz().map_err(PipelineError::from)?;
         Ok(FlightChain {

@@ -283,6 +283,56 @@ pub fn band_frequencies(
     Ok(frequency_hz)
 }
 
+/// The spectra every command takes (`srs`, `batch`, `qualify`: `--q`, `--octave`,
+/// `--fmin`, `--fmax`, each with the default here): natural frequencies
+/// [`band_frequencies`] (`fmin·2^(k/octave)` up to `fmax`, and `fmax` itself), the
+/// filters' [`SrsOptions`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SrsSettings {
+    /// Lowest natural frequency, Hz.
+    pub fmin_hz: f64,
+    /// Highest natural frequency, Hz (always one of the frequencies).
+    pub fmax_hz: f64,
+    /// Frequencies per octave.
+    pub per_octave: u32,
+    pub options: SrsOptions,
+}
+
+impl SrsSettings {
+    /// Q = 10, 1/12 octave from 5 to 200 Hz (65 frequencies): the band of the recovered
+    /// BECO torque (its default 0–200 Hz, the memorandum's torsional modes from 24 Hz up)
+    /// and of the qualification's specification.
+    pub const DEFAULT: SrsSettings = SrsSettings {
+        fmin_hz: 5.0,
+        fmax_hz: 200.0,
+        per_octave: 12,
+        options: SrsOptions::DEFAULT,
+    };
+
+    /// The natural frequencies, Hz ([`band_frequencies`]).
+    pub fn frequencies_hz(&self) -> Result<Vec<f64>, ShockError> {
+        band_frequencies(self.fmin_hz, self.fmax_hz, self.per_octave)
+    }
+
+    /// Checks the frequencies and the filters' options (before any record is read).
+    pub fn check(&self) -> Result<(), ShockError> {
+        self.frequencies_hz()?;
+        self.options.check()
+    }
+
+    /// The plan of these spectra for signals sampled every `dt_s` seconds.
+    pub fn plan(&self, dt_s: f64) -> Result<SrsPlan, ShockError> {
+        SrsPlan::new(&self.frequencies_hz()?, dt_s, &self.options)
+    }
+}
+
+impl Default for SrsSettings {
+    /// [`SrsSettings::DEFAULT`].
+    fn default() -> Self {
+        SrsSettings::DEFAULT
+    }
+}
+
 /// Options of an SRS plan.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SrsOptions {
@@ -295,14 +345,19 @@ pub struct SrsOptions {
     pub upsample: bool,
 }
 
-impl Default for SrsOptions {
+impl SrsOptions {
     /// Q = 10, 10 points per cycle, upsampling on.
+    pub const DEFAULT: SrsOptions = SrsOptions {
+        q: 10.0,
+        min_points_per_cycle: 10.0,
+        upsample: true,
+    };
+}
+
+impl Default for SrsOptions {
+    /// [`SrsOptions::DEFAULT`].
     fn default() -> Self {
-        SrsOptions {
-            q: 10.0,
-            min_points_per_cycle: 10.0,
-            upsample: true,
-        }
+        SrsOptions::DEFAULT
     }
 }
 

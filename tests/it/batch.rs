@@ -295,7 +295,7 @@ fn bad_records_fail_alone_and_good_ones_equal_single_runs() {
             assert!(folder.join(file).is_file(), "{key}: {file}");
         }
         assert!(!folder.join("target.csv").exists());
-        assert_eq!(row["srs_rad_s2"].as_array().unwrap().len(), 40);
+        assert_eq!(row["srs_rad_s2"].as_array().unwrap().len(), 65);
     }
     // The SRS of a good record is the library's, of θ̈43 less its bias.
     let recovery = {
@@ -309,7 +309,8 @@ fn bad_records_fail_alone_and_good_ones_equal_single_runs() {
                 .unwrap();
         recoverer.recover(&record).unwrap()
     };
-    let freq = beco::shock::octave_frequencies(5.0, 500.0, 6).unwrap();
+    // The default spectra: Q = 10, 1/12 octave from 5 to 200 Hz (64 steps and 200 Hz).
+    let freq = beco::shock::band_frequencies(5.0, 200.0, 12).unwrap();
     let plan = beco::shock::SrsPlan::new(&freq, recovery.dt_s, &Default::default()).unwrap();
     let output = recovery.primary();
     let signal: Vec<f64> = output.measured.iter().map(|v| v - output.bias).collect();
@@ -791,7 +792,7 @@ fn manifest_maps_channels_and_target_carries_the_torque() {
     assert_eq!(torque("swapped.mcap"), torque("plain.mcap"));
     let row = &rows["plain.mcap"];
     assert!(row["target_peak_rad_s2"].as_f64().unwrap() > 0.0);
-    assert_eq!(row["target_srs_rad_s2"].as_array().unwrap().len(), 40);
+    assert_eq!(row["target_srs_rad_s2"].as_array().unwrap().len(), 65);
     let target = fs::read_to_string(out.join("records/plain.mcap/target.csv")).unwrap();
     assert!(
         target.starts_with("time_s,theta16_ddot_rad_s2,"),

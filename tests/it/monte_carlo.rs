@@ -10,8 +10,9 @@ use beco::flight::{read_record, FlightRecord, ReadOptions};
 use beco::modal;
 use beco::model::{LoadOptions, Model};
 use beco::pipeline::monte_carlo::{self, ChainDistributions, MonteCarloOptions, TorqueSpread};
-use beco::pipeline::qualify::{DerivationOptions, FlightChain, SpectrumOptions};
+use beco::pipeline::qualify::{DerivationOptions, FlightChain};
 use beco::pipeline::{Recoverer, RecoveryOptions};
+use beco::shock::SrsSettings;
 use beco::synth::{synthesize, write_csv, SynthOptions};
 use beco::update::Distribution;
 use std::path::PathBuf;
@@ -219,7 +220,7 @@ fn the_chain_spread_separates_the_model_from_the_noise() {
             RecoveryOptions::default(),
             "gimbal_block",
             "field_joint",
-            SpectrumOptions::default(),
+            SrsSettings::default(),
         )
         .unwrap();
         let flights: Vec<_> = paths.iter().map(|p| chain.analyze(p).unwrap()).collect();

@@ -2,9 +2,9 @@
 
 use crate::common;
 use beco::model::{LoadOptions, Model};
-use beco::pipeline::qualify::{self, DerivationOptions, FlightChain, SpectrumOptions};
+use beco::pipeline::qualify::{self, DerivationOptions, FlightChain};
 use beco::pipeline::RecoveryOptions;
-use beco::shock::{SrsOptions, SrsPlan};
+use beco::shock::{SrsOptions, SrsPlan, SrsSettings};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -21,7 +21,7 @@ fn chain() -> FlightChain {
         RecoveryOptions::default(),
         "gimbal_block",
         "field_joint",
-        SpectrumOptions::default(),
+        SrsSettings::default(),
     )
     .unwrap()
 }

@@ -77,7 +77,7 @@ fn json_has_primary_and_residual_and_the_plot_is_written() {
     // 2 kHz at 10 kHz is 5 points per cycle: upsampled by 2 for 10.
     assert_eq!(value["upsampling"], 2);
     let count = value["frequency_hz"].as_array().unwrap().len();
-    assert_eq!(count, 40); // log2(100)·6 = 39.9
+    assert_eq!(count, 41); // log2(100)·6 = 39.9 steps, then 2000 Hz itself
     let signal = &value["signals"][0];
     assert_eq!(signal["name"], "halfsine");
     for key in ["maximax", "positive", "negative"] {
