@@ -503,8 +503,8 @@ fn symmetric_eigen(a: &Mat<f64>) -> Option<(Vec<f64>, Mat<f64>)> {
 /// From this size on, the eigen-solution is faer's divide-and-conquer plus one
 /// refinement step; below it, the implicit QR iteration.
 const DIVIDE_AND_CONQUER_FROM: usize = 200;
-/// Largest eigen-residual `‖Au − λu‖ / ‖A‖_∞` a refined solution may keep; beyond it
-/// the QR iteration is run instead.
+/// Largest eigen-residual `‖Au − λu‖ / ‖A‖₂` a refined solution may keep; beyond it
+/// the QR iteration is run instead (the tree solve holds its vectors to the same bar).
 pub(crate) const REFINED_RESIDUAL: f64 = 1e-13;
 
 /// The buffers of a symmetric eigen-solution of one size, reused across solves.
@@ -626,18 +626,6 @@ impl SparseRows {
             }
         }
     }
-
-    /// `‖A‖_∞`, an upper bound of `‖A‖₂`.
-    fn norm_inf(&self) -> f64 {
-        (0..self.starts.len() - 1)
-            .map(|i| {
-                self.values[self.starts[i]..self.starts[i + 1]]
-                    .iter()
-                    .map(|v| v.abs())
-                    .sum::<f64>()
-            })
-            .fold(0.0, f64::max)
-    }
 }
 
 /// At most this many refinement steps; each must cut the largest residual tenfold.
@@ -650,13 +638,14 @@ const REFINE_STEPS: usize = 3;
 /// to separate, where any mixture is an eigenvector to the same accuracy), columns
 /// renormalized. Two `n × n × |J|` products per step; `A U` uses the sparsity of `A`.
 /// Stops when the largest residual is at most [`REFINED_RESIDUAL`] after a step, or a
-/// step did not cut it tenfold. Returns the largest residual `‖Au − λu‖ / ‖A‖_∞`.
+/// step did not cut it tenfold. Returns the largest residual `‖Au − λu‖ / ‖A‖₂`, `‖A‖₂`
+/// taken at its lower bound [`norm_floor`], so the bar is at least as strict as stated.
 fn refine(a: &Mat<f64>, values: &mut [f64], vectors: &mut Mat<f64>) -> f64 {
     let n = a.nrows();
     let sparse = SparseRows::of(a);
-    let norm = sparse.norm_inf().max(f64::MIN_POSITIVE);
     let mut av = Mat::<f64>::zeros(n, n);
-    let mut residuals = vec![0.0; n];
+    // Per column `‖Au − λu‖` (not scaled), kept for the columns no longer refined.
+    let mut errors = vec![0.0; n];
     let mut active: Vec<usize> = (0..n).collect();
     let mut previous = f64::INFINITY;
     for step in 0..=REFINE_STEPS {
@@ -666,10 +655,11 @@ fn refine(a: &Mat<f64>, values: &mut [f64], vectors: &mut Mat<f64>) -> f64 {
             let error = (0..n)
                 .map(|i| (av[(i, j)] - lambda * vectors[(i, j)]).powi(2))
                 .sum::<f64>();
-            residuals[j] = error.sqrt() / norm;
+            errors[j] = error.sqrt();
         }
-        let largest = residuals.iter().fold(0.0f64, |a, &b| a.max(b));
-        active.retain(|&j| residuals[j] > REFINED_RESIDUAL / 16.0);
+        let norm = norm_floor(values, &errors);
+        let largest = errors.iter().fold(0.0f64, |a, &b| a.max(b)) / norm;
+        active.retain(|&j| errors[j] > norm * REFINED_RESIDUAL / 16.0);
         let done = step > 0 && largest <= REFINED_RESIDUAL;
         if active.is_empty() || done || step == REFINE_STEPS || largest > 0.1 * previous {
             return largest;
@@ -702,6 +692,18 @@ fn refine(a: &Mat<f64>, values: &mut [f64], vectors: &mut Mat<f64>) -> f64 {
         }
     }
     unreachable!("the last step returns")
+}
+
+/// A lower bound of `‖A‖₂ = max |λ(A)|` from unit vectors `u_j` with residuals
+/// `errors[j] = ‖Au_j − λ_j u_j‖`: an eigenvalue lies within `errors[j]` of each `λ_j`
+/// (Krylov–Bogolyubov), so `‖A‖₂ ≥ max_j (|λ_j| − errors[j])`. The infinity norm, an upper
+/// bound like Gershgorin's, would loosen a bar relative to it by up to its overestimate.
+fn norm_floor(values: &[f64], errors: &[f64]) -> f64 {
+    values
+        .iter()
+        .zip(errors)
+        .map(|(v, e)| v.abs() - e)
+        .fold(f64::MIN_POSITIVE, f64::max)
 }
 
 /// The stiffness matrix `K` of the model (n × n, dense).

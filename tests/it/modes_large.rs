@@ -184,8 +184,9 @@ fn a_dense_solve_that_cannot_fit_is_refused_up_front() {
 #[test]
 fn divide_and_conquer_sizes_keep_lapack_residuals() {
     // Equal masses, where faer's divide-and-conquer alone leaves 1e-8: the refined
-    // solution must reach ‖Au − λu‖ ≤ 1e-13 ‖A‖ (A = M^-1/2 K M^-1/2) and stay
-    // M-orthonormal.
+    // solution (the dense path of a plan) must reach ‖Au − λu‖ ≤ 1e-13 ‖A‖₂
+    // (A = M^-1/2 K M^-1/2, ‖A‖₂ by nalgebra) and stay M-orthonormal, as the tree solve
+    // of the same model does.
     let text: String = common::random_tree_spec(600, 5, 0.0)
         .lines()
         .map(|l| {
@@ -197,35 +198,29 @@ fn divide_and_conquer_sizes_keep_lapack_residuals() {
         })
         .collect();
     let model = model(&text);
-    let modes = modal::solve(&model).unwrap();
     let n = model.len();
     let k = modal::assemble_stiffness(&model);
     let mass: Vec<f64> = model.joints().iter().map(|j| j.mass_inertia).collect();
-    let a = faer::Mat::from_fn(n, n, |i, j| k[(i, j)] / (mass[i] * mass[j]).sqrt());
-    let a_norm = a.norm_l2();
-    let mut residual: f64 = 0.0;
-    for r in 0..n {
-        let u: Vec<f64> = (0..n)
-            .map(|i| modes.shapes[(i, r)] * mass[i].sqrt())
-            .collect();
-        let error = (0..n)
-            .map(|i| {
-                let au: f64 = (0..n).map(|j| a[(i, j)] * u[j]).sum();
-                (au - modes.omega2[r] * u[i]).powi(2)
-            })
-            .sum::<f64>()
-            .sqrt();
-        residual = residual.max(error / a_norm);
+    let a = nalgebra::DMatrix::from_fn(n, n, |i, j| k[(i, j)] / (mass[i] * mass[j]).sqrt());
+    let a_norm = a.clone().symmetric_eigenvalues().amax();
+    let tree = modal::solve(&model).unwrap();
+    let dense = ModalPlan::with_tree_from(&model, usize::MAX)
+        .unwrap()
+        .solve_model(&model)
+        .unwrap()
+        .clone();
+    for (path, modes) in [("tree", &tree), ("dense", &dense)] {
+        let u = nalgebra::DMatrix::from_fn(n, n, |i, r| modes.shapes[(i, r)] * mass[i].sqrt());
+        let au = &a * &u;
+        let residual = (0..n)
+            .map(|r| (au.column(r) - u.column(r) * modes.omega2[r]).norm() / a_norm)
+            .fold(0.0, f64::max);
+        assert!(residual <= 1e-13, "{path}: residual {residual:e}");
+        let gram = u.transpose() * &u - nalgebra::DMatrix::<f64>::identity(n, n);
+        assert!(
+            gram.amax() < 1e-10,
+            "{path}: orthogonality {:e}",
+            gram.amax()
+        );
     }
-    assert!(residual <= 1e-13, "residual {residual:e}");
-    let orthogonality = (0..n)
-        .flat_map(|r| (0..n).map(move |s| (r, s)))
-        .map(|(r, s)| {
-            let dot: f64 = (0..n)
-                .map(|i| modes.shapes[(i, r)] * mass[i] * modes.shapes[(i, s)])
-                .sum();
-            (dot - if r == s { 1.0 } else { 0.0 }).abs()
-        })
-        .fold(0.0, f64::max);
-    assert!(orthogonality < 1e-10, "orthogonality {orthogonality:e}");
 }
