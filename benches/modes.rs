@@ -73,7 +73,7 @@ fn crossover<M: Measurement>(c: &mut Criterion<M>) {
     let mut group = c.benchmark_group("crossover");
     let shipped = ["ranger_final.toml", "surveyor_final.toml"]
         .map(|name| Model::load(common::spec_path(name), LoadOptions::default()).unwrap());
-    let random = [60usize, 70, 80, 100, 150].map(|n| {
+    let random = [30usize, 40, 60, 70, 80, 100, 150].map(|n| {
         let text = common::random_tree_spec(n, n as u64, 0.0);
         Model::from_spec_str(&text, "tree", LoadOptions::default()).unwrap()
     });

@@ -10,13 +10,15 @@ use faer::Mat;
 use std::f64::consts::PI;
 
 /// Joints with inertia from which [`ModalPlan::new`] solves a tree of springs on the
-/// tree (`tree.rs`); smaller models take the dense eigen-solution with vectors, which is
-/// as fast there and keeps their results (the shipped records' last bits) as they were.
-/// Measured by `cargo bench --bench modes -- crossover` (CPU time, one core, load 9),
-/// tree against dense per plan solve: Ranger 47 joints 220 against 146 µs, Surveyor 66
-/// 403 against 314 µs; random trees 70: 334 against 350 µs, 80: 492 against 442 µs,
-/// 100: 669 against 760 µs, 150: 1.46 against 1.96 ms.
-pub const TREE_FROM_JOINTS: usize = 100;
+/// tree (`tree.rs`); smaller models take the dense eigen-solution with vectors. The tree
+/// solve is the faster from about 45 joints on, but the shipped vehicles (47 and 66
+/// joints) keep the dense solve and so their results to the last bit (the shipped
+/// records regenerate byte for byte). Measured by `cargo bench --bench modes --
+/// crossover` (CPU time, one core, load 9), tree against dense per plan solve: Ranger
+/// 47 joints 113 against 151 µs, Surveyor 66 214 against 327 µs; random trees 30: 52
+/// against 65 µs, 40: 125 against 105 µs, 60: 178 against 234 µs, 70: 294 against
+/// 480 µs, 100: 447 against 770 µs, 150: 1.12 against 2.32 ms.
+pub const TREE_FROM_JOINTS: usize = 70;
 
 /// The dense modal solve of every model that shares one structure: the joints (which
 /// of them are massless), the springs (which joints they join) and so the connected

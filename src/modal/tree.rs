@@ -16,7 +16,9 @@
 //! several eigenvalues is a repeated one: its vectors come from distinct starts, each
 //! orthogonalized against those before. Pivots smaller than `ε` times their row's scale
 //! are replaced by that, as LAPACK's `dstein` does. Everything is `O(n)` per shift and
-//! `O(n²)` in all, where a dense solver spends `O(n³)`.
+//! `O(n²)` in all, where a dense solver spends `O(n³)`. One shift's elimination is a
+//! chain of dependent divisions along the tree, so [`LANES`] shifts (bisection of
+//! several brackets, the iterations of several eigenvalues) are eliminated together.
 
 use faer::Mat;
 use std::ops::Range;
@@ -145,6 +147,14 @@ pub(crate) struct TreeWork {
     brackets: Vec<(f64, f64, bool)>,
     /// The brackets still to split: `(lo, hi, count at lo, count at hi)`.
     stack: Vec<(f64, f64, usize, usize)>,
+    /// Per position, one value per lane: the elimination, `1/d`, `L` and the right-hand
+    /// sides of [`LANES`] shifts at once.
+    lane_x: Vec<[f64; LANES]>,
+    lane_pivot_inverse: Vec<[f64; LANES]>,
+    lane_multiplier: Vec<[f64; LANES]>,
+    /// Per mode: the final shift of a vector whose last step is done but that is not yet
+    /// orthogonalized against the modes below it (see [`commit`]).
+    pending: Vec<Option<f64>>,
 }
 
 impl TreeWork {
@@ -161,6 +171,10 @@ impl TreeWork {
             vectors: Mat::zeros(joints, modes),
             brackets: Vec::with_capacity(modes),
             stack: Vec::new(),
+            lane_x: vec![[0.0; LANES]; joints],
+            lane_pivot_inverse: vec![[0.0; LANES]; joints],
+            lane_multiplier: vec![[0.0; LANES]; joints],
+            pending: vec![None; modes],
         }
     }
 
@@ -236,6 +250,145 @@ impl TreeWork {
         }
         negatives
     }
+
+    /// [`TreeWork::count`] at [`LANES`] shifts at once.
+    fn count_lanes(&mut self, forest: &Forest, sigmas: [f64; LANES]) -> [usize; LANES] {
+        let k_up_squared = &self.k_up_squared;
+        let (x, diagonal, mass) = (&mut self.lane_x, &self.diagonal, &self.mass);
+        Self::eliminate_lanes(x, diagonal, mass, forest, sigmas, |p, d| {
+            d.map(|d| k_up_squared[p] / d)
+        })
+    }
+
+    /// [`TreeWork::factor`] at [`LANES`] shifts at once, into the lane buffers.
+    fn factor_lanes(&mut self, forest: &Forest, sigmas: [f64; LANES]) -> [usize; LANES] {
+        let (k_up, k_up_squared, pivot_inverse, multiplier) = (
+            &self.k_up,
+            &self.k_up_squared,
+            &mut self.lane_pivot_inverse,
+            &mut self.lane_multiplier,
+        );
+        let (x, diagonal, mass) = (&mut self.lane_x, &self.diagonal, &self.mass);
+        Self::eliminate_lanes(x, diagonal, mass, forest, sigmas, |p, d| {
+            let inverse = d.map(|d| 1.0 / d);
+            pivot_inverse[p] = inverse;
+            multiplier[p] = inverse.map(|i| -k_up[p] * i);
+            inverse.map(|i| k_up_squared[p] * i)
+        })
+    }
+
+    /// [`TreeWork::eliminate`] at [`LANES`] shifts at once: the same operations per
+    /// lane, interleaved so that the lanes' chains of divisions overlap (four counts
+    /// cost about 1.5 of one on the 47-joint Ranger tree).
+    fn eliminate_lanes(
+        x: &mut [[f64; LANES]],
+        diagonal: &[f64],
+        mass: &[f64],
+        forest: &Forest,
+        sigmas: [f64; LANES],
+        mut eliminated: impl FnMut(usize, [f64; LANES]) -> [f64; LANES],
+    ) -> [usize; LANES] {
+        for (p, x) in x.iter_mut().enumerate() {
+            for l in 0..LANES {
+                x[l] = diagonal[p] - sigmas[l] * mass[p];
+            }
+        }
+        let mut negatives = [0; LANES];
+        for (p, link) in forest.parent.iter().enumerate() {
+            let mut d = [0.0; LANES];
+            for l in 0..LANES {
+                d[l] = Self::pivot(x[p][l], diagonal[p] + sigmas[l].abs() * mass[p]);
+                negatives[l] += usize::from(d[l] < 0.0);
+            }
+            let fill = eliminated(p, d);
+            if let Some((parent, _)) = *link {
+                for l in 0..LANES {
+                    x[parent][l] -= fill[l];
+                }
+            }
+        }
+        negatives
+    }
+
+    /// Solves `L D Lᵀ x = M x_l` for the lanes' columns `x_l` of `vectors`, removes
+    /// the rigid-body part of each solution, and returns per lane its growth
+    /// `‖x‖_M` and the Rayleigh quotient of `x / ‖x‖_M`; a converged lane's column gets
+    /// the solution as it is (for [`commit`]), the others' the normalized one. What
+    /// [`TreeWork::solve_in_place`], [`TreeWork::remove_rigid`], [`TreeWork::m_dot`] and
+    /// [`TreeWork::k_dot`] do for one vector, in fewer passes.
+    fn solve_lanes(
+        &mut self,
+        forest: &Forest,
+        vectors: &mut Mat<f64>,
+        lanes: &[Lane; LANES],
+    ) -> [(f64, f64); LANES] {
+        let r = &mut self.lane_x;
+        let mass = &self.mass;
+        for (l, lane) in lanes.iter().enumerate() {
+            let x = column(vectors, lane.mode);
+            for p in 0..x.len() {
+                r[p][l] = mass[p] * x[p];
+            }
+        }
+        let (multiplier, pivot_inverse) = (&self.lane_multiplier, &self.lane_pivot_inverse);
+        for (p, link) in forest.parent.iter().enumerate() {
+            if let Some((parent, _)) = *link {
+                let (below, above) = r.split_at_mut(parent);
+                for l in 0..LANES {
+                    above[0][l] -= multiplier[p][l] * below[p][l];
+                }
+            }
+        }
+        for (p, link) in forest.parent.iter().enumerate().rev() {
+            let above = link.map_or([0.0; LANES], |(parent, _)| r[parent]);
+            for l in 0..LANES {
+                r[p][l] = r[p][l] * pivot_inverse[p][l] - multiplier[p][l] * above[l];
+            }
+        }
+        let mut growth = [0.0; LANES];
+        let mut rho = [0.0; LANES];
+        for part in &forest.parts {
+            let (mut moment, mut total) = ([0.0; LANES], 0.0);
+            for p in part.clone() {
+                for l in 0..LANES {
+                    moment[l] += mass[p] * r[p][l];
+                }
+                total += mass[p];
+            }
+            let mean = moment.map(|m| m / total);
+            for p in part.clone() {
+                for l in 0..LANES {
+                    let x = r[p][l] - mean[l];
+                    r[p][l] = x;
+                    growth[l] += mass[p] * x * x;
+                }
+                if let Some((parent, _)) = forest.parent[p] {
+                    for l in 0..LANES {
+                        rho[l] += self.k_up[p] * (r[p][l] - (r[parent][l] - mean[l])).powi(2);
+                    }
+                }
+            }
+        }
+        let growth = growth.map(f64::sqrt);
+        let scale: [f64; LANES] = std::array::from_fn(|l| {
+            if lanes[l].converged {
+                1.0
+            } else {
+                1.0 / growth[l]
+            }
+        });
+        let rho: [f64; LANES] = std::array::from_fn(|l| rho[l] * scale[l] * scale[l]);
+        for (l, lane) in lanes.iter().enumerate() {
+            if lane.active {
+                let x = column(vectors, lane.mode);
+                for p in 0..x.len() {
+                    x[p] = r[p][l] * scale[l];
+                }
+            }
+        }
+        std::array::from_fn(|l| (growth[l], rho[l]))
+    }
+
     /// Solves `L D Lᵀ x = r` in place.
     fn solve_in_place(&self, forest: &Forest, r: &mut [f64]) {
         for (p, link) in forest.parent.iter().enumerate() {
@@ -380,30 +533,15 @@ pub(crate) fn solve(
     isolate(forest, work, upper, rigid_count, modes);
     let largest = largest_eigenvalue_floor(forest, work, modes).unwrap_or(upper);
     let mut vectors = std::mem::replace(&mut work.vectors, Mat::zeros(0, 0));
-    let mut phi = std::mem::take(&mut work.phi);
-    let mut ok = true;
-    for j in rigid_count..modes {
-        match eigenpair(
-            forest,
-            work,
-            &mut vectors,
-            &mut phi,
-            j,
-            rigid_count,
-            values,
-            largest,
-        ) {
-            Some(value) => values[j] = value.max(values[j - 1]),
-            None => {
-                ok = false;
-                break;
-            }
-        }
-        if !work.residual_ok(forest, column(&mut vectors, j), values[j], largest, bar) {
-            ok = false;
-            break;
-        }
-    }
+    let ok = eigenpairs(
+        forest,
+        work,
+        &mut vectors,
+        rigid_count,
+        values,
+        largest,
+        bar,
+    );
     if ok {
         for c in rigid_count..modes {
             for (p, &joint) in forest.joint.iter().enumerate() {
@@ -412,30 +550,249 @@ pub(crate) fn solve(
         }
     }
     work.vectors = vectors;
-    work.phi = phi;
     ok
+}
+
+/// Eigenvalues solved at once, their factorizations and solves interleaved.
+const LANES: usize = 4;
+
+/// The Rayleigh-quotient iteration of one eigenvalue in a lane ([`eigenpairs`]).
+#[derive(Clone, Copy)]
+struct Lane {
+    active: bool,
+    mode: usize,
+    lo: f64,
+    hi: f64,
+    sigma: f64,
+    converged: bool,
+    steps: usize,
+}
+
+const IDLE: Lane = Lane {
+    active: false,
+    mode: 0,
+    lo: 0.0,
+    hi: 0.0,
+    sigma: 0.0,
+    converged: false,
+    steps: 0,
+};
+
+/// Every elastic eigenpair, into `values` and the columns of `vectors`; `false` as
+/// [`solve`]. The eigenvalues alone in their brackets are iterated [`LANES`] at a time
+/// (one factorization and one solve for all of them: the chains of divisions and
+/// substitutions along the tree, which bound the time of one, overlap), each by the
+/// steps of [`eigenpair`] (no orthogonalization before its last step), their last
+/// vectors orthogonalized against the modes below in ascending order ([`commit`]) once
+/// those are final; a bracket holding several (a repeated eigenvalue) is solved by
+/// [`eigenpair`] when every mode below it is final.
+fn eigenpairs(
+    forest: &Forest,
+    work: &mut TreeWork,
+    vectors: &mut Mat<f64>,
+    rigid_count: usize,
+    values: &mut [f64],
+    largest: f64,
+    bar: f64,
+) -> bool {
+    let modes = values.len();
+    work.pending.iter_mut().for_each(|p| *p = None);
+    let mut lanes = [IDLE; LANES];
+    let (mut next, mut committed) = (rigid_count, rigid_count);
+    loop {
+        for lane in lanes.iter_mut().filter(|l| !l.active) {
+            if next < modes && work.brackets[next - rigid_count].2 {
+                *lane = start_lane(work, vectors, next, rigid_count);
+                next += 1;
+            }
+        }
+        let Some(first) = lanes.iter().find(|l| l.active).copied() else {
+            if next == modes {
+                return true;
+            }
+            // A repeated eigenvalue: every mode below it is final.
+            let mut phi = std::mem::take(&mut work.phi);
+            let value = eigenpair(
+                forest,
+                work,
+                vectors,
+                &mut phi,
+                next,
+                rigid_count,
+                values,
+                largest,
+            );
+            work.phi = phi;
+            let Some(value) = value else { return false };
+            values[next] = value.max(values[next - 1]);
+            if !work.residual_ok(forest, column(vectors, next), values[next], largest, bar) {
+                return false;
+            }
+            next += 1;
+            committed = next;
+            continue;
+        };
+        let sigmas = lanes.map(|l| if l.active { l.sigma } else { first.sigma });
+        let negatives = work.factor_lanes(forest, sigmas);
+        for lane in &mut lanes {
+            if !lane.active {
+                *lane = first; // the idle lanes repeat an active one, unread
+                lane.active = false;
+            }
+        }
+        let solved = work.solve_lanes(forest, vectors, &lanes);
+        for ((lane, &negatives), &solved) in lanes.iter_mut().zip(&negatives).zip(&solved) {
+            if lane.active && !lane_step(work, lane, negatives, solved, largest) {
+                return false;
+            }
+        }
+        while committed < next {
+            let Some(sigma) = work.pending[committed] else {
+                break;
+            };
+            if !commit(
+                forest,
+                work,
+                vectors,
+                committed,
+                rigid_count,
+                values,
+                sigma,
+                largest,
+                bar,
+            ) {
+                return false;
+            }
+            committed += 1;
+        }
+    }
+}
+
+/// A lane on mode `j`: its bracket, its start vector in column `j`, the first shift.
+fn start_lane(work: &TreeWork, vectors: &mut Mat<f64>, j: usize, rigid_count: usize) -> Lane {
+    let (lo, hi, _) = work.brackets[j - rigid_count];
+    start_vector(j, column(vectors, j));
+    Lane {
+        active: true,
+        mode: j,
+        lo,
+        hi,
+        sigma: split(lo, hi),
+        converged: false,
+        steps: 0,
+    }
+}
+
+/// What [`eigenpair`] does after a solve, for a lane: the bracket narrowed by the
+/// count, the next shift; its last step leaves the vector to [`commit`] (the lane then
+/// idles). `false` if the vector is lost or the steps are spent.
+fn lane_step(
+    work: &mut TreeWork,
+    lane: &mut Lane,
+    negatives: usize,
+    (growth, rho): (f64, f64),
+    largest: f64,
+) -> bool {
+    let j = lane.mode;
+    lane.steps += 1;
+    if lane.converged {
+        work.pending[j] = Some(lane.sigma);
+        lane.active = false;
+        return true;
+    }
+    if !(growth.is_finite() && growth > 0.0) || lane.steps == MAX_STEPS {
+        return false;
+    }
+    let (lo, hi) = (lane.lo, lane.hi);
+    lane.converged = growth * largest >= CONVERGED_GROWTH && rho > lo && rho < hi;
+    if !lane.converged {
+        if negatives <= j {
+            lane.lo = lo.max(lane.sigma);
+        } else {
+            lane.hi = hi.min(lane.sigma);
+        }
+    }
+    lane.sigma = if rho > lane.lo && rho < lane.hi {
+        rho
+    } else {
+        split(lane.lo, lane.hi)
+    };
+    true
+}
+
+/// The last step of mode `j` (shift `sigma`), as [`eigenpair`] ends it: orthogonalized
+/// against the modes below it, normalized, its Rayleigh quotient inside its first
+/// bracket, its residual under `bar`.
+#[allow(clippy::too_many_arguments)]
+fn commit(
+    forest: &Forest,
+    work: &mut TreeWork,
+    vectors: &mut Mat<f64>,
+    j: usize,
+    rigid_count: usize,
+    values: &mut [f64],
+    sigma: f64,
+    largest: f64,
+    bar: f64,
+) -> bool {
+    orthogonalize(work, vectors, j, rigid_count, values, sigma, largest);
+    orthogonalize(work, vectors, j, rigid_count, values, sigma, largest);
+    let x = column(vectors, j);
+    let growth = work.m_dot(x, x).sqrt();
+    if !(growth.is_finite() && growth > 0.0) {
+        return false;
+    }
+    x.iter_mut().for_each(|x| *x /= growth);
+    let rho = work.k_dot(forest, x);
+    let (lo, hi, _) = work.brackets[j - rigid_count];
+    let slack = CLUSTER_FLOOR * largest;
+    if !(rho >= lo - slack && rho <= hi + slack) {
+        return false;
+    }
+    values[j] = rho.max(values[j - 1]);
+    work.residual_ok(forest, column(vectors, j), values[j], largest, bar)
 }
 
 /// Brackets of the elastic eigenvalues into `work.brackets` (index `j − rigid_count`),
 /// by bisection on the counts of `(0, upper)`.
 fn isolate(forest: &Forest, work: &mut TreeWork, upper: f64, rigid_count: usize, modes: usize) {
     work.brackets.clear();
+    work.brackets.resize(modes - rigid_count, (0.0, 0.0, false));
     let mut stack = std::mem::take(&mut work.stack);
     stack.push((0.0, upper, rigid_count, modes));
-    while let Some((lo, hi, below, up_to)) = stack.pop() {
-        if up_to == below {
-            continue;
+    let mut splitting = [(0.0, 0.0, 0, 0); LANES];
+    loop {
+        // Up to LANES brackets to split, each as the one-at-a-time bisection splits it.
+        let mut taken = 0;
+        while taken < LANES {
+            let Some((lo, hi, below, up_to)) = stack.pop() else {
+                break;
+            };
+            if up_to == below {
+                continue;
+            }
+            if up_to - below == 1 || hi - lo <= CLUSTER_TOLERANCE * hi {
+                let alone = up_to - below == 1;
+                work.brackets[below - rigid_count..up_to - rigid_count].fill((lo, hi, alone));
+                continue;
+            }
+            splitting[taken] = (lo, hi, below, up_to);
+            taken += 1;
         }
-        if up_to - below == 1 || hi - lo <= CLUSTER_TOLERANCE * hi {
-            let alone = up_to - below == 1;
-            work.brackets
-                .extend(std::iter::repeat_n((lo, hi, alone), up_to - below));
-            continue;
+        if taken == 0 {
+            break;
         }
-        let sigma = split(lo, hi);
-        let count = work.count(forest, sigma).clamp(below, up_to);
-        stack.push((sigma, hi, count, up_to));
-        stack.push((lo, sigma, below, count));
+        let sigmas: [f64; LANES] = std::array::from_fn(|l| {
+            let (lo, hi, _, _) = splitting[l.min(taken - 1)];
+            split(lo, hi)
+        });
+        let counts = work.count_lanes(forest, sigmas);
+        for l in 0..taken {
+            let (lo, hi, below, up_to) = splitting[l];
+            let count = counts[l].clamp(below, up_to);
+            stack.push((sigmas[l], hi, count, up_to));
+            stack.push((lo, sigmas[l], below, count));
+        }
     }
     work.stack = stack;
 }
@@ -451,12 +808,28 @@ fn isolate(forest: &Forest, work: &mut TreeWork, upper: f64, rigid_count: usize,
 /// factor. A lower bound makes every test at least as strict as stated.
 fn largest_eigenvalue_floor(forest: &Forest, work: &mut TreeWork, modes: usize) -> Option<f64> {
     let &(mut lo, mut hi, _) = work.brackets.last()?;
-    while hi - lo > LARGEST_WIDTH * hi {
+    let wide = |lo: f64, hi: f64| hi - lo > LARGEST_WIDTH * hi;
+    // Two halvings per elimination: the split and both splits it may lead to.
+    while wide(lo, hi) {
         let sigma = split(lo, hi);
-        if work.count(forest, sigma) < modes {
+        let (below, above) = (split(lo, sigma), split(sigma, hi));
+        let counts = work.count_lanes(
+            forest,
+            std::array::from_fn(|l| [sigma, below, above][l.min(2)]),
+        );
+        let second = if counts[0] < modes {
             lo = sigma;
+            (above, counts[2])
         } else {
             hi = sigma;
+            (below, counts[1])
+        };
+        if wide(lo, hi) {
+            if second.1 < modes {
+                lo = second.0;
+            } else {
+                hi = second.0;
+            }
         }
     }
     (lo > 0.0).then_some(lo)
