@@ -12,6 +12,12 @@
 //! the same time as the identified ones. A mode is *visible* when that amplitude is
 //! above what the record could detect: [`IdentifyOptions::min_significance`] times
 //! the standard deviation an amplitude of that decay would have in the record's noise.
+//! A visible mode the record does not show is *missing*; [`disagreements`] warns of it
+//! only when the record would show it well above the threshold fitted together with
+//! the model's other modes ([`PredictedMode::separate_visibility`]): the decay rate and
+//! frequency, fitted too, and a neighbour the window does not separate take much of an
+//! amplitude's precision (at 20 dB the Ranger's 171.3 and 177.6 Hz modes are each
+//! 2–4× less significant beside the other than alone).
 //!
 //! **Pairing.** An optimal assignment (Hungarian algorithm) of identified to model
 //! modes minimizes `Σ (ln(f_id/f_model)/0.02)² + (ln(A_id/A_model)/ln 3)²` (the
@@ -34,7 +40,7 @@
 
 use super::Modes;
 use crate::model::Model;
-use crate::signal::identify::{self, Identification, IdentifiedMode, PooledEstimate};
+use crate::signal::identify::{self, ExpectedMode, Identification, IdentifiedMode, PooledEstimate};
 use faer::c64;
 
 /// A model mode as the record's outputs should show it.
@@ -49,6 +55,10 @@ pub struct PredictedMode {
     pub amplitudes: Vec<f64>,
     /// The smallest amplitude at each output the identification could have reported.
     pub detectable: Vec<f64>,
+    /// The significance the record would give the mode, fitted with every other model
+    /// mode of the band ([`identify::expected_significance`]), over the identification's
+    /// threshold: what the record can show of it apart from its neighbours.
+    pub separate_visibility: f64,
 }
 
 impl PredictedMode {
@@ -93,28 +103,42 @@ pub fn predicted_modes(
     min_significance: f64,
 ) -> Vec<PredictedMode> {
     let max_frequency_hz = identification.band_hz.1;
-    (modes.rigid_count..modes.len())
+    let elastic: Vec<usize> = (modes.rigid_count..modes.len())
         .filter(|&r| modes.frequency_hz[r] <= max_frequency_hz)
-        .map(|r| {
-            let elastic_index = r - modes.rigid_count + 1;
-            let zeta = model.damping().zeta(elastic_index);
+        .collect();
+    let expected: Vec<ExpectedMode> = elastic
+        .iter()
+        .map(|&r| {
+            let zeta = model.damping().zeta(r - modes.rigid_count + 1);
             let omega = modes.omega2[r].sqrt();
             let pole = c64::new(-zeta * omega, omega * (1.0 - zeta * zeta).max(0.0).sqrt());
-            let free = free_amplitude(pole, forcing);
-            let phi_input = modes.component(r, input);
-            let amplitudes = outputs
-                .iter()
-                .map(|&o| 2.0 * (free * phi_input * modes.component(r, o)).norm())
-                .collect();
-            let detectable = (0..outputs.len())
-                .map(|a| detectable_amplitude(identification, a, zeta * omega, min_significance))
-                .collect();
-            PredictedMode {
-                elastic_index,
+            let free = free_amplitude(pole, forcing) * modes.component(r, input);
+            ExpectedMode {
                 frequency_hz: modes.frequency_hz[r],
                 damping_ratio: zeta,
-                amplitudes,
-                detectable,
+                amplitudes: outputs
+                    .iter()
+                    .map(|&o| free * (2.0 * modes.component(r, o)))
+                    .collect(),
+            }
+        })
+        .collect();
+    let significance = identify::expected_significance(identification, &expected);
+    expected
+        .into_iter()
+        .zip(significance)
+        .zip(elastic)
+        .map(|((mode, significance), r)| {
+            let decay_per_s = mode.damping_ratio * std::f64::consts::TAU * mode.frequency_hz;
+            PredictedMode {
+                elastic_index: r - modes.rigid_count + 1,
+                frequency_hz: mode.frequency_hz,
+                damping_ratio: mode.damping_ratio,
+                amplitudes: mode.amplitudes.iter().map(|a| a.norm()).collect(),
+                detectable: (0..outputs.len())
+                    .map(|a| detectable_amplitude(identification, a, decay_per_s, min_significance))
+                    .collect(),
+                separate_visibility: significance / min_significance,
             }
         })
         .collect()
@@ -411,8 +435,9 @@ pub struct CheckThresholds {
     /// A damping difference below this fraction of the model's damping ratio is never
     /// reported.
     pub damping_floor: f64,
-    /// A missing model mode is reported when its predicted amplitude is this many times
-    /// what the record could detect.
+    /// A missing model mode is reported when the record would show it this many times
+    /// above the identification's threshold beside the model's other modes
+    /// ([`PredictedMode::separate_visibility`]).
     pub missing_visibility: f64,
 }
 
@@ -509,18 +534,18 @@ pub fn disagreements(
     }
     for &(r, absence) in &pairing.unpaired_model {
         let p = &predicted[r];
-        if absence == Absence::Missing && p.visibility() >= thresholds.missing_visibility {
+        if absence == Absence::Missing && p.separate_visibility >= thresholds.missing_visibility {
             found.push(Disagreement {
                 elastic_index: Some(p.elastic_index),
                 model_frequency_hz: Some(p.frequency_hz),
                 identified_frequency_hz: None,
-                sigmas: p.visibility() * 5.0,
+                sigmas: p.separate_visibility * 5.0,
                 message: format!(
-                    "mode {} of the model at {:.2} Hz should show with amplitude {:.3e} ({:.0}× what the record could detect) but the record has no mode within 10 %",
+                    "mode {} of the model at {:.2} Hz should show with amplitude {:.3e} ({:.0}× what the record could detect beside the model's other modes) but the record has no mode within 10 %",
                     p.elastic_index,
                     p.frequency_hz,
                     p.amplitudes.iter().copied().fold(0.0, f64::max),
-                    p.visibility()
+                    p.separate_visibility
                 ),
             });
         }

@@ -245,12 +245,15 @@ fn records_of_the_nominal_vehicle_at_other_noise_and_seeds_do_not_warn() {
 /// warned that mode 10 "should show" (the deconvolved torque's noise put its predicted
 /// amplitude at 4–9× the detectable), seeds 4 and 5 that mode 9's damping was off
 /// (the one pole standing for both). Neighbours the window cannot be relied on to
-/// separate are now unresolved, not missing. Mode 1 is not always seen at 20 dB (seed
-/// 7): only the warnings are checked.
+/// separate are now unresolved, not missing. Seeds 15, 16 and 24 show neither mode and
+/// warned that both "should show" (3–5×): a missing mode is now judged by the
+/// significance it would have fitted beside the model's other modes, 0.9–2.4× the
+/// threshold for these two at 20 dB (seeds 1, 3, 8, 15, 16, 24). Mode 1 is not always seen at 20 dB (seed 7): only
+/// the warnings are checked.
 #[test]
 fn nominal_records_at_20_db_do_not_warn_of_modes_the_window_cannot_separate() {
     let dir = common::scratch("model-check-chain", "nominal-20db");
-    for seed in ["1", "3", "4", "5", "8"] {
+    for seed in ["1", "3", "4", "5", "8", "15", "16", "24"] {
         let (check, err) = check_of(&dir, "specs/ranger_final.toml", "20", seed);
         assert_quiet(&check, &err, &format!("20 dB seed {seed}"));
     }

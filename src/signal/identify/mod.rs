@@ -489,6 +489,75 @@ struct Failing {
     clear: bool,
 }
 
+/// A mode as a model predicts it in an identification's window: its natural
+/// frequency, damping ratio and, at each output, its complex amplitude at the window's
+/// first sample (`A e^{iφ}` of `A e^{−ζωτ} cos(ω_d τ + φ)`, in the output's unit).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExpectedMode {
+    pub frequency_hz: f64,
+    pub damping_ratio: f64,
+    pub amplitudes: Vec<c64>,
+}
+
+/// The significance (as [`IdentifiedMode::significance`]) each of `modes` would have if
+/// the window and noise of `identification` were fitted with all of them: the
+/// refinement's Cramér–Rao covariance at the given poles and amplitudes, every
+/// parameter free, on the decimated samples (each amplitude through the decimator's
+/// gain), the noise each output's residual RMS. Unlike an amplitude over the noise of a
+/// lone decay, it counts what the decay rate and the frequency, fitted too, take from
+/// an amplitude's precision, and what a neighbour the window does not separate takes
+/// (two modes closer than their bandwidths are each much less significant than either
+/// alone). Zero for every mode when the identification has no noise estimate or the
+/// modes cannot be told apart at all (singular information).
+pub fn expected_significance(identification: &Identification, modes: &[ExpectedMode]) -> Vec<f64> {
+    let mut significance = vec![0.0; modes.len()];
+    let dt_s = identification.dt_s;
+    let decimator = Decimator::new(1.0 / dt_s, identification.band_hz.1);
+    let (factor, taps) = (decimator.factor(), decimator.len());
+    let noise = &identification.residual_rms;
+    if identification.samples < taps || !noise.iter().all(|s| s.is_finite() && *s > 0.0) {
+        return significance;
+    }
+    let times_s: Vec<f64> = (0..(identification.samples - taps) / factor + 1)
+        .map(|k| (k * factor + decimator.delay()) as f64 * dt_s)
+        .collect();
+    // Each mode's amplitudes scaled to a largest of 1: the amplitudes' covariance does
+    // not depend on their size (a mode's decay-rate and frequency columns scale with
+    // it), so the statistic is that of the scaled mode times the scale.
+    let mut present = Vec::new();
+    let mut poles = Vec::new();
+    let mut amplitudes = Vec::new();
+    for (k, mode) in modes.iter().enumerate() {
+        let omega = std::f64::consts::TAU * mode.frequency_hz;
+        let pole = Pole {
+            alpha: mode.damping_ratio * omega,
+            omega: omega * (1.0 - mode.damping_ratio.powi(2)).max(0.0).sqrt(),
+        };
+        let z = c64::from_polar((-pole.alpha * dt_s).exp(), pole.omega * dt_s);
+        let gain = decimator.gain(z);
+        let decimated: Vec<c64> = mode.amplitudes.iter().map(|a| a * gain).collect();
+        let scale = decimated.iter().map(|a| a.norm()).fold(0.0, f64::max);
+        if !(scale > 0.0 && scale.is_finite() && pole.omega > 0.0) {
+            continue;
+        }
+        // A cos(ωτ + φ) = B cos ωτ + C sin ωτ with B = A cos φ, C = −A sin φ.
+        amplitudes.push(
+            decimated
+                .iter()
+                .map(|a| (a.re / scale, -a.im / scale))
+                .collect::<Vec<_>>(),
+        );
+        poles.push(pole);
+        present.push((k, scale));
+    }
+    if let Some(fit) = refine::at(&times_s, &poles, &amplitudes, noise) {
+        for (j, &(k, scale)) in present.iter().enumerate() {
+            significance[k] = scale * fit.significance(j);
+        }
+    }
+    significance
+}
+
 /// Whether a free decay `window_s` long cannot be relied on to separate two modes,
 /// each `(frequency_hz, damping_ratio)`: their frequencies are closer than the sum of
 /// their half-power bandwidths (2ζf) plus two frequency resolutions of the window
@@ -578,6 +647,85 @@ mod tests {
                     (wrap(got.phase_rad - expected_phase)).abs() < 1e-7,
                     "{got:?}"
                 );
+            }
+        }
+    }
+
+    /// The significance a mode is expected to have, against what identification of
+    /// noisy records of it gives (mean over six seeds): a lone mode (33.6 expected, 33.2
+    /// found; an amplitude over the noise of a lone decay of known rate would say 40),
+    /// and the same mode 6.3 Hz from a neighbour, their bandwidths 3.4 and 3.6 Hz
+    /// (20.3 expected, 20.3 found).
+    #[test]
+    fn expected_significance_is_what_identification_finds() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let dt = 1.0 / 2000.0;
+        let (f1, f2, zeta, amplitude, noise) = (171.3, 177.6, 0.01, 1.0, 0.12);
+        let identified = |pair: bool, seed: u64| {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let gauss = Normal::new(0.0, noise).unwrap();
+            let y: Vec<f64> = (0..1000)
+                .map(|k| {
+                    let t = k as f64 * dt;
+                    let second = if pair {
+                        decay(f2, zeta, 0.6, 1.0, t)
+                    } else {
+                        0.0
+                    };
+                    decay(f1, zeta, amplitude, 0.3, t) + second + gauss.sample(&mut rng)
+                })
+                .collect();
+            let options = IdentifyOptions {
+                band_hz: (100.0, 250.0),
+                max_order: 24,
+                min_significance: 0.0,
+                ..IdentifyOptions::default()
+            };
+            identify(&[&y], dt, &options).unwrap()
+        };
+        let mut alone = f64::NAN;
+        for pair in [false, true] {
+            let runs: Vec<Identification> = (1..=6).map(|seed| identified(pair, seed)).collect();
+            let mut expected = ExpectedMode {
+                frequency_hz: f1,
+                damping_ratio: zeta,
+                amplitudes: vec![c64::from_polar(amplitude, 0.3)],
+            };
+            let mut modes = vec![expected.clone()];
+            if pair {
+                expected.frequency_hz = f2;
+                expected.amplitudes = vec![c64::from_polar(0.6, 1.0)];
+                modes.push(expected);
+            }
+            let mean = |k: usize| {
+                let found: Vec<f64> = runs
+                    .iter()
+                    .filter_map(|id| {
+                        let f = modes[k].frequency_hz;
+                        id.modes
+                            .iter()
+                            .find(|m| (m.frequency_hz / f - 1.0).abs() < 0.01)
+                            .map(|m| m.significance)
+                    })
+                    .collect();
+                assert_eq!(found.len(), runs.len(), "pair {pair}: {:#?}", runs[0].modes);
+                found.iter().sum::<f64>() / found.len() as f64
+            };
+            let predicted: Vec<f64> = runs
+                .iter()
+                .map(|id| expected_significance(id, &modes)[0])
+                .collect();
+            let predicted = predicted.iter().sum::<f64>() / predicted.len() as f64;
+            let found = mean(0);
+            assert!(
+                (predicted / found - 1.0).abs() < 0.15,
+                "pair {pair}: expected {predicted:.2}, identified {found:.2}"
+            );
+            if pair {
+                assert!(predicted < 0.8 * alone, "{predicted} beside, {alone} alone");
+            } else {
+                alone = predicted;
             }
         }
     }

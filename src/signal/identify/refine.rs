@@ -246,6 +246,46 @@ pub(crate) fn refine(data: &Data<'_>, initial: &[Pole]) -> Option<Fit> {
     })
 }
 
+/// The covariance a fit would have at the given parameters, without fitting: the
+/// Cramér–Rao bound of the modes `poles` with `amplitudes` (`(B, C)`, `[mode][output]`)
+/// and every parameter free, in white noise of `noise` per output at `times_s`; `None`
+/// when the information is singular.
+pub(crate) fn at(
+    times_s: &[f64],
+    poles: &[Pole],
+    amplitudes: &[Vec<(f64, f64)>],
+    noise: &[f64],
+) -> Option<Fit> {
+    let q = noise.len();
+    let m = poles.len();
+    let mut theta = vec![0.0; q + 2 * m * q + 2 * m];
+    for (k, (pole, at_outputs)) in poles.iter().zip(amplitudes).enumerate() {
+        theta[q + 2 * m * q + 2 * k] = pole.alpha;
+        theta[q + 2 * m * q + 2 * k + 1] = pole.omega;
+        for (a, &(b, c)) in at_outputs.iter().enumerate() {
+            let i = q + 2 * (k * q + a);
+            (theta[i], theta[i + 1]) = (b, c);
+        }
+    }
+    let zeros = vec![vec![0.0; times_s.len()]; q];
+    let data = Data {
+        times_s,
+        outputs: &zeros,
+    };
+    let weights: Vec<f64> = noise
+        .iter()
+        .map(|&s| if s > 0.0 { 1.0 / (s * s) } else { 1.0 })
+        .collect();
+    let (jtj, _) = normal_equations(&data, &theta, m, &weights);
+    Some(Fit {
+        poles: poles.to_vec(),
+        amplitudes: amplitudes.to_vec(),
+        residual_rms: noise.to_vec(),
+        covariance: invert_spd(&jtj)?,
+        outputs: q,
+    })
+}
+
 /// `(JᵀWJ)⁻¹` of a symmetric positive definite matrix, by Cholesky after Jacobi
 /// scaling (the parameters differ in scale by many decades).
 fn invert_spd(a: &Mat<f64>) -> Option<Mat<f64>> {
