@@ -9,7 +9,7 @@
 //! OUT/summary.csv           the same, one line per record
 //! OUT/records/KEY/          one folder per record (KEY: its path relative to the inputs' root)
 //!     torque.csv            time_s, torque_I_in_lb, torque_I_lo_in_lb, torque_I_hi_in_lb (±1σ band; I the input joint, `_n_m` for an SI spec)
-//!     accel.csv             time_s, thetaJ_measured_rad_s2, thetaJ_predicted_rad_s2
+//!     accel.csv             time_s, thetaJ_ddot_rad_s2, thetaJ_ddot_predicted_rad_s2 (as qualify's flight CSV)
 //!     srs.csv               frequency_hz, thetaJ_{pos,neg,maximax}_rad_s2 [, target_thetaF_...]
 //!     target.csv            time_s, thetaF_ddot_rad_s2, torque in each field-joint spring (--target)
 //!     record.json           the record's summary row, its hash, its files (written last)
@@ -71,8 +71,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// Version of the output layout; part of every hash.
-pub const FORMAT_VERSION: u32 = 1;
+/// Version of the output layout; part of every hash (2: `accel.csv`'s columns named as
+/// deconvolve's, `theta43_ddot_rad_s2`, where 1 had `theta43_measured_rad_s2`).
+pub const FORMAT_VERSION: u32 = 2;
 
 /// Folder of the record folders inside the output folder.
 pub const RECORDS_DIR: &str = "records";
@@ -696,15 +697,16 @@ impl Batch {
             (name(Some("lo")), &lo),
             (name(Some("hi")), &hi),
         ]);
-        // `theta43_measured_rad_s2`, `torque_43_44_measured_in_lb`.
-        let stem = |o: &super::RecoveredOutput| o.name.replacen("_ddot", "", 1);
+        // As qualify's flight CSV (`report::recovery_columns`) names them:
+        // `theta43_ddot_rad_s2`, `theta43_ddot_predicted_rad_s2`, `torque_43_44_in_lb`,
+        // `torque_43_44_predicted_in_lb`.
         let mut columns = Vec::new();
         for o in &recovery.outputs {
-            let (stem, unit) = (stem(o), o.unit_suffix());
-            columns.push((format!("{stem}_measured_{unit}"), o.measured.as_slice()));
-            columns.push((format!("{stem}_predicted_{unit}"), o.predicted.as_slice()));
+            columns.push((o.column_name(), o.measured.as_slice()));
+            columns.push((o.predicted_column_name(), o.predicted.as_slice()));
         }
         let accel = table(columns);
+        let stem = |o: &super::RecoveredOutput| o.name.replacen("_ddot", "", 1);
         let (j, unit) = (stem(measured_output), measured_output.unit_suffix());
         let spectra = |prefix: String, unit: &str, s: &crate::shock::Srs| {
             let o = &s.absacc.overall;

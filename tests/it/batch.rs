@@ -281,6 +281,13 @@ fn bad_records_fail_alone_and_good_ones_equal_single_runs() {
             "{key}: torque"
         );
         assert_eq!(column(&folder.join("torque.csv"), 0), column(&single, 0));
+        // accel.csv names θ̈43 as qualify's flight CSV does.
+        let accel = fs::read_to_string(folder.join("accel.csv")).unwrap();
+        assert!(
+            accel.starts_with("time_s,theta43_ddot_rad_s2,theta43_ddot_predicted_rad_s2\n"),
+            "{key}: {}",
+            accel.lines().next().unwrap_or_default()
+        );
         let row = &rows[key];
         for (ours, theirs) in [
             ("torque_peak_in_lb", "torque_peak_in_lb"),
