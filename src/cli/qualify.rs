@@ -109,7 +109,7 @@ pub fn run(args: Args) -> Result<()> {
         match result {
             Ok(f) => {
                 eprintln!(
-                    "beco: [{k}/{}] {}: torque peak {:.0} {} (λ {:.2e}, {}), field joint peak {:.3} rad/s^2",
+                    "beco: [{k}/{}] {}: torque peak {:.0} {} (λ {:.2e}, {}), field joint peak {:.3} rad/s²",
                     paths.len(), path.display(), f.recovery.torque_peak(), f.recovery.units.torque_display(),
                     f.recovery.deconvolution.lambda_relative, f.recovery.deconvolution.criterion,
                     f.carried.accel_peak_rad_s2()

@@ -456,7 +456,7 @@ pub struct TransientCommand {
     /// Output folder: transient.csv, .mcap, .uff, the plot, transient_srs.csv.
     #[arg(long, default_value = "runs/transient")]
     out: PathBuf,
-    /// Plot format.
+    /// Figures: svg, png, or none (a headless run draws nothing).
     #[arg(long, default_value = "svg")]
     plots: PlotFormat,
     #[command(flatten)]
