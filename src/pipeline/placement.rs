@@ -23,13 +23,19 @@
 //! [`InBand::expected`]) with the residual outside the band and the
 //! noise level of the model's record; the error is summed over the recorded samples
 //! from one short inverse transform of the band (every `step`-th sample, the band's
-//! top at most 0.4 of that rate, so the squared error aliases nothing). The nominal figures, the sets and the flown
-//! channels are the chain's own (above).
+//! top at most 0.4 of that rate, so the squared error aliases nothing). Where the
+//! vehicle's record still rings at its end (a mode damped less than the model's), the
+//! chain continues it with a fit of the model's modes, not as the vehicle rings on: that
+//! difference is added to the vehicle's data in closed form (`continuation`:
+//! `EndCorrection`), mode by mode from each mode's free decay at the record's end.
+//! The nominal figures, the sets and the flown channels are the chain's own (above).
 //!
 //! Sets are chosen by error, not by a proxy: the best pair is searched exhaustively
 //! among the [`PAIR_POOL`] best single sensors, the best set of `N` by greedy forward
 //! selection (start from the best single sensor, add the one that lowers the predicted
 //! error most).
+
+mod continuation;
 
 use super::recover::{Outputs, Recoverer, RecoveryOptions};
 use super::PipelineError;
@@ -41,6 +47,7 @@ use crate::signal::deconvolve::{BandForcing, DeconvolutionPlan, InBand, Lambda};
 use crate::signal::{band_limited_step, RealFft};
 use crate::units::TorqueUnit;
 use crate::update::Distribution;
+use continuation::EndCorrection;
 use faer::c64;
 use std::sync::Arc;
 
@@ -299,6 +306,9 @@ struct BandForm {
     /// every recorded sample.
     truth: Vec<f64>,
     truth_energy: f64,
+    /// The chain's end continuation against each vehicle's own ([`EndCorrection`]);
+    /// `None` where the chain does not fit the end by modes.
+    end: Option<EndCorrection>,
 }
 
 /// One place's one-output plan and the model's record there, on the plan's bins.
@@ -309,12 +319,20 @@ struct BandPlace {
     problem: InBand,
     /// Per in-band bin of `plan`, its index in [`BandForm::frequency_hz`].
     at: Vec<usize>,
-    /// The model's prepared record's spectrum, and the model's FRF.
+    /// The model's prepared record's spectrum less its own share of the end
+    /// correction, and the model's FRF.
     data: Vec<c64>,
     model_frf: Vec<c64>,
     /// The λ of the model's record.
     lambda_relative: f64,
+    /// The RMS of the model's record.
+    rms: f64,
 }
+
+/// A mode's ringing at the record's end is left out of a place's end correction below
+/// this fraction of the place's RMS (on Ranger at 1e-3 no predicted error moves in its
+/// fourth digit).
+const END_FLOOR: f64 = 1e-4;
 
 /// A vehicle's noise-free output at every place, as the deconvolution takes it, and
 /// the torque as the measure takes it.
@@ -366,7 +384,7 @@ impl Predictor {
         let all = Recoverer::new(&model.with_sensors(sensors)?, recovery)?
             .with_outputs(Outputs::Named(vec!["all".into()]))?;
         let own = Truth::of(&all, model, model, options, &places)?;
-        let band = BandForm::new(&own, options, &output_index)?;
+        let band = BandForm::new(&own, options, &output_index, &all, model, &places)?;
         let truth = if std::ptr::eq(model, truth) {
             own
         } else {
@@ -464,24 +482,51 @@ impl Predictor {
                 })
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let frfs = which
+        let outputs = which
             .iter()
-            .map(|&c| {
-                let output = output_of(vehicle, &self.places[c])?;
-                Ok(Frf::new(vehicle, modes, input, output, vehicle.damping())?)
-            })
-            .collect::<Result<Vec<_>, PipelineError>>()?;
+            .map(|&c| output_of(vehicle, &self.places[c]))
+            .collect::<Result<Vec<_>, _>>()?;
+        let frfs = outputs
+            .iter()
+            .map(|&output| Frf::new(vehicle, modes, input, output, vehicle.damping()))
+            .collect::<Result<Vec<_>, _>>()?;
         let frf_of = Frf::eval_grid(&frfs, &band.frequency_hz);
+        let ends = match &band.end {
+            Some(end) => {
+                let floor = |p: &BandPlace| END_FLOOR * p.rms;
+                let decays = end
+                    .free_decays(vehicle, modes, input)?
+                    .into_iter()
+                    .filter(|d| {
+                        places
+                            .iter()
+                            .zip(&outputs)
+                            .any(|(p, o)| d.size_in(o, modes) >= floor(p))
+                    })
+                    .collect();
+                Some(end.spectra(
+                    decays,
+                    outputs.iter().any(|o| matches!(o, Output::Torque(_))),
+                    outputs.iter().any(|o| matches!(o, Output::Acceleration(_))),
+                ))
+            }
+            None => None,
+        };
         places
             .iter()
             .zip(&frf_of)
-            .map(|(place, h)| {
-                let data: Vec<c64> = place
+            .zip(&outputs)
+            .map(|((place, h), output)| {
+                let mut data: Vec<c64> = place
                     .at
                     .iter()
                     .zip(place.data.iter().zip(&place.model_frf))
                     .map(|(&i, (x, h0))| x + (h[i] - h0) * band.torque[i])
                     .collect();
+                if let Some(ends) = &ends {
+                    let floor = END_FLOOR * place.rms;
+                    EndCorrection::add_place(ends, modes, output, floor, &place.at, 1.0, &mut data);
+                }
                 let forcing = place.problem.expected(
                     &data,
                     self.options.lambda,
@@ -641,6 +686,9 @@ impl BandForm {
         truth: &Truth,
         options: &PlacementOptions,
         output_index: &[usize],
+        all: &Recoverer,
+        model: &Model,
+        places: &[Place],
     ) -> Result<BandForm, PipelineError> {
         let plan = &truth.plan;
         let (n, m) = (plan.len(), truth.recorded);
@@ -648,6 +696,21 @@ impl BandForm {
         let dt_s = 1.0 / options.sample_rate_hz;
         let shape = crate::synth::flight_torque(options.seed, options.onset_s);
         let mut torque: Vec<f64> = (0..m).map(|i| shape.sample(i as f64 * dt_s)).collect();
+        let end = end_correction(all, options, &torque, n, all_bins);
+        let modes = modal::solve(model)?;
+        let input = model.resolve_point(&options.input)?;
+        let own_ends = match &end {
+            Some(end) => Some(
+                end.spectra(
+                    end.free_decays(model, &modes, input)?,
+                    places.iter().any(|p| matches!(p, Place::Strain { .. })),
+                    places
+                        .iter()
+                        .any(|p| matches!(p, Place::Accelerometer { .. })),
+                ),
+            ),
+            None => None,
+        };
         let last = torque[m - 1];
         torque.extend((0..n - m).map(|j| last * super::recover::roll_off(j, n - m)));
         let spectrum = plan.spectrum(&torque)?;
@@ -673,11 +736,19 @@ impl BandForm {
                 let lambda_relative = problem
                     .expected(&data, options.lambda, None)?
                     .lambda_relative;
+                let at: Vec<usize> = bins
+                    .iter()
+                    .map(|k| all_bins.binary_search(k).unwrap_or_default())
+                    .collect();
+                let mut data = data;
+                if let Some(own) = &own_ends {
+                    let output = output_of(model, &places[c])?;
+                    let floor = END_FLOOR * truth.rms[c];
+                    EndCorrection::add_place(own, &modes, &output, floor, &at, -1.0, &mut data);
+                }
                 Ok(BandPlace {
-                    at: bins
-                        .iter()
-                        .map(|k| all_bins.binary_search(k).unwrap_or_default())
-                        .collect(),
+                    rms: truth.rms[c],
+                    at,
                     model_frf: bins.iter().map(|&k| plan.transfer()[k]).collect(),
                     data,
                     problem,
@@ -695,6 +766,7 @@ impl BandForm {
             inverse: RealFft::new(n / step),
             truth: truth.truth_band.iter().step_by(step).copied().collect(),
             truth_energy: truth.truth_band.iter().map(|t| t * t).sum(),
+            end,
         })
     }
 
@@ -724,6 +796,25 @@ impl BandForm {
         let noise = self.recorded as f64 * forcing.forcing_std.powi(2);
         ((bias + noise) / self.truth_energy).sqrt()
     }
+}
+
+/// The end correction for records of `torque`'s length (the record's torque) padded to
+/// `padded` samples, as `all` prepares them, on the plan's in-band bins `band_bins`.
+fn end_correction(
+    all: &Recoverer,
+    options: &PlacementOptions,
+    torque: &[f64],
+    padded: usize,
+    band_bins: &[usize],
+) -> Option<EndCorrection> {
+    let dt_s = 1.0 / options.sample_rate_hz;
+    // The onset as the chain takes it from the record's event time (see `Truth::of`).
+    let onset_ns = (options.onset_s * 1e9).round() as i64;
+    let onset = (0..torque.len())
+        .position(|n| (n as f64 * dt_s * 1e9).round() as i64 >= onset_ns)
+        .unwrap_or(torque.len());
+    let fit = all.end_continuation(torque.len(), onset, dt_s, padded)?;
+    EndCorrection::new(fit, &RealFft::new(padded), band_bins, torque, dt_s)
 }
 
 /// The buffers of [`BandForm::error`], reused from one place and vehicle to the next.

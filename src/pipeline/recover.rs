@@ -804,6 +804,31 @@ impl Recoverer {
             .collect()
     }
 
+    /// The free-decay fit that continues the end of records of `recorded` samples every
+    /// `dt_s`, their transient starting at sample `onset`, padded to `padded` samples
+    /// (as [`Self::prepared`] continues each output's end), as a linear map; `None` where
+    /// such ends are not fitted by the modes.
+    pub fn end_continuation(
+        &self,
+        recorded: usize,
+        onset: usize,
+        dt_s: f64,
+        padded: usize,
+    ) -> Option<EndContinuation> {
+        if recorded == 0 {
+            return None;
+        }
+        let tail = TailShape::of(recorded, onset);
+        let basis = self.end_basis(
+            self.preprocessing.end,
+            tail,
+            dt_s,
+            padded.saturating_sub(recorded),
+        )?;
+        basis.fit.as_ref()?;
+        Some(EndContinuation { basis, tail })
+    }
+
     /// The free-decay fit for tails of `tail`'s shape, made on first use; `None` where
     /// the end is not fitted by the modes (another treatment, no mode in the band, too
     /// short a tail).
@@ -1245,6 +1270,47 @@ impl TailShape {
     }
 }
 
+/// The free-decay fit of a record's end ([`Recoverer::end_continuation`]) as the linear
+/// map it is while the fit is trusted: the samples it reads, the coefficients it fits to
+/// them, the continuation (before the roll-off, [`roll_off`]) that coefficients give.
+/// (The fall-back to the end's mean level, where a continuation leaves the tail's range,
+/// is not part of it.)
+#[derive(Debug, Clone)]
+pub struct EndContinuation {
+    basis: Arc<EndBasis>,
+    tail: TailShape,
+}
+
+impl EndContinuation {
+    /// The samples the fit reads, as lags before the record's last sample, in the order
+    /// [`Self::coefficients`] takes them (the last sample, lag 0, last).
+    pub fn tail_lags(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.tail.rows).rev().map(|row| row * self.tail.stride)
+    }
+
+    /// How many coefficients a fit has: the constant, then two per oscillating mode (one
+    /// per exponential of an overdamped one).
+    pub fn columns(&self) -> usize {
+        1 + self.basis.basis.iter().map(|b| b.columns()).sum::<usize>()
+    }
+
+    /// The coefficients fitted to the samples at [`Self::tail_lags`]; `None` when the
+    /// fit is not finite.
+    pub fn coefficients(&self, tail: &[f64]) -> Option<Vec<f64>> {
+        if tail.len() != self.tail.rows {
+            return None;
+        }
+        self.basis.coefficients(tail)
+    }
+
+    /// The fitted response continued over the padding, from the sample after the last.
+    pub fn continuation(&self, coefficients: &[f64]) -> Vec<f64> {
+        let mut full = coefficients.to_vec();
+        full.resize(self.columns(), 0.0);
+        self.basis.continue_fit(&full)
+    }
+}
+
 /// Bias removal and the end treatment: returns the samples to deconvolve (the record
 /// continued into `padded` samples, or tapered), the end level (bias removed) and, for
 /// the free-decay fit (`end_basis`, where the modes fit the end), its RMS misfit and
@@ -1497,12 +1563,19 @@ impl EndBasis {
         }
     }
 
+    /// The least-squares coefficients of `tail` (the constant first, then each basis
+    /// function's); `None` without a fit by modes (the level alone) or when the fit is
+    /// not finite.
+    fn coefficients(&self, tail: &[f64]) -> Option<Vec<f64>> {
+        self.fit.as_ref()?.solver.as_ref()?.solve(tail)
+    }
+
     fn fit(&self, tail: &[f64]) -> EndFit {
         let mut warnings = self.warnings.clone();
         let Some(plan) = &self.fit else {
             return EndFit::level(tail, self.extension, warnings);
         };
-        let Some(coefficients) = plan.solver.as_ref().and_then(|s| s.solve(tail)) else {
+        let Some(coefficients) = self.coefficients(tail) else {
             warnings.push("the free-decay fit of the record's end failed (non-finite); continued at its final mean level".into());
             return EndFit::level(tail, self.extension, warnings);
         };

@@ -43,9 +43,9 @@ fn places() -> Vec<Place> {
 const SEEDS: [u64; 3] = [3, 4, 5];
 const SNR_DB: f64 = 30.0;
 
-/// The error measured on a record of `truth` with one sensor at `place`, recovered
-/// with the nominal model.
-fn measured(nominal: &Model, truth: &Model, place: &Place, seed: u64) -> f64 {
+/// The error measured on a record of `truth` (named `vehicle` in the record's file name)
+/// with one sensor at `place`, recovered with the nominal model.
+fn measured(nominal: &Model, truth: &Model, vehicle: &str, place: &Place, seed: u64) -> f64 {
     let sensor = placement::sensor_at(nominal, place);
     let truth = truth.with_sensors(vec![sensor.clone()]).unwrap();
     let options = SynthOptions {
@@ -58,9 +58,8 @@ fn measured(nominal: &Model, truth: &Model, place: &Place, seed: u64) -> f64 {
         ..SynthOptions::default()
     };
     let synthetic = synth::synthesize(&truth, &options).unwrap();
-    let dir = std::env::temp_dir().join(format!("beco-sensors-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join(format!("{}-{seed}.mcap", sensor.name));
+    let path =
+        crate::common::scratch_file("sensors", &format!("{vehicle}-{}-{seed}.mcap", sensor.name));
     let flight = synth::metadata(&options, &synthetic, "tests/sensors.rs");
     synth::write_mcap(&path, &truth, &synthetic, &flight, true).unwrap();
     let record = read_record(&path, &ReadOptions::default()).unwrap();
@@ -121,7 +120,7 @@ fn predicted_error_agrees_with_the_error_measured_on_a_perturbed_vehicle() {
         for (i, place) in places.iter().enumerate() {
             predicted[i] += predictor.predict(&[i], &[1]).unwrap().error.powi(2);
             in_band[i] += band[i].powi(2);
-            measured_rms[i] += measured(&nominal, &truth, place, seed).powi(2);
+            measured_rms[i] += measured(&nominal, &truth, "flown", place, seed).powi(2);
         }
     }
     let k = SEEDS.len() as f64;
@@ -145,6 +144,67 @@ fn predicted_error_agrees_with_the_error_measured_on_a_perturbed_vehicle() {
         }
         let rho = spearman(&predicted, &measured);
         assert!(rho >= 0.8, "{how}: rank correlation {rho:.3}");
+    }
+}
+
+/// Vehicles of the Ranger final spec's `[uncertainty]` (the 200 that `beco sensors
+/// --monte-carlo 200` draws, by index) whose fourth mode (67.5 Hz) is damped far less
+/// than the model's, so that their records still ring at the end, where the chain
+/// continues them with a fit of the model's modes: the adapter gauges' worst cases.
+const UNDER_DAMPED: [usize; 2] = [4, 50];
+
+/// On those vehicles, the Monte Carlo's in-band figure for the adapter gauges against
+/// the chain run on each vehicle's noise-free records and against the error measured on
+/// `beco synth` records of the vehicle (its own model, drawn from the uncertainty) read
+/// with the nominal spec: within a factor of 1.5 of both, at seeds 3, 4 and 5 (RMS over
+/// the seeds, as above).
+#[test]
+fn the_monte_carlo_figure_holds_where_the_record_still_rings_at_its_end() {
+    let nominal = ranger();
+    let modes = beco::modal::solve(&nominal).unwrap();
+    let distribution =
+        beco::update::Distribution::of_spec(&nominal, modes.len() - modes.rigid_count).unwrap();
+    let drawn = distribution.sample(200, PlacementOptions::default().seed);
+    let places = [
+        Place::Strain { spring: [5, 43] },
+        Place::Strain { spring: [43, 44] },
+    ];
+    let all: Vec<usize> = (0..places.len()).collect();
+    for v in UNDER_DAMPED {
+        let vehicle = distribution.model_at(&drawn[v]).unwrap();
+        let mut sums = [[0.0; 3]; 2];
+        for &seed in &SEEDS {
+            let options = PlacementOptions {
+                seed,
+                snr_db: SNR_DB,
+                ..PlacementOptions::default()
+            };
+            let predictor =
+                Predictor::with_truth(&nominal, &vehicle, &options, places.to_vec()).unwrap();
+            let in_band = predictor.predict_vehicle(&vehicle, &all).unwrap();
+            for (i, place) in places.iter().enumerate() {
+                let chain = predictor.predict(&[i], &[1]).unwrap().error;
+                let measured = measured(&nominal, &vehicle, &format!("vehicle{v}"), place, seed);
+                for (sum, value) in sums[i].iter_mut().zip([in_band[i], chain, measured]) {
+                    *sum += value * value;
+                }
+            }
+        }
+        for (place, sum) in places.iter().zip(sums) {
+            let [in_band, chain, measured] = sum.map(|s| (s / SEEDS.len() as f64).sqrt());
+            eprintln!(
+                "vehicle {v} {}: in-band {in_band:.4} chain {chain:.4} measured {measured:.4}",
+                place.label()
+            );
+            for (what, other) in [("chain", chain), ("measured", measured)] {
+                let ratio = in_band / other;
+                assert!(
+                    (1.0 / 1.5..=1.5).contains(&ratio),
+                    "vehicle {v} {}: in-band {in_band:.4} against the {what}'s {other:.4}",
+                    place.label()
+                );
+            }
+        }
     }
 }
 

@@ -1,0 +1,296 @@
+//! What the chain's continuation of a record's end does to the in-band form's data.
+//!
+//! The in-band form takes a vehicle's prepared record to be its own response to the
+//! torque held at its last value (`T̃`): past the record's end, each mode rings on at the
+//! vehicle's frequency and damping. The chain instead continues the record's end by its
+//! free-decay fit of the *model's* modes ([`EndContinuation`]), rolled off. Once the
+//! torque holds its final value the record's end is exactly a level plus each mode's
+//! free decay `Re(a_r e^{s_r τ})`; the fit is linear, so the chain's padding differs from
+//! the in-band form's by `Σ_r c_r Re(a_r [roll·C(e^{s_r ·}) − e^{s_r ·}])` (`C` the fit's
+//! continuation, `c_r` the place's modal coefficient). Its transform on the band's bins is
+//! that sum over modes of each fitted basis function's transform (made once) weighted by
+//! the fit's coefficients, less the vehicle's own decays' (geometric sums in closed
+//! form). The model's own record already carries the model's share, so a vehicle's data
+//! gains its share minus the model's ([`EndCorrection::place`]).
+
+use super::super::recover::{roll_off, EndContinuation};
+use super::super::PipelineError;
+use crate::modal::Modes;
+use crate::model::Model;
+use crate::response::{modal_damping, ModeStep, Output};
+use crate::signal::RealFft;
+use faer::c64;
+
+/// A mode left out when its free decay over the record after the torque settles exceeds
+/// this many e-folds: its ringing at the record's end is below 10⁻¹⁵ of its start.
+const MAX_DECAY_E_FOLDS: f64 = 35.0;
+
+/// The chain's end continuation against the vehicle's own, on the plan's in-band bins.
+pub(super) struct EndCorrection {
+    fit: EndContinuation,
+    /// Per fit coefficient: its basis function continued over the padding and rolled
+    /// off, transformed, on the in-band bins.
+    basis_spectra: Vec<Vec<c64>>,
+    /// Per in-band bin `k` of the plan's length `n`: `Ω = e^{−2πik/n}`, `Ω^m`, `Ω^E`
+    /// (`m` recorded samples, `E` padding).
+    omega: Vec<c64>,
+    omega_recorded: Vec<c64>,
+    omega_extension: Vec<c64>,
+    extension: usize,
+    recorded: usize,
+    dt_s: f64,
+    /// The torque from the sample before it first moves (zero) to the first from which
+    /// it holds its final value, and where that stretch starts in the record.
+    forcing: Vec<f64>,
+    forcing_start: usize,
+}
+
+/// One mode's ringing at the record's last sample: `Re(amplitude · e^{s τ})` of its
+/// modal coordinate, `τ` after it.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct FreeDecay {
+    pub mode: usize,
+    pub amplitude: c64,
+    pub s: c64,
+}
+
+impl FreeDecay {
+    /// The decay's amplitude in `output` (of the decays' model, modes `modes`) at the
+    /// record's last sample.
+    pub fn size_in(&self, output: &Output, modes: &Modes) -> f64 {
+        let amplitude = match output {
+            Output::Acceleration(_) => self.amplitude * self.s * self.s,
+            _ => self.amplitude,
+        };
+        (output.modal_coefficient(modes, self.mode) * amplitude).norm()
+    }
+}
+
+/// Per free decay, its share of the correction for a gauge (`Re(a e^{sτ})`) and for an
+/// accelerometer (its second derivative), on every in-band bin.
+pub(super) struct DecaySpectra {
+    pub decays: Vec<FreeDecay>,
+    strain: Vec<Vec<c64>>,
+    acceleration: Vec<Vec<c64>>,
+}
+
+impl EndCorrection {
+    /// For records of `torque.len()` samples every `dt_s` padded to `fft.len()`, the
+    /// chain's fit `fit`; `band_bins` the plan's in-band bins. `None` when the torque
+    /// never settles inside the record (no free decay to continue).
+    pub(super) fn new(
+        fit: EndContinuation,
+        fft: &RealFft,
+        band_bins: &[usize],
+        torque: &[f64],
+        dt_s: f64,
+    ) -> Option<EndCorrection> {
+        let (n, m) = (fft.len(), torque.len());
+        let last = *torque.last()?;
+        let settled = torque.iter().rposition(|&t| t != last).map_or(0, |i| i + 1);
+        if settled + 1 >= m {
+            return None;
+        }
+        let start = torque.iter().position(|&t| t != 0.0)?.saturating_sub(1);
+        let extension = n - m;
+        let basis_spectra = (0..fit.columns())
+            .map(|b| {
+                let mut unit = vec![0.0; fit.columns()];
+                unit[b] = 1.0;
+                let mut padded = vec![0.0; n];
+                for (j, v) in fit.continuation(&unit).iter().enumerate() {
+                    padded[m + j] = v * roll_off(j, extension);
+                }
+                let spectrum = fft.forward(&padded);
+                band_bins.iter().map(|&k| spectrum[k]).collect()
+            })
+            .collect();
+        let angle = |k: usize, times: usize| {
+            let phase = -2.0 * std::f64::consts::PI * ((k * times) % n) as f64 / n as f64;
+            c64::new(phase.cos(), phase.sin())
+        };
+        Some(EndCorrection {
+            fit,
+            basis_spectra,
+            omega: band_bins.iter().map(|&k| angle(k, 1)).collect(),
+            omega_recorded: band_bins.iter().map(|&k| angle(k, m)).collect(),
+            omega_extension: band_bins.iter().map(|&k| angle(k, extension)).collect(),
+            extension,
+            recorded: m,
+            dt_s,
+            forcing: torque[start..=settled].to_vec(),
+            forcing_start: start,
+        })
+    }
+
+    /// Each elastic mode's ringing at the record's last sample for the torque at joint
+    /// index `input` of `model` (modes `modes`): the exact first-order-hold transient
+    /// until the torque settles, its free decay after.
+    pub(super) fn free_decays(
+        &self,
+        model: &Model,
+        modes: &Modes,
+        input: usize,
+    ) -> Result<Vec<FreeDecay>, PipelineError> {
+        let zeta = modal_damping(modes, model.damping())?;
+        let settled = self.forcing_start + self.forcing.len() - 1;
+        let after_s = (self.recorded - 1 - settled) as f64 * self.dt_s;
+        let last = self.forcing[self.forcing.len() - 1];
+        Ok((modes.rigid_count..modes.len())
+            .filter_map(|r| {
+                let (w2, z) = (modes.omega2[r], zeta[r]);
+                let w = w2.sqrt();
+                if !(w > 0.0 && z > 0.0 && z < 1.0) || z * w * after_s > MAX_DECAY_E_FOLDS {
+                    return None;
+                }
+                let gain = modes.component(r, input);
+                let step = ModeStep::new(w2, z, self.dt_s);
+                let mut state = [0.0, 0.0];
+                for pair in self.forcing.windows(2) {
+                    let (f0, f1) = (gain * pair[0], gain * pair[1]);
+                    state = [
+                        step.a[0][0] * state[0]
+                            + step.a[0][1] * state[1]
+                            + step.b0[0] * f0
+                            + step.b1[0] * f1,
+                        step.a[1][0] * state[0]
+                            + step.a[1][1] * state[1]
+                            + step.b0[1] * f0
+                            + step.b1[1] * f1,
+                    ];
+                }
+                // The free part about the static deflection under the final torque.
+                let (q, v) = (state[0] - gain * last / w2, state[1]);
+                let s = c64::new(-z * w, w * (1.0 - z * z).sqrt());
+                // Re(a) = q, Re(a s) = v.
+                let a = c64::new(q, (q * s.re - v) / s.im);
+                Some(FreeDecay {
+                    mode: r,
+                    amplitude: a * (s * after_s).exp(),
+                    s,
+                })
+            })
+            .collect())
+    }
+
+    /// Each free decay's share of the correction, for the kinds of output asked for.
+    pub(super) fn spectra(
+        &self,
+        decays: Vec<FreeDecay>,
+        strain: bool,
+        acceleration: bool,
+    ) -> DecaySpectra {
+        let mut spectra = DecaySpectra {
+            strain: Vec::new(),
+            acceleration: Vec::new(),
+            decays: Vec::new(),
+        };
+        for decay in decays {
+            let Some(shares) = self.decay_spectra(&decay, strain, acceleration) else {
+                continue;
+            };
+            if strain {
+                spectra.strain.push(shares.0);
+            }
+            if acceleration {
+                spectra.acceleration.push(shares.1);
+            }
+            spectra.decays.push(decay);
+        }
+        spectra
+    }
+
+    /// One decay's (gauge, accelerometer) share; `None` when the fit of it is not finite.
+    fn decay_spectra(
+        &self,
+        decay: &FreeDecay,
+        strain: bool,
+        acceleration: bool,
+    ) -> Option<(Vec<c64>, Vec<c64>)> {
+        let z = (decay.s * self.dt_s).exp();
+        // The unit decay e^{sτ} at the fit's lags (τ = −lag), real and imaginary parts.
+        let (re, im): (Vec<f64>, Vec<f64>) = self
+            .fit
+            .tail_lags()
+            .map(|lag| {
+                let v = (-decay.s * (lag as f64 * self.dt_s)).exp();
+                (v.re, v.im)
+            })
+            .unzip();
+        let (kr, ki) = (self.fit.coefficients(&re)?, self.fit.coefficients(&im)?);
+        let one = c64::new(1.0, 0.0);
+        let (e, m) = (self.extension as u32, self.recorded as u32);
+        // The decay e^{sτ}, τ samples after the record's last, as the periodic response
+        // has it: over the padding (τ = j + 1) and wrapped onto the record from every
+        // later period (τ = E + 1 + t + p·n, summed over p ≥ 1... as 1/(1 − zⁿ)):
+        // Σ_{j<E} z^{j+1} Ω^{m+j} + z^{E+1} Σ_{t<m} (zΩ)^t / (1 − zⁿ).
+        let own_of = |z: c64| -> Vec<c64> {
+            let (z_e, z_m) = (z.powu(e), z.powu(m));
+            let wrap = z * z_e / (one - z_e * z_m);
+            (0..self.omega.len())
+                .map(|k| {
+                    let zw = z * self.omega[k];
+                    let padding =
+                        z * self.omega_recorded[k] * (one - z_e * self.omega_extension[k]);
+                    let record = wrap * (one - z_m * self.omega_recorded[k]);
+                    (padding + record) / (one - zw)
+                })
+                .collect()
+        };
+        let own: Vec<(c64, c64)> = own_of(z).into_iter().zip(own_of(z.conj())).collect();
+        let share = |a: c64| -> Vec<c64> {
+            // C(Re(a e^{s·})) = Re(a)·C(Re) − Im(a)·C(Im).
+            let weights: Vec<f64> = kr
+                .iter()
+                .zip(&ki)
+                .map(|(r, i)| a.re * r - a.im * i)
+                .collect();
+            let mut out: Vec<c64> = own
+                .iter()
+                .map(|(u, ubar)| -(a * u + a.conj() * ubar) * 0.5)
+                .collect();
+            for (w, spectrum) in weights.iter().zip(&self.basis_spectra) {
+                for (o, s) in out.iter_mut().zip(spectrum) {
+                    *o += s * *w;
+                }
+            }
+            out
+        };
+        let a = decay.amplitude;
+        Some((
+            if strain { share(a) } else { Vec::new() },
+            if acceleration {
+                share(a * decay.s * decay.s)
+            } else {
+                Vec::new()
+            },
+        ))
+    }
+
+    /// The correction of `output` of `model` (modes `modes`, the decays' model) on the
+    /// in-band bins `at` (indices into the plan's in-band bins), times `sign`, added to
+    /// `data`; decays of less than `floor` in the output left out.
+    pub(super) fn add_place(
+        spectra: &DecaySpectra,
+        modes: &Modes,
+        output: &Output,
+        floor: f64,
+        at: &[usize],
+        sign: f64,
+        data: &mut [c64],
+    ) {
+        let shares = match output {
+            Output::Acceleration(_) => &spectra.acceleration,
+            _ => &spectra.strain,
+        };
+        for (decay, share) in spectra.decays.iter().zip(shares) {
+            let c = sign * output.modal_coefficient(modes, decay.mode);
+            if c == 0.0 || decay.size_in(output, modes) < floor {
+                continue;
+            }
+            for (d, &i) in data.iter_mut().zip(at) {
+                *d += share[i] * c;
+            }
+        }
+    }
+}
