@@ -37,7 +37,7 @@ fn main() -> Result<(), Error> {
     let flights = (1..=4u64)
         .map(|seed| flight(&truth, seed, 30.0))
         .collect::<Result<Vec<_>, _>>()?;
-    let update = updated(&nominal, &flights)?;
+    let update = updated(&nominal, &flights)?.update;
     let flight = &flights[0];
     let options = RecoveryOptions::default();
     let names = ["nominal model", "updated model", "true model"];

@@ -6,10 +6,10 @@
 use beco::flight::{read_record, FlightRecord, ReadOptions};
 use beco::model::Model;
 use beco::pipeline::identify::{IdentificationOptions, Identifier};
-use beco::pipeline::update::{Updater, Vary};
+use beco::pipeline::update::{FlightUpdate, Updater, Vary};
 use beco::pipeline::RecoveryOptions;
 use beco::synth::{self, SynthOptions};
-use beco::update::{Update, UpdateOptions};
+use beco::update::UpdateOptions;
 
 pub type Error = Box<dyn std::error::Error>;
 
@@ -53,8 +53,9 @@ pub fn flight(truth: &Model, seed: u64, snr_db: f64) -> Result<Flight, Error> {
 }
 
 /// `nominal` updated from the modes identified in `flights` (as `beco update --records`
-/// does: what the spec's `[uncertainty]` lists).
-pub fn updated(nominal: &Model, flights: &[Flight]) -> Result<Update, Error> {
+/// does: what the spec's `[uncertainty]` lists), with the flights' identifications and
+/// the modes the update pooled.
+pub fn updated(nominal: &Model, flights: &[Flight]) -> Result<FlightUpdate, Error> {
     let identifier = Identifier::new(
         nominal,
         RecoveryOptions::default(),
@@ -65,5 +66,5 @@ pub fn updated(nominal: &Model, flights: &[Flight]) -> Result<Update, Error> {
         .map(|f| identifier.identify(&f.record))
         .collect::<Result<Vec<_>, _>>()?;
     let updater = Updater::new(nominal, &Vary::default(), UpdateOptions::default())?;
-    Ok(updater.update_from_flights(identified)?.update)
+    Ok(updater.update_from_flights(identified)?)
 }
