@@ -5,13 +5,17 @@
 //! `[uncertainty]`).
 //!
 //! `cargo bench --bench sensors -- --warm-up-time 1 --measurement-time 3`
+//! (`BECO_BENCH_CLOCK=cpu`: the process's CPU time, see `support/cpu_clock.rs`)
+
+#[path = "support/cpu_clock.rs"]
+mod cpu_clock;
 
 use beco::model::{LoadOptions, Model};
 use beco::pipeline::placement::{study, PlacementOptions};
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{measurement::Measurement, Criterion};
 use std::hint::black_box;
 
-fn bench(c: &mut Criterion) {
+fn bench<M: Measurement>(c: &mut Criterion<M>) {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("specs/ranger_final.toml");
     let model = Model::load(&path, LoadOptions::default()).expect("the Ranger spec");
     let nominal = PlacementOptions::default();
@@ -30,5 +34,4 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench);
-criterion_main!(benches);
+cpu_clock::main_with_clock!(bench);
