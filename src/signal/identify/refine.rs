@@ -309,6 +309,8 @@ const ANCHOR: usize = 64;
 /// from an exact value every [`ANCHOR`] samples, so that a fit costs few
 /// transcendental functions; elsewhere each value directly.
 struct Bases {
+    /// Samples per basis (kept apart from `cos`, which is empty when there is no mode).
+    samples: usize,
     cos: Vec<Vec<f64>>,
     sin: Vec<Vec<f64>>,
 }
@@ -324,7 +326,11 @@ impl Bases {
                     (cos[k][i], sin[k][i]) = basis(pole, tau);
                 }
             }
-            return Bases { cos, sin };
+            return Bases {
+                samples: n,
+                cos,
+                sin,
+            };
         };
         // Every mode advanced together (independent recurrences, no chain of latency).
         let steps: Vec<(f64, f64)> = poles.iter().map(|&p| basis(p, h)).collect();
@@ -342,7 +348,11 @@ impl Bases {
                 }
             }
         }
-        Bases { cos, sin }
+        Bases {
+            samples: n,
+            cos,
+            sin,
+        }
     }
 
     fn of(data: &Data<'_>, theta: &[f64], m: usize) -> Bases {
@@ -387,7 +397,7 @@ fn pole_at(theta: &[f64], m: usize, q: usize, k: usize) -> Pole {
 
 /// The model at output `a` at every sample.
 fn model_values(theta: &[f64], m: usize, q: usize, a: usize, bases: &Bases) -> Vec<f64> {
-    let mut values = vec![theta[a]; bases.cos.first().map_or(0, Vec::len)];
+    let mut values = vec![theta[a]; bases.samples];
     for k in 0..m {
         let i = q + 2 * (k * q + a);
         let (b, c) = (theta[i], theta[i + 1]);
@@ -529,6 +539,18 @@ fn linear_amplitudes(data: &Data<'_>, poles: &[Pole], theta: &mut [f64]) -> Opti
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_covariance_of_no_mode_is_that_of_the_constants() {
+        // A record whose model modes all drop out (beco.identify through Python hit this
+        // with an index out of bounds): the fit is the outputs' constants alone.
+        let times: Vec<f64> = (0..100).map(|k| k as f64 * 1e-3).collect();
+        let fit = at(&times, &[], &[], &[0.5, 2.0]).expect("constants alone are identifiable");
+        assert_eq!(fit.outputs, 2);
+        let variance_of_mean = |sigma: f64| sigma * sigma / times.len() as f64;
+        assert!((fit.covariance[(0, 0)] - variance_of_mean(0.5)).abs() < 1e-12);
+        assert!((fit.covariance[(1, 1)] - variance_of_mean(2.0)).abs() < 1e-12);
+    }
 
     #[test]
     fn converges_to_the_exact_modes_from_a_rough_start() {
