@@ -197,6 +197,12 @@ fn check_of(dir: &Path, spec: &str, snr_db: &str, seed: &str) -> (Value, String)
         "synth", spec, "--seed", seed, "--snr-db", snr_db, "--out", path,
     ]);
     assert!(synth.status.success(), "{}", stderr(&synth));
+    nominal_check_of(path)
+}
+
+/// The `model_check` of the record at `path` deconvolved with the nominal spec, with
+/// the run's stderr.
+fn nominal_check_of(path: &str) -> (Value, String) {
     let output = common::beco(&[
         "deconvolve",
         path,
@@ -301,19 +307,9 @@ fn a_nominal_record_at_a_high_sample_rate_does_not_warn() {
         path,
     ]);
     assert!(synth.status.success(), "{}", stderr(&synth));
-    let output = common::beco(&[
-        "deconvolve",
-        path,
-        "--spec",
-        "specs/ranger_final.toml",
-        "--format",
-        "json",
-    ]);
-    assert!(output.status.success(), "{}", stderr(&output));
-    let row: Value = serde_json::from_slice(&output.stdout).unwrap();
-    let check = &row["model_check"];
+    let (check, err) = nominal_check_of(path);
     let band = check["torque_after_forcing"]["std_in_lb"].as_f64().unwrap();
     assert!(band < 20.0, "{check:#}");
-    assert_nominal(check);
-    assert_quiet(check, &stderr(&output), "100 kHz");
+    assert_nominal(&check);
+    assert_quiet(&check, &err, "100 kHz");
 }
