@@ -34,7 +34,7 @@ use crate::modal::pairing::{
 use crate::modal::{self, Modes};
 use crate::model::Model;
 use crate::signal::identify::{self, Identification, IdentifyOptions};
-use crate::signal::RealFft;
+use crate::signal::{RealFft, SignalError};
 use crate::units::System;
 
 /// The free-response window of a record.
@@ -317,11 +317,21 @@ impl ModelChecker {
         let (window_s, window) = self.window(recovery, &name)?;
         let first = ((window_s.0 / recovery.dt_s).ceil().max(0.0) as usize).min(n);
         let last = (((window_s.1 / recovery.dt_s).floor() as usize) + 1).min(n);
+        // A detected window too short to identify is a recovered torque that settles
+        // late, which is what a model that does not explain the free response recovers.
+        let settling = match window {
+            WindowSource::Detected { onset_s, settled_s } => format!(
+                " (the recovered torque settles only at {settled_s:.3} s, {:.3} s after the onset and {:.3} s before the record's end: the model may not explain the record's free response)",
+                settled_s - onset_s,
+                window_s.1 - settled_s
+            ),
+            WindowSource::Given => String::new(),
+        };
         if last <= first + 16 {
             return Err(PipelineError::Record {
                 record: name,
                 problem: format!(
-                    "the free-response window {:.4}–{:.4} s holds {} samples; too few to identify modes",
+                    "the free-response window {:.4}–{:.4} s holds {} samples; too few to identify modes{settling}",
                     window_s.0,
                     window_s.1,
                     last.saturating_sub(first)
@@ -332,7 +342,10 @@ impl ModelChecker {
         let identification = identify::identify(&views, recovery.dt_s, &self.options.identify)
             .map_err(|e| PipelineError::Record {
                 record: name.clone(),
-                problem: format!("identification: {e}"),
+                problem: match e {
+                    SignalError::Lengths(_) => format!("identification: {e}{settling}"),
+                    _ => format!("identification: {e}"),
+                },
             })?;
         let window_start_s = first as f64 * recovery.dt_s;
         let predicted = pairing::predicted_modes(

@@ -313,3 +313,27 @@ fn a_nominal_record_at_a_high_sample_rate_does_not_warn() {
     assert_nominal(&check);
     assert_quiet(&check, &err, "100 kHz");
 }
+
+/// A record of the perturbed vehicle whose torque, recovered with the nominal spec,
+/// fluctuates above the settling threshold almost to the record's end (30 dB, seed 10:
+/// settled at 1.48 s) leaves too short a window to identify; the check cannot be made,
+/// and its warning says why with the numbers: the torque settles only at the end, which
+/// is what a model that does not explain the free response recovers.
+#[test]
+fn a_record_whose_recovered_torque_does_not_settle_is_warned_of() {
+    let dir = common::scratch("model-check-chain", "unsettled");
+    let spec = dir.join("true.toml");
+    std::fs::write(&spec, common::perturbed_ranger_text()).unwrap();
+    let (check, err) = check_of(&dir, spec.to_str().unwrap(), "30", "10");
+    let error = check["error"]
+        .as_str()
+        .unwrap_or_else(|| panic!("{check:#}"));
+    for said in [error, err.as_str()] {
+        assert!(
+            said.contains("the model could not be checked against the record")
+                && said.contains("the recovered torque settles only at 1.4")
+                && said.contains("the model may not explain the record's free response"),
+            "{said}"
+        );
+    }
+}
