@@ -153,8 +153,7 @@ pub fn run(args: Args) -> Result<()> {
             problem: format!("{} record(s) failed, leaving too few: {e}", failures.len())
         });
     }
-    let frequency_hz = chain.spectrum.frequencies_hz()?;
-    let mut qualification = qualify::derive(&frequency_hz, &flights, &derivation)?;
+    let mut qualification = qualify::derive(&chain.spectrum, &flights, &derivation)?;
     qualification.model_update = model_update;
     report_progress(&qualification);
     qualification.model_uncertainty =

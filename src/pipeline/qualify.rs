@@ -252,6 +252,8 @@ impl DerivationOptions {
 /// The test derived from the flights.
 #[derive(Debug, Clone)]
 pub struct Qualification {
+    /// The spectra's settings (their Q, their frequencies).
+    pub spectrum: SrsSettings,
     pub frequency_hz: Vec<f64>,
     pub specification: Specification,
     pub transient: Synthesis,
@@ -285,13 +287,15 @@ impl TruthComparison {
     }
 }
 
-/// The specification over `flights` and a test transient that meets it: the stages of
+/// The specification over `flights` (their spectra taken with `spectrum`, as
+/// [`FlightChain::spectrum`]) and a test transient that meets it: the stages of
 /// `beco envelope`, `beco spec` and `beco transient` ([`super::stages`]) chained.
 pub fn derive(
-    frequency_hz: &[f64],
+    spectrum: &SrsSettings,
     flights: &[FlightAnalysis],
     options: &DerivationOptions,
 ) -> Result<Qualification, PipelineError> {
+    let frequency_hz = &spectrum.frequencies_hz()?[..];
     let spectra: Vec<Vec<f64>> = flights.iter().map(|f| f.srs_rad_s2.clone()).collect();
     let envelope = Envelope::new(
         frequency_hz,
@@ -325,6 +329,7 @@ pub fn derive(
         _ => None,
     };
     Ok(Qualification {
+        spectrum: *spectrum,
         frequency_hz: frequency_hz.to_vec(),
         limits: transient.check_limits(&options.shaker),
         specification,

@@ -484,11 +484,15 @@ fn write_spec(
         .iter()
         .map(|f| (f.name.clone(), f.srs_rad_s2.clone()))
         .collect();
+    let y_label = format!(
+        "SRS of field-joint angular acceleration, rad/s² (Q = {})",
+        qualification.spectrum.options.q
+    );
     let plot = SpecPlot {
         flights: &named,
         band_db: (transient.tolerance_low_db, transient.tolerance_high_db),
         synthesized: Some(&transient.srs),
-        y_label: "SRS of field-joint angular acceleration, rad/s² (Q = 10)",
+        y_label: &y_label,
     };
     plot_spec(spec, &plot, plots.figure(&figure))?;
     written.push(figure);

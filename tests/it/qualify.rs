@@ -41,8 +41,8 @@ fn spec_from_recovered_torques_matches_spec_from_true_torques() {
         .into_iter()
         .map(Result::unwrap)
         .collect();
-    let frequency_hz = chain.spectrum.frequencies_hz().unwrap();
-    let q = qualify::derive(&frequency_hz, &flights, &DerivationOptions::default()).unwrap();
+    let q = qualify::derive(&chain.spectrum, &flights, &DerivationOptions::default()).unwrap();
+    let frequency_hz = &q.frequency_hz;
     let truth = q
         .truth
         .as_ref()
