@@ -10,7 +10,7 @@
 //! OUT/records/KEY/          one folder per record (KEY: its path relative to the inputs' root)
 //!     torque.csv            time_s, torque_I_in_lb, torque_I_lo_in_lb, torque_I_hi_in_lb (±1σ band; I the input joint, `_n_m` for an SI spec)
 //!     accel.csv             time_s, thetaJ_ddot_rad_s2, thetaJ_ddot_predicted_rad_s2 (as qualify's flight CSV)
-//!     srs.csv               frequency_hz, thetaJ_{pos,neg,maximax}_rad_s2 [, target_thetaF_...]
+//!     srs.csv               frequency_hz, srs_thetaJ_{pos,neg,maximax}_rad_s2 [, srs_target_thetaF_...] (the `srs_` of summary.csv and qualify's srs.csv)
 //!     target.csv            time_s, thetaF_ddot_rad_s2, torque in each field-joint spring (--target)
 //!     record.json           the record's summary row, its hash, its files (written last)
 //! ```
@@ -72,8 +72,10 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Version of the output layout; part of every hash (2: `accel.csv`'s columns named as
-/// deconvolve's, `theta43_ddot_rad_s2`, where 1 had `theta43_measured_rad_s2`).
-pub const FORMAT_VERSION: u32 = 2;
+/// deconvolve's, `theta43_ddot_rad_s2`, where 1 had `theta43_measured_rad_s2`; 3:
+/// `srs.csv`'s spectra named `srs_theta43_…` as summary.csv's and qualify's `srs_…`,
+/// where 2 had `theta43_pos_rad_s2`).
+pub const FORMAT_VERSION: u32 = 3;
 
 /// Folder of the record folders inside the output folder.
 pub const RECORDS_DIR: &str = "records";
@@ -716,9 +718,9 @@ impl Batch {
                 (format!("{prefix}_maximax_{unit}"), o.maximax()),
             ]
         };
-        let mut srs_columns = spectra(j, unit, &srs).to_vec();
+        let mut srs_columns = spectra(format!("srs_{j}"), unit, &srs).to_vec();
         if let (Some(f), Some(t)) = (self.target_joint, &target_srs) {
-            srs_columns.extend(spectra(format!("target_theta{f}"), "rad_s2", t));
+            srs_columns.extend(spectra(format!("srs_target_theta{f}"), "rad_s2", t));
         }
         let srs_columns: Vec<(&str, &[f64])> = srs_columns
             .iter()

@@ -329,6 +329,19 @@ fn bad_records_fail_alone_and_good_ones_equal_single_runs() {
         .map(|v| v.as_f64().unwrap())
         .collect();
     assert_eq!(ours, srs);
+    // srs.csv names the spectra as summary.csv does (`srs_theta43_…`), and its maximax
+    // column is the row's.
+    let srs_csv = out.join("records/good_a.mcap/srs.csv");
+    let header = fs::read_to_string(&srs_csv).unwrap();
+    assert_eq!(
+        header.lines().next().unwrap(),
+        "frequency_hz,srs_theta43_pos_rad_s2,srs_theta43_neg_rad_s2,srs_theta43_maximax_rad_s2"
+    );
+    let maximax: Vec<f64> = column(&srs_csv, 3)
+        .iter()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert_eq!(maximax, srs);
     // Failed records' folders hold their reason only.
     let failed = out.join("records/truncated.mcap");
     assert_eq!(fs::read_dir(&failed).unwrap().count(), 1);
@@ -800,6 +813,15 @@ fn manifest_maps_channels_and_target_carries_the_torque() {
     let row = &rows["plain.mcap"];
     assert!(row["target_peak_rad_s2"].as_f64().unwrap() > 0.0);
     assert_eq!(row["target_srs_rad_s2"].as_array().unwrap().len(), 65);
+    let srs = fs::read_to_string(out.join("records/plain.mcap/srs.csv")).unwrap();
+    assert!(
+        srs.starts_with(
+            "frequency_hz,srs_theta43_pos_rad_s2,srs_theta43_neg_rad_s2,\
+             srs_theta43_maximax_rad_s2,srs_target_theta16_pos_rad_s2,"
+        ),
+        "{}",
+        srs.lines().next().unwrap_or_default()
+    );
     let target = fs::read_to_string(out.join("records/plain.mcap/target.csv")).unwrap();
     assert!(
         target.starts_with("time_s,theta16_ddot_rad_s2,"),
