@@ -136,7 +136,17 @@ pub fn spring_torque(
     model: &Model,
     spring: [JointId; 2],
 ) -> Result<SpringSeries, FlightError> {
-    let gauges = gauges_on(model, spring);
+    spring_torque_from(record, model, spring, &gauges_on(model, spring))
+}
+
+/// The torque carried by `spring` from `gauges` alone (some of the strain gauges on it,
+/// each with its sign in `k·(θa − θb)`; one channel through its own gain).
+pub fn spring_torque_from(
+    record: &FlightRecord,
+    model: &Model,
+    spring: [JointId; 2],
+    gauges: &[(&Sensor, f64)],
+) -> Result<SpringSeries, FlightError> {
     if gauges.is_empty() {
         return Err(FlightError::NoSensors {
             spec: model.origin().to_string(),
@@ -146,7 +156,7 @@ pub fn spring_torque(
             ),
         });
     }
-    let (sensors, signs): (Vec<&Sensor>, Vec<f64>) = gauges.into_iter().unzip();
+    let (sensors, signs): (Vec<&Sensor>, Vec<f64>) = gauges.iter().copied().unzip();
     let combined = combine(record, model, &sensors, &signs)?;
     Ok(SpringSeries {
         spring,
@@ -256,6 +266,17 @@ pub fn joint_acceleration(
         .iter()
         .filter(|s| s.joint() == Some(joint))
         .collect();
+    joint_acceleration_from(record, model, joint, &sensors)
+}
+
+/// The angular acceleration of `joint` from `sensors` alone (some of its accelerometers;
+/// one channel through its own gain).
+pub fn joint_acceleration_from(
+    record: &FlightRecord,
+    model: &Model,
+    joint: JointId,
+    sensors: &[&Sensor],
+) -> Result<JointSeries, FlightError> {
     if sensors.is_empty() {
         return Err(FlightError::NoSensors {
             spec: model.origin().to_string(),
@@ -264,7 +285,7 @@ pub fn joint_acceleration(
             ),
         });
     }
-    let combined = combine(record, model, &sensors, &vec![1.0; sensors.len()])?;
+    let combined = combine(record, model, sensors, &vec![1.0; sensors.len()])?;
     Ok(JointSeries {
         joint,
         name: format!("theta{joint}_ddot"),

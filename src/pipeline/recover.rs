@@ -760,15 +760,16 @@ impl Recoverer {
                     Read::Channel(index) => {
                         // The channel alone, through its own gain.
                         let sensor = &model.sensors()[*index];
-                        let alone = model.with_sensors(vec![sensor.clone()])?;
                         match (sensor.joint(), sensor.spring()) {
                             (Some(id), _) => {
-                                let s = convert::joint_acceleration(record, &alone, id)?;
+                                let s =
+                                    convert::joint_acceleration_from(record, model, id, &[sensor])?;
                                 let name = format!("{}_{}", s.name, sensor.name);
                                 acceleration(s, name)
                             }
                             (_, Some(spring)) => {
-                                let s = convert::spring_torque(record, &alone, spring)?;
+                                let gauge = [(sensor, 1.0)];
+                                let s = convert::spring_torque_from(record, model, spring, &gauge)?;
                                 let name = format!("{}_{}", s.name, sensor.name);
                                 torque(s, name)
                             }

@@ -58,7 +58,7 @@ fn spec_from_recovered_torques_matches_spec_from_true_torques() {
             );
         }
     }
-    let plan = SrsPlan::new(&frequency_hz, q.transient.dt_s, &SrsOptions::default()).unwrap();
+    let plan = SrsPlan::new(frequency_hz, q.transient.dt_s, &SrsOptions::default()).unwrap();
     let srs = plan
         .run(&q.transient.accel)
         .unwrap()
@@ -76,6 +76,38 @@ fn spec_from_recovered_torques_matches_spec_from_true_torques() {
             "transient SRS at {f:.1} Hz is {db:+.2} dB of the spec"
         );
     }
+}
+
+/// The spec figure states the Q the flights' spectra were taken with, not a fixed 10.
+#[test]
+fn the_spec_figure_states_the_q_of_the_spectra() {
+    let mut chain = chain();
+    chain.spectrum.options.q = 20.0;
+    let paths = beco::pipeline::batch::record_files(&[root().join("flight_data")], None)
+        .unwrap()
+        .files;
+    let flights: Vec<_> = chain
+        .analyze_all(&paths, &|_, _| {})
+        .into_iter()
+        .map(Result::unwrap)
+        .collect();
+    let q = qualify::derive(&chain.spectrum, &flights, &DerivationOptions::default()).unwrap();
+    let out = common::scratch("qualify", "q20");
+    let inputs = beco::pipeline::report::RunInputs {
+        source_spec: root().join("specs/ranger_final.toml"),
+        target_spec: root().join("specs/surveyor_final.toml"),
+        options: Vec::new(),
+        failures: Vec::new(),
+        plots: beco::plot::PlotFormat::Svg,
+    };
+    beco::pipeline::report::write_run(&out, &flights, &q, &inputs, 16).unwrap();
+    let figure = std::fs::read_to_string(out.join("spec.svg")).unwrap();
+    assert!(
+        figure.contains("rad/s² (Q = 20)"),
+        "the label states Q = 20"
+    );
+    assert!(!figure.contains("Q = 10"));
+    let _ = std::fs::remove_dir_all(&out);
 }
 
 #[test]
