@@ -26,21 +26,26 @@ fn chain() -> FlightChain {
     .unwrap()
 }
 
+/// The shipped records through `chain`.
+fn shipped_flights(chain: &FlightChain) -> Vec<qualify::FlightAnalysis> {
+    let paths = beco::pipeline::batch::record_files(&[root().join("flight_data")], None)
+        .unwrap()
+        .files;
+    chain
+        .analyze_all(&paths, &|_, _| {})
+        .into_iter()
+        .map(Result::unwrap)
+        .collect()
+}
+
 /// Issue #6: the test spec from recovered torques lies within 1.5 dB of the one from
 /// the true torques at every spec frequency; the transient's SRS, recomputed by an
 /// independent plan, lies inside the tolerance band of the spec line.
 #[test]
 fn spec_from_recovered_torques_matches_spec_from_true_torques() {
     let chain = chain();
-    let paths = beco::pipeline::batch::record_files(&[root().join("flight_data")], None)
-        .unwrap()
-        .files;
-    assert_eq!(paths.len(), 4);
-    let flights: Vec<_> = chain
-        .analyze_all(&paths, &|_, _| {})
-        .into_iter()
-        .map(Result::unwrap)
-        .collect();
+    let flights = shipped_flights(&chain);
+    assert_eq!(flights.len(), 4);
     let q = qualify::derive(&chain.spectrum, &flights, &DerivationOptions::default()).unwrap();
     let frequency_hz = &q.frequency_hz;
     let truth = q
@@ -83,14 +88,7 @@ fn spec_from_recovered_torques_matches_spec_from_true_torques() {
 fn the_spec_figure_states_the_q_of_the_spectra() {
     let mut chain = chain();
     chain.spectrum.options.q = 20.0;
-    let paths = beco::pipeline::batch::record_files(&[root().join("flight_data")], None)
-        .unwrap()
-        .files;
-    let flights: Vec<_> = chain
-        .analyze_all(&paths, &|_, _| {})
-        .into_iter()
-        .map(Result::unwrap)
-        .collect();
+    let flights = shipped_flights(&chain);
     let q = qualify::derive(&chain.spectrum, &flights, &DerivationOptions::default()).unwrap();
     let out = common::scratch("qualify", "q20");
     let inputs = beco::pipeline::report::RunInputs {
