@@ -185,6 +185,71 @@ fn reported_uncertainty_covers_the_truth() {
     }
 }
 
+/// Whether a damping error of a weak mode at 20 dB is a bias of the method or the
+/// noise: a lone decay of mode 1 of the perturbed vehicle (11.93 Hz, ζ = 0.02) in the
+/// chain's window at 20 dB (0.9 s at 4 kHz, band 0–200 Hz), at the significance that
+/// mode has in those records (about 6), against its closed form, over 60 seeds. The
+/// damping ratio is unbiased (mean error within the Monte Carlo's standard error), and
+/// its scatter from record to record, about 30 %, is what the reported σ says
+/// (Cramér–Rao): one flight at this SNR cannot hold it to 20 %, and its σ says so.
+#[test]
+fn a_weak_lone_decay_is_unbiased_and_its_sigma_is_its_scatter() {
+    let (f, zeta, dt, noise) = (11.93, 0.02, 1.0 / 4000.0, 2.5);
+    let omega = std::f64::consts::TAU * f;
+    let options = IdentifyOptions {
+        band_hz: (0.0, 200.0),
+        ..IdentifyOptions::default()
+    };
+    let (mut errors, mut z_scores, mut sigmas) = (Vec::new(), Vec::new(), Vec::new());
+    for seed in 0..60 {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let normal = Normal::new(0.0, noise).unwrap();
+        let y: Vec<f64> = (0..3600)
+            .map(|k| {
+                let t = k as f64 * dt;
+                let decay = (-zeta * omega * t).exp();
+                decay * (omega * (1.0 - zeta * zeta).sqrt() * t + 0.4).cos()
+                    + normal.sample(&mut rng)
+            })
+            .collect();
+        let id = identify(&[&y], dt, &options).unwrap();
+        if let Some(m) = near(&id.modes, f, 0.05) {
+            errors.push(m.damping_ratio / zeta - 1.0);
+            z_scores.push((m.damping_ratio - zeta) / m.damping_ratio_std);
+            sigmas.push(m.damping_ratio_std / zeta);
+        }
+    }
+    let n = errors.len() as f64;
+    assert!(n >= 54.0, "seen in {n} of 60 records");
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let std = |v: &[f64]| {
+        let m = mean(v);
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() as f64 - 1.0)).sqrt()
+    };
+    let (bias, scatter) = (mean(&errors), std(&errors));
+    assert!(
+        bias.abs() < 3.0 * scatter / n.sqrt(),
+        "bias {bias:+.3} against a standard error of {:.3}",
+        scatter / n.sqrt()
+    );
+    assert!(
+        (0.2..0.4).contains(&scatter),
+        "scatter {scatter:.3} of the damping ratio"
+    );
+    let rms_sigma = (sigmas.iter().map(|s| s * s).sum::<f64>() / n).sqrt();
+    assert!(
+        (rms_sigma / scatter - 1.0).abs() < 0.25,
+        "reported σ {rms_sigma:.3} against the scatter {scatter:.3}"
+    );
+    let (z_mean, z_std) = (mean(&z_scores), std(&z_scores));
+    assert!(
+        z_mean.abs() < 0.4 && (0.75..1.3).contains(&z_std),
+        "z {z_mean:+.2} ± {z_std:.2}"
+    );
+    let covered = z_scores.iter().filter(|z| z.abs() <= 2.0).count() as f64 / n;
+    assert!(covered >= 0.88, "2σ covers {covered:.2}");
+}
+
 #[test]
 fn pure_noise_gives_no_mode() {
     let dt = 1.0 / 4000.0;
