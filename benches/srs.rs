@@ -4,9 +4,19 @@
 //! `target/srs_bench_signal.csv` and `target/srs_bench_rust.csv` for
 //! `benches/srs_scipy.py`, which times scipy and pyyeti on the same signal, frequencies
 //! and Q and compares the values.
+//!
+//! What `beco srs target/srs_bench_signal.csv` spends, part by part (`BECO_BENCH_CLOCK=cpu`
+//! for CPU time): `srs/1e6_samples_default_grid_one_core`, the spectra it computes (the
+//! SRS defaults, 65 frequencies); `csv/load_1e6_rows`, `TimeHistory::load` of the file;
+//! `csv/parse_cells_alone_1e6_rows`, `fast-float2` on each of the file's 2·10⁶ cells,
+//! their places found beforehand: the floor of the loading with that parser.
 
-use beco::shock::{octave_frequencies, Srs, SrsOptions, SrsPlan};
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+#[path = "support/cpu_clock.rs"]
+mod cpu_clock;
+
+use beco::response::TimeHistory;
+use beco::shock::{octave_frequencies, Srs, SrsOptions, SrsPlan, SrsSettings};
+use criterion::{measurement::Measurement, Criterion, Throughput};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -54,7 +64,7 @@ fn write_spectrum(srs: &Srs) {
         .expect("write the bench spectrum");
 }
 
-fn srs(c: &mut Criterion) {
+fn srs<M: Measurement>(c: &mut Criterion<M>) {
     let x = signal();
     write_signal(&x);
     let frequency_hz = octave_frequencies(10.0, 2000.0, 12).expect("frequencies");
@@ -80,8 +90,40 @@ fn srs(c: &mut Criterion) {
     group.bench_function("1e6_samples_92_freqs_one_core", |b| {
         b.iter(|| one_thread.install(|| black_box(plan.run(black_box(&x)).expect("run"))))
     });
+    let defaults = SrsSettings::DEFAULT.plan(DT_S).expect("default plan");
+    group.bench_function("1e6_samples_default_grid_one_core", |b| {
+        b.iter(|| one_thread.install(|| black_box(defaults.run(black_box(&x)).expect("run"))))
+    });
     group.finish();
 }
 
-criterion_group!(benches, srs);
-criterion_main!(benches);
+/// The CSV the `srs` bench writes: loaded, and its cells parsed alone.
+fn csv<M: Measurement>(c: &mut Criterion<M>) {
+    let path = target_file("srs_bench_signal.csv");
+    let text = std::fs::read(&path).expect("the srs bench writes the signal first");
+    let body = text.iter().position(|&b| b == b'\n').expect("a header") + 1;
+    let mut cells = Vec::with_capacity(2 * SAMPLES);
+    let mut start = body;
+    for (i, &b) in text.iter().enumerate().skip(body) {
+        if b == b',' || b == b'\n' {
+            cells.push((start, i));
+            start = i + 1;
+        }
+    }
+    let mut group = c.benchmark_group("csv");
+    group.sample_size(10);
+    group.throughput(Throughput::Elements(cells.len() as u64));
+    group.bench_function("load_1e6_rows", |b| {
+        b.iter(|| black_box(TimeHistory::load(&path).expect("load")))
+    });
+    group.bench_function("parse_cells_alone_1e6_rows", |b| {
+        b.iter(|| {
+            cells.iter().fold(0.0, |sum, &(a, z)| {
+                sum + fast_float2::parse::<f64, _>(&text[a..z]).expect("a number")
+            })
+        })
+    });
+    group.finish();
+}
+
+cpu_clock::main_with_clock!(srs, csv);

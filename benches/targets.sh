@@ -13,8 +13,10 @@
 # `cargo bench --no-run --bench modes --bench flight_decode --bench batch` are done:
 # its benches and binary are run beside this tree's as "before". Criterion runs with
 # one second of warm-up and three (modes) or five (decode) seconds of measurement.
-# The 2000-joint dense solve is timed whole-process (`beco modes --format csv`:
-# parsing, solve, writing), since one solve takes seconds on a loaded machine.
+# The 2000-joint solve is timed by criterion (ten samples) and whole-process as well
+# (`beco modes --format csv`: parsing, solve, writing), whose output the residual check
+# reads. `beco srs` is timed at the SRS defaults (65 frequencies) and at the older
+# 1 Hz-1 kHz grid (120).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 CORE=${CORE:-1}
@@ -69,11 +71,11 @@ for round in $(seq "$ROUNDS"); do
     echo "# round $round: $(uptime)"
     for side in "${sides[@]}"; do
         tree=$(tree_of "$side")
-        filter='shipped/(solve|plan_solve)/47|tree/solve/(500|1000)$'
+        filter='shipped/(solve|plan_solve)/47|tree/solve/(500|1000|2000)$'
         [ "$side" = new ] && filter="$filter|lowest13/lanczos/(2000|100000)"
         echo "# modes bench ($side): $(load)"
         (cd "$tree" && "${PIN[@]}" "$(bench_bin . modes)" "${CRITERION[@]}" --measurement-time 3 "$filter" >/dev/null 2>&1)
-        for id in shipped/solve/47 shipped/plan_solve/47 tree/solve/500 tree/solve/1000 \
+        for id in shipped/solve/47 shipped/plan_solve/47 tree/solve/500 tree/solve/1000 tree/solve/2000 \
             lowest13/lanczos/2000 lowest13/lanczos/100000; do
             [ "$side" = old ] && [[ "$id" =~ plan_solve|lowest13|/500 ]] && continue
             report "$side" "$id" "$(median "$tree" "$id")"
@@ -83,7 +85,7 @@ for round in $(seq "$ROUNDS"); do
     "${PIN[@]}" python3 benches/peers.py eigen
     for side in "${sides[@]}"; do
         beco="$(tree_of "$side")/target/release/beco"
-        timed "$side" "beco modes tree_2000.toml --format csv (dense, whole process)" 1 \
+        timed "$side" "beco modes tree_2000.toml --format csv (whole process)" 1 \
             "target/modes_2000_$side.csv" "$beco" modes "$SPECS/tree_2000.toml" --format csv
     done
     for side in "${sides[@]}"; do
@@ -94,6 +96,19 @@ for round in $(seq "$ROUNDS"); do
             s=$(median "$tree" "flight_decode/$id")
             report "$side" "flight_decode/$id (2e5 samples)" "$s"
         done
+    done
+    echo "# srs bench (new: what \`beco srs\` spends, part by part): $(load)"
+    "${PIN[@]}" "$(bench_bin . srs)" "${CRITERION[@]}" --measurement-time 3 \
+        'srs/1e6_samples_default_grid_one_core|csv/' >/dev/null 2>&1
+    for id in srs/1e6_samples_default_grid_one_core csv/load_1e6_rows csv/parse_cells_alone_1e6_rows; do
+        report new "$id" "$(median . "$id")"
+    done
+    for side in "${sides[@]}"; do
+        beco="$(tree_of "$side")/target/release/beco"
+        # The command as a user types it: the SRS defaults every command shares
+        # (`shock::SrsSettings::DEFAULT`: 5-200 Hz at 1/12 octave, 65 frequencies).
+        timed "$side" "beco srs target/srs_bench_signal.csv (1e6 samples, default grid, whole process)" 7 \
+            /dev/null "$beco" srs "$CSV"
     done
     for side in "${sides[@]}"; do
         beco="$(tree_of "$side")/target/release/beco"
