@@ -168,9 +168,9 @@ impl pulp::WithSimd for BlockStep<'_> {
     }
 }
 
-/// Outputs recovered from one modal state vector (`q`, `q̇` or `q̈`).
+/// The outputs read from one modal state vector (`q`, `q̇` or `q̈`).
 #[derive(Debug, Clone)]
-struct Recovery {
+struct StateReadout {
     /// Indices into the plan's outputs.
     rows: Vec<usize>,
     /// Modal coefficients, rows × kept modes, column-major without padding. faer's gemm
@@ -206,7 +206,7 @@ pub struct TransientPlan {
     /// φ of each input in each kept mode, `[input][mode]`.
     input_gain: Vec<Vec<f64>>,
     /// Recoveries from q (angles, torques), q̇ (velocities) and q̈ (accelerations).
-    recoveries: [Recovery; 3],
+    readouts: [StateReadout; 3],
     /// Static correction per output and input, `[output][input]`.
     residual: Vec<Vec<f64>>,
     /// `φ_r,j · m_j` for the kept modes, `[mode][joint]`, to project initial conditions.
@@ -241,7 +241,7 @@ impl TransientPlan {
             .iter()
             .map(|&i| kept.iter().map(|&r| modes.component(r, i)).collect())
             .collect();
-        let recoveries = [0, 1, 2].map(|state| recovery(modes, &kept, outputs, state));
+        let readouts = [0, 1, 2].map(|state| readout(modes, &kept, outputs, state));
         let residual = outputs
             .iter()
             .map(|o| {
@@ -272,7 +272,7 @@ impl TransientPlan {
             outputs: outputs.to_vec(),
             recursion,
             input_gain,
-            recoveries,
+            readouts,
             residual,
             projection,
             joints: model.len(),
@@ -377,7 +377,7 @@ impl TransientPlan {
             f_prev: vec![0.0; m],
             f_next: vec![0.0; m],
             // A state no output reads gets one column, rewritten every step (in L1).
-            blocks: self.recoveries.each_ref().map(|r| {
+            blocks: self.readouts.each_ref().map(|r| {
                 let columns = if r.rows.is_empty() { 1 } else { BLOCK };
                 vec![0.0; m * columns]
             }),
@@ -465,21 +465,21 @@ impl TransientPlan {
         values: &mut [Vec<f64>],
     ) {
         let m = self.mode_count();
-        for (recovery, block) in self.recoveries.iter().zip(blocks) {
-            if recovery.rows.is_empty() {
+        for (readout, block) in self.readouts.iter().zip(blocks) {
+            if readout.rows.is_empty() {
                 continue;
             }
             let states = MatRef::from_column_major_slice(&block[..m * len], m, len);
-            let mut y = Mat::<f64>::zeros(recovery.rows.len(), len);
+            let mut y = Mat::<f64>::zeros(readout.rows.len(), len);
             matmul(
                 y.as_mut(),
                 Accum::Replace,
-                MatRef::from_column_major_slice(&recovery.coefficients, recovery.rows.len(), m),
+                MatRef::from_column_major_slice(&readout.coefficients, readout.rows.len(), m),
                 states,
                 1.0,
                 Par::Seq,
             );
-            for (row, &o) in recovery.rows.iter().enumerate() {
+            for (row, &o) in readout.rows.iter().enumerate() {
                 let out = &mut values[o][start..start + len];
                 for (j, value) in out.iter_mut().enumerate() {
                     *value = y[(row, j)];
@@ -626,8 +626,8 @@ fn kept_modes(modes: &Modes, keep: ModeSelection) -> Vec<usize> {
         .collect()
 }
 
-/// The recovery of the outputs that read state `state` (0: q, 1: q̇, 2: q̈).
-fn recovery(modes: &Modes, kept: &[usize], outputs: &[Output], state: usize) -> Recovery {
+/// The readout of the outputs that read state `state` (0: q, 1: q̇, 2: q̈).
+fn readout(modes: &Modes, kept: &[usize], outputs: &[Output], state: usize) -> StateReadout {
     let reads = |o: &Output| match o {
         Output::Angle(_) | Output::Torque(_) => 0,
         Output::Velocity(_) => 1,
@@ -643,5 +643,5 @@ fn recovery(modes: &Modes, kept: &[usize], outputs: &[Output], state: usize) -> 
                 .map(move |&o| outputs[o].modal_coefficient(modes, r))
         })
         .collect();
-    Recovery { rows, coefficients }
+    StateReadout { rows, coefficients }
 }
