@@ -6,11 +6,11 @@ use super::{load_model, Format, UsageError};
 use anyhow::{Context, Result};
 use beco::flight::{read_record, FlightRecord};
 use beco::model::Model;
-use beco::pipeline::identify::{IdentificationOptions, ModelChecker};
 use beco::pipeline::monte_carlo::{self, MonteCarloOptions, TorqueSpread};
 use beco::pipeline::recover::{EndTreatment, Outputs, Preprocessing};
 use beco::pipeline::report;
-use beco::pipeline::{Recoverer, Recovery};
+use beco::pipeline::{RecordChain, Recovered, Recoverer, Recovery};
+use beco::shock::SrsSettings;
 use beco::units::System;
 use beco::update::Distribution;
 use serde_json::{json, Value};
@@ -115,29 +115,18 @@ pub fn run(args: Args) -> Result<()> {
         })
         .with_outputs(outputs)?;
     let monte_carlo = args.monte_carlo.plan(&model)?;
-    let checker = if args.deconvolution.no_model_check {
-        None
-    } else {
-        Some(ModelChecker::new(
-            &model,
-            &args.deconvolution.input,
-            IdentificationOptions::default(),
-        )?)
-    };
+    // deconvolve takes no spectrum: the chain's SRS settings are left at their default.
+    let chain = RecordChain::new(
+        recoverer,
+        !args.deconvolution.no_model_check,
+        SrsSettings::DEFAULT,
+    )?;
     let several = args.records.len() > 1;
     let files = output_files(&args)?;
     let mut rows = Vec::new();
     let mut failures = 0usize;
     for (path, files) in args.records.iter().zip(&files) {
-        match recover_one(
-            &args,
-            &model,
-            &recoverer,
-            monte_carlo.as_ref(),
-            checker.as_ref(),
-            path,
-            files,
-        ) {
+        match recover_one(&args, &model, &chain, monte_carlo.as_ref(), path, files) {
             Ok(row) => rows.push(row),
             Err(error) => {
                 if !several {
@@ -155,7 +144,7 @@ pub fn run(args: Args) -> Result<()> {
     print_summary(
         &args,
         &rows,
-        recoverer.options().band_hz,
+        chain.recoverer.options().band_hz,
         model.units().system,
     )?;
     if failures > 0 {
@@ -202,21 +191,22 @@ fn output_files(args: &Args) -> Result<Vec<RecordFiles>> {
 fn recover_one(
     args: &Args,
     model: &Model,
-    recoverer: &Recoverer,
+    chain: &RecordChain,
     monte_carlo: Option<&(Distribution, MonteCarloOptions)>,
-    checker: Option<&ModelChecker>,
     path: &Path,
     (out, plot): &RecordFiles,
 ) -> Result<Value> {
     let record = read_record(path, &args.reading.options(Some(model))?)?;
     super::warn_problems(&record);
-    let recovery = recoverer
+    let Recovered {
+        recovery,
+        model_check,
+    } = chain
         .recover(&record)
         .with_context(|| format!("{}", path.display()))?;
     for warning in &recovery.warnings {
         eprintln!("beco: warning: {}: {warning}", path.display());
     }
-    let model_check = checker.map(|c| c.check_summary(&record, &recovery));
     match &model_check {
         Some(Ok(check)) => {
             for warning in &check.warnings {
@@ -229,7 +219,7 @@ fn recover_one(
     let spread = monte_carlo.map(|(distribution, options)| {
         let label = path.display().to_string();
         let spread = monte_carlo::torque_spread(
-            recoverer,
+            &chain.recoverer,
             distribution,
             &record,
             &recovery,

@@ -51,14 +51,14 @@ pub use summary::{
     SUMMARY_CSV, SUMMARY_JSON,
 };
 
+use super::chain::{RecordChain, Recovered};
 use super::deadline::{run_with_deadlines, Ended};
-use super::identify::{IdentificationOptions, ModelChecker};
-use super::{report, Carrier, PipelineError, PlanCache, Recoverer, RecoveryOptions};
+use super::{report, Carrier, PipelineError, Recoverer, RecoveryOptions};
 use crate::flight::csv::Table;
 use crate::flight::{read_record, FlightRecord, ProblemKind, ReadOptions};
 use crate::io::{OutputError, OutputLock};
 use crate::model::{JointId, Model};
-use crate::shock::{ShockError, SrsPlan, SrsSettings};
+use crate::shock::{ShockError, SrsSettings};
 use crate::units::System;
 use serde_json::json;
 use sha2::{Digest, Sha256};
@@ -137,7 +137,7 @@ pub struct BatchOptions {
     pub jobs: usize,
     /// Redo every record, even those whose outputs are complete.
     pub force: bool,
-    /// Check each record against the model ([`ModelChecker`]): the findings go to the
+    /// Check each record against the model ([`RecordChain`]'s check): the findings go to the
     /// row's `model_check` and, as warnings, to its notes.
     pub model_check: bool,
     /// How long a record may run, plus 1 s per MB of its file, before it is failed as
@@ -190,11 +190,10 @@ pub struct BatchRun {
     pub removed: Vec<String>,
 }
 
-/// A batch planned once for a spec (and a target): the recoverer, the carrier and the
-/// SRS plans are shared by all records and threads.
+/// A batch planned once for a spec (and a target): the chain (recovery, model check,
+/// SRS plans) and the carrier are shared by all records and threads.
 pub struct Batch {
-    recoverer: Recoverer,
-    checker: Option<ModelChecker>,
+    chain: RecordChain,
     carrier: Option<Carrier>,
     options: BatchOptions,
     spec: SpecInfo,
@@ -205,15 +204,12 @@ pub struct Batch {
     target_joint: Option<JointId>,
     /// The spectra's natural frequencies ([`SrsSettings::frequencies_hz`]).
     srs_frequency_hz: Vec<f64>,
-    srs_plans: PlanCache<u64, SrsPlan>,
 }
 
 const _: () = {
     const fn shared<T: Send + Sync>() {}
-    shared::<Recoverer>();
-    shared::<ModelChecker>();
+    shared::<RecordChain>();
     shared::<Carrier>();
-    shared::<SrsPlan>();
     shared::<Batch>();
 };
 
@@ -263,18 +259,8 @@ impl Batch {
             seed += "\0target\n";
             seed += t.spec_text();
         }
-        let checker = if options.model_check {
-            Some(ModelChecker::new(
-                model,
-                &options.recovery.input,
-                IdentificationOptions::default(),
-            )?)
-        } else {
-            None
-        };
         Ok(Batch {
-            recoverer,
-            checker,
+            chain: RecordChain::new(recoverer, options.model_check, options.srs)?,
             target_joint: carrier.as_ref().map(Carrier::field_joint),
             carrier,
             spec: info(model),
@@ -284,7 +270,6 @@ impl Batch {
             measured_joint,
             options,
             srs_frequency_hz,
-            srs_plans: PlanCache::default(),
         })
     }
 
@@ -438,7 +423,7 @@ impl Batch {
 
     /// The spec's unit system: the recovered torques' unit.
     fn units(&self) -> System {
-        self.recoverer.model().units().system
+        self.chain.recoverer.model().units().system
     }
 
     /// A failed row of this batch.
@@ -523,12 +508,6 @@ impl Batch {
         }
     }
 
-    fn srs_plan(&self, dt_s: f64) -> Result<Arc<SrsPlan>, ShockError> {
-        self.srs_plans.get_or_make(dt_s.to_bits(), || {
-            SrsPlan::new(&self.srs_frequency_hz, dt_s, &self.options.srs.options)
-        })
-    }
-
     /// Reads, converts, recovers and carries one record: its summary row and the files
     /// of its folder, or why it failed (naming the record by its key).
     pub fn process(&self, input: &Input, hash: &str) -> Result<Processed, String> {
@@ -542,7 +521,7 @@ impl Batch {
                 format!("{key}: {text}")
             }
         };
-        let model = self.recoverer.model();
+        let model = self.chain.recoverer.model();
         let sensors = ReadOptions::for_sensors(model);
         let read_options = ReadOptions {
             channel_names: if input.options.channels.is_empty() {
@@ -577,7 +556,10 @@ impl Batch {
             .iter()
             .map(|p| p.to_string().replace(&path_text, key))
             .collect();
-        let recovery = self.recoverer.recover(&record).map_err(|e| {
+        let Recovered {
+            recovery,
+            model_check,
+        } = self.chain.recover(&record).map_err(|e| {
             // A sensor's channel that is there but not readable (another schema or
             // encoding), or a file cut short, says why the data are missing.
             let mut text = message(&e);
@@ -596,10 +578,6 @@ impl Batch {
             }
             text
         })?;
-        let model_check = self
-            .checker
-            .as_ref()
-            .map(|c| c.check_summary(&record, &recovery));
         let mut notes = notes;
         let model_check = match model_check {
             None => None,
@@ -626,8 +604,12 @@ impl Batch {
             .all(|o| o.quantity == "acceleration");
         let bias = measured_output.bias;
         let measured: Vec<f64> = measured_output.measured.iter().map(|v| v - bias).collect();
-        let plan = self.srs_plan(recovery.dt_s).map_err(|e| message(&e))?;
-        let srs = plan.run(&measured).map_err(|e| message(&e))?;
+        let srs = |accel: &[f64]| {
+            self.chain
+                .srs(accel, recovery.dt_s)
+                .map_err(|e| message(&e))
+        };
+        let measured_srs = srs(&measured)?;
         let carried = match &self.carrier {
             Some(carrier) => Some(
                 carrier
@@ -637,7 +619,7 @@ impl Batch {
             None => None,
         };
         let target_srs = match &carried {
-            Some(c) => Some(plan.run(&c.accel_rad_s2).map_err(|e| message(&e))?),
+            Some(c) => Some(srs(&c.accel_rad_s2)?),
             None => None,
         };
         let peak = |v: &[f64]| v.iter().fold(0.0_f64, |a, x| a.max(x.abs()));
@@ -669,7 +651,7 @@ impl Batch {
             noise_rms_rad_s2: all_accelerations.then_some(d.noise_rms),
             target_peak_rad_s2: carried.as_ref().map(|c| c.accel_peak_rad_s2()),
             srs_rad_s2: if is_acceleration {
-                srs.absacc.overall.maximax()
+                measured_srs.absacc.overall.maximax()
             } else {
                 Vec::new()
             },
@@ -718,7 +700,7 @@ impl Batch {
                 (format!("{prefix}_maximax_{unit}"), o.maximax()),
             ]
         };
-        let mut srs_columns = spectra(format!("srs_{j}"), unit, &srs).to_vec();
+        let mut srs_columns = spectra(format!("srs_{j}"), unit, &measured_srs).to_vec();
         if let (Some(f), Some(t)) = (self.target_joint, &target_srs) {
             srs_columns.extend(spectra(format!("srs_target_theta{f}"), "rad_s2", t));
         }
@@ -726,7 +708,8 @@ impl Batch {
             .iter()
             .map(|(n, v)| (n.as_str(), v.as_slice()))
             .collect();
-        let srs_csv = crate::io::csv::table("frequency_hz", &srs.frequency_hz, &srs_columns);
+        let srs_csv =
+            crate::io::csv::table("frequency_hz", &measured_srs.frequency_hz, &srs_columns);
         let mut files = vec![
             ("torque.csv".to_string(), torque.into_bytes()),
             ("accel.csv".to_string(), accel.into_bytes()),

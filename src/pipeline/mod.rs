@@ -8,6 +8,7 @@
 pub mod batch;
 mod cache;
 pub mod carry;
+pub mod chain;
 mod deadline;
 pub mod identify;
 pub mod monte_carlo;
@@ -22,6 +23,7 @@ pub mod update;
 
 pub use cache::PlanCache;
 pub use carry::{Carried, Carrier};
+pub use chain::{RecordChain, Recovered};
 pub use recover::{RecoveredOutput, Recoverer, Recovery, RecoveryOptions};
 
 use crate::flight::FlightError;

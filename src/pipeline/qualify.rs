@@ -7,17 +7,18 @@
 //! `beco synth` do), the whole chain is run on the truth too, and the specification
 //! from recovered torques is compared with the one from true torques.
 //!
-//! Every record is also checked against the source model ([`ModelChecker`]: the modes
+//! Every record is also checked against the source model ([`RecordChain`]'s check: the modes
 //! its free response shows against the model's, and the recovered torque after the
 //! forcing against its band); the findings are warnings with numbers, and
 //! `summary.json` carries them per flight.
 
-use super::identify::{IdentificationOptions, ModelCheckSummary, ModelChecker};
-use super::{Carried, Carrier, PipelineError, PlanCache, Recoverer, Recovery, RecoveryOptions};
+use super::chain::{RecordChain, Recovered};
+use super::identify::ModelCheckSummary;
+use super::{Carried, Carrier, PipelineError, Recoverer, Recovery, RecoveryOptions};
 use crate::flight::{read_record, FlightRecord, ReadOptions};
 use crate::model::Model;
 use crate::shock::{
-    smooth, Envelope, LimitCheck, ShakerLimits, ShockError, SpecOptions, Specification, SrsPlan,
+    smooth, Envelope, LimitCheck, ShakerLimits, ShockError, SpecOptions, Specification,
     SrsSettings, Synthesis, SynthesisOptions,
 };
 use crate::synth::{TRUTH_TORQUE_STEM, TRUTH_TORQUE_TOPIC};
@@ -57,14 +58,12 @@ pub struct TruthRun {
     pub torque_relative_error: f64,
 }
 
-/// The vehicles and plans the flights go through.
+/// The vehicles and plans the flights go through: the one per-record chain
+/// ([`RecordChain`]) and the target the torques are carried to.
 pub struct FlightChain {
-    pub recoverer: Recoverer,
+    /// The recovery, the model check and the spectra.
+    pub records: RecordChain,
     pub carrier: Carrier,
-    pub spectrum: SrsSettings,
-    /// Checks each record against the source model (`None`: no check).
-    pub checker: Option<ModelChecker>,
-    srs_plans: PlanCache<u64, SrsPlan>,
 }
 
 impl FlightChain {
@@ -76,49 +75,37 @@ impl FlightChain {
         field_joint: &str,
         spectrum: SrsSettings,
     ) -> Result<FlightChain, PipelineError> {
-        spectrum.frequencies_hz().map_err(PipelineError::from)?;
         Ok(FlightChain {
-            checker: Some(ModelChecker::new(
-                source,
-                &recovery.input,
-                IdentificationOptions::default(),
-            )?),
-            recoverer: Recoverer::new(source, recovery)?,
+            records: RecordChain::new(Recoverer::new(source, recovery)?, true, spectrum)?,
             carrier: Carrier::new(target, target_input, field_joint)?,
-            spectrum,
-            srs_plans: PlanCache::default(),
         })
     }
 
     /// The same chain with another model of the flown vehicle (an updated one): the
     /// recovery and the model check remade for it.
     pub fn with_source(mut self, source: &Model) -> Result<FlightChain, PipelineError> {
-        let options = self.recoverer.options().clone();
-        if let Some(checker) = &self.checker {
-            self.checker = Some(ModelChecker::new(
-                source,
-                &options.input,
-                checker.options().clone(),
-            )?);
-        }
-        self.recoverer = Recoverer::new(source, options)?;
+        self.records = self.records.with_source(source)?;
         Ok(self)
     }
 
     /// The same chain without the model check.
     pub fn without_model_check(mut self) -> FlightChain {
-        self.checker = None;
+        self.records = self.records.without_model_check();
         self
     }
 
     /// Reads, recovers, carries and takes the spectrum of one record.
     pub fn analyze(&self, path: &Path) -> Result<FlightAnalysis, PipelineError> {
-        let record = read_record(path, &ReadOptions::for_sensors(self.recoverer.model()))?;
-        let recovery = self.recoverer.recover(&record)?;
+        let model = self.records.recoverer.model();
+        let record = read_record(path, &ReadOptions::for_sensors(model))?;
+        let Recovered {
+            recovery,
+            model_check,
+        } = self.records.recover(&record)?;
         let carried = self
             .carrier
             .carry(&recovery.torque, recovery.units, recovery.dt_s)?;
-        let srs = |accel: &[f64]| self.srs(accel, recovery.dt_s);
+        let srs = |accel: &[f64]| self.records.maximax(accel, recovery.dt_s);
         let srs_rad_s2 = srs(&carried.accel_rad_s2)?;
         let truth = match truth_torque(&record, recovery.times_ns.len(), recovery.units) {
             Some(torque) => {
@@ -132,10 +119,6 @@ impl FlightChain {
             }
             None => None,
         };
-        let model_check = self
-            .checker
-            .as_ref()
-            .map(|c| c.check_summary(&record, &recovery));
         Ok(FlightAnalysis {
             model_check,
             name: flight_name(&record, path),
@@ -147,15 +130,6 @@ impl FlightChain {
             srs_rad_s2,
             truth,
         })
-    }
-
-    /// The maximax absolute-acceleration SRS of a field-joint acceleration sampled
-    /// every `dt_s` (the plan made once per step).
-    pub fn srs(&self, accel_rad_s2: &[f64], dt_s: f64) -> Result<Vec<f64>, PipelineError> {
-        let plan = self
-            .srs_plans
-            .get_or_make(dt_s.to_bits(), || self.spectrum.plan(dt_s))?;
-        Ok(plan.run(accel_rad_s2)?.absacc.overall.maximax())
     }
 
     /// Every record, in parallel; `progress` is told of each as it finishes. The
@@ -288,7 +262,7 @@ impl TruthComparison {
 }
 
 /// The specification over `flights` (their spectra taken with `spectrum`, as
-/// [`FlightChain::spectrum`]) and a test transient that meets it: the stages of
+/// `FlightChain`'s `records.spectrum`) and a test transient that meets it: the stages of
 /// `beco envelope`, `beco spec` and `beco transient` ([`super::stages`]) chained.
 pub fn derive(
     spectrum: &SrsSettings,

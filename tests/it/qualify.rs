@@ -46,7 +46,12 @@ fn spec_from_recovered_torques_matches_spec_from_true_torques() {
     let chain = chain();
     let flights = shipped_flights(&chain);
     assert_eq!(flights.len(), 4);
-    let q = qualify::derive(&chain.spectrum, &flights, &DerivationOptions::default()).unwrap();
+    let q = qualify::derive(
+        &chain.records.spectrum,
+        &flights,
+        &DerivationOptions::default(),
+    )
+    .unwrap();
     let frequency_hz = &q.frequency_hz;
     let truth = q
         .truth
@@ -87,9 +92,14 @@ fn spec_from_recovered_torques_matches_spec_from_true_torques() {
 #[test]
 fn the_spec_figure_states_the_q_of_the_spectra() {
     let mut chain = chain();
-    chain.spectrum.options.q = 20.0;
+    chain.records.spectrum.options.q = 20.0;
     let flights = shipped_flights(&chain);
-    let q = qualify::derive(&chain.spectrum, &flights, &DerivationOptions::default()).unwrap();
+    let q = qualify::derive(
+        &chain.records.spectrum,
+        &flights,
+        &DerivationOptions::default(),
+    )
+    .unwrap();
     let out = common::scratch("qualify", "q20");
     let inputs = beco::pipeline::report::RunInputs {
         source_spec: root().join("specs/ranger_final.toml"),
