@@ -45,6 +45,7 @@ pub mod model;
 pub mod pipeline;
 pub mod plot;
 pub mod response;
+pub mod schema;
 pub mod shock;
 pub mod signal;
 pub mod synth;

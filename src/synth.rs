@@ -14,6 +14,7 @@ use crate::modal;
 use crate::model::{JointId, Model, Sensor};
 use crate::response::SpringRef;
 use crate::response::{BecoTorque, Output, ResponseError, TransientPlan, Truncation};
+use crate::schema;
 use crate::units::System;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -390,10 +391,12 @@ pub fn write_mcap(
         &synthetic.truth_torque,
     ));
     for (joint, values) in &synthetic.truth_accelerations {
-        series.push((format!("/truth/theta{joint}_ddot"), "rad/s^2", values));
+        let topic = schema::topic(schema::TRUTH, &schema::joint_acceleration(*joint));
+        series.push((topic, schema::ACCELERATION_LABEL, values));
     }
-    for ([a, b], values) in &synthetic.truth_spring_torques {
-        series.push((format!("/truth/torque_{a}_{b}"), torque_unit, values));
+    for (spring, values) in &synthetic.truth_spring_torques {
+        let topic = schema::topic(schema::TRUTH, &schema::spring_torque(*spring));
+        series.push((topic, torque_unit, values));
     }
     for (topic, unit, values) in series {
         if block {
@@ -415,16 +418,21 @@ pub fn write_mcap(
 /// `truth_torque_A_B_in_lb`; `_n_m` for an SI spec).
 pub fn write_csv(path: &Path, model: &Model, synthetic: &Synthetic) -> Result<(), SynthError> {
     let system = model.units().system;
-    let suffix = system.torque_suffix();
+    let truth = |name: String| schema::prefixed(schema::TRUTH, &name);
     let spring_names: Vec<String> = synthetic
         .truth_spring_torques
         .iter()
-        .map(|([a, b], _)| format!("truth_torque_{a}_{b}_{suffix}"))
+        .map(|(spring, _)| {
+            truth(schema::torque_column(
+                &schema::spring_torque(*spring),
+                system,
+            ))
+        })
         .collect();
     let names: Vec<String> = synthetic
         .truth_accelerations
         .iter()
-        .map(|(joint, _)| format!("truth_theta{joint}_ddot_rad_s2"))
+        .map(|(joint, _)| truth(schema::joint_acceleration_column(*joint)))
         .collect();
     let mut columns: Vec<(String, &[f64])> = synthetic
         .channels

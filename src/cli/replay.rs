@@ -170,11 +170,7 @@ fn write_uff(
         for s in series {
             let name = s.column_name();
             let (start_s, dt_s) = even(&name, &s.times_ns)?;
-            let axis = Axis::new(
-                DATA_ACCELERATION,
-                &format!("theta{}_ddot", s.joint),
-                "rad/s^2",
-            );
+            let axis = Axis::new(DATA_ACCELERATION, &s.name, beco::schema::ACCELERATION_LABEL);
             functions.push(
                 Function::time_response(&name, axis, start_s, dt_s, s.accel_rad_s2.clone())
                     .at(i64::from(s.joint), DIRECTION_ROLL),

@@ -20,6 +20,7 @@
 
 use super::{format_time_ns, median_interval_ns, Channel, FlightError, FlightRecord};
 use crate::model::{JointId, Model, Sensor, SensorKind};
+use crate::schema;
 use crate::units::TorqueUnit;
 
 /// Largest relative difference of sample rates that interpolation may bridge.
@@ -42,12 +43,12 @@ pub struct JointSeries {
 impl JointSeries {
     /// The CSV column name, with its unit: `theta43_ddot_rad_s2`.
     pub fn column_name(&self) -> String {
-        format!("{}_rad_s2", self.name)
+        schema::column(&self.name, schema::ACCELERATION_SUFFIX)
     }
 
     /// The MCAP topic: `/derived/theta43_ddot`.
     pub fn topic(&self) -> String {
-        format!("/derived/{}", self.name)
+        schema::topic(schema::DERIVED, &self.name)
     }
 }
 
@@ -70,12 +71,12 @@ pub struct SpringSeries {
 impl SpringSeries {
     /// The CSV column name, with the spec's torque unit: `torque_43_44_in_lb`.
     pub fn column_name(&self, model: &Model) -> String {
-        format!("{}_{}", self.name, model.units().system.torque_suffix())
+        schema::torque_column(&self.name, model.units().system)
     }
 
     /// The MCAP topic: `/derived/torque_43_44`.
     pub fn topic(&self) -> String {
-        format!("/derived/{}", self.name)
+        schema::topic(schema::DERIVED, &self.name)
     }
 }
 
@@ -160,7 +161,7 @@ pub fn spring_torque_from(
     let combined = combine(record, model, &sensors, &signs)?;
     Ok(SpringSeries {
         spring,
-        name: format!("torque_{}_{}", spring[0], spring[1]),
+        name: schema::spring_torque(spring),
         sensors: combined.names,
         resampled: combined.resampled,
         times_ns: combined.times_ns,
@@ -288,7 +289,7 @@ pub fn joint_acceleration_from(
     let combined = combine(record, model, sensors, &vec![1.0; sensors.len()])?;
     Ok(JointSeries {
         joint,
-        name: format!("theta{joint}_ddot"),
+        name: schema::joint_acceleration(joint),
         sensors: combined.names,
         resampled: combined.resampled,
         times_ns: combined.times_ns,

@@ -716,7 +716,10 @@ impl Batch {
             ("srs.csv".to_string(), srs_csv.into_bytes()),
         ];
         if let (Some(c), Some(f)) = (&carried, self.target_joint) {
-            let mut columns = vec![(format!("theta{f}_ddot_rad_s2"), c.accel_rad_s2.as_slice())];
+            let mut columns = vec![(
+                crate::schema::joint_acceleration_column(f),
+                c.accel_rad_s2.as_slice(),
+            )];
             columns.extend(
                 c.spring_torques
                     .iter()

@@ -23,6 +23,7 @@ use crate::flight::{convert, FlightRecord};
 use crate::modal::{self, Modes};
 use crate::model::{JointId, Model};
 use crate::response::{Frf, Output};
+use crate::schema;
 use crate::signal::deconvolve::{Deconvolution, DeconvolutionPlan, Lambda};
 use crate::signal::fast_len;
 use crate::signal::window::{fade_in, fall, tukey};
@@ -203,14 +204,14 @@ impl RecoveredOutput {
 
     /// The measured column: `theta43_ddot_rad_s2`, `torque_43_44_in_lb`.
     pub fn column_name(&self) -> String {
-        format!("{}_{}", self.name, self.unit_suffix())
+        schema::column(&self.name, self.unit_suffix())
     }
 
     /// The output as figures name it: `θ̈43`, `θ̈43 (ch12)`, `torque 43–44`.
     pub fn label(&self) -> String {
         match (self.joint, self.spring) {
             (Some(joint), _) => {
-                let stem = format!("theta{joint}_ddot");
+                let stem = schema::joint_acceleration(joint);
                 match self
                     .name
                     .strip_prefix(&stem)
@@ -236,7 +237,7 @@ impl RecoveredOutput {
 
     /// The re-predicted column: `theta43_ddot_predicted_rad_s2`.
     pub fn predicted_column_name(&self) -> String {
-        format!("{}_predicted_{}", self.name, self.unit_suffix())
+        schema::column(&schema::predicted(&self.name), self.unit_suffix())
     }
 }
 

@@ -12,6 +12,7 @@ use crate::model::JointId;
 use crate::plot::{
     plot_spec, plot_time_panels, FigureFile, PlotError, PlotFormat, SpecPlot, TimePanel, Trace,
 };
+use crate::schema;
 use crate::shock::fourier_amplitude;
 use crate::units::System;
 use serde_json::json;
@@ -39,13 +40,13 @@ pub fn recovery_columns(recovery: &Recovery) -> Vec<Column> {
     for output in &recovery.outputs {
         columns.push(column(
             output.column_name(),
-            format!("/derived/{}", output.name),
+            schema::topic(schema::DERIVED, &output.name),
             output.unit,
             &output.measured,
         ));
         columns.push(column(
             output.predicted_column_name(),
-            format!("/derived/{}_predicted", output.name),
+            schema::topic(schema::DERIVED, &schema::predicted(&output.name)),
             output.unit,
             &output.predicted,
         ));
@@ -60,7 +61,7 @@ pub fn recovery_columns(recovery: &Recovery) -> Vec<Column> {
         let name = torque_column(input, part, units);
         columns.push(column(
             name.clone(),
-            format!("/derived/{name}"),
+            schema::topic(schema::DERIVED, &name),
             units.torque_label(),
             values,
         ));
@@ -77,9 +78,10 @@ pub const TORQUE_BAND: [&str; 6] = ["std", "lo", "hi", "model_std", "model_bias"
 /// of its band ([`TORQUE_BAND`]), in `units`: `torque_41_in_lb`, `torque_41_std_in_lb`,
 /// `torque_41_lo_n_m`.
 pub fn torque_column(input: JointId, part: Option<&str>, units: System) -> String {
+    let stem = schema::joint_torque(input);
     match part {
-        None => units.torque_name(&format!("torque_{input}")),
-        Some(part) => units.torque_name(&format!("torque_{input}_{part}")),
+        None => schema::torque_column(&stem, units),
+        Some(part) => schema::torque_column(&format!("{stem}_{part}"), units),
     }
 }
 
@@ -111,33 +113,39 @@ fn column(csv_name: String, topic: String, unit: &'static str, values: &[f64]) -
 pub fn flight_columns(flight: &FlightAnalysis, target_field_joint: u32) -> Vec<Column> {
     let input = flight.recovery.input_joint;
     let mut columns = recovery_columns(&flight.recovery);
+    let field = schema::joint_acceleration(target_field_joint);
+    let field_column = schema::joint_acceleration_column(target_field_joint);
     columns.push(column(
-        format!("target_theta{target_field_joint}_ddot_rad_s2"),
-        format!("/target/theta{target_field_joint}_ddot"),
-        "rad/s^2",
+        schema::prefixed(schema::TARGET, &field_column),
+        schema::topic(schema::TARGET, &field),
+        schema::ACCELERATION_LABEL,
         &flight.carried.accel_rad_s2,
     ));
     for (name, values) in &flight.carried.spring_torques {
         let stem = name.trim_end_matches("_in_lb").trim_end_matches("_n_m");
         columns.push(column(
-            format!("target_{name}"),
-            format!("/target/{stem}"),
+            schema::prefixed(schema::TARGET, name),
+            schema::topic(schema::TARGET, stem),
             flight.carried.units.torque_label(),
             values,
         ));
     }
     if let Some(truth) = &flight.truth {
         let units = flight.recovery.units;
+        let torque = torque_column(input, None, units);
         columns.push(column(
-            format!("truth_torque_{input}_{}", units.torque_suffix()),
-            format!("/truth/torque_{input}_{}", units.torque_suffix()),
+            schema::prefixed(schema::TRUTH, &torque),
+            schema::topic(schema::TRUTH, &torque),
             units.torque_label(),
             &truth.torque,
         ));
         columns.push(column(
-            format!("truth_target_theta{target_field_joint}_ddot_rad_s2"),
-            format!("/truth/target_theta{target_field_joint}_ddot"),
-            "rad/s^2",
+            schema::prefixed(
+                schema::TRUTH,
+                &schema::prefixed(schema::TARGET, &field_column),
+            ),
+            schema::topic(schema::TRUTH, &schema::prefixed(schema::TARGET, &field)),
+            schema::ACCELERATION_LABEL,
             &truth.carried.accel_rad_s2,
         ));
     }
@@ -370,15 +378,14 @@ fn write_flight(
         &[
             (output.column_name(), &output.measured),
             (
-                format!(
-                    "torque_{}_{}",
-                    recovery.input_joint,
-                    recovery.units.torque_suffix()
-                ),
+                torque_column(recovery.input_joint, None, recovery.units),
                 &recovery.torque,
             ),
             (
-                format!("target_theta{field_joint}_ddot_rad_s2"),
+                schema::prefixed(
+                    schema::TARGET,
+                    &schema::joint_acceleration_column(field_joint),
+                ),
                 &flight.carried.accel_rad_s2,
             ),
         ],

@@ -29,6 +29,7 @@ pub use transient::{
 
 use crate::modal::Modes;
 use crate::model::{Damping, JointId, Model};
+use crate::schema;
 use crate::units::System;
 
 /// Errors of response computations and of their inputs.
@@ -203,14 +204,11 @@ impl Output {
         match *self {
             Output::Angle(j) => format!("theta{}_rad", id(j)),
             Output::Velocity(j) => format!("theta{}_dot_rad_s", id(j)),
-            Output::Acceleration(j) => format!("theta{}_ddot_rad_s2", id(j)),
-            Output::Torque(s) => {
-                let unit = match model.units().system {
-                    System::InchPound => "in_lb",
-                    System::Si => "n_m",
-                };
-                format!("torque_{}_{}_{unit}", id(s.a), id(s.b))
-            }
+            Output::Acceleration(j) => schema::joint_acceleration_column(id(j)),
+            Output::Torque(s) => schema::torque_column(
+                &schema::spring_torque([id(s.a), id(s.b)]),
+                model.units().system,
+            ),
         }
     }
 

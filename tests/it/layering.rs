@@ -19,6 +19,7 @@ use std::process::Command;
 const CORE: &[&str] = &[
     "units",
     "model",
+    "schema",
     "modal",
     "response",
     "signal",
@@ -34,6 +35,7 @@ const CORE_ORDER: &[&str] = &[
     "units",
     "signal",
     "model",
+    "schema",
     "modal",
     "response",
     "shock",

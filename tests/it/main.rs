@@ -29,6 +29,7 @@ mod recover_bounds;
 mod replay_cli;
 mod report_html;
 mod response_cli;
+mod schema;
 mod sensors;
 mod shock;
 mod shock_cli;
