@@ -491,32 +491,34 @@ impl Predictor {
             .map(|&output| Frf::new(vehicle, modes, input, output, vehicle.damping()))
             .collect::<Result<Vec<_>, _>>()?;
         let frf_of = Frf::eval_grid(&frfs, &band.frequency_hz);
+        let floors: Vec<f64> = places.iter().map(|p| END_FLOOR * p.rms).collect();
         let ends = match &band.end {
             Some(end) => {
-                let floor = |p: &BandPlace| END_FLOOR * p.rms;
                 let decays = end
                     .free_decays(vehicle, modes, input)?
                     .into_iter()
                     .filter(|d| {
-                        places
+                        floors
                             .iter()
                             .zip(&outputs)
-                            .any(|(p, o)| d.size_in(o, modes) >= floor(p))
+                            .any(|(floor, o)| d.size_in(o, modes) >= *floor)
                     })
                     .collect();
-                Some(end.spectra(
+                let spectra = end.spectra(
                     decays,
                     outputs.iter().any(|o| matches!(o, Output::Torque(_))),
                     outputs.iter().any(|o| matches!(o, Output::Acceleration(_))),
-                ))
+                );
+                let outputs: Vec<&Output> = outputs.iter().collect();
+                Some(spectra.corrections(modes, &outputs, &floors))
             }
             None => None,
         };
         places
             .iter()
             .zip(&frf_of)
-            .zip(&outputs)
-            .map(|((place, h), output)| {
+            .enumerate()
+            .map(|(p, (place, h))| {
                 let mut data: Vec<c64> = place
                     .at
                     .iter()
@@ -524,8 +526,7 @@ impl Predictor {
                     .map(|(&i, (x, h0))| x + (h[i] - h0) * band.torque[i])
                     .collect();
                 if let Some(ends) = &ends {
-                    let floor = END_FLOOR * place.rms;
-                    EndCorrection::add_place(ends, modes, output, floor, &place.at, 1.0, &mut data);
+                    ends.add(p, &place.at, 1.0, &mut data);
                 }
                 let forcing = place.problem.expected(
                     &data,
@@ -744,7 +745,8 @@ impl BandForm {
                 if let Some(own) = &own_ends {
                     let output = output_of(model, &places[c])?;
                     let floor = END_FLOOR * truth.rms[c];
-                    EndCorrection::add_place(own, &modes, &output, floor, &at, -1.0, &mut data);
+                    own.corrections(&modes, &[&output], &[floor])
+                        .add(0, &at, -1.0, &mut data);
                 }
                 Ok(BandPlace {
                     rms: truth.rms[c],
