@@ -9,8 +9,9 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
-def assemble(spec_path):
-    """(ids, K, M) of a spec without components: K in in·lb/rad, M = inertia/g."""
+def assemble(spec_path, stiffness_scale=None):
+    """(ids, K, M) of a spec without components: K in in·lb/rad, M = inertia/g; each
+    spring `(a, b)` of `stiffness_scale` scaled by its factor."""
     spec = tomllib.loads(pathlib.Path(spec_path).read_text())
     g = spec.get("units", {}).get("g", 386.0)
     ids = [j["id"] for j in spec["joints"]]
@@ -19,9 +20,10 @@ def assemble(spec_path):
     K = np.zeros((n, n))
     for s in spec["springs"]:
         a, b = (index[j] for j in s["between"])
-        K[a, a] += s["k"]
-        K[b, b] += s["k"]
-        K[a, b] -= s["k"]
-        K[b, a] -= s["k"]
+        k = s["k"] * (stiffness_scale or {}).get(tuple(s["between"]), 1.0)
+        K[a, a] += k
+        K[b, b] += k
+        K[a, b] -= k
+        K[b, a] -= k
     M = np.array([j["inertia"] / g for j in spec["joints"]])
     return np.array(ids), K, M
