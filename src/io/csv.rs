@@ -255,7 +255,7 @@ impl Writer {
     /// A number, in the shortest form that reads back to the same `f64`.
     pub fn number(&mut self, value: f64) -> &mut Writer {
         self.separate();
-        let _ = write!(self.text, "{value:?}");
+        push_number(&mut self.text, value);
         self
     }
 
@@ -282,6 +282,94 @@ impl Writer {
     pub fn finish(self) -> String {
         self.text
     }
+}
+
+/// Appends `value` exactly as `{value:?}` writes it (the shortest digits that read back
+/// to the same `f64`; fixed notation with at least one decimal from 10⁻⁴ up to 10¹⁶,
+/// else `d.ddde±N` without a `+`), the digits from `zmij`, several times faster than
+/// `core::fmt`'s: writing numbers was the largest share of a batch record's output.
+pub fn push_number(text: &mut String, value: f64) {
+    if !value.is_finite() {
+        let _ = write!(text, "{value:?}");
+        return;
+    }
+    let mut buffer = zmij::Buffer::new();
+    let printed = buffer.format_finite(value);
+    let body = printed.strip_prefix('-').unwrap_or(printed);
+    let (mantissa, exponent) = match body.split_once('e') {
+        Some((m, e)) => (m, e.parse::<i32>().unwrap_or(0)),
+        None => (body, 0),
+    };
+    let (whole, fraction) = mantissa.split_once('.').unwrap_or((mantissa, ""));
+    // The significant digits, and where the point goes: |value| = 0.DIGITS × 10^point.
+    let mut digits = [0u8; 40];
+    let mut count = 0;
+    let mut point = whole.len() as i32 + exponent;
+    for &b in whole.as_bytes().iter().chain(fraction.as_bytes()) {
+        if count == 0 && b == b'0' {
+            point -= 1; // a leading zero
+        } else if count < digits.len() {
+            digits[count] = b;
+            count += 1;
+        }
+    }
+    while count > 0 && digits[count - 1] == b'0' {
+        count -= 1;
+    }
+    if count == 0 || may_be_a_tie(value, count) {
+        let _ = write!(text, "{value:?}");
+        return;
+    }
+    if value.is_sign_negative() {
+        text.push('-');
+    }
+    let digits = std::str::from_utf8(&digits[..count]).unwrap_or_default();
+    let scientific = point - 1;
+    if !(-4..16).contains(&scientific) {
+        text.push_str(&digits[..1]);
+        if count > 1 {
+            text.push('.');
+            text.push_str(&digits[1..]);
+        }
+        let _ = write!(text, "e{scientific}");
+    } else if point <= 0 {
+        text.push_str("0.");
+        text.extend(std::iter::repeat_n('0', point.unsigned_abs() as usize));
+        text.push_str(digits);
+    } else if point as usize >= count {
+        text.push_str(digits);
+        text.extend(std::iter::repeat_n('0', point as usize - count));
+        text.push_str(".0");
+    } else {
+        text.push_str(&digits[..point as usize]);
+        text.push('.');
+        text.push_str(&digits[point as usize..]);
+    }
+}
+
+/// Whether `value` may lie exactly halfway between two decimals of `count` significant
+/// digits (zmij's shortest form has that many): there zmij and `core::fmt` may choose
+/// different neighbours (zmij the even one). That needs its exact decimal expansion to
+/// have `count + 1` digits: `m·2⁻ᵏ` (m odd) has the digits of `m·5ᵏ` (as `m·5ᵏ / 10ᵏ`),
+/// and an integer (`k ≤ 0`) cannot lie halfway.
+fn may_be_a_tie(value: f64, count: usize) -> bool {
+    let bits = value.to_bits();
+    let (exponent_bits, fraction) = ((bits >> 52) & 0x7ff, bits & ((1 << 52) - 1));
+    let (mut m, mut e) = match exponent_bits {
+        0 => (fraction, -1074),
+        _ => (fraction | 1 << 52, exponent_bits as i32 - 1075),
+    };
+    if m == 0 {
+        return false;
+    }
+    e += m.trailing_zeros() as i32;
+    m >>= m.trailing_zeros();
+    // 5²⁷ > 10¹⁸: more digits than the 18 a tie of 17 needs.
+    if !(-26..0).contains(&e) {
+        return false;
+    }
+    let exact = u128::from(m) * 5u128.pow(e.unsigned_abs());
+    exact.checked_ilog10().map_or(0, |d| d as usize + 1) == count + 1
 }
 
 /// A numeric table: the column `index_name` with `index`, then one column per
@@ -392,6 +480,39 @@ mod tests {
         }
         assert_eq!(got, expected);
         assert!(fast_rows > 50, "{fast_rows} rows through the fast path");
+    }
+
+    /// Oracle: `{:?}` of `core::fmt`. The numbers come out byte for byte as it writes
+    /// them: random bit patterns (every exponent, subnormals), the edges of the fixed
+    /// notation (10⁻⁴, 10¹⁶ and their neighbours), powers of ten and integers, values
+    /// halfway between two shortest candidates, zeros, infinities and NaN.
+    #[test]
+    fn numbers_are_written_as_debug_writes_them() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(15);
+        let mut values: Vec<f64> = (0..400_000).map(|_| f64::from_bits(rng.random())).collect();
+        values.extend((0..200_000).map(|_| rng.random_range(-1e3..1e3)));
+        values.extend((0..100_000).map(|_| rng.random_range(-1.0..1.0) * 1e-6));
+        for edge in [1e-4, 1e16, 1.0, 0.1, 5e-324, f64::MAX, f64::MIN_POSITIVE] {
+            let bits = f64::to_bits(edge);
+            values.extend((bits - 3..=bits + 3).map(f64::from_bits));
+        }
+        values.extend((-330..310).map(|k| 10f64.powi(k)));
+        // Halfway cases: quarters near 2⁵¹ (…385.25 between …385.2 and …385.3), and
+        // dyadic fractions such as 1 + 2⁻¹⁷ = 1.00000762939453125.
+        values.extend((0..4000).map(|k| 2190880748091000.0 + f64::from(k) * 0.25));
+        values.extend((1..4000).map(|k| 1.0 + f64::from(k) * 2f64.powi(-17)));
+        values.extend((1..4000).map(|k| f64::from(k) * 2f64.powi(-20)));
+        values.extend((0..2000).map(|k| f64::from(k) * 7.0 - 1000.0));
+        values.extend([0.0, -0.0, f64::INFINITY, f64::NEG_INFINITY, f64::NAN]);
+        let mut text = String::new();
+        for &v in &values {
+            for v in [v, -v] {
+                text.clear();
+                push_number(&mut text, v);
+                assert_eq!(text, format!("{v:?}"), "bits {:#x}", v.to_bits());
+            }
+        }
     }
 
     /// Oracle: the reader. What the writer writes reads back cell for cell, numbers bit
