@@ -5,11 +5,11 @@
 
 use beco::flight::{read_record, FlightRecord, ReadOptions};
 use beco::model::Model;
-use beco::pipeline::identify::{IdentificationOptions, Identifier};
 use beco::pipeline::update::{FlightUpdate, Updater, Vary};
 use beco::pipeline::RecoveryOptions;
 use beco::synth::{self, SynthOptions};
 use beco::update::UpdateOptions;
+use std::path::PathBuf;
 
 pub type Error = Box<dyn std::error::Error>;
 
@@ -53,18 +53,16 @@ pub fn flight(truth: &Model, seed: u64, snr_db: f64) -> Result<Flight, Error> {
 }
 
 /// `nominal` updated from the modes identified in `flights` (as `beco update --records`
-/// does: what the spec's `[uncertainty]` lists), with the flights' identifications and
-/// the modes the update pooled.
+/// does: what the spec's `[uncertainty]` lists, in two passes), with the flights'
+/// identifications and the modes the update pooled.
 pub fn updated(nominal: &Model, flights: &[Flight]) -> Result<FlightUpdate, Error> {
-    let identifier = Identifier::new(
-        nominal,
-        RecoveryOptions::default(),
-        IdentificationOptions::default(),
-    )?;
-    let identified = flights
+    let records: Vec<_> = flights
         .iter()
-        .map(|f| identifier.identify(&f.record))
-        .collect::<Result<Vec<_>, _>>()?;
+        .map(|f| {
+            let name = f.record.flight.flight.as_deref().unwrap_or("a flight");
+            (PathBuf::from(name), f.record.clone())
+        })
+        .collect();
     let updater = Updater::new(nominal, &Vary::default(), UpdateOptions::default())?;
-    Ok(updater.update_from_flights(identified)?)
+    Ok(updater.update_from_records(&records, RecoveryOptions::default())?)
 }

@@ -10,7 +10,9 @@ use beco::model::RecordHash;
 use beco::pipeline::identify::{
     pool, FlightIdentification, IdentificationOptions, Identifier, IdentifyOutputs, Window,
 };
-use beco::pipeline::update::{to_json, updated_spec_text, DampingChoice, Updater, Vary};
+use beco::pipeline::update::{
+    to_json, updated_spec_text, DampingChoice, FlightUpdate, Updater, Vary,
+};
 use beco::pipeline::{PipelineError, RecoveryOptions};
 use beco::signal::identify::IdentifyOptions;
 use beco::update::UpdateOptions;
@@ -53,22 +55,27 @@ impl Source<'_> {
         identifier: &Identifier,
         options: &ReadOptions,
     ) -> Result<FlightIdentification, InRecord> {
-        let in_record = |error: PipelineError| InRecord::new(self.name(), error);
-        let owned;
-        let record = match self {
-            Source::File(path) => {
-                owned = flight::read_record(path, options).map_err(|e| in_record(e.into()))?;
-                &owned
-            }
-            Source::Read(record) => *record,
+        let record = self.named_record(options)?;
+        identifier
+            .identify(&record)
+            .map_err(|error| InRecord::new(self.name(), error))
+    }
+
+    /// The record, read if a file; without a flight name, named by its file stem.
+    fn named_record(&self, options: &ReadOptions) -> Result<FlightRecord, InRecord> {
+        let mut record = match self {
+            Source::File(path) => flight::read_record(path, options)
+                .map_err(|e| InRecord::new(self.name(), e.into()))?,
+            Source::Read(record) => (*record).clone(),
         };
-        let mut flight = identifier.identify(record).map_err(in_record)?;
         if record.flight.flight.is_none() {
-            flight.record = Path::new(&record.source)
-                .file_stem()
-                .map_or_else(|| "record".into(), |s| s.to_string_lossy().into_owned());
+            record.flight.flight = Some(
+                Path::new(&record.source)
+                    .file_stem()
+                    .map_or_else(|| "record".into(), |s| s.to_string_lossy().into_owned()),
+            );
         }
-        Ok(flight)
+        Ok(record)
     }
 
     /// The SHA-256 of the file (a record read from a file still there: of that file;
@@ -389,8 +396,8 @@ fn from_table(py: Python<'_>, updater: &Updater, text: &str, origin: &str) -> Py
 }
 
 /// The update against the modes identified in the records (identified as `beco update
-/// --records` does, with the default options); the identifications, pooled modes,
-/// targets and what was left out.
+/// --records` does, with the default options, in its two passes); the identifications,
+/// pooled modes, targets and what was left out.
 fn from_records(py: Python<'_>, updater: &Updater, sources: &[Source<'_>]) -> PyResult<Updated> {
     if sources.is_empty() {
         return Err(PyValueError::new_err(
@@ -398,21 +405,32 @@ fn from_records(py: Python<'_>, updater: &Updater, sources: &[Source<'_>]) -> Py
         ));
     }
     let model = updater.model();
-    let records = py
-        .detach(|| {
-            let identifier = Identifier::new(
-                model,
-                RecoveryOptions::default(),
-                IdentificationOptions::default(),
-            )
-            .map_err(|error| InRecord::new(model.origin().to_string(), error))?;
-            sources
-                .iter()
-                .map(|s| s.identify_and_hash(&identifier, &ReadOptions::default()))
-                .collect::<Result<Vec<_>, InRecord>>()
+    let records = sources
+        .iter()
+        .map(|s| {
+            Ok((
+                PathBuf::from(s.name()),
+                s.named_record(&ReadOptions::default())?,
+            ))
         })
+        .collect::<Result<Vec<_>, InRecord>>()
         .map_err(Raise::raise)?;
-    from_flights(py, updater, records)
+    let hashes = sources
+        .iter()
+        .map(|s| s.hash().map_err(|e| InRecord::new(s.name(), e)))
+        .collect::<Result<Vec<_>, InRecord>>()
+        .map_err(Raise::raise)?;
+    let update = py
+        .detach(|| updater.update_from_records(&records, RecoveryOptions::default()))
+        .map_err(|e| InRecord::new(format!("{}: update", model.origin()), e).raise())?;
+    if let Some((path, why)) = update.failed.first() {
+        let error = PipelineError::Record {
+            record: path.display().to_string(),
+            problem: why.clone(),
+        };
+        return Err(InRecord::new(path.display().to_string(), error).raise());
+    }
+    updated(update, hashes)
 }
 
 /// The update against identified records; their identifications, pooled modes,
@@ -427,6 +445,12 @@ fn from_flights(
     let update = py
         .detach(|| updater.update_from_flights(flights))
         .map_err(|e| InRecord::new(format!("{origin}: update"), e.into()).raise())?;
+    updated(update, hashes)
+}
+
+/// An update's identifications, pooled modes, targets and what was left out, with
+/// the records' hashes.
+fn updated(update: FlightUpdate, hashes: Vec<RecordHash>) -> PyResult<Updated> {
     let flights: Vec<Value> = update
         .flights
         .iter()

@@ -3,11 +3,11 @@
 //! its modes match measured ones, or the ones identified in flight records (see
 //! `beco::pipeline::update`), reported, and written as an updated spec.
 
-use super::{load_model, Format, UsageError};
+use super::{load_model, DataError, Format, UsageError};
 use anyhow::{Context, Result};
 use beco::io::measured;
 use beco::model::RecordHash;
-use beco::pipeline::identify::{IdentificationOptions, Identifier};
+use beco::pipeline::identify;
 use beco::pipeline::update::{self, DampingChoice, Updater, Vary};
 use beco::pipeline::RecoveryOptions;
 use beco::update::{Update, UpdateOptions};
@@ -127,17 +127,22 @@ fn from_table(updater: &Updater, modes: &Path) -> Result<(Update, Vec<RecordHash
     Ok((result, vec![hash]))
 }
 
-/// The update against the modes identified in flight records, and their hashes.
+/// The update against the modes identified in flight records (in two passes, see
+/// `Updater::update_from_records`), and their hashes; any record that cannot be
+/// identified is an error.
 fn from_records(updater: &Updater, paths: &[PathBuf]) -> Result<(Update, Vec<RecordHash>)> {
     let model = updater.model();
-    let identifier = Identifier::new(
-        model,
-        RecoveryOptions::default(),
-        IdentificationOptions::default(),
-    )?;
-    let mut flights = Vec::new();
-    for (path, flight) in paths.iter().zip(identifier.identify_files(paths)) {
-        let flight = flight?;
+    let records = paths
+        .iter()
+        .map(|path| Ok((path.clone(), identify::read_named(path)?)))
+        .collect::<Result<Vec<_>>>()?;
+    let update = updater
+        .update_from_records(&records, RecoveryOptions::default())
+        .with_context(|| format!("{}: update", model.origin()))?;
+    if let Some((_, why)) = update.failed.first() {
+        return Err(DataError(why.clone()).into());
+    }
+    for (path, flight) in paths.iter().zip(&update.flights) {
         eprintln!(
             "beco: {}: {} modes identified in {:.3}–{:.3} s, {} paired with the spec's",
             path.display(),
@@ -146,11 +151,7 @@ fn from_records(updater: &Updater, paths: &[PathBuf]) -> Result<(Update, Vec<Rec
             flight.window_s.1,
             flight.pairing.pairs.len()
         );
-        flights.push(flight);
     }
-    let update = updater
-        .update_from_flights(flights)
-        .with_context(|| format!("{}: update", model.origin()))?;
     for why in &update.left_out {
         eprintln!("beco: warning: {why}");
     }

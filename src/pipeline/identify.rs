@@ -243,6 +243,23 @@ impl Identifier {
         self.checker.check(record, &recovery)
     }
 
+    /// As [`Identifier::identify`], but a detected window starts when the torque that
+    /// `settling` recovers (another model's, e.g. an update's) settles. A model that is
+    /// not the vehicle leaves its recovered torque ringing after the forcing, so the
+    /// window its own torque gives starts late, up to 90 ms on the Ranger's flights,
+    /// where the higher modes are strongest: a mode near the noise is then seen only in
+    /// the flights whose noise happens to raise it, with their damping too high.
+    pub fn identify_settled_by(
+        &self,
+        record: &FlightRecord,
+        settling: &Recoverer,
+    ) -> Result<FlightIdentification, PipelineError> {
+        let recovery = self.recoverer.recover(record)?;
+        let settled_s = settle_time(&settling.recover(record)?);
+        self.checker
+            .check_settled(record, &recovery, Some(settled_s))
+    }
+
     /// Reads and identifies each record file, in parallel, in the order given; a
     /// record without a flight name is named by its file stem.
     pub fn identify_files(
@@ -253,19 +270,29 @@ impl Identifier {
         paths
             .par_iter()
             .map(|path| {
-                let record = crate::flight::read_record(path, &Default::default())?;
-                let mut flight = self.identify(&record).map_err(|e| PipelineError::Record {
-                    record: path.display().to_string(),
-                    problem: e.to_string(),
-                })?;
-                if record.flight.flight.is_none() {
-                    if let Some(stem) = path.file_stem() {
-                        flight.record = stem.to_string_lossy().into_owned();
-                    }
-                }
-                Ok(flight)
+                let record = read_named(path)?;
+                self.identify(&record).map_err(|e| in_file(path, e))
             })
             .collect()
+    }
+}
+
+/// The record file `path`, named by its file stem if it names no flight.
+pub fn read_named(path: &std::path::Path) -> Result<FlightRecord, PipelineError> {
+    let mut record = crate::flight::read_record(path, &Default::default())?;
+    if record.flight.flight.is_none() {
+        record.flight.flight = path
+            .file_stem()
+            .map(|stem| stem.to_string_lossy().into_owned());
+    }
+    Ok(record)
+}
+
+/// `error` of the record file `path`, named by the path.
+pub fn in_file(path: &std::path::Path, error: PipelineError) -> PipelineError {
+    PipelineError::Record {
+        record: path.display().to_string(),
+        problem: error.to_string(),
     }
 }
 
@@ -307,6 +334,17 @@ impl ModelChecker {
         record: &FlightRecord,
         recovery: &Recovery,
     ) -> Result<FlightIdentification, PipelineError> {
+        self.check_settled(record, recovery, None)
+    }
+
+    /// As [`ModelChecker::check`], a detected window starting at `settled_s` when given
+    /// (s from the record's start) rather than when `recovery`'s torque settles.
+    fn check_settled(
+        &self,
+        record: &FlightRecord,
+        recovery: &Recovery,
+        settled_s: Option<f64>,
+    ) -> Result<FlightIdentification, PipelineError> {
         let name = record_name(record);
         let OutputSeries {
             names,
@@ -314,7 +352,7 @@ impl ModelChecker {
             series,
         } = self.output_series(record, recovery)?;
         let n = recovery.times_ns.len();
-        let (window_s, window) = self.window(recovery, &name)?;
+        let (window_s, window) = self.window(recovery, &name, settled_s)?;
         let first = ((window_s.0 / recovery.dt_s).ceil().max(0.0) as usize).min(n);
         let last = (((window_s.1 / recovery.dt_s).floor() as usize) + 1).min(n);
         // A detected window too short to identify is a recovered torque that settles
@@ -471,6 +509,7 @@ impl ModelChecker {
         &self,
         recovery: &Recovery,
         name: &str,
+        settled_s: Option<f64>,
     ) -> Result<((f64, f64), WindowSource), PipelineError> {
         let end = recovery.time_s(recovery.times_ns.len() - 1);
         match self.options.window {
@@ -486,7 +525,7 @@ impl ModelChecker {
                 Ok(((start_s, end_s.min(end)), WindowSource::Given))
             }
             Window::Detected => {
-                let settled_s = settle_time(recovery);
+                let settled_s = settled_s.unwrap_or_else(|| settle_time(recovery));
                 Ok((
                     (settled_s, end),
                     WindowSource::Detected {

@@ -7,8 +7,9 @@
 //! targets: a measured-mode table ([`Updater::pair_measured`]) or the modes identified
 //! in flight records, pooled over the flights ([`targets_from_pooled`]).
 
-use super::identify::{FlightIdentification, IdentificationOptions, Identifier};
-use super::{PipelineError, RecoveryOptions};
+use super::identify::{self, FlightIdentification, IdentificationOptions, Identifier};
+use super::{PipelineError, Recoverer, RecoveryOptions};
+use crate::flight::FlightRecord;
 use crate::modal::pairing::{self, Pairing, PooledMode, PredictedMode};
 use crate::modal::{self, Modes};
 use crate::model::{DampingScope, Model, Parameter, RecordHash};
@@ -345,38 +346,97 @@ impl Updater {
         })
     }
 
-    /// Identifies the record files with this model, as `beco identify` does (the
-    /// torque recovered with `recovery` finds the end of the forcing), and updates
-    /// against their pooled modes. Records that cannot be identified are left out and
-    /// listed; none identified is an error.
+    /// Reads the record files and updates against their modes
+    /// ([`Updater::update_from_records`]); records that cannot be read are left out
+    /// and listed with those that cannot be identified.
     pub fn update_from_files(
         &self,
         paths: &[PathBuf],
         recovery: RecoveryOptions,
     ) -> Result<FlightUpdate, PipelineError> {
-        let identifier = Identifier::new(&self.model, recovery, IdentificationOptions::default())?;
-        let mut flights = Vec::new();
+        use rayon::prelude::*;
+        let read: Vec<_> = paths.par_iter().map(|p| identify::read_named(p)).collect();
+        let mut records = Vec::new();
         let mut failed = Vec::new();
-        for (path, result) in paths.iter().zip(identifier.identify_files(paths)) {
+        for (path, result) in paths.iter().zip(read) {
             match result {
-                Ok(flight) => flights.push(flight),
+                Ok(record) => records.push((path.clone(), record)),
+                Err(e) => failed.push((path.clone(), identify::in_file(path, e).to_string())),
+            }
+        }
+        if records.is_empty() {
+            return Err(none_identified(paths.first(), &failed));
+        }
+        let mut update = self.update_from_records(&records, recovery)?;
+        failed.append(&mut update.failed);
+        update.failed = failed;
+        Ok(update)
+    }
+
+    /// Identifies `records` (each with the path errors name it by) with this model, as
+    /// `beco identify` does (the torque recovered with `recovery` finds the end of the
+    /// forcing), and updates against their pooled modes, in two passes: the records are
+    /// identified again in the windows the first update's model detects, and the model
+    /// updated from those (see [`Identifier::identify_settled_by`]; a record that the
+    /// second pass cannot identify keeps the first's). Records that cannot be
+    /// identified are left out and listed; none identified is an error.
+    pub fn update_from_records(
+        &self,
+        records: &[(PathBuf, FlightRecord)],
+        recovery: RecoveryOptions,
+    ) -> Result<FlightUpdate, PipelineError> {
+        use rayon::prelude::*;
+        let identifier = Identifier::new(
+            &self.model,
+            recovery.clone(),
+            IdentificationOptions::default(),
+        )?;
+        let first: Vec<_> = records
+            .par_iter()
+            .map(|(path, r)| {
+                identifier
+                    .identify(r)
+                    .map_err(|e| identify::in_file(path, e))
+            })
+            .collect();
+        let mut identified = Vec::new();
+        let mut failed = Vec::new();
+        for ((path, record), result) in records.iter().zip(first) {
+            match result {
+                Ok(flight) => identified.push((record, flight)),
                 Err(e) => failed.push((path.clone(), e.to_string())),
             }
         }
-        if flights.is_empty() {
-            return Err(PipelineError::Record {
-                record: paths
-                    .first()
-                    .map_or_else(|| "no records".into(), |p| p.display().to_string()),
-                problem: match failed.first() {
-                    Some((_, why)) => format!("no record could be identified: {why}"),
-                    None => "no records to identify".into(),
-                },
-            });
+        if identified.is_empty() {
+            return Err(none_identified(records.first().map(|(p, _)| p), &failed));
         }
+        let first =
+            self.update_from_flights(identified.iter().map(|(_, f)| f.clone()).collect())?;
+        let settling = Recoverer::new(&first.update.model, recovery)?;
+        let flights = identified
+            .into_par_iter()
+            .map(|(record, flight)| {
+                identifier
+                    .identify_settled_by(record, &settling)
+                    .unwrap_or(flight)
+            })
+            .collect();
         let mut update = self.update_from_flights(flights)?;
         update.failed = failed;
         Ok(update)
+    }
+}
+
+/// That no record (the first `first`) could be identified, and why the first failed.
+fn none_identified(first: Option<&PathBuf>, failed: &[(PathBuf, String)]) -> PipelineError {
+    PipelineError::Record {
+        record: first
+            .or(failed.first().map(|(p, _)| p))
+            .map_or_else(|| "no records".into(), |p| p.display().to_string()),
+        problem: match failed.first() {
+            Some((_, why)) => format!("no record could be identified: {why}"),
+            None => "no records to identify".into(),
+        },
     }
 }
 

@@ -6,7 +6,7 @@
 
 use crate::common::{self, SyntheticFlight};
 use beco::model::{LoadOptions, Model};
-use beco::pipeline::identify::{IdentificationOptions, Identifier};
+use beco::pipeline::identify::{IdentificationOptions, Identifier, ModelChecker};
 use beco::pipeline::update::{FlightUpdate, Updater, Vary};
 use beco::pipeline::{Recoverer, RecoveryOptions};
 use beco::signal::{relative_band_error, relative_dynamic_error};
@@ -32,22 +32,29 @@ fn four_flights_updated(
     dir: &Path,
     snr_db: f64,
 ) -> (Vec<SyntheticFlight>, FlightUpdate) {
-    let truth = common::perturbed_ranger();
+    four_flights_of_updated(&common::perturbed_ranger(), nominal, dir, snr_db)
+}
+
+/// Four flights (seeds 1–4) of `truth` at `snr_db`, and `nominal` updated from them as
+/// `beco update --records` does.
+fn four_flights_of_updated(
+    truth: &Model,
+    nominal: &Model,
+    dir: &Path,
+    snr_db: f64,
+) -> (Vec<SyntheticFlight>, FlightUpdate) {
     let flights: Vec<_> = (1..=4)
-        .map(|seed| common::synthetic_flight(&truth, dir, seed, snr_db))
+        .map(|seed| common::synthetic_flight(truth, dir, seed, snr_db))
         .collect();
-    let identifier = Identifier::new(
-        nominal,
-        RecoveryOptions::default(),
-        IdentificationOptions::default(),
-    )
-    .unwrap();
-    let identified = flights
+    let records: Vec<_> = flights
         .iter()
-        .map(|f| identifier.identify(&f.record).unwrap())
+        .map(|f| (f.path.clone(), f.record.clone()))
         .collect();
     let updater = Updater::new(nominal, &Vary::default(), UpdateOptions::default()).unwrap();
-    (flights, updater.update_from_flights(identified).unwrap())
+    let update = updater
+        .update_from_records(&records, RecoveryOptions::default())
+        .unwrap();
+    (flights, update)
 }
 
 /// The band of the dynamic part of the torque: from the lowest frequency the shock
@@ -421,4 +428,83 @@ fn flights_identified_with_another_model_are_refused_with_both_frequencies() {
     // The model it was identified with takes it.
     let own = Updater::new(&truth, &vary, UpdateOptions::default()).unwrap();
     assert!(own.update_from_flights(vec![identified]).is_ok());
+}
+
+/// Another vehicle than the one the module's other tests fly (written here from the
+/// shipped spec): adapter base spring 5-43 −12 %, second engine branch 41-47 +8 %,
+/// payload spring −8 %, ζ 0.025.
+fn vehicle_c() -> Model {
+    let mut text = std::fs::read_to_string(common::spec_path("ranger_final.toml")).unwrap();
+    for (from, to) in [
+        (
+            "{ between = [5, 43], k = 0.6690e9 }",
+            "{ between = [5, 43], k = 0.58872e9 }",
+        ),
+        (
+            "{ between = [41, 47], k = 0.9001e9 }",
+            "{ between = [41, 47], k = 0.972108e9 }",
+        ),
+        (
+            "{ between = [44, 45], k = 0.9520e8 }",
+            "{ between = [44, 45], k = 0.87584e8 }",
+        ),
+        ("default_zeta = 0.01", "default_zeta = 0.025"),
+    ] {
+        assert!(text.contains(from), "the shipped spec has no `{from}`");
+        text = text.replacen(from, to, 1);
+    }
+    Model::from_spec_str(&text, "vehicle_c.toml", LoadOptions::default()).unwrap()
+}
+
+/// The nominal model's recovered torque rings after the forcing, so the window it
+/// detects starts late (up to 90 ms on these flights) where the 110 Hz mode is
+/// strongest: identified with the nominal model alone, only two of the four 30 dB
+/// flights of this vehicle show that mode, both with their damping high (0.0335 and
+/// 0.0316, truth 0.025: a mode near the noise is seen where the noise raises it), the
+/// update took ζ7 = 0.0323 ± 0.0027 (+29 %), and the updated model then warned on the
+/// two other flights, which show 0.020 and 0.022 in its windows. The update's second
+/// pass identifies the flights again in the windows the first update's model detects.
+#[test]
+fn a_mode_near_the_noise_is_pooled_from_the_windows_of_the_updated_model() {
+    let dir = common::scratch("update-records", "vehicle-c");
+    let (nominal, truth) = (common::nominal_ranger(), vehicle_c());
+    let (flights, result) = four_flights_of_updated(&truth, &nominal, &dir, 30.0);
+    let true_modes = beco::modal::solve(&truth).unwrap();
+    for pooled in &result.pooled {
+        let Some(e) = pooled.elastic_index else {
+            continue;
+        };
+        let f_true = true_modes.frequency_hz[true_modes.rigid_count + e - 1];
+        let (f, zeta) = (pooled.frequency.value, pooled.damping.value);
+        eprintln!(
+            "mode {e}: {f:.3} Hz against {f_true:.3}, ζ {zeta:.4} ± {:.4}, {} flights",
+            pooled.damping.std,
+            pooled.records.len()
+        );
+        assert!((f / f_true - 1.0).abs() < 0.005, "mode {e}: {f} Hz");
+        assert!((zeta / 0.025 - 1.0).abs() < 0.2, "mode {e}: ζ {zeta}");
+    }
+    let seventh = result.pooled.iter().find(|p| p.elastic_index == Some(7));
+    assert_eq!(
+        seventh.map(|p| p.records.len()),
+        Some(4),
+        "{:#?}",
+        result.pooled
+    );
+    let options = RecoveryOptions::default();
+    let model = &result.update.model;
+    let recoverer = Recoverer::new(model, options.clone()).unwrap();
+    let checker =
+        ModelChecker::new(model, &options.input, IdentificationOptions::default()).unwrap();
+    for (k, f) in flights.iter().enumerate() {
+        let recovery = recoverer.recover(&f.record).unwrap();
+        let check = checker.check_summary(&f.record, &recovery).unwrap();
+        assert!(
+            check.warnings.is_empty(),
+            "flight {}: {:?}",
+            k + 1,
+            check.warnings
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
 }
