@@ -239,8 +239,18 @@ impl Identifier {
 
     /// Recovers the torque of `record`, then identifies and checks it.
     pub fn identify(&self, record: &FlightRecord) -> Result<FlightIdentification, PipelineError> {
+        Ok(self.recover_and_identify(record)?.1)
+    }
+
+    /// As [`Identifier::identify`], with the torque recovered on the way (for
+    /// [`Identifier::identify_settled_by`]).
+    pub fn recover_and_identify(
+        &self,
+        record: &FlightRecord,
+    ) -> Result<(Recovery, FlightIdentification), PipelineError> {
         let recovery = self.recoverer.recover(record)?;
-        self.checker.check(record, &recovery)
+        let flight = self.checker.check(record, &recovery)?;
+        Ok((recovery, flight))
     }
 
     /// As [`Identifier::identify`], but a detected window starts when the torque that
@@ -249,15 +259,17 @@ impl Identifier {
     /// window its own torque gives starts late, up to 90 ms on the Ranger's flights,
     /// where the higher modes are strongest: a mode near the noise is then seen only in
     /// the flights whose noise happens to raise it, with their damping too high.
+    /// `recovery` is the torque this identifier recovered from `record`
+    /// ([`Identifier::recover_and_identify`]).
     pub fn identify_settled_by(
         &self,
         record: &FlightRecord,
+        recovery: &Recovery,
         settling: &Recoverer,
     ) -> Result<FlightIdentification, PipelineError> {
-        let recovery = self.recoverer.recover(record)?;
         let settled_s = settle_time(&settling.recover(record)?);
         self.checker
-            .check_settled(record, &recovery, Some(settled_s))
+            .check_settled(record, recovery, Some(settled_s))
     }
 
     /// Reads and identifies each record file, in parallel, in the order given; a

@@ -395,7 +395,7 @@ impl Updater {
             .par_iter()
             .map(|(path, r)| {
                 identifier
-                    .identify(r)
+                    .recover_and_identify(r)
                     .map_err(|e| identify::in_file(path, e))
             })
             .collect();
@@ -403,7 +403,7 @@ impl Updater {
         let mut failed = Vec::new();
         for ((path, record), result) in records.iter().zip(first) {
             match result {
-                Ok(flight) => identified.push((record, flight)),
+                Ok((recovery, flight)) => identified.push((record, recovery, flight)),
                 Err(e) => failed.push((path.clone(), e.to_string())),
             }
         }
@@ -411,13 +411,13 @@ impl Updater {
             return Err(none_identified(records.first().map(|(p, _)| p), &failed));
         }
         let first =
-            self.update_from_flights(identified.iter().map(|(_, f)| f.clone()).collect())?;
+            self.update_from_flights(identified.iter().map(|(_, _, f)| f.clone()).collect())?;
         let settling = Recoverer::new(&first.update.model, recovery)?;
         let flights = identified
             .into_par_iter()
-            .map(|(record, flight)| {
+            .map(|(record, recovery, flight)| {
                 identifier
-                    .identify_settled_by(record, &settling)
+                    .identify_settled_by(record, &recovery, &settling)
                     .unwrap_or(flight)
             })
             .collect();
