@@ -571,7 +571,13 @@ def update(
     them; their modes are identified with the spec as ``beco identify`` does with its
     defaults). Identified modes are pooled over the records, the spread between records
     taken as the measurement's σ; an :class:`Identification` made with another model is
-    refused (:class:`PipelineError`).
+    refused (:class:`PipelineError`). With ``records`` the update runs in two passes, as
+    the command does: the records are identified again in the windows the first
+    update's model detects, and the model updated from those. With ``modes`` from
+    :func:`identify` it is one pass, against the identifications as given (in the
+    windows the spec's own model detects), so the two do not give the same parameters:
+    on four 30 dB flights of the perturbed Ranger they agree within twice the posterior
+    σ (``python/tests/test_identify.py``), not exactly.
     ``vary``: springs ``'44-45,43-44'`` (or a list of ``'A-B'`` or ``(A, B)``);
     ``vary_inertia``: joints ``'45,46'`` (or a list); without either, what the spec's
     ``[uncertainty]`` lists. ``damping``: ``'uniform'``, ``'per-mode'`` or ``'none'``

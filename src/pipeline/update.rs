@@ -378,8 +378,9 @@ impl Updater {
     /// forcing), and updates against their pooled modes, in two passes: the records are
     /// identified again in the windows the first update's model detects, and the model
     /// updated from those (see [`Identifier::identify_settled_by`]; a record that the
-    /// second pass cannot identify keeps the first's). Records that cannot be
-    /// identified are left out and listed; none identified is an error.
+    /// second pass cannot identify keeps the first's, and the update's warnings say
+    /// which and why). Records that cannot be identified are left out and listed; none
+    /// identified is an error.
     pub fn update_from_records(
         &self,
         records: &[(PathBuf, FlightRecord)],
@@ -413,17 +414,38 @@ impl Updater {
         let first =
             self.update_from_flights(identified.iter().map(|(_, _, f)| f.clone()).collect())?;
         let settling = Recoverer::new(&first.update.model, recovery)?;
-        let flights = identified
+        let (flights, kept): (Vec<_>, Vec<_>) = identified
             .into_par_iter()
             .map(|(record, recovery, flight)| {
-                identifier
-                    .identify_settled_by(record, &recovery, &settling)
-                    .unwrap_or(flight)
+                second_pass_or_first(
+                    flight,
+                    identifier.identify_settled_by(record, &recovery, &settling),
+                )
             })
-            .collect();
+            .unzip();
         let mut update = self.update_from_flights(flights)?;
+        update.update.warnings.extend(kept.into_iter().flatten());
         update.failed = failed;
         Ok(update)
+    }
+}
+
+/// A record's identification in the second pass of [`Updater::update_from_records`],
+/// or, where that failed, its first pass's, with a warning that says so: which record,
+/// why, and the window the first pass's identification is from.
+fn second_pass_or_first(
+    first: FlightIdentification,
+    second: Result<FlightIdentification, PipelineError>,
+) -> (FlightIdentification, Option<String>) {
+    match second {
+        Ok(flight) => (flight, None),
+        Err(e) => {
+            let warning = format!(
+                "{}: not identified again in the window of the first update's model ({e}); its modes are those identified in the spec's model's window, {:.3}–{:.3} s",
+                first.record, first.window_s.0, first.window_s.1
+            );
+            (first, Some(warning))
+        }
     }
 }
 
@@ -815,4 +837,74 @@ pub fn to_json(u: &Update) -> serde_json::Value {
         "mode_map": u.mode_map,
         "warnings": u.warnings,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::modal::pairing::Pairing;
+    use crate::pipeline::identify::{TorqueAfterForcing, WindowSource};
+    use crate::units::System;
+
+    /// An identification of `record` in `window_s` that found no mode.
+    fn identified(record: &str, window_s: (f64, f64)) -> FlightIdentification {
+        FlightIdentification {
+            record: record.into(),
+            outputs: vec!["theta43_ddot".into()],
+            window_s,
+            window: WindowSource::Given,
+            identification: Identification {
+                modes: Vec::new(),
+                rejected: Vec::new(),
+                diagram: Vec::new(),
+                orders: Vec::new(),
+                band_hz: (0.0, 200.0),
+                samples: 0,
+                dt_s: 2.5e-4,
+                decimation: 1,
+                hankel_rows: 0,
+                residual_rms: Vec::new(),
+                singular_values: Vec::new(),
+            },
+            predicted: Vec::new(),
+            pairing: Pairing {
+                pairs: Vec::new(),
+                unpaired_identified: Vec::new(),
+                unpaired_model: Vec::new(),
+            },
+            disagreements: Vec::new(),
+            torque_after_forcing: TorqueAfterForcing {
+                units: System::InchPound,
+                rms: 0.0,
+                std: 1.0,
+                ratio: 0.0,
+                lines_hz: Vec::new(),
+            },
+            warnings: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn a_record_the_second_pass_cannot_identify_keeps_the_first_and_says_so() {
+        let first = identified("flight 2", (0.69, 1.5));
+        let second = identified("flight 2", (0.6, 1.5));
+        assert_eq!(
+            second_pass_or_first(first.clone(), Ok(second.clone())),
+            (second, None)
+        );
+        let error = PipelineError::Record {
+            record: "flight 2".into(),
+            problem: "the free-response window 1.4950–1.5000 s holds 20 samples; too few to identify modes".into(),
+        };
+        let (kept, warning) = second_pass_or_first(first.clone(), Err(error));
+        assert_eq!(kept, first);
+        let warning = warning.unwrap();
+        for part in [
+            "flight 2: not identified again",
+            "holds 20 samples; too few",
+            "0.690–1.500 s",
+        ] {
+            assert!(warning.contains(part), "{warning}");
+        }
+    }
 }
