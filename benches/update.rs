@@ -16,7 +16,7 @@ mod cpu_clock;
 
 use beco::flight::{read_record, ReadOptions};
 use beco::modal;
-use beco::model::{LoadOptions, Model};
+use beco::model::{JointId, LoadOptions, Model};
 use beco::pipeline::monte_carlo::{self, MonteCarloOptions};
 use beco::pipeline::{Recoverer, RecoveryOptions};
 use beco::synth::{synthesize, write_csv, SynthOptions};
@@ -34,7 +34,10 @@ fn ranger() -> Model {
 }
 
 fn spring(model: &Model, a: u32, b: u32) -> usize {
-    let (a, b) = (model.joint_index(a).unwrap(), model.joint_index(b).unwrap());
+    let (a, b) = (
+        model.joint_index(JointId::new(a)).unwrap(),
+        model.joint_index(JointId::new(b)).unwrap(),
+    );
     model
         .springs()
         .iter()

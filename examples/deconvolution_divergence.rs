@@ -8,7 +8,7 @@
 
 use beco::flight::{convert, read_record, ReadOptions};
 use beco::modal;
-use beco::model::{LoadOptions, Model};
+use beco::model::{JointId, LoadOptions, Model};
 use beco::pipeline::{Recoverer, RecoveryOptions};
 use beco::response::{Frf, Output};
 use beco::signal::deconvolve::{time_domain_inverse, DeconvolutionPlan};
@@ -43,7 +43,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     // Time domain: the same record (bias removed), the model's discrete impulse
     // response from the gimbal block to θ̈43 on the same grid.
-    let theta = convert::joint_acceleration(&record, &model, 43)?;
+    let theta = convert::joint_acceleration(&record, &model, JointId::new(43))?;
     let measured: Vec<f64> = theta
         .accel_rad_s2
         .iter()

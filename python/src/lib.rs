@@ -8,7 +8,7 @@
 //! option names and docs live in `beco/__init__.py`.
 
 use beco::flight::{self, Channel, FlightMetadata, FlightRecord, ReadOptions};
-use beco::model::{Damping, LoadOptions, SensorKind};
+use beco::model::{Damping, JointId, LoadOptions, SensorKind};
 use beco::pipeline::recover::{EndTreatment, Outputs, Preprocessing};
 use beco::pipeline::{PipelineError, Recoverer, RecoveryOptions};
 use beco::response::{Frf, Output, SpringRef, TransientPlan, Truncation};
@@ -352,7 +352,7 @@ impl Model {
             .model
             .joints()
             .iter()
-            .map(|j| i64::from(j.id))
+            .map(|j| i64::from(j.id.number()))
             .collect();
         ids.into_pyarray(py)
     }
@@ -360,7 +360,11 @@ impl Model {
     /// Named points: name → joint id.
     #[getter]
     fn points(&self) -> BTreeMap<String, u32> {
-        self.model.points().clone()
+        self.model
+            .points()
+            .iter()
+            .map(|(name, id)| (name.clone(), id.number()))
+            .collect()
     }
 
     /// Sensors: name, kind, topic, polarity; accelerometers joint, radius, ratio; strain
@@ -381,12 +385,12 @@ impl Model {
                         radius,
                         ratio,
                     } => {
-                        d.set_item("joint", joint)?;
+                        d.set_item("joint", joint.number())?;
                         d.set_item("radius", radius)?;
                         d.set_item("ratio", ratio)?;
                     }
                     SensorKind::Strain { spring, gain, unit } => {
-                        d.set_item("spring", spring.to_vec())?;
+                        d.set_item("spring", spring.map(JointId::number).to_vec())?;
                         d.set_item("gain", gain)?;
                         d.set_item("unit", unit.label())?;
                     }
@@ -781,8 +785,8 @@ fn deconvolve<'py>(
     d.set_item("measured", primary.measured.clone().into_pyarray(py))?;
     d.set_item("predicted", primary.predicted.clone().into_pyarray(py))?;
     d.set_item("bias", primary.bias)?;
-    d.set_item("input_joint", recovery.input_joint)?;
-    d.set_item("output_joint", primary.joint)?;
+    d.set_item("input_joint", recovery.input_joint.number())?;
+    d.set_item("output_joint", primary.joint.map(JointId::number))?;
     d.set_item("outputs", recovery.output_names())?;
     d.set_item(
         "output_units",

@@ -4,6 +4,7 @@
 
 use super::{Format, UsageError};
 use anyhow::Result;
+use beco::model::JointId;
 use beco::synthesis::Component;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -20,10 +21,10 @@ pub struct Args {
     out: Option<PathBuf>,
     /// Joint id of the attachment, for --out.
     #[arg(long)]
-    attach: Option<u32>,
+    attach: Option<JointId>,
     /// Joint ids of the new branch joints, comma separated, for --out.
     #[arg(long, value_delimiter = ',')]
-    branch_ids: Vec<u32>,
+    branch_ids: Vec<JointId>,
     /// Identical components at the attachment (their branches are combined).
     #[arg(long, default_value_t = 1)]
     count: usize,

@@ -3,7 +3,7 @@
 use super::{load_model, resolve_points, Format, UsageError};
 use anyhow::{Context, Result};
 use beco::modal::{self, Comparison, Modes};
-use beco::model::Model;
+use beco::model::{JointId, Model};
 use serde_json::json;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -63,7 +63,7 @@ enum Method {
 
 /// The Craig-Bampton solution beside the direct one.
 struct Synthesis {
-    split_id: u32,
+    split_id: JointId,
     keep: usize,
     kept: Vec<usize>,
     direct: Modes,

@@ -173,7 +173,7 @@ fn write_uff(
             let axis = Axis::new(DATA_ACCELERATION, &s.name, beco::schema::ACCELERATION_LABEL);
             functions.push(
                 Function::time_response(&name, axis, start_s, dt_s, s.accel_rad_s2.clone())
-                    .at(i64::from(s.joint), DIRECTION_ROLL),
+                    .at(i64::from(s.joint.number()), DIRECTION_ROLL),
             );
         }
     }

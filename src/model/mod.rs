@@ -28,8 +28,47 @@ mod posterior;
 mod reference;
 mod uncertainty;
 
-/// Joint identifier as written in the spec (the memorandum's joint numbers).
-pub type JointId = u32;
+/// A joint's identifier as written in the spec (the memorandum's joint numbers), never
+/// a row index: the row of a joint in the model's matrices is a `usize` that only
+/// [`Model::joint_index`] gives, so the two cannot be mixed. It reads and writes as the
+/// bare number (`Display`, `FromStr`, serde and `Debug` alike: `[43, 44]` in a message).
+#[derive(
+    Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Deserialize, serde::Serialize,
+)]
+#[serde(transparent)]
+pub struct JointId(u32);
+
+impl JointId {
+    /// The joint numbered `number` in the spec.
+    pub const fn new(number: u32) -> Self {
+        JointId(number)
+    }
+
+    /// The number the spec writes for this joint.
+    pub const fn number(self) -> u32 {
+        self.0
+    }
+}
+
+impl fmt::Display for JointId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl fmt::Debug for JointId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl std::str::FromStr for JointId {
+    type Err = std::num::ParseIntError;
+
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        text.parse().map(JointId)
+    }
+}
 
 /// A lumped inertia on the roll axis.
 #[derive(Debug, Clone, PartialEq)]
@@ -1377,7 +1416,7 @@ mod tests {
         let model = chain(CHAIN);
         // The spec's unit (lb·in², weight) from the consistent one, and back.
         let by_mass = model.with_mass_inertia(1, 4e6 / 386.0).unwrap();
-        let by_spec = model.with_inertia(2, 4e6).unwrap();
+        let by_spec = model.with_inertia(JointId::new(2), 4e6).unwrap();
         let parsed = chain(&CHAIN.replace("inertia = 1e6", "inertia = 4e6"));
         for changed in [&by_mass, &by_spec] {
             let (j, p) = (&changed.joints()[1], &parsed.joints()[1]);
@@ -1395,7 +1434,10 @@ mod tests {
         }
         assert!(model.set_stiffness(7, 1.0).is_err(), "no spring 7");
         assert!(model.set_mass_inertia(0, -1.0).is_err());
-        assert!(model.set_inertia(9, 1.0).is_err(), "no joint 9");
+        assert!(
+            model.set_inertia(JointId::new(9), 1.0).is_err(),
+            "no joint 9"
+        );
         // Joints 1 and 3 massless with 2: the model would have no inertia at all.
         let mut part = chain(&CHAIN.replace("inertia = 2e6", "inertia = 0"));
         let error = part.set_mass_inertia(1, 0.0).unwrap_err().to_string();

@@ -2,6 +2,7 @@
 //! [`super::Model::from_spec_str`] turns it into a [`super::Model`] or an error with a
 //! place in the file.
 
+use super::JointId;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use toml::Spanned;
@@ -25,7 +26,7 @@ pub(super) struct SpecFile {
     #[serde(default)]
     pub damping: Option<DampingSpec>,
     #[serde(default)]
-    pub points: BTreeMap<String, Spanned<u32>>,
+    pub points: BTreeMap<String, Spanned<JointId>>,
     #[serde(default)]
     pub sensors: Vec<Spanned<SensorSpec>>,
     #[serde(default)]
@@ -41,7 +42,7 @@ pub(super) struct SpecFile {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct JointSpec {
-    pub id: Spanned<u32>,
+    pub id: Spanned<JointId>,
     pub station: Spanned<f64>,
     pub inertia: Spanned<f64>,
     #[serde(default)]
@@ -51,7 +52,7 @@ pub(super) struct JointSpec {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct SpringSpec {
-    pub between: Spanned<[u32; 2]>,
+    pub between: Spanned<[JointId; 2]>,
     pub k: Spanned<f64>,
     #[serde(default)]
     pub label: Option<String>,
@@ -98,14 +99,14 @@ pub(super) struct SensorSpec {
     pub topic: Option<String>,
     /// Accelerometers: the joint, the radius and the ratio.
     #[serde(default)]
-    pub joint: Option<Spanned<u32>>,
+    pub joint: Option<Spanned<JointId>>,
     #[serde(default)]
     pub radius: Option<Spanned<f64>>,
     #[serde(default)]
     pub ratio: Option<Spanned<f64>>,
     /// Strain gauges: the spring, the gain and the unit of the readings.
     #[serde(default)]
-    pub spring: Option<Spanned<[u32; 2]>>,
+    pub spring: Option<Spanned<[JointId; 2]>>,
     #[serde(default)]
     pub gain: Option<Spanned<f64>>,
     #[serde(default)]
@@ -124,7 +125,7 @@ pub(super) struct ReferenceSpec {
     pub source: String,
     #[serde(default)]
     pub description: Option<String>,
-    pub joints: Spanned<Vec<u32>>,
+    pub joints: Spanned<Vec<JointId>>,
     pub frequency_tolerance_pct: f64,
     pub shape_tolerance_pct: f64,
     #[serde(default)]
@@ -171,7 +172,7 @@ pub(super) struct UncertaintySpec {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct SpringUncertaintySpec {
-    pub between: Spanned<[u32; 2]>,
+    pub between: Spanned<[JointId; 2]>,
     pub sigma_pct: Spanned<f64>,
     #[serde(default)]
     pub note: Option<String>,
@@ -180,7 +181,7 @@ pub(super) struct SpringUncertaintySpec {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct InertiaUncertaintySpec {
-    pub joint: Spanned<u32>,
+    pub joint: Spanned<JointId>,
     pub sigma_pct: Spanned<f64>,
     #[serde(default)]
     pub note: Option<String>,
@@ -233,9 +234,9 @@ pub(super) struct PosteriorParameterSpec {
     #[serde(default, rename = "name")]
     pub _name: Option<String>,
     #[serde(default)]
-    pub spring: Option<Spanned<[u32; 2]>>,
+    pub spring: Option<Spanned<[JointId; 2]>>,
     #[serde(default)]
-    pub inertia: Option<Spanned<u32>>,
+    pub inertia: Option<Spanned<JointId>>,
     #[serde(default)]
     pub damping: Option<Spanned<String>>,
     #[serde(default)]

@@ -110,7 +110,7 @@ fn column(csv_name: String, topic: String, unit: &'static str, values: &[f64]) -
 
 /// The time histories of one flight, in the order they are written: the recovery's,
 /// then the target's, then the truth where known.
-pub fn flight_columns(flight: &FlightAnalysis, target_field_joint: u32) -> Vec<Column> {
+pub fn flight_columns(flight: &FlightAnalysis, target_field_joint: JointId) -> Vec<Column> {
     let input = flight.recovery.input_joint;
     let mut columns = recovery_columns(&flight.recovery);
     let field = schema::joint_acceleration(target_field_joint);
@@ -192,7 +192,7 @@ pub fn write_columns_mcap(
 pub fn plot_flight(
     figure: FigureFile<'_>,
     flight: &FlightAnalysis,
-    field_joint: u32,
+    field_joint: JointId,
 ) -> Result<(), PlotError> {
     let recovery = &flight.recovery;
     let times: Vec<f64> = (0..recovery.times_ns.len())
@@ -291,7 +291,7 @@ pub fn write_run(
     flights: &[FlightAnalysis],
     qualification: &Qualification,
     inputs: &RunInputs,
-    target_field_joint: u32,
+    target_field_joint: JointId,
 ) -> Result<Vec<PathBuf>, PipelineError> {
     let flights_dir = dir.join("flights");
     crate::io::create_dir_all(&flights_dir)?;
@@ -324,7 +324,7 @@ pub fn write_run(
             unit: super::stages::LevelUnit::rad_s2(),
             plots: inputs.plots,
             binary_uff: false,
-            node: i64::from(target_field_joint),
+            node: i64::from(target_field_joint.number()),
             name: "qualification test transient",
         },
     )?);
@@ -351,7 +351,7 @@ pub fn write_run(
 fn write_flight(
     dir: &Path,
     flight: &FlightAnalysis,
-    field_joint: u32,
+    field_joint: JointId,
     plots: PlotFormat,
 ) -> Result<Vec<PathBuf>, PipelineError> {
     let (csv, mcap) = (
@@ -420,7 +420,7 @@ fn write_spec(
     flights: &[FlightAnalysis],
     qualification: &Qualification,
     plots: PlotFormat,
-    field_joint: u32,
+    field_joint: JointId,
 ) -> Result<Vec<PathBuf>, PipelineError> {
     let spec = &qualification.specification;
     let transient = &qualification.transient;
@@ -514,7 +514,7 @@ fn write_stage_tables(
     flights: &[FlightAnalysis],
     qualification: &Qualification,
     columns: &[(String, Vec<f64>)],
-    field_joint: u32,
+    field_joint: JointId,
 ) -> Result<Vec<PathBuf>, PipelineError> {
     use super::stages::{self, LevelUnit, SpectrumTable};
     let spec = &qualification.specification;
@@ -544,7 +544,7 @@ fn write_stage_tables(
         .iter()
         .map(|(n, v)| (n.clone(), v.as_slice()))
         .collect();
-    let node = i64::from(field_joint);
+    let node = i64::from(field_joint.number());
     let q = qualification.transient.q;
     let functions = stages::spectrum_functions(&qualification.frequency_hz, &named, &unit, node, q);
     crate::flight::uff::write_uff(&uff, &functions, crate::flight::uff::Encoding::Ascii)?;
@@ -657,7 +657,7 @@ fn report_markdown(
     flights: &[FlightAnalysis],
     qualification: &Qualification,
     inputs: &RunInputs,
-    field_joint: u32,
+    field_joint: JointId,
 ) -> String {
     let mut md = String::new();
     let transient = &qualification.transient;

@@ -4,7 +4,7 @@
 
 use super::derive::{self, Derivation};
 use super::{ModalComponent, SynthesisError};
-use crate::model::{line_column, problem_from_toml, ModelError, Problem};
+use crate::model::{line_column, problem_from_toml, JointId, ModelError, Problem};
 use crate::units::InertiaUnit;
 use faer::Mat;
 use serde::Deserialize;
@@ -368,8 +368,8 @@ impl Component {
     /// to add to the attachment joint (weight units are written as such).
     pub fn branch_fragment(
         &self,
-        attach: u32,
-        branch_ids: &[u32],
+        attach: JointId,
+        branch_ids: &[JointId],
         count: usize,
     ) -> Result<String, SynthesisError> {
         let modal = self.modal.scaled(count as f64);

@@ -185,7 +185,7 @@ pub fn updated_spec(
             Parameter::Inertia(j) => {
                 let id = original.joints()[j].id;
                 set_in_entries(&mut doc, "joints", "inertia", number(p.after), |entry| {
-                    integer(entry, "id") == Some(i64::from(id))
+                    integer(entry, "id") == Some(i64::from(id.number()))
                 })
                 .ok_or_else(|| {
                     layout(format!("joint {id} is not among the spec's own [[joints]]"))
@@ -281,7 +281,8 @@ fn between(entry: &dyn TableLike) -> Option<(JointId, JointId)> {
     let id = |i: usize| {
         pair.get(i)
             .and_then(Value::as_integer)
-            .and_then(|v| JointId::try_from(v).ok())
+            .and_then(|v| u32::try_from(v).ok())
+            .map(JointId::new)
     };
     Some((id(0)?, id(1)?))
 }
@@ -448,12 +449,15 @@ fn update_table(original: &Model, update: &Update, provenance: &Provenance) -> T
             Parameter::Stiffness(s) => {
                 let spring = &original.springs()[s];
                 let mut pair = Array::new();
-                pair.push(i64::from(original.joints()[spring.a].id));
-                pair.push(i64::from(original.joints()[spring.b].id));
+                pair.push(i64::from(original.joints()[spring.a].id.number()));
+                pair.push(i64::from(original.joints()[spring.b].id.number()));
                 t.insert("spring", Value::Array(pair));
             }
             Parameter::Inertia(j) => {
-                t.insert("inertia", Value::from(i64::from(original.joints()[j].id)));
+                t.insert(
+                    "inertia",
+                    Value::from(i64::from(original.joints()[j].id.number())),
+                );
             }
             Parameter::DampingUniform => {
                 t.insert("damping", Value::from("uniform"));

@@ -5,7 +5,7 @@
 use crate::common;
 
 use beco::modal;
-use beco::model::{LoadOptions, Model};
+use beco::model::{JointId, LoadOptions, Model};
 use beco::signal::deconvolve::{time_domain_inverse, DeconvolutionPlan, Lambda};
 use beco::signal::{fast_len, RealFft};
 use faer::c64;
@@ -26,8 +26,8 @@ fn ranger_transfer() -> impl Fn(f64) -> c64 {
     .unwrap();
     let modes = modal::solve(&model).unwrap();
     let (i41, i43) = (
-        model.joint_index(41).unwrap(),
-        model.joint_index(43).unwrap(),
+        model.joint_index(JointId::new(41)).unwrap(),
+        model.joint_index(JointId::new(43)).unwrap(),
     );
     let terms: Vec<(f64, f64, f64)> = (0..modes.len())
         .map(|r| {
@@ -278,8 +278,8 @@ fn ranger_transfer_to(joint: u32) -> impl Fn(f64) -> c64 {
     .unwrap();
     let modes = modal::solve(&model).unwrap();
     let (i41, ij) = (
-        model.joint_index(41).unwrap(),
-        model.joint_index(joint).unwrap(),
+        model.joint_index(JointId::new(41)).unwrap(),
+        model.joint_index(JointId::new(joint)).unwrap(),
     );
     let terms: Vec<(f64, f64)> = (0..modes.len())
         .map(|r| {

@@ -7,7 +7,7 @@ use beco::flight::{
     self, convert, csv, mcap_read, FlightMetadata, FlightRecord, McapWriter, ProblemKind,
     ReadOptions, SampleTimes,
 };
-use beco::model::{LoadOptions, Model};
+use beco::model::{JointId, LoadOptions, Model};
 use beco::FlightError;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -334,7 +334,11 @@ fn ranger_conversion_is_the_memorandum_formula() {
     let s = &series[0];
     assert_eq!(
         (s.joint, s.column_name().as_str(), s.topic().as_str()),
-        (43, "theta43_ddot_rad_s2", "/derived/theta43_ddot")
+        (
+            JointId::new(43),
+            "theta43_ddot_rad_s2",
+            "/derived/theta43_ddot"
+        )
     );
     let g_over_d = 386.0 / 60.5;
     let formula = |a12: f64, a11: f64| g_over_d * (a12 + 3.5 / 4.4 * a11);
@@ -384,7 +388,7 @@ fn read_csv_text(text: &str) -> FlightRecord {
 fn spec_without_sensors_says_so() {
     let model = ranger();
     let record = read_csv_text("time_s,ch12\n0,1\n0.001,2\n");
-    let error = convert::joint_acceleration(&record, &model, 41)
+    let error = convert::joint_acceleration(&record, &model, JointId::new(41))
         .unwrap_err()
         .to_string();
     assert!(

@@ -2,7 +2,7 @@
 //! the updated spec, and the Monte Carlo over model uncertainty.
 
 use crate::common;
-use beco::model::{DampingScope, LoadOptions, Model, ModelError};
+use beco::model::{DampingScope, JointId, LoadOptions, Model, ModelError};
 
 const BASE: &str = r#"name = "four joints"
 joints = [
@@ -120,8 +120,8 @@ fn shipped_specs_carry_the_memorandum_uncertainty() {
     let u = ranger.uncertainty();
     let spring = |a: u32, b: u32| {
         let (a, b) = (
-            ranger.joint_index(a).unwrap(),
-            ranger.joint_index(b).unwrap(),
+            ranger.joint_index(JointId::new(a)).unwrap(),
+            ranger.joint_index(JointId::new(b)).unwrap(),
         );
         ranger
             .springs()
@@ -144,7 +144,7 @@ fn shipped_specs_carry_the_memorandum_uncertainty() {
 mod updating {
     use crate::common;
     use beco::modal;
-    use beco::model::{LoadOptions, Model};
+    use beco::model::{JointId, LoadOptions, Model};
     use beco::update::{self, ModalTarget, Parameter, Prior, UpdateOptions};
     use rand::SeedableRng;
     use rand_distr::{Distribution, Normal};
@@ -158,7 +158,10 @@ mod updating {
     }
 
     fn spring(model: &Model, a: u32, b: u32) -> usize {
-        let (a, b) = (model.joint_index(a).unwrap(), model.joint_index(b).unwrap());
+        let (a, b) = (
+            model.joint_index(JointId::new(a)).unwrap(),
+            model.joint_index(JointId::new(b)).unwrap(),
+        );
         model
             .springs()
             .iter()
@@ -633,7 +636,7 @@ mod updated_spec {
     use super::updating::true_vehicle;
     use crate::common;
     use beco::modal;
-    use beco::model::{LoadOptions, Model};
+    use beco::model::{JointId, LoadOptions, Model};
     use beco::update::Distribution;
     use std::path::PathBuf;
     use std::process::Command;
@@ -720,7 +723,10 @@ mod updated_spec {
             Some("specs/ranger_final.toml")
         );
         let spring = |m: &Model, a: u32, b: u32| {
-            let (a, b) = (m.joint_index(a).unwrap(), m.joint_index(b).unwrap());
+            let (a, b) = (
+                m.joint_index(JointId::new(a)).unwrap(),
+                m.joint_index(JointId::new(b)).unwrap(),
+            );
             m.springs().iter().find(|s| (s.a, s.b) == (a, b)).unwrap().k
         };
         assert!((spring(&updated, 44, 45) / 0.9520e8 / 0.85 - 1.0).abs() < 0.03);

@@ -5,7 +5,7 @@
 use crate::common;
 
 use beco::modal::{self, compare, Modes};
-use beco::model::{LoadOptions, Model};
+use beco::model::{JointId, LoadOptions, Model};
 
 fn load(name: &str) -> Model {
     Model::load(common::spec_path(name), LoadOptions::default()).expect("shipped spec loads")
@@ -35,7 +35,7 @@ fn ranger_final_reproduces_table_4_modes_1_to_6() {
         }
     }
     // DESIGN.md: the second mode (first elastic is 12.57 Hz) has |φ43| ≈ 0.01414.
-    let j43 = model.joint_index(43).unwrap();
+    let j43 = model.joint_index(JointId::new(43)).unwrap();
     let phi43 = modes.component(modes.rigid_count + 1, j43).abs();
     assert!((phi43 - 0.01414).abs() < 0.0001, "|φ43| = {phi43}");
 }
@@ -104,7 +104,7 @@ fn the_57_98_hz_mode_is_the_ninth_spacecraft_branch_alone() {
     let model = load("surveyor_final.toml");
     let modes = modal::solve(&model).unwrap();
     // Branch 16-25 on a fixed base: ω² = k/J, with J = I25/g.
-    let j25 = model.joint_index(25).unwrap();
+    let j25 = model.joint_index(JointId::new(25)).unwrap();
     let branch = model
         .springs()
         .iter()
@@ -154,10 +154,10 @@ fn assert_same_modes(a: &Modes, b: &Modes, count: usize, relative: f64) {
 #[test]
 fn massless_joint_43_is_condensed_exactly() {
     let model = load("ranger_final.toml");
-    let massless = model.with_inertia(43, 0.0).unwrap();
+    let massless = model.with_inertia(JointId::new(43), 0.0).unwrap();
     // 0.1 lb·in²: small enough that its own effect is below 1e-6, large enough that the
     // mass-scaled problem keeps the low modes to better than 1e-7.
-    let tiny = model.with_inertia(43, 0.1).unwrap();
+    let tiny = model.with_inertia(JointId::new(43), 0.1).unwrap();
     let condensed = modal::solve(&massless).unwrap();
     let with_tiny = modal::solve(&tiny).unwrap();
     let memorandum = modal::solve(&model).unwrap();
@@ -177,9 +177,9 @@ fn massless_joint_43_is_condensed_exactly() {
     assert_same_modes(&condensed, &memorandum, 12, 2e-4);
     // The massless joint's rotation is the static interpolation between its neighbours.
     let (j5, j43, j44) = (
-        model.joint_index(5).unwrap(),
-        model.joint_index(43).unwrap(),
-        model.joint_index(44).unwrap(),
+        model.joint_index(JointId::new(5)).unwrap(),
+        model.joint_index(JointId::new(43)).unwrap(),
+        model.joint_index(JointId::new(44)).unwrap(),
     );
     let (k1, k2) = (0.6690e9, 0.1970e9);
     for r in 0..condensed.len() {
@@ -230,7 +230,7 @@ fn si_spec_gives_the_same_frequencies() {
     }
     // Unit generalized mass in kg·m²: φ_SI = φ_IP · sqrt(lb·in·s² per kg·m²).
     let factor = beco::units::IN_LB_PER_N_M.sqrt();
-    let j43 = si.joint_index(43).unwrap();
+    let j43 = si.joint_index(JointId::new(43)).unwrap();
     let (a, b) = (
         metric.component(2, j43),
         inch_pound.component(2, j43) * factor,
@@ -240,7 +240,9 @@ fn si_spec_gives_the_same_frequencies() {
 
 #[test]
 fn a_vanishing_inertia_is_refused_with_advice() {
-    let model = load("ranger_final.toml").with_inertia(43, 1e-6).unwrap();
+    let model = load("ranger_final.toml")
+        .with_inertia(JointId::new(43), 1e-6)
+        .unwrap();
     let error = modal::solve(&model).unwrap_err().to_string();
     assert!(error.contains("give it zero inertia"), "{error}");
 }

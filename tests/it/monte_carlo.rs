@@ -8,7 +8,7 @@
 use crate::common;
 use beco::flight::{read_record, FlightRecord, ReadOptions};
 use beco::modal;
-use beco::model::{LoadOptions, Model};
+use beco::model::{JointId, LoadOptions, Model};
 use beco::pipeline::monte_carlo::{self, ChainDistributions, MonteCarloOptions, TorqueSpread};
 use beco::pipeline::qualify::{DerivationOptions, FlightChain};
 use beco::pipeline::{Recoverer, RecoveryOptions};
@@ -33,8 +33,8 @@ fn true_vehicle(nominal: &Model) -> Model {
     let mut truth = nominal.clone();
     for (a, b, factor) in [(44, 45, 0.85), (43, 44, 1.08), (41, 46, 0.90)] {
         let (a, b) = (
-            nominal.joint_index(a).unwrap(),
-            nominal.joint_index(b).unwrap(),
+            nominal.joint_index(JointId::new(a)).unwrap(),
+            nominal.joint_index(JointId::new(b)).unwrap(),
         );
         let s = nominal
             .springs()

@@ -1,7 +1,7 @@
 //! The main job end to end on the shipped synthetic flights, against their truth.
 
 use crate::common;
-use beco::model::{LoadOptions, Model};
+use beco::model::{JointId, LoadOptions, Model};
 use beco::pipeline::qualify::{self, DerivationOptions, FlightChain};
 use beco::pipeline::RecoveryOptions;
 use beco::shock::{SrsOptions, SrsPlan, SrsSettings};
@@ -108,7 +108,7 @@ fn the_spec_figure_states_the_q_of_the_spectra() {
         failures: Vec::new(),
         plots: beco::plot::PlotFormat::Svg,
     };
-    beco::pipeline::report::write_run(&out, &flights, &q, &inputs, 16).unwrap();
+    beco::pipeline::report::write_run(&out, &flights, &q, &inputs, JointId::new(16)).unwrap();
     let figure = std::fs::read_to_string(out.join("spec.svg")).unwrap();
     assert!(
         figure.contains("rad/s² (Q = 20)"),

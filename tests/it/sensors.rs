@@ -8,7 +8,7 @@
 use crate::strain::flown;
 
 use beco::flight::{read_record, ReadOptions};
-use beco::model::{LoadOptions, Model};
+use beco::model::{JointId, LoadOptions, Model};
 use beco::pipeline::placement::{self, Place, PlacementOptions, Predictor};
 use beco::pipeline::{Recoverer, RecoveryOptions};
 use beco::signal::relative_band_error;
@@ -24,8 +24,12 @@ fn ranger() -> Model {
 
 /// Places spread along the vehicle, good and bad for both kinds.
 fn places() -> Vec<Place> {
-    let acc = |joint| Place::Accelerometer { joint };
-    let sg = |a, b| Place::Strain { spring: [a, b] };
+    let acc = |joint| Place::Accelerometer {
+        joint: JointId::new(joint),
+    };
+    let sg = |a, b| Place::Strain {
+        spring: [JointId::new(a), JointId::new(b)],
+    };
     vec![
         acc(1),
         acc(3),
@@ -166,8 +170,12 @@ fn the_monte_carlo_figure_holds_where_the_record_still_rings_at_its_end() {
         beco::update::Distribution::of_spec(&nominal, modes.len() - modes.rigid_count).unwrap();
     let drawn = distribution.sample(200, PlacementOptions::default().seed);
     let places = [
-        Place::Strain { spring: [5, 43] },
-        Place::Strain { spring: [43, 44] },
+        Place::Strain {
+            spring: [JointId::new(5), JointId::new(43)],
+        },
+        Place::Strain {
+            spring: [JointId::new(43), JointId::new(44)],
+        },
     ];
     let all: Vec<usize> = (0..places.len()).collect();
     for v in UNDER_DAMPED {

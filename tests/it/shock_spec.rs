@@ -4,6 +4,7 @@
 //! synthesized transient's SRS recomputed independently of the synthesis iteration.
 
 use beco::flight::{convert, read_record, ReadOptions};
+use beco::model::JointId;
 use beco::plot::SpecPlot;
 use beco::shock::{
     self, maximum_envelope, normal_tolerance_factor, smooth, synthesize, tolerance_limit,
@@ -355,7 +356,7 @@ fn the_shipped_flights_give_a_spec_the_synthesis_meets() {
     for name in ["ranger_vi", "ranger_vii", "ranger_viii", "ranger_ix"] {
         let path = format!("{root}/flight_data/{name}.mcap");
         let record = read_record(path.as_ref(), &ReadOptions::default()).unwrap();
-        let series = convert::joint_acceleration(&record, &model, 43).unwrap();
+        let series = convert::joint_acceleration(&record, &model, JointId::new(43)).unwrap();
         let t = &series.times_ns;
         let dt = (t[t.len() - 1] - t[0]) as f64 * 1e-9 / (t.len() - 1) as f64;
         let plan = SrsPlan::new(&f, dt, &SrsOptions::default()).unwrap();

@@ -9,7 +9,7 @@ use crate::common;
 
 use beco::flight::{convert, read_record, FlightRecord, ReadOptions};
 use beco::modal;
-use beco::model::{LoadOptions, Model, SensorKind};
+use beco::model::{JointId, LoadOptions, Model, SensorKind};
 use beco::pipeline::{Recoverer, RecoveryOptions};
 use beco::signal::relative_band_error;
 use beco::synth::{self, SynthOptions, Synthetic};
@@ -49,7 +49,7 @@ fn strain_sensors_are_read_from_the_spec() {
     assert_eq!(m.sensors().len(), 4);
     let adapter = &m.sensors()[2];
     assert_eq!(adapter.topic, "/strain/adapter");
-    assert_eq!(adapter.spring(), Some([43, 44]));
+    assert_eq!(adapter.spring(), Some([JointId::new(43), JointId::new(44)]));
     assert_eq!(adapter.joint(), None);
     assert_eq!(adapter.unit_label(), "in*lb");
     let aft = &m.sensors()[3];
@@ -57,15 +57,21 @@ fn strain_sensors_are_read_from_the_spec() {
     assert_eq!(
         aft.kind,
         SensorKind::Strain {
-            spring: [41, 40],
+            spring: [JointId::new(41), JointId::new(40)],
             gain: 2.0,
             unit: TorqueUnit::FtLb
         }
     );
     // Torque per unit reading: polarity · gain · (ft·lb → in·lb).
     assert_eq!(convert::sensor_gain(&m, aft), -24.0);
-    assert_eq!(convert::sensor_springs(&m), vec![[43, 44], [41, 40]]);
-    assert_eq!(convert::sensor_joints(&m), vec![43]);
+    assert_eq!(
+        convert::sensor_springs(&m),
+        vec![
+            [JointId::new(43), JointId::new(44)],
+            [JointId::new(41), JointId::new(40)]
+        ]
+    );
+    assert_eq!(convert::sensor_joints(&m), vec![JointId::new(43)]);
 }
 
 #[test]
@@ -222,7 +228,10 @@ fn strain_channel_is_the_spring_torque_of_the_transient() {
     )));
     let synthetic = synth::synthesize(&m, &clean_options()).unwrap();
     let angles = integrate(&m, &synthetic.truth_torque, synthetic.dt_s, 16);
-    let (a, b) = (m.joint_index(43).unwrap(), m.joint_index(44).unwrap());
+    let (a, b) = (
+        m.joint_index(JointId::new(43)).unwrap(),
+        m.joint_index(JointId::new(44)).unwrap(),
+    );
     let k = m
         .springs()
         .iter()
@@ -233,7 +242,7 @@ fn strain_channel_is_the_spring_torque_of_the_transient() {
     let peak = direct.iter().fold(0.0_f64, |p, v| p.max(v.abs()));
     assert!(peak > 100.0, "the spring carries {peak} in·lb");
     let ([sa, sb], truth) = &synthetic.truth_spring_torques[0];
-    assert_eq!([*sa, *sb], [43, 44]);
+    assert_eq!([*sa, *sb], [JointId::new(43), JointId::new(44)]);
     let worst = truth
         .iter()
         .zip(&direct)
@@ -266,7 +275,8 @@ fn strain_channel_is_the_spring_torque_of_the_transient() {
     synth::write_csv(&csv, &m, &synthetic).unwrap();
     for path in [&mcap, &csv] {
         let record = read_record(path, &ReadOptions::default()).unwrap();
-        let series = convert::spring_torque(&record, &m, [43, 44]).unwrap();
+        let series =
+            convert::spring_torque(&record, &m, [JointId::new(43), JointId::new(44)]).unwrap();
         // The channels' names: MCAP topics, CSV columns.
         assert_eq!(series.sensors.len(), 2);
         assert_eq!(series.column_name(&m), "torque_43_44_in_lb");
@@ -306,7 +316,8 @@ fn a_strain_channel_in_another_unit_is_converted_and_a_wrong_unit_refused() {
     let flight = synth::metadata(&clean_options(), &synthetic, "tests/strain.rs");
     synth::write_mcap(&path, &m, &synthetic, &flight, true).unwrap();
     let mut record = read_record(&path, &ReadOptions::default()).unwrap();
-    let reference = convert::spring_torque(&record, &m, [43, 44]).unwrap();
+    let reference =
+        convert::spring_torque(&record, &m, [JointId::new(43), JointId::new(44)]).unwrap();
     let gauge = record
         .channels
         .iter_mut()
@@ -317,7 +328,8 @@ fn a_strain_channel_in_another_unit_is_converted_and_a_wrong_unit_refused() {
         *v /= TorqueUnit::NM.to_system(beco::units::System::InchPound);
     }
     gauge.unit = Some("N*m".into());
-    let converted = convert::spring_torque(&record, &m, [43, 44]).unwrap();
+    let converted =
+        convert::spring_torque(&record, &m, [JointId::new(43), JointId::new(44)]).unwrap();
     for (a, b) in converted.torque.iter().zip(&reference.torque) {
         assert!((a - b).abs() < 1e-9 * b.abs().max(1.0));
     }
@@ -327,7 +339,7 @@ fn a_strain_channel_in_another_unit_is_converted_and_a_wrong_unit_refused() {
         .find(|c| c.name == "/strain/adapter")
         .unwrap();
     gauge.unit = Some("g".into());
-    let message = convert::spring_torque(&record, &m, [43, 44])
+    let message = convert::spring_torque(&record, &m, [JointId::new(43), JointId::new(44)])
         .unwrap_err()
         .to_string();
     assert!(
@@ -343,14 +355,17 @@ pub fn flown(nominal: &Model) -> Model {
     let mut flown = nominal.clone();
     let index = |id| nominal.joint_index(id).unwrap();
     for (i, spring) in nominal.springs().iter().enumerate() {
-        let ends = (nominal.joints()[spring.a].id, nominal.joints()[spring.b].id);
+        let ends = (
+            nominal.joints()[spring.a].id.number(),
+            nominal.joints()[spring.b].id.number(),
+        );
         match ends {
             (44, 45) => flown.set_stiffness(i, spring.k * 1.03).unwrap(),
             (5, 43) => flown.set_stiffness(i, spring.k * 0.97).unwrap(),
             _ => {}
         }
     }
-    let j45 = index(45);
+    let j45 = index(JointId::new(45));
     let inertia = nominal.joints()[j45].mass_inertia;
     flown.set_mass_inertia(j45, 0.97 * inertia).unwrap();
     let mut damping = nominal.damping().clone();
@@ -463,7 +478,10 @@ fn records_of_an_independent_generator_are_recovered_within_the_noise() {
     ));
     let mut vehicle = nominal.clone();
     for (i, spring) in nominal.springs().iter().enumerate() {
-        let ends = (nominal.joints()[spring.a].id, nominal.joints()[spring.b].id);
+        let ends = (
+            nominal.joints()[spring.a].id.number(),
+            nominal.joints()[spring.b].id.number(),
+        );
         match ends {
             (44, 45) => vehicle.set_stiffness(i, spring.k * 0.97).unwrap(),
             (5, 43) => vehicle.set_stiffness(i, spring.k * 1.02).unwrap(),
@@ -490,9 +508,9 @@ fn records_of_an_independent_generator_are_recovered_within_the_noise() {
         .collect();
     let (angles, accelerations) = integrate_with_acceleration(&vehicle, &torque, dt_s, 8);
     let (j4, j5, j43) = (
-        vehicle.joint_index(4).unwrap(),
-        vehicle.joint_index(5).unwrap(),
-        vehicle.joint_index(43).unwrap(),
+        vehicle.joint_index(JointId::new(4)).unwrap(),
+        vehicle.joint_index(JointId::new(5)).unwrap(),
+        vehicle.joint_index(JointId::new(43)).unwrap(),
     );
     let k = vehicle
         .springs()

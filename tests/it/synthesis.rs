@@ -5,7 +5,7 @@
 use crate::common;
 
 use beco::modal::{self, compare};
-use beco::model::{Form, LoadOptions, Model};
+use beco::model::{Form, JointId, LoadOptions, Model};
 use beco::synthesis::derive::Step;
 use beco::synthesis::tune::{self, Parameter};
 use beco::synthesis::Component;
@@ -189,8 +189,10 @@ fn host_with(component: &Component, form: Form, count: usize) -> Model {
                   { id = 3, station = 2, inertia = 3e6 }, { id = 4, station = 3, inertia = 1.5e6 }]\n\
         springs = [{ between = [1, 2], k = 3e9 }, { between = [2, 3], k = 2e9 }, { between = [3, 4], k = 4e9 }]\n";
     let mut model = Model::from_spec_str(text, "host.toml", LoadOptions::default()).unwrap();
-    let ids: Vec<u32> = (0..component.modal.len() as u32).map(|i| 100 + i).collect();
-    beco::synthesis::attach(&mut model, component, 2, form, count, &ids).unwrap();
+    let ids: Vec<JointId> = (0..component.modal.len() as u32)
+        .map(|i| JointId::new(100 + i))
+        .collect();
+    beco::synthesis::attach(&mut model, component, JointId::new(2), form, count, &ids).unwrap();
     model
 }
 
@@ -258,14 +260,22 @@ fn branch_form_of_the_engines_is_the_final_model() {
     let mut bare = Model::from_spec_str(&format!("{head}{reference}"), &origin, options).unwrap();
     assert!(bare.attached().is_empty());
     let engine = component("atlas_engine.toml");
-    beco::synthesis::attach(&mut bare, &engine, 41, Form::Branches, 2, &[46, 47]).unwrap();
-    let j41 = bare.joint_index(41).unwrap();
+    beco::synthesis::attach(
+        &mut bare,
+        &engine,
+        JointId::new(41),
+        Form::Branches,
+        2,
+        &[JointId::new(46), JointId::new(47)],
+    )
+    .unwrap();
+    let j41 = bare.joint_index(JointId::new(41)).unwrap();
     assert!(
         (bare.joints()[j41].inertia - 0.79192e7).abs() / 0.79192e7 < 1e-3,
         "{}",
         bare.joints()[j41].inertia
     );
-    let j46 = bare.joint_index(46).unwrap();
+    let j46 = bare.joint_index(JointId::new(46)).unwrap();
     assert!((bare.joints()[j46].inertia - 0.4089e7).abs() / 0.4089e7 < 1e-3);
 }
 
@@ -383,7 +393,7 @@ fn craig_bampton_converges_to_the_direct_solution() {
     ] {
         let model = Model::load(common::spec_path(spec), LoadOptions::default()).unwrap();
         let direct = modal::solve(&model).unwrap();
-        let split = model.joint_index(split).unwrap();
+        let split = model.joint_index(JointId::new(split)).unwrap();
         let mut previous = f64::INFINITY;
         for keep in [10, 15, 20, 30, 40] {
             let (cms, _) = beco::synthesis::cms::solve(&model, split, keep).unwrap();
@@ -421,7 +431,8 @@ fn craig_bampton_keeping_every_mode_is_exact() {
     .unwrap();
     let direct = modal::solve(&model).unwrap();
     let (cms, reduction) =
-        beco::synthesis::cms::solve(&model, model.joint_index(31).unwrap(), 1000).unwrap();
+        beco::synthesis::cms::solve(&model, model.joint_index(JointId::new(31)).unwrap(), 1000)
+            .unwrap();
     assert_eq!(cms.len(), direct.len(), "kept {:?}", reduction.kept);
     for r in 1..direct.len() {
         let (c, d) = (cms.frequency_hz[r], direct.frequency_hz[r]);
@@ -441,7 +452,9 @@ fn tune_places_the_spacecraft_mode() {
     let s = model
         .springs()
         .iter()
-        .position(|s| (model.joints()[s.a].id, model.joints()[s.b].id) == (44, 45))
+        .position(|s| {
+            (model.joints()[s.a].id, model.joints()[s.b].id) == (JointId::new(44), JointId::new(45))
+        })
         .unwrap();
     let (solved, updated) = tune::tune_model(&model, tune::Vary::Spring(s), 4, 66.4).unwrap();
     let check = modal::solve(&updated).unwrap();
@@ -467,7 +480,7 @@ fn spacecraft_participation_equals_the_modal_form() {
     let modal_form = modal::solve(&host_with(&c, Form::Modal, 1)).unwrap();
     let branch_model = host_with(&c, Form::Branches, 1);
     let branch_form = modal::solve(&branch_model).unwrap();
-    let (attach, branch) = (1, branch_model.joint_index(100).unwrap());
+    let (attach, branch) = (1, branch_model.joint_index(JointId::new(100)).unwrap());
     for r in 1..modal_form.len() {
         let sign = aligned_sign(&modal_form, &branch_form, r);
         let theta = modal_form.component(r, attach);
@@ -496,8 +509,8 @@ fn engine_effective_angle_equals_the_modal_form() {
     let branch_model = host_with(&c, Form::Branches, 1);
     let branch_form = modal::solve(&branch_model).unwrap();
     let (b1, b2) = (
-        branch_model.joint_index(100).unwrap(),
-        branch_model.joint_index(101).unwrap(),
+        branch_model.joint_index(JointId::new(100)).unwrap(),
+        branch_model.joint_index(JointId::new(101)).unwrap(),
     );
     for r in 1..modal_form.len() {
         let sign = aligned_sign(&modal_form, &branch_form, r);
