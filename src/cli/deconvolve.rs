@@ -6,6 +6,7 @@ use super::{load_model, Format, UsageError};
 use anyhow::{Context, Result};
 use beco::flight::{read_record, FlightRecord};
 use beco::model::Model;
+use beco::pipeline::chain::model_check_json;
 use beco::pipeline::monte_carlo::{self, MonteCarloOptions, TorqueSpread};
 use beco::pipeline::recover::{EndTreatment, Outputs, Preprocessing};
 use beco::pipeline::report;
@@ -144,7 +145,7 @@ pub fn run(args: Args) -> Result<()> {
     print_summary(
         &args,
         &rows,
-        chain.recoverer.options().band_hz,
+        chain.recoverer().options().band_hz,
         model.units().system,
     )?;
     if failures > 0 {
@@ -219,7 +220,7 @@ fn recover_one(
     let spread = monte_carlo.map(|(distribution, options)| {
         let label = path.display().to_string();
         let spread = monte_carlo::torque_spread(
-            &chain.recoverer,
+            chain.recoverer(),
             distribution,
             &record,
             &recovery,
@@ -251,11 +252,7 @@ fn recover_one(
         eprintln!("beco: wrote {}", plot.display());
     }
     let mut row = summary_row(path, &recovery);
-    row["model_check"] = match model_check {
-        None => Value::Null,
-        Some(Ok(check)) => json!(check),
-        Some(Err(reason)) => json!({ "error": reason }),
-    };
+    row["model_check"] = model_check_json(model_check.as_ref());
     if let Some(spread) = &spread {
         let u = recovery.units.torque_suffix();
         row["monte_carlo"] = json!({

@@ -153,7 +153,7 @@ pub fn run(args: Args) -> Result<()> {
             problem: format!("{} record(s) failed, leaving too few: {e}", failures.len())
         });
     }
-    let mut qualification = qualify::derive(&chain.records.spectrum, &flights, &derivation)?;
+    let mut qualification = qualify::derive(chain.records.spectrum(), &flights, &derivation)?;
     qualification.model_update = model_update;
     report_progress(&qualification);
     qualification.model_uncertainty =
@@ -201,10 +201,10 @@ fn update_model(
     chain: FlightChain,
     paths: &[PathBuf],
 ) -> Result<(FlightChain, ModelAgainstFlight)> {
-    let source = chain.records.recoverer.model().clone();
+    let source = chain.records.recoverer().model().clone();
     let updater = Updater::new(&source, &args.vary.vary()?, UpdateOptions::default())?;
     let update = updater
-        .update_from_files(paths, chain.records.recoverer.options().clone())
+        .update_from_files(paths, chain.records.recoverer().options().clone())
         .with_context(|| format!("{}: --update-model", args.spec.display()))?;
     for why in update.left_out.iter().chain(&update.update.warnings) {
         eprintln!("beco: warning: --update-model: {why}");
@@ -280,7 +280,7 @@ fn model_uncertainty(
     derivation: &DerivationOptions,
     qualification: &qualify::Qualification,
 ) -> Result<Option<ChainSpread>> {
-    let Some((source, options)) = args.monte_carlo.plan(chain.records.recoverer.model())? else {
+    let Some((source, options)) = args.monte_carlo.plan(chain.records.recoverer().model())? else {
         return Ok(None);
     };
     let target = match args.monte_carlo.plan(chain.carrier.model()) {

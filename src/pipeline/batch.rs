@@ -423,7 +423,7 @@ impl Batch {
 
     /// The spec's unit system: the recovered torques' unit.
     fn units(&self) -> System {
-        self.chain.recoverer.model().units().system
+        self.chain.recoverer().model().units().system
     }
 
     /// A failed row of this batch.
@@ -521,7 +521,7 @@ impl Batch {
                 format!("{key}: {text}")
             }
         };
-        let model = self.chain.recoverer.model();
+        let model = self.chain.recoverer().model();
         let sensors = ReadOptions::for_sensors(model);
         let read_options = ReadOptions {
             channel_names: if input.options.channels.is_empty() {
@@ -586,7 +586,7 @@ impl Batch {
                 Some(summary)
             }
             Some(Err(reason)) => {
-                notes.push(reason.replace(&path_text, key));
+                notes.push(reason.to_string().replace(&path_text, key));
                 None
             }
         };

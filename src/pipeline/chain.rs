@@ -14,12 +14,37 @@ use std::sync::Arc;
 
 /// The recovery, the model check and the spectra, planned once for many records.
 pub struct RecordChain {
-    pub recoverer: Recoverer,
+    recoverer: Recoverer,
     /// Checks each record against the source model (`None`: no check).
-    pub checker: Option<ModelChecker>,
-    /// The spectra's settings.
-    pub spectrum: SrsSettings,
+    checker: Option<ModelChecker>,
+    spectrum: SrsSettings,
     srs_plans: PlanCache<u64, SrsPlan>,
+}
+
+/// Why a record could not be checked against the model (a record too short to
+/// identify, a channel at other times than the torque): a warning, never a failure of
+/// the record, which still gives its torque.
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("the model could not be checked against the record: {0}")]
+pub struct ModelCheckError(#[source] Arc<PipelineError>);
+
+impl ModelCheckError {
+    pub fn new(problem: PipelineError) -> Self {
+        ModelCheckError(Arc::new(problem))
+    }
+}
+
+/// A record against the source model: its summary, or why it could not be checked.
+pub type ModelCheck = Result<ModelCheckSummary, ModelCheckError>;
+
+/// A record's model check as its JSON report writes it: the summary, `{"error": why}`,
+/// or `null` when the check is off.
+pub fn model_check_json(check: Option<&ModelCheck>) -> serde_json::Value {
+    match check {
+        None => serde_json::Value::Null,
+        Some(Ok(summary)) => serde_json::json!(summary),
+        Some(Err(reason)) => serde_json::json!({ "error": reason.to_string() }),
+    }
 }
 
 /// A record through the chain: its recovery and its check against the model.
@@ -28,7 +53,7 @@ pub struct Recovered {
     pub recovery: Recovery,
     /// The record against the source model, or why it could not be checked (`None`
     /// when the check is off).
-    pub model_check: Option<Result<ModelCheckSummary, String>>,
+    pub model_check: Option<ModelCheck>,
 }
 
 impl RecordChain {
@@ -67,6 +92,16 @@ impl RecordChain {
     pub fn without_model_check(mut self) -> RecordChain {
         self.checker = None;
         self
+    }
+
+    /// The recovery: its model and options.
+    pub fn recoverer(&self) -> &Recoverer {
+        &self.recoverer
+    }
+
+    /// The spectra's settings.
+    pub fn spectrum(&self) -> &SrsSettings {
+        &self.spectrum
     }
 
     /// The record's recovered torque and its check against the model.

@@ -26,6 +26,7 @@
 //! vehicle's leaves lines there at the vehicle's frequencies, while the re-predicted
 //! acceleration matches the record whatever the model (the deconvolution fits it).
 
+use super::chain::{ModelCheck, ModelCheckError};
 use super::{torque_keys, PipelineError, Recoverer, Recovery, RecoveryOptions};
 use crate::flight::{convert, FlightRecord};
 use crate::modal::pairing::{
@@ -330,14 +331,10 @@ impl ModelChecker {
     /// The chain's check of a recovered record: its summary, or why the check could
     /// not be made (a warning, never a failure of the record: a record too short for
     /// identification still gives its torque).
-    pub fn check_summary(
-        &self,
-        record: &FlightRecord,
-        recovery: &Recovery,
-    ) -> Result<ModelCheckSummary, String> {
+    pub fn check_summary(&self, record: &FlightRecord, recovery: &Recovery) -> ModelCheck {
         self.check(record, recovery)
             .map(|f| f.summary())
-            .map_err(|e| format!("the model could not be checked against the record: {e}"))
+            .map_err(ModelCheckError::new)
     }
 
     /// Identifies and checks `record`, whose torque `recovery` is (by this model).
@@ -487,10 +484,9 @@ impl ModelChecker {
                     .iter()
                     .filter(|s| s.joint() == Some(id))
                     .map(|sensor| {
-                        let alone = self.model.with_sensors(vec![sensor.clone()])?;
                         Ok((
                             sensor.name.clone(),
-                            convert::joint_acceleration(record, &alone, id)?,
+                            convert::joint_acceleration_from(record, &self.model, id, &[sensor])?,
                         ))
                     })
                     .collect::<Result<_, PipelineError>>()?,

@@ -23,7 +23,7 @@ pub mod update;
 
 pub use cache::PlanCache;
 pub use carry::{Carried, Carrier};
-pub use chain::{RecordChain, Recovered};
+pub use chain::{ModelCheck, ModelCheckError, RecordChain, Recovered};
 pub use recover::{RecoveredOutput, Recoverer, Recovery, RecoveryOptions};
 
 use crate::flight::FlightError;

@@ -409,7 +409,7 @@ pub fn chain_spread(
     options: MonteCarloOptions,
     progress: Progress,
 ) -> Result<ChainSpread, PipelineError> {
-    let frequency_hz = chain.records.spectrum.frequencies_hz()?;
+    let frequency_hz = chain.records.spectrum().frequencies_hz()?;
     let ChainDistributions { source, target } = distributions;
     let draws = source.sample(options.samples, options.seed);
     let target_draws = target.map(|t| t.sample(options.samples, options.seed ^ TARGET_STREAM));
@@ -419,7 +419,7 @@ pub fn chain_spread(
         let model = source.model_at(&draws[i])?;
         let recoverer = chain
             .records
-            .recoverer
+            .recoverer()
             .with_model(&model, solvers.0.modes(&model)?)?;
         let carrier = match (target, &target_draws) {
             (Some(t), Some(d)) => {
@@ -445,7 +445,7 @@ pub fn chain_spread(
         options.samples,
         || {
             (
-                Solver::new(chain.records.recoverer.model()),
+                Solver::new(chain.records.recoverer().model()),
                 Solver::new(chain.carrier.model()),
             )
         },
@@ -468,11 +468,11 @@ pub fn chain_spread(
             .enumerate()
             .map(|(k, f)| {
                 let stream = (i * flights.len() + k) as u64;
-                let noise =
-                    chain
-                        .records
-                        .recoverer
-                        .noise_realization(&f.recovery, options.seed, stream)?;
+                let noise = chain.records.recoverer().noise_realization(
+                    &f.recovery,
+                    options.seed,
+                    stream,
+                )?;
                 let torque: Vec<f64> = f
                     .recovery
                     .torque
@@ -527,7 +527,11 @@ fn spectrum(
     torque: &[f64],
     dt_s: f64,
 ) -> Result<Vec<f64>, PipelineError> {
-    let carried = carrier.carry(torque, chain.records.recoverer.model().units().system, dt_s)?;
+    let carried = carrier.carry(
+        torque,
+        chain.records.recoverer().model().units().system,
+        dt_s,
+    )?;
     chain.records.maximax(&carried.accel_rad_s2, dt_s)
 }
 

@@ -12,8 +12,7 @@
 //! forcing against its band); the findings are warnings with numbers, and
 //! `summary.json` carries them per flight.
 
-use super::chain::{RecordChain, Recovered};
-use super::identify::ModelCheckSummary;
+use super::chain::{ModelCheck, RecordChain, Recovered};
 use super::{Carried, Carrier, PipelineError, Recoverer, Recovery, RecoveryOptions};
 use crate::flight::{read_record, FlightRecord, ReadOptions};
 use crate::model::Model;
@@ -45,7 +44,7 @@ pub struct FlightAnalysis {
     pub truth: Option<TruthRun>,
     /// The record against the source model, or why it could not be checked (`None`
     /// when the check is off).
-    pub model_check: Option<Result<ModelCheckSummary, String>>,
+    pub model_check: Option<ModelCheck>,
 }
 
 /// The chain run on a record's true torque.
@@ -96,7 +95,7 @@ impl FlightChain {
 
     /// Reads, recovers, carries and takes the spectrum of one record.
     pub fn analyze(&self, path: &Path) -> Result<FlightAnalysis, PipelineError> {
-        let model = self.records.recoverer.model();
+        let model = self.records.recoverer().model();
         let record = read_record(path, &ReadOptions::for_sensors(model))?;
         let Recovered {
             recovery,
@@ -262,7 +261,7 @@ impl TruthComparison {
 }
 
 /// The specification over `flights` (their spectra taken with `spectrum`, as
-/// `FlightChain`'s `records.spectrum`) and a test transient that meets it: the stages of
+/// `FlightChain`'s `records.spectrum()`) and a test transient that meets it: the stages of
 /// `beco envelope`, `beco spec` and `beco transient` ([`super::stages`]) chained.
 pub fn derive(
     spectrum: &SrsSettings,

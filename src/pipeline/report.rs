@@ -580,10 +580,7 @@ fn flight_json(flight: &FlightAnalysis) -> serde_json::Value {
         "target_accel_peak_rad_s2": flight.carried.accel_peak_rad_s2(),
         format!("target_spring_torque_peaks_{}", flight.carried.units.torque_suffix()): springs,
         "srs_rad_s2": flight.srs_rad_s2,
-        "model_check": flight.model_check.as_ref().map(|c| match c {
-            Ok(summary) => json!(summary),
-            Err(reason) => json!({ "error": reason }),
-        }),
+        "model_check": super::chain::model_check_json(flight.model_check.as_ref()),
         "truth": flight.truth.as_ref().map(|t| json!({
             "torque_relative_error": t.torque_relative_error,
             "target_accel_peak_rad_s2": t.carried.accel_peak_rad_s2(),

@@ -226,7 +226,7 @@ fn the_chain_spread_separates_the_model_from_the_noise() {
         let flights: Vec<_> = paths.iter().map(|p| chain.analyze(p).unwrap()).collect();
         let options = DerivationOptions::default();
         let q =
-            beco::pipeline::qualify::derive(&chain.records.spectrum, &flights, &options).unwrap();
+            beco::pipeline::qualify::derive(chain.records.spectrum(), &flights, &options).unwrap();
         let source = Distribution::of_spec(&nominal, 12).unwrap();
         let spread = monte_carlo::chain_spread(
             &chain,

@@ -13,6 +13,11 @@ fn root() -> PathBuf {
 }
 
 fn chain() -> FlightChain {
+    chain_with(SrsSettings::default())
+}
+
+/// The chain with its spectra taken with `spectrum`.
+fn chain_with(spectrum: SrsSettings) -> FlightChain {
     let load =
         |name: &str| Model::load(root().join("specs").join(name), LoadOptions::default()).unwrap();
     FlightChain::new(
@@ -21,7 +26,7 @@ fn chain() -> FlightChain {
         RecoveryOptions::default(),
         "gimbal_block",
         "field_joint",
-        SrsSettings::default(),
+        spectrum,
     )
     .unwrap()
 }
@@ -47,7 +52,7 @@ fn spec_from_recovered_torques_matches_spec_from_true_torques() {
     let flights = shipped_flights(&chain);
     assert_eq!(flights.len(), 4);
     let q = qualify::derive(
-        &chain.records.spectrum,
+        chain.records.spectrum(),
         &flights,
         &DerivationOptions::default(),
     )
@@ -91,11 +96,12 @@ fn spec_from_recovered_torques_matches_spec_from_true_torques() {
 /// The spec figure states the Q the flights' spectra were taken with, not a fixed 10.
 #[test]
 fn the_spec_figure_states_the_q_of_the_spectra() {
-    let mut chain = chain();
-    chain.records.spectrum.options.q = 20.0;
+    let mut spectrum = SrsSettings::default();
+    spectrum.options.q = 20.0;
+    let chain = chain_with(spectrum);
     let flights = shipped_flights(&chain);
     let q = qualify::derive(
-        &chain.records.spectrum,
+        chain.records.spectrum(),
         &flights,
         &DerivationOptions::default(),
     )
