@@ -10,21 +10,14 @@
 //! matrix is `U_n` (up to a similarity), the state matrix its shift-invariance
 //! `A = U_up⁺ U_down` in least squares, the poles its eigenvalues, and the amplitudes
 //! of each pole at each output `(C Ψ)_{a,i} (Ψ⁻¹ U_nᵀ h_0)_i`, with `C` the first block
-//! row of `U_n`, `Ψ` the eigenvectors and `h_0` the Hankel matrix's first column.
+//! row of `U_n`, `Ψ` the eigenvectors and `h_0` the Hankel matrix's first column. The
+//! eigenvalues of every order are computed, the amplitudes only of the poles the
+//! stabilization check compares ([`Spectrum::amplitudes`], `hessenberg.rs`).
 
 use super::super::SignalError;
+use super::hessenberg::Hessenberg;
 use faer::prelude::*;
 use faer::{c64, Mat, Side};
-
-/// A pole of the realization at one order, in the upper half plane.
-#[derive(Debug, Clone)]
-pub(crate) struct EraPole {
-    /// The discrete pole `z = e^{s·dt}`.
-    pub z: c64,
-    /// Complex amplitude at each output at the first sample: the pole pair contributes
-    /// `Re(R z^k)`.
-    pub amplitudes: Vec<c64>,
-}
 
 /// The left singular vectors and singular values of the block Hankel matrix.
 pub(crate) struct Realization {
@@ -91,38 +84,68 @@ impl Realization {
         })
     }
 
-    /// The poles of order `order` (upper half plane only) with their amplitudes.
-    pub fn poles(&self, order: usize) -> Vec<EraPole> {
+    /// The state matrix of order `order` reduced for its poles; `None` when its
+    /// eigenvalues do not converge.
+    pub fn spectrum(&self, order: usize) -> Option<Spectrum> {
         let q = self.outputs;
         let dim = self.u.nrows();
         let un = self.u.subcols(0, order);
         let up = un.subrows(0, dim - q);
         let down = un.subrows(q, dim - q);
         let a: Mat<f64> = up.qr().solve_lstsq(down);
-        let Ok(eigen) = a.eigen() else {
-            return Vec::new();
-        };
-        let psi = eigen.U();
-        let lambda = eigen.S().column_vector();
-        // Modal coordinates of the first Hankel column.
-        let x0 = Mat::from_fn(order, 1, |i, _| {
-            (0..dim)
-                .map(|r| un[(r, i)] * self.first_column[r])
-                .sum::<f64>()
-        });
-        let x0 = Mat::from_fn(order, 1, |i, _| c64::new(x0[(i, 0)], 0.0));
-        let modal = psi.partial_piv_lu().solve(&x0);
-        (0..order)
-            .filter(|&i| lambda[i].im > 0.0 && lambda[i].norm() > 0.0)
-            .map(|i| EraPole {
-                z: lambda[i],
-                amplitudes: (0..q)
-                    .map(|a| {
-                        let shape: c64 = (0..order).map(|j| psi[(j, i)] * un[(a, j)]).sum();
-                        shape * modal[(i, 0)] * 2.0
-                    })
-                    .collect(),
+        let hessenberg = Hessenberg::of(order, |i, j| a[(i, j)]);
+        let poles = hessenberg
+            .eigenvalues()?
+            .into_iter()
+            .filter(|z| z.im > 0.0 && z.norm() > 0.0)
+            .collect();
+        // Modal coordinates of the first Hankel column, and C, in H's coordinates.
+        let mut state: Vec<f64> = (0..order)
+            .map(|i| {
+                (0..dim)
+                    .map(|r| un[(r, i)] * self.first_column[r])
+                    .sum::<f64>()
             })
+            .collect();
+        hessenberg.to_hessenberg(&mut state);
+        let outputs = (0..q)
+            .map(|a| {
+                let mut row: Vec<f64> = (0..order).map(|j| un[(a, j)]).collect();
+                hessenberg.to_hessenberg(&mut row);
+                row
+            })
+            .collect();
+        Some(Spectrum {
+            hessenberg,
+            poles,
+            state,
+            outputs,
+        })
+    }
+}
+
+/// The realization at one order: its poles, and their amplitudes on demand.
+pub(crate) struct Spectrum {
+    hessenberg: Hessenberg,
+    /// The discrete poles `z = e^{s·dt}` in the upper half plane.
+    pub poles: Vec<c64>,
+    /// `Qᵀ x₀`: the first Hankel column's state in the Hessenberg coordinates.
+    state: Vec<f64>,
+    /// `C Q`, one row per output.
+    outputs: Vec<Vec<f64>>,
+}
+
+impl Spectrum {
+    /// The complex amplitude of the pole `z` at each output at the first sample (the
+    /// pole pair contributes `Re(R z^k)`): `2 (Cψ)(wᵀx₀)/(wᵀψ)` with `ψ`, `w` its right
+    /// and left eigenvectors, which is `2 (Cψ)(Ψ⁻¹x₀)` for distinct eigenvalues.
+    pub fn amplitudes(&self, z: c64) -> Vec<c64> {
+        let (psi, w) = self.hessenberg.eigenvectors(z);
+        let modal = w.iter().zip(&self.state).map(|(w, x)| w * x).sum::<c64>()
+            / w.iter().zip(&psi).map(|(w, p)| w * p).sum::<c64>();
+        self.outputs
+            .iter()
+            .map(|c| c.iter().zip(&psi).map(|(c, p)| p * c).sum::<c64>() * modal * 2.0)
             .collect()
     }
 }
@@ -151,14 +174,15 @@ mod tests {
             })
             .collect();
         let realization = Realization::new(&outputs, 30).unwrap();
-        let found = realization.poles(4);
+        let spectrum = realization.spectrum(4).unwrap();
+        let found = &spectrum.poles;
         assert_eq!(found.len(), 2);
         for (m, pole) in poles.iter().enumerate() {
             let hit = found
                 .iter()
-                .find(|p| (p.z - pole).norm() < 1e-10)
+                .find(|z| (*z - pole).norm() < 1e-10)
                 .unwrap_or_else(|| panic!("pole {pole} not found in {found:?}"));
-            for (found, expected) in hit.amplitudes.iter().zip(&amps[m]) {
+            for (found, expected) in spectrum.amplitudes(*hit).iter().zip(&amps[m]) {
                 assert!((found - expected).norm() < 1e-9);
             }
         }

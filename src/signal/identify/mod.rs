@@ -31,6 +31,7 @@
 
 mod decimate;
 mod era;
+mod hessenberg;
 mod refine;
 mod stabilization;
 
@@ -38,7 +39,7 @@ pub use decimate::Decimator;
 pub use stabilization::{PoleStatus, StabilityCriteria, StabilizationPole};
 
 use super::SignalError;
-use era::Realization;
+use era::{Realization, Spectrum};
 use faer::c64;
 use refine::{Data, Fit, Pole};
 use stabilization::{Cluster, PhysicalPole};
@@ -236,18 +237,30 @@ pub fn identify(
     let realization = Realization::new(&decimated, rows)?;
     let orders: Vec<usize> = (1..=max_order / 2).map(|k| 2 * k).collect();
     let nyquist_hz = 0.5 / step_s;
-    let poles: Vec<(usize, Vec<PhysicalPole>)> = orders
+    let spectra: Vec<Option<Spectrum>> = orders.iter().map(|&o| realization.spectrum(o)).collect();
+    let mut poles: Vec<(usize, Vec<PhysicalPole>)> = orders
         .iter()
-        .map(|&order| {
-            let poles = realization
-                .poles(order)
+        .zip(&spectra)
+        .map(|(&order, spectrum)| {
+            let poles = spectrum
                 .iter()
-                .map(|p| PhysicalPole::of(p, order, step_s))
+                .flat_map(|s| &s.poles)
+                .map(|&z| PhysicalPole::of(z, order, step_s))
                 .filter(|p| p.frequency_hz.is_finite() && p.frequency_hz < nyquist_hz)
                 .collect();
             (order, poles)
         })
         .collect();
+    stabilization::add_amplitudes(
+        &mut poles,
+        &options.stability,
+        options.max_damping,
+        |index, pole| {
+            spectra[index]
+                .as_ref()
+                .map_or_else(Vec::new, |s| s.amplitudes(pole.z))
+        },
+    );
     let (diagram, clusters) =
         stabilization::stabilize(&poles, &options.stability, options.max_damping);
 

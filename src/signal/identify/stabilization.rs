@@ -5,7 +5,6 @@
 //! becomes a candidate mode. Physical modes keep their place as the order grows; the
 //! poles that model the noise wander from order to order.
 
-use super::era::EraPole;
 use faer::c64;
 
 /// What a pole of the stabilization diagram shares with the order below.
@@ -62,25 +61,36 @@ pub struct StabilizationPole {
     pub status: PoleStatus,
 }
 
-/// A pole in physical terms, with the amplitudes the realization gives it.
+/// A pole in physical terms, with the amplitudes the realization gives it (filled in
+/// by [`add_amplitudes`] where the check needs them).
 #[derive(Debug, Clone)]
 pub(crate) struct PhysicalPole {
     pub order: usize,
+    /// The discrete pole `z = e^{s·dt}`.
+    pub z: c64,
     pub frequency_hz: f64,
     pub damping_ratio: f64,
     pub amplitudes: Vec<c64>,
 }
 
 impl PhysicalPole {
-    pub fn of(pole: &EraPole, order: usize, dt_s: f64) -> PhysicalPole {
-        let s = pole.z.ln() / dt_s;
+    /// The discrete pole `z` of a realization of order `order` at the step `dt_s`, its
+    /// amplitudes not yet known.
+    pub fn of(z: c64, order: usize, dt_s: f64) -> PhysicalPole {
+        let s = z.ln() / dt_s;
         let omega = s.norm();
         PhysicalPole {
             order,
+            z,
             frequency_hz: omega / std::f64::consts::TAU,
             damping_ratio: -s.re / omega,
-            amplitudes: pole.amplitudes.clone(),
+            amplitudes: Vec::new(),
         }
+    }
+
+    /// Whether its damping ratio is that of a structural mode: in `(0, max_damping)`.
+    fn is_structural(&self, max_damping: f64) -> bool {
+        self.damping_ratio > 0.0 && self.damping_ratio < max_damping
     }
 }
 
@@ -135,18 +145,24 @@ fn median(mut values: Vec<f64>) -> f64 {
     }
 }
 
-/// The status of `pole` against the poles of the order below.
-fn status(pole: &PhysicalPole, below: &[PhysicalPole], criteria: &StabilityCriteria) -> PoleStatus {
-    let Some(nearest) = below.iter().min_by(|a, b| {
+/// The index of the pole of the order below nearest to `pole` in frequency when it
+/// repeats `pole`'s frequency and damping, or the status that says which it does not
+/// repeat ([`PoleStatus::New`] or [`PoleStatus::Frequency`]).
+fn repeated(
+    pole: &PhysicalPole,
+    below: &[PhysicalPole],
+    criteria: &StabilityCriteria,
+) -> Result<usize, PoleStatus> {
+    let Some((index, nearest)) = below.iter().enumerate().min_by(|(_, a), (_, b)| {
         (a.frequency_hz - pole.frequency_hz)
             .abs()
             .total_cmp(&(b.frequency_hz - pole.frequency_hz).abs())
     }) else {
-        return PoleStatus::New;
+        return Err(PoleStatus::New);
     };
     if (nearest.frequency_hz - pole.frequency_hz).abs() > criteria.frequency_rel * pole.frequency_hz
     {
-        return PoleStatus::New;
+        return Err(PoleStatus::New);
     }
     let zeta_scale = pole
         .damping_ratio
@@ -154,8 +170,17 @@ fn status(pole: &PhysicalPole, below: &[PhysicalPole], criteria: &StabilityCrite
         .max(nearest.damping_ratio.abs())
         .max(0.002);
     if (nearest.damping_ratio - pole.damping_ratio).abs() > criteria.damping_rel * zeta_scale {
-        return PoleStatus::Frequency;
+        return Err(PoleStatus::Frequency);
     }
+    Ok(index)
+}
+
+/// The status of `pole` against the poles of the order below.
+fn status(pole: &PhysicalPole, below: &[PhysicalPole], criteria: &StabilityCriteria) -> PoleStatus {
+    let nearest = match repeated(pole, below, criteria) {
+        Ok(index) => &below[index],
+        Err(status) => return status,
+    };
     let amplitudes_agree = pole
         .amplitudes
         .iter()
@@ -180,6 +205,37 @@ pub(crate) fn mac(a: &[c64], b: &[c64]) -> f64 {
     cross.norm_sqr() / (na * nb)
 }
 
+/// Fills in the amplitudes of the poles whose status depends on them, from
+/// `amplitudes(index of the order, pole)`: each structural pole that repeats the
+/// frequency and damping of its nearest pole of the order below, and that pole. The
+/// status of every other pole is decided before the amplitudes are looked at, so theirs
+/// are never computed.
+pub(crate) fn add_amplitudes(
+    orders: &mut [(usize, Vec<PhysicalPole>)],
+    criteria: &StabilityCriteria,
+    max_damping: f64,
+    amplitudes: impl Fn(usize, &PhysicalPole) -> Vec<c64>,
+) {
+    let mut needed = Vec::new();
+    for index in 1..orders.len() {
+        let below = &orders[index - 1].1;
+        for (p, pole) in orders[index].1.iter().enumerate() {
+            if !pole.is_structural(max_damping) {
+                continue;
+            }
+            if let Ok(nearest) = repeated(pole, below, criteria) {
+                needed.extend([(index, p), (index - 1, nearest)]);
+            }
+        }
+    }
+    needed.sort_unstable();
+    needed.dedup();
+    for (index, p) in needed {
+        let found = amplitudes(index, &orders[index].1[p]);
+        orders[index].1[p].amplitudes = found;
+    }
+}
+
 /// The diagram (every pole of every order, with its status) and the clusters of
 /// stable poles present at enough orders, by frequency. Poles with a damping ratio
 /// outside `(0, max_damping)` are shown but never stable.
@@ -198,8 +254,7 @@ pub(crate) fn stabilize(
             &empty
         };
         for pole in poles {
-            let physical = pole.damping_ratio > 0.0 && pole.damping_ratio < max_damping;
-            let status = if physical {
+            let status = if pole.is_structural(max_damping) {
                 status(pole, below, criteria)
             } else {
                 PoleStatus::New
@@ -250,6 +305,7 @@ mod tests {
     fn pole(order: usize, f: f64, zeta: f64, amplitude: f64) -> PhysicalPole {
         PhysicalPole {
             order,
+            z: c64::new(0.0, 0.0),
             frequency_hz: f,
             damping_ratio: zeta,
             amplitudes: vec![c64::new(amplitude, 0.0)],
