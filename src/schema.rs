@@ -15,15 +15,30 @@ pub const DERIVED: &str = "derived";
 pub const TARGET: &str = "target";
 pub const TRUTH: &str = "truth";
 
+/// The column every spectrum and frequency table starts with.
+pub const FREQUENCY_COLUMN: &str = "frequency_hz";
+
+/// The prefix of a shock response spectrum's name (`srs_theta43_maximax_rad_s2`).
+pub const SPECTRUM: &str = "srs";
+
+/// The three spectra of one response, as name suffixes: its positive, negative and
+/// maximax (the larger of the two) absolute-acceleration SRS.
+pub const SPECTRUM_PARTS: [&str; 3] = ["pos", "neg", "maximax"];
+
 /// The unit suffix of an angular acceleration.
 pub const ACCELERATION_SUFFIX: &str = "rad_s2";
 
 /// The unit label of an angular acceleration in file metadata.
 pub const ACCELERATION_LABEL: &str = "rad/s^2";
 
+/// `theta43`: the rotation of `joint`, the stem of its acceleration's names.
+pub fn joint_rotation(joint: JointId) -> String {
+    format!("theta{joint}")
+}
+
 /// `theta43_ddot`: the angular acceleration of `joint`.
 pub fn joint_acceleration(joint: JointId) -> String {
-    format!("theta{joint}_ddot")
+    format!("{}_ddot", joint_rotation(joint))
 }
 
 /// `theta43_ddot_rad_s2`.
@@ -49,6 +64,22 @@ pub fn torque_column(stem: &str, units: System) -> String {
 /// `STEM_SUFFIX`: a quantity's column with its unit.
 pub fn column(stem: &str, suffix: &str) -> String {
     format!("{stem}_{suffix}")
+}
+
+/// `srs_NAME`: the shock response spectrum of `NAME`.
+pub fn spectrum(name: &str) -> String {
+    prefixed(SPECTRUM, name)
+}
+
+/// `NAME_5.000hz`: `NAME` at one frequency (a spectrum's value as a column of a table
+/// with one line per record).
+pub fn at_frequency(name: &str, frequency_hz: f64) -> String {
+    format!("{name}_{frequency_hz:.3}hz")
+}
+
+/// `NAME_peak`: the largest absolute value of `NAME`.
+pub fn peak(name: &str) -> String {
+    format!("{name}_peak")
 }
 
 /// `STEM_predicted`: what the model re-predicts of a measured quantity.

@@ -290,7 +290,11 @@ fn csv(args: &Args, plan: &SrsPlan, names: &[String], spectra: &[Srs]) -> String
         .zip(&columns)
         .map(|(name, column)| (name.as_str(), column.as_slice()))
         .collect();
-    beco::io::csv::table("frequency_hz", plan.frequency_hz(), &columns)
+    beco::io::csv::table(
+        beco::schema::FREQUENCY_COLUMN,
+        plan.frequency_hz(),
+        &columns,
+    )
 }
 
 fn peaks_json(peaks: &Peaks) -> serde_json::Value {

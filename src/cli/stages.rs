@@ -6,6 +6,7 @@ use super::UsageError;
 use anyhow::Result;
 use beco::pipeline::stages::{self, LevelUnit, SpectrumTable, TransientFiles};
 use beco::plot::{plot_spec, PlotFormat, SpecPlot};
+use beco::schema;
 use beco::shock::Envelope;
 use beco::shock::{
     band_of, smooth, smooth_through, Basis, EnvelopeKind, LimitCheck, LogLogLine, ShakerLimits,
@@ -307,7 +308,7 @@ fn write_envelope(out: &Path, table: &SpectrumTable, envelope: &Envelope) -> Res
                 .names
                 .iter()
                 .zip(&table.spectra)
-                .map(|(n, s)| (unit.column(&format!("srs_{n}")), s.as_slice()))
+                .map(|(n, s)| (unit.column(&schema::spectrum(n)), s.as_slice()))
                 .collect();
             columns.push((unit.column("maximum"), &envelope.maximum));
             columns.push((unit.column("envelope"), &envelope.envelope));

@@ -58,6 +58,7 @@ use crate::flight::csv::Table;
 use crate::flight::{read_record, FlightRecord, ProblemKind, ReadOptions};
 use crate::io::{OutputError, OutputLock};
 use crate::model::{JointId, Model};
+use crate::schema;
 use crate::shock::{ShockError, SrsSettings};
 use crate::units::System;
 use serde_json::json;
@@ -692,24 +693,30 @@ impl Batch {
         let accel = table(columns);
         let stem = |o: &super::RecoveredOutput| o.name.replacen("_ddot", "", 1);
         let (j, unit) = (stem(measured_output), measured_output.unit_suffix());
-        let spectra = |prefix: String, unit: &str, s: &crate::shock::Srs| {
+        let spectra = |stem: String, unit: &str, s: &crate::shock::Srs| {
             let o = &s.absacc.overall;
+            let [pos, neg, maximax] = schema::SPECTRUM_PARTS
+                .map(|part| schema::column(&schema::spectrum(&format!("{stem}_{part}")), unit));
             [
-                (format!("{prefix}_pos_{unit}"), o.positive.clone()),
-                (format!("{prefix}_neg_{unit}"), o.negative.clone()),
-                (format!("{prefix}_maximax_{unit}"), o.maximax()),
+                (pos, o.positive.clone()),
+                (neg, o.negative.clone()),
+                (maximax, o.maximax()),
             ]
         };
-        let mut srs_columns = spectra(format!("srs_{j}"), unit, &measured_srs).to_vec();
+        let mut srs_columns = spectra(j, unit, &measured_srs).to_vec();
         if let (Some(f), Some(t)) = (self.target_joint, &target_srs) {
-            srs_columns.extend(spectra(format!("srs_target_theta{f}"), "rad_s2", t));
+            let target = schema::prefixed(schema::TARGET, &schema::joint_rotation(f));
+            srs_columns.extend(spectra(target, schema::ACCELERATION_SUFFIX, t));
         }
         let srs_columns: Vec<(&str, &[f64])> = srs_columns
             .iter()
             .map(|(n, v)| (n.as_str(), v.as_slice()))
             .collect();
-        let srs_csv =
-            crate::io::csv::table("frequency_hz", &measured_srs.frequency_hz, &srs_columns);
+        let srs_csv = crate::io::csv::table(
+            schema::FREQUENCY_COLUMN,
+            &measured_srs.frequency_hz,
+            &srs_columns,
+        );
         let mut files = vec![
             ("torque.csv".to_string(), torque.into_bytes()),
             ("accel.csv".to_string(), accel.into_bytes()),

@@ -410,7 +410,7 @@ pub(super) fn write_fourier(
         .zip(&spectra)
         .map(|((name, _), s)| (name.as_str(), s.amplitude.as_slice()))
         .collect();
-    let text = csv::table("frequency_hz", &spectra[0].frequency_hz, &columns);
+    let text = csv::table(schema::FREQUENCY_COLUMN, &spectra[0].frequency_hz, &columns);
     Ok(crate::io::write_bytes(path, text.as_bytes())?)
 }
 
@@ -430,7 +430,10 @@ fn write_spec(
         .iter()
         .map(|f| {
             (
-                format!("srs_{}_rad_s2", flight_stem(f)),
+                schema::column(
+                    &schema::spectrum(&flight_stem(f)),
+                    schema::ACCELERATION_SUFFIX,
+                ),
                 f.srs_rad_s2.clone(),
             )
         })
@@ -438,7 +441,10 @@ fn write_spec(
     for f in flights {
         if let Some(truth) = &f.truth {
             columns.push((
-                format!("truth_srs_{}_rad_s2", flight_stem(f)),
+                schema::column(
+                    &schema::prefixed(schema::TRUTH, &schema::spectrum(&flight_stem(f))),
+                    schema::ACCELERATION_SUFFIX,
+                ),
                 truth.srs_rad_s2.clone(),
             ));
         }
@@ -472,7 +478,11 @@ fn write_spec(
         .iter()
         .map(|(name, values)| (name.as_str(), values.as_slice()))
         .collect();
-    let text = csv::table("frequency_hz", &qualification.frequency_hz, &table);
+    let text = csv::table(
+        schema::FREQUENCY_COLUMN,
+        &qualification.frequency_hz,
+        &table,
+    );
     let spec_csv = dir.join("spec.csv");
     crate::io::write_bytes(&spec_csv, text.as_bytes())?;
     let mut written = vec![spec_csv];

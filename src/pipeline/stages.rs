@@ -23,6 +23,7 @@ use super::PipelineError;
 use crate::flight::uff::{self, Axis, Function, DATA_ACCELERATION, DIRECTION_ROLL};
 use crate::flight::FlightError;
 use crate::io::csv::{self, Reader};
+use crate::schema;
 use crate::shock::{
     band_frequencies, synthesize, Breakpoint, Envelope, LogLogLine, ShockError, Synthesis,
     SynthesisOptions,
@@ -278,7 +279,7 @@ fn read_spectrum_table(path: &Path) -> Result<SpectrumTable, PipelineError> {
             spectra: spectra.into_iter().map(|s| s.values).collect(),
         });
     }
-    let csv = read_csv(path, "frequency_hz", &|_| true)?;
+    let csv = read_csv(path, schema::FREQUENCY_COLUMN, &|_| true)?;
     let any_srs = csv.header.iter().any(|h| h.starts_with("srs_"));
     let mut table = SpectrumTable {
         frequency_hz: csv.columns[0].clone(),
@@ -324,11 +325,11 @@ pub fn write_spectrum_table(path: &Path, table: &SpectrumTable) -> Result<(), Pi
         .names
         .iter()
         .zip(&table.spectra)
-        .map(|(n, s)| (table.unit.column(&format!("srs_{n}")), s.as_slice()))
+        .map(|(n, s)| (table.unit.column(&schema::spectrum(n)), s.as_slice()))
         .collect();
     write_text(
         path,
-        &csv::table("frequency_hz", &table.frequency_hz, &columns),
+        &csv::table(schema::FREQUENCY_COLUMN, &table.frequency_hz, &columns),
     )
 }
 
@@ -343,7 +344,7 @@ pub fn write_envelope_table(
         .names
         .iter()
         .zip(&flights.spectra)
-        .map(|(n, s)| (unit.column(&format!("srs_{n}")), s.as_slice()))
+        .map(|(n, s)| (unit.column(&schema::spectrum(n)), s.as_slice()))
         .collect();
     columns.extend([
         (unit.column("maximum"), envelope.maximum.as_slice()),
@@ -352,13 +353,13 @@ pub fn write_envelope_table(
     ]);
     write_text(
         path,
-        &csv::table("frequency_hz", &envelope.frequency_hz, &columns),
+        &csv::table(schema::FREQUENCY_COLUMN, &envelope.frequency_hz, &columns),
     )
 }
 
 /// The level a spec must cover, from an envelope table (see the module docs).
 pub fn read_envelope_level(path: &Path) -> Result<(Vec<f64>, Vec<f64>, LevelUnit), PipelineError> {
-    let csv = read_csv(path, "frequency_hz", &|_| true)?;
+    let csv = read_csv(path, schema::FREQUENCY_COLUMN, &|_| true)?;
     let find = |stem: &str| {
         csv.header
             .iter()
@@ -405,7 +406,9 @@ pub fn write_breakpoints(
 
 /// Reads a breakpoint table: `frequency_hz`, `level_UNIT` (any other column ignored).
 pub fn read_breakpoints(path: &Path) -> Result<(LogLogLine, LevelUnit), PipelineError> {
-    let csv = read_csv(path, "frequency_hz", &|h| LevelUnit::split(h).0 == "level")?;
+    let csv = read_csv(path, schema::FREQUENCY_COLUMN, &|h| {
+        LevelUnit::split(h).0 == "level"
+    })?;
     if csv.header.len() != 2 {
         return Err(malformed(
             path,

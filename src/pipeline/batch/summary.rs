@@ -9,6 +9,7 @@ use crate::io::csv::Writer;
 use crate::model::JointId;
 use crate::pipeline::identify::ModelCheckSummary;
 use crate::pipeline::torque_keys;
+use crate::schema;
 use crate::units::System;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
@@ -243,7 +244,10 @@ impl Summary {
     /// One line per record; the SRS as one column per frequency
     /// (`srs_theta43_5.000hz_rad_s2`), notes joined by `; `.
     pub fn to_csv(&self) -> String {
-        let j = self.measured_joint.map_or(String::new(), |j| j.to_string());
+        let j = self
+            .measured_joint
+            .map_or("theta".to_string(), schema::joint_rotation);
+        let rad_s2 = |name: &str| schema::column(name, schema::ACCELERATION_SUFFIX);
         let mut header: Vec<String> = [
             "record",
             "status",
@@ -256,8 +260,8 @@ impl Summary {
         .iter()
         .map(|s| s.to_string())
         .collect();
-        header.push(format!("theta{j}_peak_rad_s2"));
-        header.push(format!("theta{j}_predicted_peak_rad_s2"));
+        header.push(rad_s2(&schema::peak(&j)));
+        header.push(rad_s2(&schema::peak(&schema::predicted(&j))));
         for stem in ROW_TORQUE_STEMS {
             header.push(self.units.torque_name(stem));
         }
@@ -269,16 +273,16 @@ impl Summary {
         ] {
             header.push(name.into());
         }
-        if let Some(t) = self.target_joint {
-            header.push(format!("target_theta{t}_peak_rad_s2"));
+        let target = self
+            .target_joint
+            .map(|t| schema::prefixed(schema::TARGET, &schema::joint_rotation(t)));
+        if let Some(target) = &target {
+            header.push(rad_s2(&schema::peak(target)));
         }
         header.push("notes".into());
-        for f in &self.srs.frequency_hz {
-            header.push(format!("srs_theta{j}_{f:.3}hz_rad_s2"));
-        }
-        if let Some(t) = self.target_joint {
-            for f in &self.srs.frequency_hz {
-                header.push(format!("srs_target_theta{t}_{f:.3}hz_rad_s2"));
+        for name in std::iter::once(&j).chain(&target) {
+            for &f in &self.srs.frequency_hz {
+                header.push(rad_s2(&schema::at_frequency(&schema::spectrum(name), f)));
             }
         }
         let mut w = Writer::new(header);
