@@ -80,6 +80,7 @@ impl ErrorKind {
             crate::flight::FlightError,
             crate::synth::SynthError,
             crate::plot::PlotError,
+            crate::pipeline::ModelCheckError,
         );
         None
     }
@@ -234,6 +235,14 @@ data_errors!(
     crate::update::write::WriteError,
 );
 
+/// A record that could not be checked against the model is a warning; raised, its
+/// kind is its source's.
+impl Kind for crate::pipeline::ModelCheckError {
+    fn kind(&self) -> Option<ErrorKind> {
+        None
+    }
+}
+
 impl Kind for crate::flight::FlightError {
     fn kind(&self) -> Option<ErrorKind> {
         match self {
@@ -264,6 +273,56 @@ mod tests {
         assert_eq!(kind, Some(ErrorKind::Partial));
         let plain = std::io::Error::other("disk on fire");
         assert_eq!(ErrorKind::of_chain(&plain), None);
+    }
+
+    /// Every error type of the library (a `thiserror` derive under `src/`) is in
+    /// [`ErrorKind::of`]'s list, so none can reach the program as an error of no kind
+    /// (exit 1) for want of being listed; the list needs each to implement [`Kind`].
+    #[test]
+    fn every_library_error_type_is_classified() {
+        let this = include_str!("error.rs");
+        let list = &this[this.find("kinds!(\n").unwrap()..];
+        let list = &list[..list.find(");").unwrap()];
+        let src = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+        let types = error_types(&src);
+        assert!(types.len() >= 20, "found only {types:?}");
+        for (file, name) in types {
+            assert!(
+                list.contains(&format!("::{name},")) || list.contains(&format!(" {name},")),
+                "{file}: the error type {name} is not in ErrorKind::of's list"
+            );
+        }
+    }
+
+    /// The types that derive `thiserror::Error` in the source files under `dir`.
+    fn error_types(dir: &std::path::Path) -> Vec<(String, String)> {
+        let mut found = Vec::new();
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                found.extend(error_types(&path));
+            } else if path.extension().is_some_and(|e| e == "rs") {
+                let text = std::fs::read_to_string(&path).unwrap();
+                let lines: Vec<&str> = text.lines().collect();
+                for (i, line) in lines.iter().enumerate() {
+                    let derives_error = line.trim_start().starts_with("#[derive(")
+                        && (line.contains("thiserror::Error") || line.contains(" Error)"));
+                    let declared = lines[i + 1..].iter().take(4).find_map(|l| {
+                        let after = l.split_once("struct ").or(l.split_once("enum "))?.1;
+                        Some(
+                            after
+                                .split(|c: char| !c.is_alphanumeric())
+                                .next()?
+                                .to_string(),
+                        )
+                    });
+                    if let (true, Some(name)) = (derives_error, declared) {
+                        found.push((path.display().to_string(), name));
+                    }
+                }
+            }
+        }
+        found
     }
 
     #[test]
