@@ -20,10 +20,12 @@
 //! and rolled off as a record's end is continued, `H_vehicle` from the vehicle's modes
 //! through [`Frf::eval_grid`]); λ is chosen by the same criterion on those bins
 //! (GCV: the nearest minimum downhill from the model's λ at that place,
-//! [`InBand::expected`]) with the residual outside the band and the
-//! noise level of the model's record; the error is summed over the recorded samples
-//! from one short inverse transform of the band (every `step`-th sample, the band's
-//! top at most 0.4 of that rate, so the squared error aliases nothing). Where the
+//! [`InBand::expected`]) with the vehicle's own noise level (set against the RMS of its
+//! own record, from its modes' first-order-hold transient: `output_rms`) and the model's
+//! record's residual outside the band with that noise; the error is summed
+//! over the recorded samples from one short inverse transform of the band (every
+//! `step`-th sample, the band's top at most 0.4 of that rate, so the squared error
+//! aliases nothing). Where the
 //! vehicle's record still rings at its end (a mode damped less than the model's), the
 //! chain continues it with a fit of the model's modes, not as the vehicle rings on: that
 //! difference is added to the vehicle's data in closed form (`continuation`:
@@ -42,13 +44,14 @@ use super::PipelineError;
 use crate::flight::{Channel, FlightMetadata, FlightRecord};
 use crate::modal::{self, ModalPlan, Modes};
 use crate::model::{JointId, Model, Sensor, SensorKind};
-use crate::response::{Frf, Output, SpringRef, TransientPlan, Truncation};
+use crate::response::{modal_damping, Frf, ModeStep, Output, SpringRef, TransientPlan, Truncation};
 use crate::signal::deconvolve::{BandForcing, DeconvolutionPlan, InBand, Lambda};
 use crate::signal::{band_limited_step, RealFft};
 use crate::units::TorqueUnit;
 use crate::update::Distribution;
 use continuation::EndCorrection;
-use faer::c64;
+use faer::linalg::matmul::matmul;
+use faer::{c64, Accum, Mat, MatRef, Par};
 use std::sync::Arc;
 
 /// How many of the best single sensors the best pair is searched among.
@@ -294,6 +297,9 @@ pub struct Predictor {
 struct BandForm {
     /// The frequencies of the plan's in-band bins (every place's are among them), Hz.
     frequency_hz: Vec<f64>,
+    /// The BECO torque at the recorded samples, and their step, s.
+    recorded_torque: Vec<f64>,
+    dt_s: f64,
     /// The torque `T̃` on those bins.
     torque: Vec<c64>,
     places: Vec<BandPlace>,
@@ -319,14 +325,20 @@ struct BandPlace {
     problem: InBand,
     /// Per in-band bin of `plan`, its index in [`BandForm::frequency_hz`].
     at: Vec<usize>,
-    /// The model's prepared record's spectrum less its own share of the end
-    /// correction, and the model's FRF.
-    data: Vec<c64>,
-    model_frf: Vec<c64>,
+    /// The model's prepared record's spectrum less its own share of the end correction
+    /// and less the model's FRF times `T̃`: a vehicle's data is this plus its own FRF
+    /// times `T̃` and its own share.
+    offset: Vec<c64>,
     /// The λ of the model's record.
     lambda_relative: f64,
-    /// The RMS of the model's record.
+    /// The RMS of the model's record, and its noise's.
     rms: f64,
+    noise_rms: f64,
+    /// The residual outside the band of the model's record without noise, and that of
+    /// white noise of unit variance: a vehicle's is the first plus the second times its
+    /// noise's variance.
+    outside_signal: f64,
+    outside_per_variance: f64,
 }
 
 /// A mode's ringing at the record's end is left out of a place's end correction below
@@ -491,6 +503,14 @@ impl Predictor {
             .map(|&output| Frf::new(vehicle, modes, input, output, vehicle.damping()))
             .collect::<Result<Vec<_>, _>>()?;
         let frf_of = Frf::eval_grid(&frfs, &band.frequency_hz);
+        let rms = output_rms(
+            vehicle,
+            modes,
+            input,
+            &band.recorded_torque,
+            band.dt_s,
+            &outputs,
+        )?;
         let floors: Vec<f64> = places.iter().map(|p| END_FLOOR * p.rms).collect();
         let ends = match &band.end {
             Some(end) => {
@@ -522,13 +542,13 @@ impl Predictor {
                 let mut data: Vec<c64> = place
                     .at
                     .iter()
-                    .zip(place.data.iter().zip(&place.model_frf))
-                    .map(|(&i, (x, h0))| x + (h[i] - h0) * band.torque[i])
+                    .zip(&place.offset)
+                    .map(|(&i, x)| x + h[i] * band.torque[i])
                     .collect();
                 if let Some(ends) = &ends {
                     ends.add(p, &place.at, 1.0, &mut data);
                 }
-                let forcing = place.problem.expected(
+                let forcing = place.vehicle_problem(rms[p])?.expected(
                     &data,
                     self.options.lambda,
                     Some(place.lambda_relative),
@@ -733,6 +753,9 @@ impl BandForm {
                 let data: Vec<c64> = bins.iter().map(|&k| truth.spectra[c][k]).collect();
                 let noise_rms = truth.rms[c] / snr;
                 let outside = plan.outside_residual(&truth.spectra[c], m, noise_rms)?;
+                // The noise's share of the residual is the residual of noise alone.
+                let zeros = vec![c64::new(0.0, 0.0); truth.spectra[c].len()];
+                let outside_per_variance = plan.outside_residual(&zeros, m, 1.0)?;
                 let problem = plan.in_band(outside, m, noise_rms)?;
                 let lambda_relative = problem
                     .expected(&data, options.lambda, None)?
@@ -741,18 +764,24 @@ impl BandForm {
                     .iter()
                     .map(|k| all_bins.binary_search(k).unwrap_or_default())
                     .collect();
-                let mut data = data;
+                let mut offset = data;
                 if let Some(own) = &own_ends {
                     let output = output_of(model, &places[c])?;
                     let floor = END_FLOOR * truth.rms[c];
                     own.corrections(&modes, &[&output], &[floor])
-                        .add(0, &at, -1.0, &mut data);
+                        .add(0, &at, -1.0, &mut offset);
+                }
+                for (x, &k) in offset.iter_mut().zip(bins) {
+                    *x -= plan.transfer()[k] * spectrum[k];
                 }
                 Ok(BandPlace {
                     rms: truth.rms[c],
+                    noise_rms,
+                    outside_signal: (outside - outside_per_variance * noise_rms * noise_rms)
+                        .max(0.0),
+                    outside_per_variance,
                     at,
-                    model_frf: bins.iter().map(|&k| plan.transfer()[k]).collect(),
-                    data,
+                    offset,
                     problem,
                     lambda_relative,
                     plan,
@@ -761,6 +790,8 @@ impl BandForm {
             .collect::<Result<Vec<_>, _>>()?;
         Ok(BandForm {
             frequency_hz: plan.band_frequencies_hz(),
+            recorded_torque: torque[..m].to_vec(),
+            dt_s,
             torque: all_bins.iter().map(|&k| spectrum[k]).collect(),
             places,
             recorded: m,
@@ -798,6 +829,90 @@ impl BandForm {
         let noise = self.recorded as f64 * forcing.forcing_std.powi(2);
         ((bias + noise) / self.truth_energy).sqrt()
     }
+}
+
+impl BandPlace {
+    /// The problem of a vehicle's record of RMS `rms`: its noise set against that RMS,
+    /// and the model's record's residual outside the band with that noise.
+    fn vehicle_problem(&self, rms: f64) -> Result<InBand, PipelineError> {
+        let noise_rms = self.noise_rms * rms / self.rms;
+        let outside = self.outside_signal + self.outside_per_variance * noise_rms * noise_rms;
+        Ok(self.problem.with_noise(outside, noise_rms)?)
+    }
+}
+
+/// Per output of `outputs`, the RMS over the recorded samples of `vehicle`'s response
+/// to `torque` (at joint index `input`, every `dt_s`) from rest: each mode's exact
+/// first-order-hold transient ([`ModeStep`]), the Gram matrix of the modes' coordinates
+/// (for torques) and of their accelerations (for accelerations) over the samples, and
+/// one quadratic form of the output's modal coefficients per output.
+fn output_rms(
+    vehicle: &Model,
+    modes: &Modes,
+    input: usize,
+    torque: &[f64],
+    dt_s: f64,
+    outputs: &[Output],
+) -> Result<Vec<f64>, PipelineError> {
+    let zeta = modal_damping(modes, vehicle.damping())?;
+    let m = torque.len();
+    // At rest until the sample before the torque first moves: those samples add nothing.
+    let start = torque
+        .iter()
+        .position(|&t| t != 0.0)
+        .unwrap_or(m)
+        .saturating_sub(1);
+    let (r_count, rows) = (modes.len(), m - start);
+    // Column-major, samples from `start` × modes.
+    let (mut q, mut qdd) = (vec![0.0; rows * r_count], vec![0.0; rows * r_count]);
+    for r in 0..r_count {
+        let (w2, z) = (modes.omega2[r].max(0.0), zeta[r]);
+        let step = ModeStep::new(w2, z, dt_s);
+        let gain = modes.component(r, input);
+        let two_zeta_omega = 2.0 * z * w2.sqrt();
+        let mut state = [0.0, 0.0];
+        let (q_r, qdd_r) = (&mut q[r * rows..][..rows], &mut qdd[r * rows..][..rows]);
+        for (i, t) in (start..m).enumerate() {
+            if i > 0 {
+                let (f0, f1) = (gain * torque[t - 1], gain * torque[t]);
+                state = step.advance(state, f0, f1);
+            }
+            q_r[i] = state[0];
+            qdd_r[i] = gain * torque[t] - two_zeta_omega * state[1] - w2 * state[0];
+        }
+    }
+    let gram = |values: &[f64]| {
+        let a = MatRef::from_column_major_slice(values, rows, r_count);
+        let mut g = Mat::<f64>::zeros(r_count, r_count);
+        matmul(g.as_mut(), Accum::Replace, a.transpose(), a, 1.0, Par::Seq);
+        g
+    };
+    let any = |acceleration: bool| {
+        outputs
+            .iter()
+            .any(|o| matches!(o, Output::Acceleration(_)) == acceleration)
+    };
+    let (g_q, g_qdd) = (any(false).then(|| gram(&q)), any(true).then(|| gram(&qdd)));
+    Ok(outputs
+        .iter()
+        .map(|o| {
+            let g = match o {
+                Output::Acceleration(_) => g_qdd.as_ref(),
+                _ => g_q.as_ref(),
+            };
+            let Some(g) = g else { return 0.0 };
+            let c: Vec<f64> = (0..r_count)
+                .map(|r| o.modal_coefficient(modes, r))
+                .collect();
+            let mut sum = 0.0;
+            for i in 0..r_count {
+                for j in 0..r_count {
+                    sum += c[i] * g[(i, j)] * c[j];
+                }
+            }
+            (sum.max(0.0) / m as f64).sqrt()
+        })
+        .collect())
 }
 
 /// The end correction for records of `torque`'s length (the record's torque) padded to

@@ -42,6 +42,14 @@ impl ModeStep {
             b1: [p(0, 3), p(1, 3)],
         }
     }
+
+    /// The state `[q, q̇]` one step on, the force `f0` at its start and `f1` at its end.
+    pub fn advance(&self, state: [f64; 2], f0: f64, f1: f64) -> [f64; 2] {
+        [
+            self.a[0][0] * state[0] + self.a[0][1] * state[1] + self.b0[0] * f0 + self.b1[0] * f1,
+            self.a[1][0] * state[0] + self.a[1][1] * state[1] + self.b0[1] * f0 + self.b1[1] * f1,
+        ]
+    }
 }
 
 /// `exp(x)` of a 4×4 matrix by scaling and squaring of a Taylor series.

@@ -146,7 +146,7 @@ pub struct InBand {
     /// `m σ²`, the noise's expected power in a bin.
     noise_power: f64,
     /// `H*` on the in-band bins.
-    h_conj: Vec<c64>,
+    h_conj: Arc<[c64]>,
     power: Arc<[f64]>,
     forcing_noise: Arc<[f64]>,
     projected_noise: Arc<[f64]>,
@@ -158,6 +158,29 @@ pub struct InBand {
 }
 
 impl InBand {
+    /// The same problem for records with white noise of `noise_rms` and the residual
+    /// `outside_residual` outside the band ([`DeconvolutionPlan::outside_residual`]):
+    /// a record of another vehicle read through the same plan.
+    pub fn with_noise(&self, outside_residual: f64, noise_rms: f64) -> Result<InBand, SignalError> {
+        check_expected_noise(&[noise_rms])?;
+        if !(outside_residual.is_finite() && outside_residual >= 0.0) {
+            return Err(SignalError::Value {
+                what: "the residual outside the band".into(),
+                value: outside_residual,
+                requirement: "finite and not negative",
+            });
+        }
+        let noise_power = self.recorded as f64 * noise_rms * noise_rms;
+        Ok(InBand {
+            noise_power,
+            forcing_noise: self.power.iter().map(|p| noise_power * p).collect(),
+            projected_noise: vec![noise_power; self.power.len()].into(),
+            noise_variance: noise_rms * noise_rms,
+            fixed_residual: outside_residual,
+            ..self.clone()
+        })
+    }
+
     /// The forcing expected from noise-free data given as its spectrum on the plan's
     /// in-band bins ([`DeconvolutionPlan::band_bins`]), λ chosen by the same criterion
     /// on the same expected data as [`DeconvolutionPlan::expected_forcing`] would; for
@@ -635,29 +658,22 @@ impl DeconvolutionPlan {
         noise_rms: f64,
     ) -> Result<InBand, SignalError> {
         self.check_single(recorded, noise_rms)?;
-        if !(outside_residual.is_finite() && outside_residual >= 0.0) {
-            return Err(SignalError::Value {
-                what: "the residual outside the band".into(),
-                value: outside_residual,
-                requirement: "finite and not negative",
-            });
-        }
-        let noise_power = recorded as f64 * noise_rms * noise_rms;
         let h = &self.h[0];
         let power: Arc<[f64]> = self.band_bins.iter().map(|&k| h[k].norm_sqr()).collect();
-        Ok(InBand {
+        InBand {
             recorded,
-            noise_power,
+            noise_power: 0.0,
             h_conj: self.band_bins.iter().map(|&k| h[k].conj()).collect(),
-            forcing_noise: power.iter().map(|p| noise_power * p).collect(),
-            projected_noise: vec![noise_power; power.len()].into(),
-            noise_variance: noise_rms * noise_rms,
+            forcing_noise: Arc::from([]),
+            projected_noise: Arc::from([]),
+            noise_variance: 0.0,
             len: self.len() as f64,
             scale: power.iter().copied().fold(0.0, f64::max),
             bin_weights: self.band_bins.iter().map(|&k| self.weights[k]).collect(),
-            fixed_residual: outside_residual,
+            fixed_residual: 0.0,
             power,
-        })
+        }
+        .with_noise(outside_residual, noise_rms)
     }
 
     /// A one-output plan, a recorded length it can hold and a usable noise level.

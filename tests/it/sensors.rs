@@ -216,6 +216,46 @@ fn the_monte_carlo_figure_holds_where_the_record_still_rings_at_its_end() {
     }
 }
 
+/// The Monte Carlo's in-band figure of a vehicle against the chain run on that
+/// vehicle's noise-free records (its own RMS setting each output's noise, the
+/// regularized inverse's noise in closed form): on vehicles 0, 4 and 50 of the 200 that
+/// `beco sensors --monte-carlo 200` draws (4 and 50 still ring at the record's end), at
+/// every place tried, within 7.5 % (worst 6.7 %, vehicle 50's adapter gauges; with the
+/// model's record's noise level for every vehicle it was 15 %, vehicle 4's).
+#[test]
+fn the_monte_carlo_figure_is_the_chain_on_each_vehicle() {
+    let nominal = ranger();
+    let modes = beco::modal::solve(&nominal).unwrap();
+    let distribution =
+        beco::update::Distribution::of_spec(&nominal, modes.len() - modes.rigid_count).unwrap();
+    let options = PlacementOptions::default();
+    let drawn = distribution.sample(200, options.seed);
+    let mut places = places();
+    places.push(Place::Strain {
+        spring: [JointId::new(5), JointId::new(43)],
+    });
+    let all: Vec<usize> = (0..places.len()).collect();
+    let mut worst: f64 = 0.0;
+    for v in [0, 4, 50] {
+        let vehicle = distribution.model_at(&drawn[v]).unwrap();
+        let predictor =
+            Predictor::with_truth(&nominal, &vehicle, &options, places.clone()).unwrap();
+        let in_band = predictor.predict_vehicle(&vehicle, &all).unwrap();
+        for (i, place) in places.iter().enumerate() {
+            let chain = predictor.predict(&[i], &[1]).unwrap().error;
+            let ratio = in_band[i] / chain;
+            eprintln!(
+                "vehicle {v} {:<10} in-band {:.5} chain {chain:.5} ratio {ratio:.5}",
+                place.label(),
+                in_band[i]
+            );
+            worst = worst.max((ratio - 1.0).abs());
+        }
+    }
+    eprintln!("worst |in-band/chain - 1| {worst:.5}");
+    assert!(worst < 0.075, "in-band against the chain: worst {worst}");
+}
+
 /// A free-free chain of `n` equal joints one station apart: mode `r` is
 /// `cos(rπ(j − ½)/n)`, with `r` nodes at `j = (2q + 1)n/(2r) + ½`.
 #[test]

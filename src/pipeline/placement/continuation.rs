@@ -172,17 +172,7 @@ impl EndCorrection {
                 let step = ModeStep::new(w2, z, self.dt_s);
                 let mut state = [0.0, 0.0];
                 for pair in self.forcing.windows(2) {
-                    let (f0, f1) = (gain * pair[0], gain * pair[1]);
-                    state = [
-                        step.a[0][0] * state[0]
-                            + step.a[0][1] * state[1]
-                            + step.b0[0] * f0
-                            + step.b1[0] * f1,
-                        step.a[1][0] * state[0]
-                            + step.a[1][1] * state[1]
-                            + step.b0[1] * f0
-                            + step.b1[1] * f1,
-                    ];
+                    state = step.advance(state, gain * pair[0], gain * pair[1]);
                 }
                 // The free part about the static deflection under the final torque.
                 let (q, v) = (state[0] - gain * last / w2, state[1]);
