@@ -6,7 +6,7 @@
 //! accelerometer, and is neither judged clipped nor written as g), else unknown (taken as
 //! g by a conversion).
 
-use super::{format_seconds, Channel, FlightError, FlightRecord, RecordFormat, NS_PER_S};
+use super::{Channel, FlightError, FlightRecord, RecordFormat, Seconds, NS_PER_S};
 use crate::io::csv::{Reader, Writer};
 use std::path::Path;
 
@@ -136,8 +136,10 @@ impl Table<'_> {
     pub fn to_csv(&self) -> String {
         let names = std::iter::once("time_s").chain(self.columns.iter().map(|(n, _)| n.as_str()));
         let mut writer = Writer::new(names);
+        // About 20 bytes a cell: one allocation instead of a doubling series.
+        writer.reserve(20 * self.times_ns.len() * (self.columns.len() + 1));
         for (i, &t) in self.times_ns.iter().enumerate() {
-            writer.value(format_seconds(t - self.origin_ns));
+            writer.value(Seconds(t - self.origin_ns));
             for (_, values) in &self.columns {
                 writer.number(values[i]);
             }
@@ -201,6 +203,7 @@ pub fn record_table(record: &FlightRecord) -> Result<Table<'_>, FlightError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::flight::format_seconds;
 
     proptest::proptest! {
         /// Oracle: integer arithmetic. Writing then reading `time_s` gives back the ns.

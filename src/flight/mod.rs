@@ -116,10 +116,42 @@ pub fn format_time_ns(time_ns: i64) -> String {
 
 /// Decimal seconds from integer nanoseconds, exact to the nanosecond: `-0.000000500`.
 pub fn format_seconds(time_ns: i64) -> String {
-    let sign = if time_ns < 0 { "-" } else { "" };
-    let magnitude = time_ns.unsigned_abs();
-    let ns = NS_PER_S as u64;
-    format!("{sign}{}.{:09}", magnitude / ns, magnitude % ns)
+    Seconds(time_ns).to_string()
+}
+
+/// Integer nanoseconds that display as [`format_seconds`] writes them, without
+/// allocating: a CSV's time column writes one per row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Seconds(pub i64);
+
+impl std::fmt::Display for Seconds {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // The longest, i64::MIN: "-9223372036.854775808", 21 bytes.
+        let mut text = [0u8; 24];
+        let mut at = text.len();
+        let mut put = |byte: u8| {
+            at -= 1;
+            text[at] = byte;
+        };
+        let ns = NS_PER_S as u64;
+        let (mut whole, mut fraction) = (self.0.unsigned_abs() / ns, self.0.unsigned_abs() % ns);
+        for _ in 0..9 {
+            put(b'0' + (fraction % 10) as u8);
+            fraction /= 10;
+        }
+        put(b'.');
+        loop {
+            put(b'0' + (whole % 10) as u8);
+            whole /= 10;
+            if whole == 0 {
+                break;
+            }
+        }
+        if self.0 < 0 {
+            put(b'-');
+        }
+        f.write_str(std::str::from_utf8(&text[at..]).unwrap_or_default())
+    }
 }
 
 /// What the `flight` metadata record says. Keys: `vehicle`, `flight`, `event`,
@@ -702,6 +734,35 @@ fn runs<'a>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Oracle: `format!` of the whole seconds and of the nanoseconds padded to nine
+    /// digits.
+    #[test]
+    fn seconds_display_as_format_writes_them() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut times: Vec<i64> = (0..100_000).map(|_| rng.random()).collect();
+        times.extend((0..100_000).map(|_| rng.random_range(-10_000_000_000..10_000_000_000)));
+        times.extend([
+            0,
+            1,
+            -1,
+            500,
+            -500,
+            999_999_999,
+            NS_PER_S,
+            -NS_PER_S,
+            i64::MIN,
+            i64::MAX,
+        ]);
+        for t in times {
+            let sign = if t < 0 { "-" } else { "" };
+            let (m, ns) = (t.unsigned_abs(), NS_PER_S as u64);
+            let expected = format!("{sign}{}.{:09}", m / ns, m % ns);
+            assert_eq!(Seconds(t).to_string(), expected);
+            assert_eq!(format_seconds(t), expected);
+        }
+    }
 
     fn channel(times_ns: Vec<i64>, values: Vec<f64>) -> FlightRecord {
         let mut record = FlightRecord::new(Path::new("test.csv"), RecordFormat::Csv);

@@ -274,6 +274,11 @@ impl Writer {
         self
     }
 
+    /// Room for `additional` more bytes of text.
+    pub fn reserve(&mut self, additional: usize) {
+        self.text.reserve(additional);
+    }
+
     pub fn end_row(&mut self) {
         self.text.push('\n');
         self.fresh = true;
@@ -294,23 +299,28 @@ pub fn push_number(text: &mut String, value: f64) {
         return;
     }
     let mut buffer = zmij::Buffer::new();
-    let printed = buffer.format_finite(value);
-    let body = printed.strip_prefix('-').unwrap_or(printed);
-    let (mantissa, exponent) = match body.split_once('e') {
-        Some((m, e)) => (m, e.parse::<i32>().unwrap_or(0)),
-        None => (body, 0),
-    };
-    let (whole, fraction) = mantissa.split_once('.').unwrap_or((mantissa, ""));
-    // The significant digits, and where the point goes: |value| = 0.DIGITS × 10^point.
+    // The significant digits, and where the point goes: |value| = 0.DIGITS × 10^point
+    // (zmij writes `-`, digits, an optional `.` and digits, an optional `e` exponent).
     let mut digits = [0u8; 40];
-    let mut count = 0;
-    let mut point = whole.len() as i32 + exponent;
-    for &b in whole.as_bytes().iter().chain(fraction.as_bytes()) {
-        if count == 0 && b == b'0' {
-            point -= 1; // a leading zero
-        } else if count < digits.len() {
-            digits[count] = b;
-            count += 1;
+    let (mut count, mut point, mut fraction) = (0, 0i32, false);
+    let mut printed = buffer.format_finite(value).as_bytes().iter();
+    while let Some(&b) = printed.next() {
+        match b {
+            b'0'..=b'9' => {
+                point += i32::from(!fraction);
+                if count == 0 && b == b'0' {
+                    point -= 1; // a leading zero
+                } else if count < digits.len() {
+                    digits[count] = b;
+                    count += 1;
+                }
+            }
+            b'.' => fraction = true,
+            b'e' => {
+                point += exponent(printed.as_slice());
+                break;
+            }
+            _ => {}
         }
     }
     while count > 0 && digits[count - 1] == b'0' {
@@ -331,7 +341,11 @@ pub fn push_number(text: &mut String, value: f64) {
             text.push('.');
             text.push_str(&digits[1..]);
         }
-        let _ = write!(text, "e{scientific}");
+        text.push('e');
+        if scientific < 0 {
+            text.push('-');
+        }
+        push_digits(text, scientific.unsigned_abs());
     } else if point <= 0 {
         text.push_str("0.");
         text.extend(std::iter::repeat_n('0', point.unsigned_abs() as usize));
@@ -345,6 +359,39 @@ pub fn push_number(text: &mut String, value: f64) {
         text.push('.');
         text.push_str(&digits[point as usize..]);
     }
+}
+
+/// The decimal exponent zmij writes after its `e` (0 if it is not one).
+fn exponent(text: &[u8]) -> i32 {
+    let (sign, digits) = match text.split_first() {
+        Some((b'-', rest)) => (-1, rest),
+        Some((b'+', rest)) => (1, rest),
+        _ => (1, text),
+    };
+    let mut magnitude = 0i32;
+    for &b in digits {
+        if !b.is_ascii_digit() || magnitude > 100_000 {
+            return 0;
+        }
+        magnitude = 10 * magnitude + i32::from(b - b'0');
+    }
+    sign * magnitude
+}
+
+/// The decimal digits of `value` (an exponent: at most three).
+fn push_digits(text: &mut String, value: u32) {
+    let mut buffer = [0u8; 10];
+    let mut at = buffer.len();
+    let mut rest = value;
+    loop {
+        at -= 1;
+        buffer[at] = b'0' + (rest % 10) as u8;
+        rest /= 10;
+        if rest == 0 {
+            break;
+        }
+    }
+    text.push_str(std::str::from_utf8(&buffer[at..]).unwrap_or_default());
 }
 
 /// Whether `value` may lie exactly halfway between two decimals of `count` significant
