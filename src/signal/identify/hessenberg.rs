@@ -25,7 +25,10 @@ pub(crate) struct Hessenberg {
 /// tail becomes the essential part of `v` (leading 1 implied), `head` becomes `β`, and
 /// the factor `t` of `I − t v vᵀ` is returned (0 when the tail is already zero).
 fn householder(head: &mut f64, tail: &mut [f64]) -> f64 {
-    let tail_norm = tail.iter().map(|x| x * x).sum::<f64>().sqrt();
+    // Unscaled sums of squares (not `hypot`, a tenth of the QR iteration's time): the
+    // entries are those of a state matrix from orthonormal columns, far from overflow.
+    let tail_squares = tail.iter().map(|x| x * x).sum::<f64>();
+    let tail_norm = tail_squares.sqrt();
     let mut head_norm = head.abs();
     if head_norm < f64::MIN_POSITIVE {
         *head = 0.0;
@@ -34,7 +37,7 @@ fn householder(head: &mut f64, tail: &mut [f64]) -> f64 {
     if tail_norm < f64::MIN_POSITIVE {
         return 0.0;
     }
-    let norm = head_norm.hypot(tail_norm);
+    let norm = (head_norm * head_norm + tail_squares).sqrt();
     let signed_norm = if head_norm != 0.0 {
         (*head / head_norm) * norm
     } else {
