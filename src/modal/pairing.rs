@@ -109,18 +109,14 @@ pub fn predicted_modes(
     let expected: Vec<ExpectedMode> = elastic
         .iter()
         .map(|&r| {
-            let zeta = model.damping().zeta(r - modes.rigid_count + 1);
-            let omega = modes.omega2[r].sqrt();
-            let pole = c64::new(-zeta * omega, omega * (1.0 - zeta * zeta).max(0.0).sqrt());
-            let free = free_amplitude(pole, forcing) * modes.component(r, input);
-            ExpectedMode {
-                frequency_hz: modes.frequency_hz[r],
-                damping_ratio: zeta,
-                amplitudes: outputs
-                    .iter()
-                    .map(|&o| free * (2.0 * modes.component(r, o)))
-                    .collect(),
-            }
+            let shape: Vec<f64> = outputs.iter().map(|&o| modes.component(r, o)).collect();
+            expected_mode(
+                modes.omega2[r],
+                model.damping().zeta(r - modes.rigid_count + 1),
+                modes.component(r, input),
+                &shape,
+                forcing,
+            )
         })
         .collect();
     let significance = identify::expected_significance(identification, &expected);
@@ -142,6 +138,27 @@ pub fn predicted_modes(
             }
         })
         .collect()
+}
+
+/// A mode of eigenvalue `omega2` (rad²/s², unit generalized mass) and damping ratio
+/// `zeta` as the torque `forcing` leaves it in the window: at each output its complex
+/// amplitude `2 φ_o φ_i c e^{p t_w}` (see the module docs), `phi_input` its shape at the
+/// input joint and `phi_outputs` at the outputs.
+pub fn expected_mode(
+    omega2: f64,
+    zeta: f64,
+    phi_input: f64,
+    phi_outputs: &[f64],
+    forcing: Forcing<'_>,
+) -> ExpectedMode {
+    let omega = omega2.max(0.0).sqrt();
+    let pole = c64::new(-zeta * omega, omega * (1.0 - zeta * zeta).max(0.0).sqrt());
+    let free = free_amplitude(pole, forcing) * phi_input;
+    ExpectedMode {
+        frequency_hz: omega / std::f64::consts::TAU,
+        damping_ratio: zeta,
+        amplitudes: phi_outputs.iter().map(|&o| free * (2.0 * o)).collect(),
+    }
 }
 
 /// `c e^{p t_w}` of a mode of unit participation: `c = p D(p)/(p − p̄)`, `D(p)` the

@@ -261,16 +261,21 @@ impl Identifier {
     /// where the higher modes are strongest: a mode near the noise is then seen only in
     /// the flights whose noise happens to raise it, with their damping too high.
     /// `recovery` is the torque this identifier recovered from `record`
-    /// ([`Identifier::recover_and_identify`]).
+    /// ([`Identifier::recover_and_identify`]), `settling` the other model's.
     pub fn identify_settled_by(
         &self,
         record: &FlightRecord,
         recovery: &Recovery,
-        settling: &Recoverer,
+        settling: &Recovery,
     ) -> Result<FlightIdentification, PipelineError> {
-        let settled_s = settle_time(&settling.recover(record)?);
         self.checker
-            .check_settled(record, recovery, Some(settled_s))
+            .check_settled(record, recovery, Some(settle_time(settling)))
+    }
+
+    /// The joint row the torque acts at, and the joint row of each output the
+    /// identification sees (in the order of [`FlightIdentification::outputs`]).
+    pub fn joints(&self) -> (usize, Vec<usize>) {
+        (self.checker.input, self.checker.output_joints())
     }
 
     /// Reads and identifies each record file, in parallel, in the order given; a
@@ -510,6 +515,29 @@ impl ModelChecker {
             joints,
             series,
         })
+    }
+
+    /// The joint row of each output, as [`ModelChecker::output_series`] orders them.
+    fn output_joints(&self) -> Vec<usize> {
+        convert::sensor_joints(&self.model)
+            .into_iter()
+            .flat_map(|id| {
+                let index = self
+                    .model
+                    .joint_index(id)
+                    .expect("sensor joints are validated");
+                let count = match self.options.outputs {
+                    IdentifyOutputs::Joints => 1,
+                    IdentifyOutputs::PerChannel => self
+                        .model
+                        .sensors()
+                        .iter()
+                        .filter(|s| s.joint() == Some(id))
+                        .count(),
+                };
+                std::iter::repeat_n(index, count)
+            })
+            .collect()
     }
 
     /// The window, s from the record's start, and where it came from.

@@ -8,7 +8,7 @@
 //! in flight records, pooled over the flights ([`targets_from_pooled`]).
 
 use super::identify::{self, FlightIdentification, IdentificationOptions, Identifier};
-use super::{PipelineError, Recoverer, RecoveryOptions};
+use super::{PipelineError, Recoverer, Recovery, RecoveryOptions};
 use crate::flight::FlightRecord;
 use crate::modal::pairing::{self, Pairing, PooledMode, PredictedMode};
 use crate::modal::{self, Modes};
@@ -16,7 +16,7 @@ use crate::model::{DampingScope, Model, Parameter, RecordHash};
 use crate::signal::identify::{Identification, PooledEstimate};
 use crate::update::measured::{self, MeasuredMode};
 use crate::update::write::{self, Provenance};
-use crate::update::{self, ModalTarget, Prior, Update, UpdateError, UpdateOptions};
+use crate::update::{self, MergedTarget, ModalTarget, Prior, Update, UpdateError, UpdateOptions};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -251,7 +251,8 @@ pub struct FlightUpdate {
     /// record does not separate from a neighbouring model mode left out).
     pub pooled: Vec<PooledMode>,
     pub targets: Vec<ModalTarget>,
-    /// The identified modes left out, and why.
+    /// The identified modes not matched one to one with a model mode, and why (a pole
+    /// that merges model modes is left out, or matched by the model's merged pole).
     pub left_out: Vec<String>,
     pub update: Update,
 }
@@ -261,30 +262,63 @@ impl Updater {
     /// model), pooled over them ([`targets_from_pooled`]). An identified mode that the
     /// record does not separate from another model mode (a neighbour, see
     /// [`crate::modal::pairing`]) cannot say which of them it is, nor pin either's
-    /// frequency: it is left out. A flight identified with another model (its model modes not this
+    /// frequency: it is left out (see [`Updater::update_from_records`], which matches it
+    /// by the model's merged pole where the merged modes are closer than its half
+    /// bandwidth ζf). A flight identified with another model (its model modes not this
     /// model's) is refused: its pairing names another model's modes.
     pub fn update_from_flights(
         &self,
         flights: Vec<FlightIdentification>,
     ) -> Result<FlightUpdate, UpdateError> {
+        self.update_from_forced_flights(flights, &[])
+    }
+
+    /// As [`Updater::update_from_flights`], with what forced each flight's free decay
+    /// (`forcings[k]` of `flights[k]`, where known): an identified mode that merges model
+    /// modes is then matched by the pole the model's decay of those modes shows as one
+    /// ([`MergedTarget`]) instead of being left out.
+    fn update_from_forced_flights(
+        &self,
+        flights: Vec<FlightIdentification>,
+        forcings: &[Option<FlightForcing<'_>>],
+    ) -> Result<FlightUpdate, UpdateError> {
         for flight in &flights {
             self.check_identified_with_this_model(flight)?;
         }
         let mut left_out = Vec::new();
+        let mut merged = Vec::new();
         let resolved: Vec<Pairing> = flights
             .iter()
-            .map(|f| {
+            .enumerate()
+            .map(|(k, f)| {
                 let mut pairing = f.pairing.clone();
                 pairing.pairs.retain(|p| {
                     if p.unresolved.is_empty() {
                         return true;
                     }
-                    let hz: Vec<String> = std::iter::once(p.model)
+                    let modes: Vec<usize> = std::iter::once(p.model)
                         .chain(p.unresolved.iter().copied())
-                        .map(|m| format!("{:.2}", f.predicted[m].frequency_hz))
                         .collect();
+                    let hz: Vec<String> = modes
+                        .iter()
+                        .map(|&m| format!("{:.2}", f.predicted[m].frequency_hz))
+                        .collect();
+                    let identified = &f.identification.modes[p.identified];
+                    let span_hz = modes
+                        .iter()
+                        .map(|&m| f.predicted[m].frequency_hz)
+                        .fold((f64::INFINITY, 0.0f64), |(lo, hi), x| (lo.min(x), hi.max(x)));
+                    let as_one = span_hz.1 - span_hz.0
+                        < identified.damping_ratio * identified.frequency_hz;
+                    let what = match forcings.get(k).and_then(Option::as_ref) {
+                        Some(forcing) if as_one => {
+                            merged.push(forcing.merged_target(f, p.identified, &modes));
+                            "matched by the model's merged pole of those modes"
+                        }
+                        _ => "left out of the update",
+                    };
                     left_out.push(format!(
-                        "{}: the mode at {:.2} Hz is not separated from the model's modes at {} Hz; left out of the update",
+                        "{}: the mode at {:.2} Hz is not separated from the model's modes at {} Hz; {what}",
                         f.record,
                         f.identification.modes[p.identified].frequency_hz,
                         hz.join(" and ")
@@ -303,7 +337,9 @@ impl Updater {
         let pooled = pairing::pool(&records);
         let names: Vec<&str> = flights.iter().map(|f| f.record.as_str()).collect();
         let targets = targets_from_pooled(&pooled, &names);
-        let update = self.update(&targets)?;
+        let priors = self.priors(&targets)?;
+        let update =
+            update::update_with_merged(&self.model, &priors, &targets, &merged, &self.options)?;
         Ok(FlightUpdate {
             flights,
             failed: Vec::new(),
@@ -312,6 +348,49 @@ impl Updater {
             left_out,
             update,
         })
+    }
+}
+
+/// What forced a flight's free decay: the torque recovered from it and the joints it
+/// acts at and is seen at.
+struct FlightForcing<'a> {
+    /// The torque recovered with the first update's model, and with the spec's.
+    recovery: &'a Recovery,
+    spec_recovery: &'a Recovery,
+    input: usize,
+    outputs: &'a [usize],
+}
+
+impl FlightForcing<'_> {
+    /// The identified mode `identified` of `flight` as the merged pole of the model modes
+    /// `modes` (indices into the flight's predicted modes).
+    fn merged_target(
+        &self,
+        flight: &FlightIdentification,
+        identified: usize,
+        modes: &[usize],
+    ) -> MergedTarget {
+        let mode = &flight.identification.modes[identified];
+        let dt_s = self.recovery.dt_s;
+        MergedTarget {
+            source: flight.record.clone(),
+            elastic_modes: modes
+                .iter()
+                .map(|&m| flight.predicted[m].elastic_index)
+                .collect(),
+            frequency_hz: mode.frequency_hz,
+            frequency_std_hz: mode.frequency_std_hz,
+            damping_ratio: mode.damping_ratio,
+            damping_std: mode.damping_ratio_std,
+            torque: self.recovery.torque.clone(),
+            other_torque: Some(self.spec_recovery.torque.clone()),
+            dt_s,
+            // The window's first sample, as the identification took it.
+            window_start_s: (flight.window_s.0 / dt_s).ceil().max(0.0) * dt_s,
+            window: flight.identification.decay_window(),
+            input: self.input,
+            outputs: self.outputs.to_vec(),
+        }
     }
 }
 
@@ -379,8 +458,12 @@ impl Updater {
     /// identified again in the windows the first update's model detects, and the model
     /// updated from those (see [`Identifier::identify_settled_by`]; a record that the
     /// second pass cannot identify keeps the first's, and the update's warnings say
-    /// which and why). Records that cannot be identified are left out and listed; none
-    /// identified is an error.
+    /// which and why). In the second pass a pole that merges model modes closer than
+    /// its half bandwidth `ζf` (the Ranger's 79–80 Hz pair) is matched by the model's
+    /// merged pole ([`crate::update::MergedTarget`]), its amplitudes from the torque the
+    /// first update's model recovers, the change from the spec's model's torque in its
+    /// σ. Records that cannot be identified are left out and listed; none identified
+    /// is an error.
     pub fn update_from_records(
         &self,
         records: &[(PathBuf, FlightRecord)],
@@ -414,16 +497,32 @@ impl Updater {
         let first =
             self.update_from_flights(identified.iter().map(|(_, _, f)| f.clone()).collect())?;
         let settling = Recoverer::new(&first.update.model, recovery)?;
-        let (flights, kept): (Vec<_>, Vec<_>) = identified
+        let second: Vec<_> = identified
             .into_par_iter()
-            .map(|(record, recovery, flight)| {
-                second_pass_or_first(
-                    flight,
-                    identifier.identify_settled_by(record, &recovery, &settling),
-                )
+            .map(
+                |(record, recovery, flight)| match settling.recover(record) {
+                    Ok(settled) => {
+                        let again = identifier.identify_settled_by(record, &recovery, &settled);
+                        (second_pass_or_first(flight, again), Some(settled), recovery)
+                    }
+                    Err(e) => (second_pass_or_first(flight, Err(e)), None, recovery),
+                },
+            )
+            .collect();
+        let (input, outputs) = identifier.joints();
+        let forcings: Vec<Option<FlightForcing<'_>>> = second
+            .iter()
+            .map(|(_, settled, spec_recovery)| {
+                settled.as_ref().map(|recovery| FlightForcing {
+                    recovery,
+                    spec_recovery,
+                    input,
+                    outputs: &outputs,
+                })
             })
-            .unzip();
-        let mut update = self.update_from_flights(flights)?;
+            .collect();
+        let (flights, kept): (Vec<_>, Vec<_>) = second.iter().map(|(f, _, _)| f.clone()).unzip();
+        let mut update = self.update_from_forced_flights(flights, &forcings)?;
         update.update.warnings.extend(kept.into_iter().flatten());
         update.failed = failed;
         Ok(update)
@@ -810,6 +909,23 @@ pub fn report(model: &Model, u: &Update) -> String {
             m.after_zeta
         );
     }
+    for m in &u.merged {
+        let modes: Vec<String> = m.elastic_modes.iter().map(|e| e.to_string()).collect();
+        let _ = writeln!(
+            out,
+            "{:<14} {:>9} {:>16} {:>10.3} {:>+7.2} {:>10.3} {:>+7.2} {:>13} {:>8.4} {:>8.4}  (one pole of merged modes: the model's merged pole)",
+            m.source,
+            modes.join("+"),
+            format!("{:.3}±{:.3}", m.measured_hz, m.measured_std_hz),
+            m.before_hz,
+            100.0 * (m.before_hz / m.measured_hz - 1.0),
+            m.after_hz,
+            100.0 * (m.after_hz / m.measured_hz - 1.0),
+            format!("{:.4}±{:.4}", m.measured_zeta, m.measured_zeta_std),
+            m.before_zeta,
+            m.after_zeta,
+        );
+    }
     let _ = writeln!(
         out,
         "\nχ² of the measurements {:.1} → {:.1} for {} values; posterior σ scaled by {:.2}",
@@ -828,6 +944,7 @@ pub fn to_json(u: &Update) -> serde_json::Value {
         "correlation": u.correlation,
         "identifiability": u.identifiability,
         "matches": u.matches,
+        "merged": u.merged,
         "chi2_before": u.chi2_before,
         "chi2_after": u.chi2_after,
         "data_count": u.data_count,

@@ -41,8 +41,10 @@ pub mod write;
 
 pub use crate::model::{apply, uncertain_parameters, Parameter};
 
+use crate::modal::pairing::{self, Forcing};
 use crate::modal::{self, Assembly, Eigen, ModalError};
 use crate::model::{Model, ModelError};
+use crate::signal::identify::{self, DecayWindow, ExpectedMode};
 use faer::prelude::*;
 use faer::{Mat, Side};
 use std::f64::consts::PI;
@@ -59,6 +61,56 @@ pub struct ModalTarget {
     /// Measured damping ratio, where the measurement gives one.
     pub damping_ratio: Option<f64>,
     pub damping_std: Option<f64>,
+}
+
+/// A pole a record shows where it does not separate two or more model modes (one pole
+/// fitted to their joint free decay), matched by the pole the same fit gives on the
+/// model's decay of those modes, with the amplitudes that the record's forcing leaves
+/// in them ([`crate::signal::identify::merged_pole`]): the data then see what moves
+/// the pair's frequencies and the split of its amplitude between them, which a
+/// frequency paired with one of the modes would misstate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MergedTarget {
+    /// Where it was measured (a flight).
+    pub source: String,
+    /// 1-based elastic indices of the spec's model's modes it merges.
+    pub elastic_modes: Vec<usize>,
+    pub frequency_hz: f64,
+    pub frequency_std_hz: f64,
+    pub damping_ratio: f64,
+    pub damping_std: f64,
+    /// The torque at `input` that left the decay: samples every `dt_s` from the
+    /// record's start (the first taken as the state of rest), at least to the window.
+    pub torque: Vec<f64>,
+    /// The same torque recovered with another model (the spec's, where `torque` is an
+    /// update's), where known: the change of the spec's model's merged pole between the
+    /// two is the prediction's uncertainty from the forcing, added to the σ in
+    /// quadrature.
+    pub other_torque: Option<Vec<f64>>,
+    pub dt_s: f64,
+    /// The identification window's first sample, s from the record's start, and its
+    /// samples.
+    pub window_start_s: f64,
+    pub window: DecayWindow,
+    /// Row indices of the joint the torque acts at and of the identification's outputs.
+    pub input: usize,
+    pub outputs: Vec<usize>,
+}
+
+/// A merged pole against the model before and after.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct MergedMatch {
+    pub source: String,
+    pub elastic_modes: Vec<usize>,
+    pub measured_hz: f64,
+    pub measured_std_hz: f64,
+    pub measured_zeta: f64,
+    pub measured_zeta_std: f64,
+    /// The merged pole the model predicts, with the spec's values and updated.
+    pub before_hz: f64,
+    pub after_hz: f64,
+    pub before_zeta: f64,
+    pub after_zeta: f64,
 }
 
 /// One parameter and its prior 1σ (log-normal, percent).
@@ -144,6 +196,15 @@ pub enum UpdateError {
         identified_zeta: f64,
         model_hz: Option<f64>,
         model_zeta: f64,
+    },
+    /// The model's decay of merged modes could not be fitted with one pole.
+    #[error(
+        "{source_name}: the merged pole at {frequency_hz:.3} Hz (elastic modes {modes:?}) cannot be predicted: one pole does not fit the model's decay of those modes"
+    )]
+    MergedFit {
+        source_name: String,
+        frequency_hz: f64,
+        modes: Vec<usize>,
     },
     /// What to vary was asked for in a way the model cannot meet.
     #[error("{origin}: {problem}")]
@@ -248,6 +309,8 @@ pub struct Update {
     pub covariance: Vec<Vec<f64>>,
     pub identifiability: Identifiability,
     pub matches: Vec<ModeMatch>,
+    /// The merged poles, as [`MergedTarget`]s give them.
+    pub merged: Vec<MergedMatch>,
     /// χ² of the data (in their σ, floors included) at the spec's values and updated.
     pub chi2_before: f64,
     pub chi2_after: f64,
@@ -438,6 +501,10 @@ struct Problem<'a> {
     /// Prior σ of θ.
     sigma: Vec<f64>,
     targets: &'a [ModalTarget],
+    merged: Vec<MergedTarget>,
+    /// Effective σ of each merged pole's frequency and damping ratio (floors and the
+    /// forcing's spread included).
+    merged_sigma: Vec<[f64; 2]>,
     /// Effective σ of each target's frequency and damping (floors included).
     frequency_sigma: Vec<f64>,
     damping_sigma: Vec<Option<f64>>,
@@ -496,7 +563,9 @@ impl<'a> Problem<'a> {
             }
         };
         let n_param = self.parameters.len();
-        let rows = self.targets.len() + self.damping_sigma.iter().flatten().count();
+        let rows = self.targets.len()
+            + self.damping_sigma.iter().flatten().count()
+            + 2 * self.merged.len();
         let mut residual = Vec::with_capacity(rows);
         let mut jacobian = Mat::<f64>::zeros(rows, n_param);
         let mut damping_rows = Vec::new();
@@ -537,6 +606,7 @@ impl<'a> Problem<'a> {
                 }
             }
         }
+        self.merged_rows(theta, &eigen, &track, &mut residual, &mut jacobian)?;
         Ok(State {
             theta: theta.to_vec(),
             mass: assembly.m,
@@ -545,6 +615,130 @@ impl<'a> Problem<'a> {
             residual,
             jacobian,
         })
+    }
+
+    /// The merged poles' residuals (appended to `residual`) and their rows of the
+    /// sensitivity, by forward differences in θ: each stiffness or inertia stepped
+    /// once for all of them, a damping factor changing only the poles.
+    fn merged_rows(
+        &self,
+        theta: &[f64],
+        eigen: &Eigen,
+        track: &[(usize, f64)],
+        residual: &mut Vec<f64>,
+        jacobian: &mut Mat<f64>,
+    ) -> Result<(), UpdateError> {
+        if self.merged.is_empty() {
+            return Ok(());
+        }
+        let first_row = residual.len();
+        let at = |eigen: &Eigen, theta: &[f64]| -> Result<Vec<f64>, UpdateError> {
+            let mut values = Vec::with_capacity(2 * self.merged.len());
+            for m in &self.merged {
+                values.extend(self.merged_pole(m, &m.torque, eigen, track, theta)?);
+            }
+            Ok(values)
+        };
+        let here = at(eigen, theta)?;
+        let measured: Vec<f64> = self
+            .merged
+            .iter()
+            .flat_map(|m| [m.frequency_hz, m.damping_ratio])
+            .collect();
+        let sigma: Vec<f64> = self.merged_sigma.iter().flatten().copied().collect();
+        for k in 0..here.len() {
+            residual.push((here[k] - measured[k]) / sigma[k]);
+        }
+        for (j, p) in self.parameters.iter().enumerate() {
+            let mut stepped = theta.to_vec();
+            stepped[j] += MERGED_STEP;
+            let there = match p {
+                Parameter::Stiffness(_) | Parameter::Inertia(_) => {
+                    let eigen =
+                        modal::solve_assembly(&self.assembly_at(&stepped), self.model.origin())?;
+                    at(&eigen, &stepped)?
+                }
+                Parameter::DampingUniform | Parameter::DampingMode(_) => at(eigen, &stepped)?,
+            };
+            for k in 0..here.len() {
+                jacobian[(first_row + k, j)] = (there[k] - here[k]) / MERGED_STEP / sigma[k];
+            }
+        }
+        Ok(())
+    }
+
+    /// The merged pole farthest from the model's at `state` and by how much, in its σ
+    /// (the larger of its frequency's and damping's).
+    fn worst_merged(&self, state: &State) -> Option<(usize, f64)> {
+        let first = state.residual.len() - 2 * self.merged.len();
+        (0..self.merged.len())
+            .map(|k| {
+                let r = &state.residual[first + 2 * k..first + 2 * k + 2];
+                (k, r[0].abs().max(r[1].abs()))
+            })
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+    }
+
+    /// Adds to each merged pole's σ the change of the spec's model's prediction
+    /// (`nominal`) between its two torques ([`MergedTarget::other_torque`]).
+    fn add_forcing_spread(&mut self, nominal: &Eigen) -> Result<(), UpdateError> {
+        let track: Vec<(usize, f64)> = (self.rigid..nominal.omega2.len())
+            .map(|c| (c, 1.0))
+            .collect();
+        let zero = vec![0.0; self.parameters.len()];
+        for (k, m) in self.merged.iter().enumerate() {
+            let Some(other) = &m.other_torque else {
+                continue;
+            };
+            let pole = |torque: &[f64]| self.merged_pole(m, torque, nominal, &track, &zero);
+            let (a, b) = (pole(&m.torque)?, pole(other)?);
+            for (sigma, (a, b)) in self.merged_sigma[k].iter_mut().zip(a.iter().zip(b)) {
+                *sigma = sigma.hypot(a - b);
+            }
+        }
+        Ok(())
+    }
+
+    /// The merged pole, `[frequency_hz, damping_ratio]`, that the modes `eigen` holds at
+    /// θ predict for `target` forced by `torque` (the merged modes' columns as `track`
+    /// follows them).
+    fn merged_pole(
+        &self,
+        target: &MergedTarget,
+        torque: &[f64],
+        eigen: &Eigen,
+        track: &[(usize, f64)],
+        theta: &[f64],
+    ) -> Result<[f64; 2], UpdateError> {
+        let forcing = Forcing {
+            torque,
+            dt_s: target.dt_s,
+            window_start_s: target.window_start_s,
+        };
+        let modes: Vec<ExpectedMode> = target
+            .elastic_modes
+            .iter()
+            .map(|&e| {
+                let column = track[e - 1].0;
+                let phi = |row: usize| eigen.shapes[(row, column)];
+                let shape: Vec<f64> = target.outputs.iter().map(|&o| phi(o)).collect();
+                let zeta = self.nominal_zeta[e - 1] * self.damping_factor(theta, e);
+                pairing::expected_mode(
+                    eigen.omega2[column],
+                    zeta,
+                    phi(target.input),
+                    &shape,
+                    forcing,
+                )
+            })
+            .collect();
+        identify::merged_pole(target.window, &modes)
+            .map(|(frequency_hz, damping_ratio)| [frequency_hz, damping_ratio])
+            .ok_or_else(|| UpdateError::MergedFit {
+                source_name: target.source.clone(),
+                frequency_hz: target.frequency_hz,
+                modes: target.elastic_modes.clone(),
+            })
     }
 
     fn prior_cost(&self, theta: &[f64]) -> f64 {
@@ -568,12 +762,28 @@ impl<'a> Problem<'a> {
     }
 }
 
+/// The step in θ of the merged poles' forward differences: a change of 10⁻⁴ in a
+/// parameter moves the Ranger's merged 79–80 Hz pole by about 10⁻³ Hz, a thousand
+/// times the refinement's convergence on a noise-free decay.
+const MERGED_STEP: f64 = 1e-4;
+
 /// Updates `model`: the parameters of `priors` adjusted so that its modes match
 /// `targets` (see the module docs).
 pub fn update(
     model: &Model,
     priors: &[Prior],
     targets: &[ModalTarget],
+    options: &UpdateOptions,
+) -> Result<Update, UpdateError> {
+    update_with_merged(model, priors, targets, &[], options)
+}
+
+/// As [`update`], with the merged poles `merged` as data too.
+pub fn update_with_merged<'a>(
+    model: &'a Model,
+    priors: &[Prior],
+    targets: &'a [ModalTarget],
+    merged: &[MergedTarget],
     options: &UpdateOptions,
 ) -> Result<Update, UpdateError> {
     if targets.is_empty() {
@@ -588,29 +798,88 @@ pub fn update(
     let elastic = nominal.omega2.len() - rigid;
     check_priors(model, priors, elastic)?;
     let (frequency_sigma, damping_sigma) = target_sigmas(targets, elastic, options)?;
-    let problem = Problem {
-        model,
-        assembly,
-        parameters: priors.iter().map(|p| p.parameter).collect(),
-        sigma: priors.iter().map(|p| p.sigma_pct / 100.0).collect(),
-        targets,
-        frequency_sigma,
-        damping_sigma,
-        nominal_zeta: (1..=elastic).map(|e| model.damping().zeta(e)).collect(),
-        rigid,
-        options: *options,
+    let problem_of = |merged: Vec<MergedTarget>| -> Result<Problem<'a>, UpdateError> {
+        let merged_sigma = merged_sigmas(&merged, elastic, model.joints().len(), options)?;
+        let mut problem = Problem {
+            model,
+            assembly: assembly.clone(),
+            parameters: priors.iter().map(|p| p.parameter).collect(),
+            sigma: priors.iter().map(|p| p.sigma_pct / 100.0).collect(),
+            targets,
+            merged,
+            merged_sigma,
+            frequency_sigma: frequency_sigma.clone(),
+            damping_sigma: damping_sigma.clone(),
+            nominal_zeta: (1..=elastic).map(|e| model.damping().zeta(e)).collect(),
+            rigid,
+            options: *options,
+        };
+        problem.add_forcing_spread(&nominal)?;
+        Ok(problem)
     };
     let bound = options.bound_factor.max(1.0 + 1e-9).ln();
-    let n = priors.len();
+    let zero = vec![0.0; priors.len()];
+    let separated = problem_of(Vec::new())?;
+    let (near, mut iterations, mut converged) =
+        minimize(&separated, separated.evaluate(&zero, None)?, bound)?;
+    let (mut problem, mut state) = (separated, near);
+    // A merged pole is far from linear in the parameters (the pair's modes veer and
+    // trade their amplitudes): it joins the data once the separated modes alone have
+    // brought the model near, so that the descent does not set off into another valley
+    // from the spec's values. One the model cannot match within 3σ there is not what
+    // the model's decay shows (the recovered forcing it is predicted from, regularized
+    // where the transfer function is weak, misstates the merged modes' amplitudes): the
+    // worst such goes, and the rest are fitted again.
+    let mut kept = merged.to_vec();
+    let mut dropped = Vec::new();
+    while !kept.is_empty() {
+        let with = problem_of(kept.clone())?;
+        let from = with.evaluate(&state.theta, Some(&state))?;
+        let (optimum, more, done) = minimize(&with, from, bound)?;
+        iterations += more;
+        let worst = with.worst_merged(&optimum);
+        (problem, state, converged) = (with, optimum, done);
+        match worst {
+            Some((k, z)) if z > MERGED_OUTLIER => dropped.push((kept.remove(k), z)),
+            _ => break,
+        }
+    }
+    if kept.is_empty() && !dropped.is_empty() {
+        problem = problem_of(Vec::new())?;
+        let from = problem.evaluate(&state.theta, Some(&state))?;
+        let more;
+        (state, more, converged) = minimize(&problem, from, bound)?;
+        iterations += more;
+    }
+    let start = problem.evaluate(&zero, None)?;
+    let mut update = finish(&problem, &start, state, iterations, converged, bound)?;
+    for (m, z) in dropped {
+        update.warnings.push(format!(
+            "{}: the pole at {:.2} Hz, ζ {:.4}, merging elastic modes {:?}, is {z:.1}σ from the model's merged pole at the optimum; left out",
+            m.source, m.frequency_hz, m.damping_ratio, m.elastic_modes
+        ));
+    }
+    Ok(update)
+}
 
-    let start = problem.evaluate(&vec![0.0; n], None)?;
-    let mut state = problem.evaluate(&vec![0.0; n], None)?;
+/// A merged pole farther than this from the model's, in its σ, is left out.
+const MERGED_OUTLIER: f64 = 3.0;
+
+/// Levenberg–Marquardt on `problem` from `state` (see the module docs): the optimum,
+/// the iterations taken, and whether it converged.
+fn minimize(
+    problem: &Problem<'_>,
+    mut state: State,
+    bound: f64,
+) -> Result<(State, usize, bool), UpdateError> {
+    let options = &problem.options;
+    let n = problem.parameters.len();
     let mut cost = problem.cost(&state);
     let mut mu = 1e-3;
     let mut iterations = 0;
     let mut converged = false;
     while iterations < options.max_iterations {
-        let (normal, gradient) = scaled_normal_equations(&problem, &state, bound);
+        let (normal, gradient) = scaled_normal_equations(problem, &state, bound);
         let Some(newton) = solve_damped(&normal, &gradient, 0.0) else {
             break;
         };
@@ -644,7 +913,7 @@ pub fn update(
             }
         }
     }
-    finish(&problem, &start, state, iterations, converged, bound)
+    Ok((state, iterations, converged))
 }
 
 /// The update has converged when the Gauss–Newton step left is this small, in the
@@ -780,6 +1049,62 @@ fn target_sigmas(
     Ok((frequency, damping))
 }
 
+/// The effective σ of each merged pole's frequency and damping ratio (the floors added
+/// in quadrature).
+fn merged_sigmas(
+    merged: &[MergedTarget],
+    elastic: usize,
+    joints: usize,
+    options: &UpdateOptions,
+) -> Result<Vec<[f64; 2]>, UpdateError> {
+    merged
+        .iter()
+        .enumerate()
+        .map(|(i, m)| {
+            let bad = |problem: String| UpdateError::BadTarget {
+                index: i + 1,
+                source_name: m.source.clone(),
+                frequency_hz: m.frequency_hz,
+                problem,
+            };
+            if m.elastic_modes.is_empty() || m.elastic_modes.iter().any(|&e| e == 0 || e > elastic) {
+                return Err(bad(format!(
+                    "merges elastic modes {:?}, but the model has {elastic}",
+                    m.elastic_modes
+                )));
+            }
+            if m.outputs.is_empty() || m.outputs.iter().chain([&m.input]).any(|&r| r >= joints) {
+                return Err(bad(format!(
+                    "its input {} or outputs {:?} are not joint rows of the model ({joints} joints)",
+                    m.input, m.outputs
+                )));
+            }
+            if !(m.dt_s.is_finite() && m.dt_s > 0.0 && m.window_start_s.is_finite()) {
+                return Err(bad(format!(
+                    "its sampling step {} s and window start {} s must be finite, the step positive",
+                    m.dt_s, m.window_start_s
+                )));
+            }
+            let frequency = m
+                .frequency_std_hz
+                .hypot(options.frequency_floor_pct / 100.0 * m.frequency_hz);
+            let damping = m
+                .damping_std
+                .hypot(options.damping_floor_pct / 100.0 * m.damping_ratio);
+            let positive = |v: f64| v.is_finite() && v > 0.0;
+            if ![m.frequency_hz, m.damping_ratio, frequency, damping]
+                .into_iter()
+                .all(positive)
+            {
+                return Err(bad(
+                    "its frequency, damping ratio and their σ must be finite and positive".into(),
+                ));
+            }
+            Ok([frequency, damping])
+        })
+        .collect()
+}
+
 /// The frequency of the mode in `column` of a state, Hz.
 fn frequency_hz(state: &State, column: usize) -> f64 {
     state.eigen.omega2[column].max(0.0).sqrt() / (2.0 * PI)
@@ -912,12 +1237,37 @@ fn finish(
     let covariance = (0..n)
         .map(|a| (0..n).map(|b| covariance[(a, b)]).collect())
         .collect();
+    // The merged poles' rows come last (see `Problem::evaluate`).
+    let first_merged = data_count - 2 * problem.merged.len();
+    let merged = problem
+        .merged
+        .iter()
+        .enumerate()
+        .map(|(k, m)| {
+            let predicted = |s: &State, i: usize, measured: f64| {
+                measured + s.residual[first_merged + 2 * k + i] * problem.merged_sigma[k][i]
+            };
+            MergedMatch {
+                source: m.source.clone(),
+                elastic_modes: m.elastic_modes.clone(),
+                measured_hz: m.frequency_hz,
+                measured_std_hz: m.frequency_std_hz,
+                measured_zeta: m.damping_ratio,
+                measured_zeta_std: m.damping_std,
+                before_hz: predicted(start, 0, m.frequency_hz),
+                after_hz: predicted(&state, 0, m.frequency_hz),
+                before_zeta: predicted(start, 1, m.damping_ratio),
+                after_zeta: predicted(&state, 1, m.damping_ratio),
+            }
+        })
+        .collect();
     Ok(Update {
         parameters,
         correlation,
         covariance,
         identifiability,
         matches,
+        merged,
         chi2_before,
         chi2_after,
         data_count,

@@ -508,3 +508,70 @@ fn a_mode_near_the_noise_is_pooled_from_the_windows_of_the_updated_model() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Vehicle C's payload spring shows only in the 79–80 Hz pair, which no record
+/// separates: identified with the spec's model, one pole at 79.45–79.51 Hz, ζ
+/// 0.0266–0.0274 (the two modes 0.75 Hz apart, their half-power bandwidths 4 Hz). Left
+/// out, the update took the payload −10.2 ± 7.7 % (truth −8 %) and the 40 dB torque's
+/// dynamic error was 19 % against the true model's 9 % (2.2×). Matched by the model's
+/// merged pole (the one pole fitted to the model's decay of the pair, its amplitudes
+/// from the recovered forcing), the payload spring is pinned to within its 2σ of the
+/// truth, and the torque comes within twice the true model's (mean over the flights).
+#[test]
+fn the_unseparated_pair_pins_the_payload_spring_through_the_models_merged_pole() {
+    let dir = common::scratch("update-records", "vehicle-c-merged");
+    let (nominal, truth) = (common::nominal_ranger(), vehicle_c());
+    let (flights, result) = four_flights_of_updated(&truth, &nominal, &dir, 40.0);
+    let update = &result.update;
+    assert_eq!(update.merged.len(), 4, "{:#?}", update.merged);
+    for m in &update.merged {
+        assert_eq!(
+            m.elastic_modes
+                .iter()
+                .copied()
+                .collect::<std::collections::BTreeSet<_>>(),
+            [5, 6].into()
+        );
+        assert!(
+            (m.after_hz - m.measured_hz).abs() < 3.0 * m.measured_std_hz.hypot(0.04),
+            "{m:?}"
+        );
+    }
+    let payload = update
+        .parameters
+        .iter()
+        .find(|p| p.name == "k 44-45")
+        .unwrap();
+    let (theta, truth_theta) = (payload.theta, 0.92f64.ln());
+    let sigma = payload.posterior_sigma_pct / 100.0;
+    eprintln!(
+        "payload {:+.2} % ± {:.2} % (truth −8 %)",
+        payload.change_pct, payload.posterior_sigma_pct
+    );
+    assert!((theta - truth_theta).abs() <= 2.0 * sigma, "{payload:?}");
+    assert!(payload.posterior_sigma_pct < 3.0, "{payload:?}");
+    for p in update.parameters.iter().filter(|p| p.seen) {
+        let truth_theta = match p.name.as_str() {
+            "k 5-43" => 0.88f64.ln(),
+            "k 41-47" => 1.08f64.ln(),
+            "k 44-45" => 0.92f64.ln(),
+            name if name.starts_with("zeta") => 2.5f64.ln(),
+            _ => 0.0,
+        };
+        if p.parameter.is_damping() {
+            assert!((p.after / 0.025 - 1.0).abs() < 0.1, "{p:?}");
+        } else {
+            let sigma = p.posterior_sigma_pct / 100.0;
+            assert!((p.theta - truth_theta).abs() <= 2.0 * sigma, "{p:?}");
+        }
+    }
+    let errors = torque_errors(&[&nominal, &update.model, &truth], &flights);
+    let mean = |k: usize| errors[k].iter().map(|e| e.1).sum::<f64>() / flights.len() as f64;
+    let (updated, true_model) = (mean(1), mean(2));
+    eprintln!("40 dB dynamic torque error: updated {updated:.3}, true {true_model:.3}");
+    assert!(
+        updated <= 2.0 * true_model,
+        "{updated} against {true_model}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -149,6 +149,41 @@ impl Identification {
     pub fn duration_s(&self) -> f64 {
         self.samples.saturating_sub(1) as f64 * self.dt_s
     }
+
+    /// The window's samples as this identification saw them.
+    pub fn decay_window(&self) -> DecayWindow {
+        DecayWindow {
+            samples: self.samples,
+            dt_s: self.dt_s,
+            band_high_hz: self.band_hz.1,
+        }
+    }
+}
+
+/// A free-decay window as an identification sees it: its samples, their step and the
+/// band's upper edge (which sets the decimation), enough to fit a model's decay on the
+/// same decimated samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DecayWindow {
+    pub samples: usize,
+    pub dt_s: f64,
+    pub band_high_hz: f64,
+}
+
+impl DecayWindow {
+    /// The decimator and the decimated samples' times, s from the window's first
+    /// sample; `None` when the window is shorter than the decimating filter.
+    fn decimated_times(&self) -> Option<(Decimator, Vec<f64>)> {
+        let decimator = Decimator::new(1.0 / self.dt_s, self.band_high_hz);
+        let (factor, taps) = (decimator.factor(), decimator.len());
+        if self.samples < taps {
+            return None;
+        }
+        let times_s = (0..(self.samples - taps) / factor + 1)
+            .map(|k| (k * factor + decimator.delay()) as f64 * self.dt_s)
+            .collect();
+        Some((decimator, times_s))
+    }
 }
 
 /// One quantity estimated from several records: their inverse-variance weighted mean,
@@ -525,15 +560,13 @@ pub struct ExpectedMode {
 pub fn expected_significance(identification: &Identification, modes: &[ExpectedMode]) -> Vec<f64> {
     let mut significance = vec![0.0; modes.len()];
     let dt_s = identification.dt_s;
-    let decimator = Decimator::new(1.0 / dt_s, identification.band_hz.1);
-    let (factor, taps) = (decimator.factor(), decimator.len());
     let noise = &identification.residual_rms;
-    if identification.samples < taps || !noise.iter().all(|s| s.is_finite() && *s > 0.0) {
+    let Some((decimator, times_s)) = identification.decay_window().decimated_times() else {
+        return significance;
+    };
+    if !noise.iter().all(|s| s.is_finite() && *s > 0.0) {
         return significance;
     }
-    let times_s: Vec<f64> = (0..(identification.samples - taps) / factor + 1)
-        .map(|k| (k * factor + decimator.delay()) as f64 * dt_s)
-        .collect();
     // Each mode's amplitudes scaled to a largest of 1: the amplitudes' covariance does
     // not depend on their size (a mode's decay-rate and frequency columns scale with
     // it), so the statistic is that of the scaled mode times the scale.
@@ -541,11 +574,7 @@ pub fn expected_significance(identification: &Identification, modes: &[ExpectedM
     let mut poles = Vec::new();
     let mut amplitudes = Vec::new();
     for (k, mode) in modes.iter().enumerate() {
-        let omega = std::f64::consts::TAU * mode.frequency_hz;
-        let pole = Pole {
-            alpha: mode.damping_ratio * omega,
-            omega: omega * (1.0 - mode.damping_ratio.powi(2)).max(0.0).sqrt(),
-        };
+        let pole = mode.pole();
         let z = c64::from_polar((-pole.alpha * dt_s).exp(), pole.omega * dt_s);
         let gain = decimator.gain(z);
         let decimated: Vec<c64> = mode.amplitudes.iter().map(|a| a * gain).collect();
@@ -569,6 +598,81 @@ pub fn expected_significance(identification: &Identification, modes: &[ExpectedM
         }
     }
     significance
+}
+
+impl ExpectedMode {
+    /// The mode's pole in the fit's parameters.
+    fn pole(&self) -> Pole {
+        let omega = std::f64::consts::TAU * self.frequency_hz;
+        Pole {
+            alpha: self.damping_ratio * omega,
+            omega: omega * (1.0 - self.damping_ratio.powi(2)).max(0.0).sqrt(),
+        }
+    }
+}
+
+/// The one pole, `(frequency_hz, damping_ratio)`, that the refinement fits to the
+/// noise-free free decay of `modes` on `window`'s decimated samples (each amplitude
+/// through the decimator's gain), started from their amplitude-weighted mean pole (the
+/// merged pole to first order in their separation): what a record that does not
+/// separate those modes shows of them as one pole. `None` when the window is too short
+/// or the fit fails.
+pub fn merged_pole(window: DecayWindow, modes: &[ExpectedMode]) -> Option<(f64, f64)> {
+    let (decimator, times_s) = window.decimated_times()?;
+    let outputs = modes.first()?.amplitudes.len();
+    let poles: Vec<Pole> = modes.iter().map(ExpectedMode::pole).collect();
+    let decimated: Vec<Vec<c64>> = modes
+        .iter()
+        .zip(&poles)
+        .map(|(mode, pole)| {
+            let z = c64::from_polar((-pole.alpha * window.dt_s).exp(), pole.omega * window.dt_s);
+            let gain = decimator.gain(z);
+            mode.amplitudes.iter().map(|a| a * gain).collect()
+        })
+        .collect();
+    let samples: Vec<Vec<f64>> = (0..outputs)
+        .map(|a| {
+            times_s
+                .iter()
+                .map(|&t| {
+                    poles
+                        .iter()
+                        .zip(&decimated)
+                        .map(|(p, amplitudes)| {
+                            (amplitudes[a] * c64::new(-p.alpha * t, p.omega * t).exp()).re
+                        })
+                        .sum()
+                })
+                .collect()
+        })
+        .collect();
+    let weights: Vec<f64> = decimated
+        .iter()
+        .map(|amplitudes| amplitudes.iter().map(|a| a.norm()).sum())
+        .collect();
+    let total: f64 = weights.iter().sum();
+    if !(total > 0.0 && total.is_finite()) {
+        return None;
+    }
+    let mean = |part: fn(&Pole) -> f64| {
+        poles
+            .iter()
+            .zip(&weights)
+            .map(|(p, w)| w * part(p))
+            .sum::<f64>()
+            / total
+    };
+    let initial = Pole {
+        alpha: mean(|p| p.alpha),
+        omega: mean(|p| p.omega),
+    };
+    let data = Data {
+        times_s: &times_s,
+        outputs: &samples,
+    };
+    let fit = refine::refine(&data, &[initial])?;
+    let (frequency_hz, _, damping_ratio, _) = fit.frequency_and_damping(0);
+    (frequency_hz.is_finite() && damping_ratio.is_finite()).then_some((frequency_hz, damping_ratio))
 }
 
 /// Whether a free decay `window_s` long cannot be relied on to separate two modes,
@@ -741,6 +845,72 @@ mod tests {
                 alone = predicted;
             }
         }
+    }
+
+    /// The merged pole of one mode is that mode (closed form); of two modes 0.75 Hz
+    /// apart with 4 Hz half-power bandwidths (the Ranger's 79–80 Hz pair at ζ 0.025) it
+    /// is the one pole identification finds in noisy records of their decay (mean over
+    /// six seeds at about 40 dB): a second method on the same window.
+    #[test]
+    fn the_merged_pole_is_what_identification_shows_of_modes_it_does_not_separate() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let dt = 1.0 / 4000.0;
+        let samples = 3760;
+        let modes = [
+            (79.18, 0.025, c64::from_polar(1.1, 1.73)),
+            (79.93, 0.025, c64::from_polar(0.84, 1.99)),
+        ];
+        let expected = |k: usize| ExpectedMode {
+            frequency_hz: modes[k].0,
+            damping_ratio: modes[k].1,
+            amplitudes: vec![modes[k].2],
+        };
+        let window = DecayWindow {
+            samples,
+            dt_s: dt,
+            band_high_hz: 200.0,
+        };
+        let (f, zeta) = merged_pole(window, &[expected(0)]).unwrap();
+        assert!((f / modes[0].0 - 1.0).abs() < 1e-9 && (zeta / modes[0].1 - 1.0).abs() < 1e-7);
+        let (f, zeta) = merged_pole(window, &[expected(0), expected(1)]).unwrap();
+        let mut found = (0.0, 0.0);
+        for seed in 1..=6 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let noise = Normal::new(0.0, 0.01).unwrap();
+            let y: Vec<f64> = (0..samples)
+                .map(|k| {
+                    let t = k as f64 * dt;
+                    modes
+                        .iter()
+                        .map(|&(f, z, a)| decay(f, z, a.norm(), a.arg(), t))
+                        .sum::<f64>()
+                        + noise.sample(&mut rng)
+                })
+                .collect();
+            let options = IdentifyOptions {
+                band_hz: (0.0, 200.0),
+                ..IdentifyOptions::default()
+            };
+            let id = identify(&[&y], dt, &options).unwrap();
+            assert_eq!(id.modes.len(), 1, "seed {seed}: {:#?}", id.modes);
+            found.0 += id.modes[0].frequency_hz / 6.0;
+            found.1 += id.modes[0].damping_ratio / 6.0;
+        }
+        assert!(
+            (f - found.0).abs() < 0.01,
+            "{f} Hz against {} found",
+            found.0
+        );
+        assert!(
+            (zeta / found.1 - 1.0).abs() < 0.01,
+            "ζ {zeta} against {} found",
+            found.1
+        );
+        assert!(
+            zeta > 0.026,
+            "one pole for two is wider than either: {zeta}"
+        );
     }
 
     #[test]
