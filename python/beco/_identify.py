@@ -486,6 +486,10 @@ class Update:
         """For each elastic mode of the spec's model (``mode_map[e − 1]``), its elastic
         index in the updated model."""
         self.warnings: List[str] = raw["warnings"]
+        self.merged: List[dict] = raw["merged"]
+        """Poles that merge model modes, matched by the model's merged pole (an update
+        from ``records`` only): source, elastic modes, measured and predicted before
+        and after."""
         self.left_out: List[str] = raw["left_out"]
         self.targets: List[dict] = raw["targets"]
         self.flights = [RecordIdentification(f) for f in raw.get("flights", [])]
@@ -503,7 +507,7 @@ class Update:
         """What ``beco update --format json`` prints for the same inputs."""
         keys = ("parameters", "correlation", "identifiability", "matches", "chi2_before",
                 "chi2_after", "data_count", "variance_scale", "iterations", "converged",
-                "mode_map", "warnings")
+                "mode_map", "warnings", "merged")
         return {k: self.raw[k] for k in keys}
 
     def __repr__(self) -> str:
@@ -575,9 +579,11 @@ def update(
     the command does: the records are identified again in the windows the first
     update's model detects, and the model updated from those. With ``modes`` from
     :func:`identify` it is one pass, against the identifications as given (in the
-    windows the spec's own model detects), so the two do not give the same parameters:
-    on four 30 dB flights of the perturbed Ranger they agree within twice the posterior
-    σ (``python/tests/test_identify.py``), not exactly.
+    windows the spec's own model detects, and without the forcing a pole that merges
+    model modes needs: such a pole is left out, where ``records`` matches it by the
+    model's merged pole), so the two do not give the same parameters: on four 30 dB
+    flights of the perturbed Ranger they agree within twice the one pass's posterior σ
+    (``python/tests/test_identify.py``), not exactly.
     ``vary``: springs ``'44-45,43-44'`` (or a list of ``'A-B'`` or ``(A, B)``);
     ``vary_inertia``: joints ``'45,46'`` (or a list); without either, what the spec's
     ``[uncertainty]`` lists. ``damping``: ``'uniform'``, ``'per-mode'`` or ``'none'``

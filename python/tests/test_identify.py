@@ -206,11 +206,14 @@ def test_update_from_flights_moves_towards_the_perturbed_vehicle(flights, tmp_pa
     # The Levenberg–Marquardt iterations count steps along a flat valley (k 44-45 and
     # k 43-44 correlate at −0.99): the two builds' last bits make it 8 or 22 steps to the
     # same point (to 1e-11).
+    # The merged 79–80 Hz pole's sensitivities are forward differences of an iterative
+    # fit, which take the builds' last bits to 3e-7 of a near-zero correlation (7e-4) and
+    # 3e-8 of a posterior σ.
     got, want = u.to_json(), dict(expected)
     assert got.pop("iterations") >= 1 and want.pop("iterations") >= 1
-    assert_same_json(got, want, rtol=1e-8)
+    assert_same_json(got, want, rtol=1e-6)
     # The same spec as `--out` wrote (same day, same inputs).
-    assert_same_json(tomllib.loads(u.spec_text), tomllib.loads(out.read_text()))
+    assert_same_json(tomllib.loads(u.spec_text), tomllib.loads(out.read_text()), rtol=1e-6)
     assert u.converged
     assert u.parameters.name == list(TRUE_THETA)
     for name, theta, sigma_pct, seen in zip(u.parameters.name, u.parameters.theta,
@@ -222,8 +225,10 @@ def test_update_from_flights_moves_towards_the_perturbed_vehicle(flights, tmp_pa
     payload = u.parameters.name.index("k 44-45")
     assert u.parameters.change_pct[payload] < -5
     assert u.parameters.seen[payload]
-    # The merged 79–80 Hz pair is left out, and said so.
+    # The merged 79–80 Hz pair's one pole is not paired with either mode, and said so:
+    # it is matched by the model's merged pole, one per flight.
     assert any("not separated" in w for w in u.left_out), u.left_out
+    assert len(u.merged) == 4, u.merged
     assert [f.record for f in u.flights] == [f"flight {s}" for s in range(1, 5)]
     # Each record's SHA-256 is in the updated spec.
     for path in flights:
@@ -246,7 +251,9 @@ def test_update_takes_what_identify_found_without_identifying_again(flights, tmp
     in the updated spec; an identification made with another model is refused. It
     updates against the identifications as given (beco.identify's windows, those the
     nominal model's torque detects), where an update from the records identifies them
-    again in the windows of its first pass's model: the two agree within their σ."""
+    again in the windows of its first pass's model and matches the pole of the 79–80 Hz
+    pair by the model's merged pole (which needs the records' forcing): the two agree
+    within the one pass's σ (the less informed of the two)."""
     vary = "44-45,43-44,41-46"
     copies = []
     for path in flights:
@@ -262,7 +269,7 @@ def test_update_takes_what_identify_found_without_identifying_again(flights, tmp
     assert u.records == from_records.records
     for name, theta, other, sigma_pct in zip(u.parameters.name, u.parameters.theta,
                                              from_records.parameters.theta,
-                                             from_records.parameters.posterior_sigma_pct):
+                                             u.parameters.posterior_sigma_pct):
         assert abs(theta - other) <= 2 * sigma_pct / 100, (name, theta, other, sigma_pct)
     for path in flights:
         assert hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest() in u.spec_text
