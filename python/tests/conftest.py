@@ -2,11 +2,24 @@
 assembled here from the TOML file itself (independently of beco)."""
 
 import pathlib
+import subprocess
 import tomllib
 
 import numpy as np
+import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
+# The release binary that `cargo build --release` makes; tests that run it skip without it.
+BECO = ROOT / "target" / "release" / "beco"
+
+
+def cli(*args):
+    """Run the beco binary in the repository root; its stdout, the test failed on a non-zero exit."""
+    if not BECO.exists():
+        pytest.skip(f"{BECO} is not built (cargo build --release)")
+    run = subprocess.run([str(BECO), *map(str, args)], cwd=ROOT, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    return run.stdout
 
 
 def assemble(spec_path, stiffness_scale=None):

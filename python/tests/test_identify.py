@@ -9,7 +9,6 @@ import hashlib
 import json
 import math
 import pathlib
-import subprocess
 import threading
 import time
 import tomllib
@@ -19,12 +18,11 @@ import pytest
 from scipy.linalg import eigh
 
 import beco
-from conftest import ROOT, assemble
+from conftest import ROOT, assemble, cli
 
 NOMINAL = ROOT / "specs" / "ranger_final.toml"
 PERTURBED = ROOT / "specs" / "test_vehicles" / "ranger_perturbed.toml"
 SURVEY = ROOT / "docs" / "examples" / "perturbed_modes.csv"
-BECO = ROOT / "target" / "release" / "beco"
 
 # ln(true/nominal) of the parameters the perturbed vehicle changes (its header says).
 TRUE_THETA = {
@@ -40,14 +38,6 @@ def elastic_hz(spec):
     _, K, M = assemble(spec)
     w2 = eigh(K, np.diag(M), eigvals_only=True)
     return np.sqrt(np.clip(w2[1:], 0, None)) / (2 * np.pi)
-
-
-def cli(*args):
-    if not BECO.exists():
-        pytest.skip(f"{BECO} is not built (cargo build --release)")
-    run = subprocess.run([str(BECO), *map(str, args)], cwd=ROOT, capture_output=True, text=True)
-    assert run.returncode == 0, run.stderr
-    return run.stdout
 
 
 def assert_same_json(got, expected, rtol=1e-9, where="$"):

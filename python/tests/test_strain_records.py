@@ -25,18 +25,16 @@ RMS, written as CSV files.
 """
 
 import json
-import subprocess
 
 import numpy as np
 import pytest
 import tomllib
 
 import beco
-from conftest import ROOT, assemble
+from conftest import ROOT, assemble, cli
 
 SPEC = ROOT / "specs" / "ranger_final.toml"
 TARGET = ROOT / "specs" / "surveyor_final.toml"
-BECO = ROOT / "target" / "release" / "beco"
 GAUGE = '[[sensors]]\nname = "sg_agena"\nkind = "strain"\nspring = [4, 5]\n'
 RATE_HZ, DURATION_S, SUBSTEPS = 4000.0, 1.5, 8
 BAND_HZ = (0.0, 200.0)
@@ -185,14 +183,6 @@ def test_records_of_a_numpy_newmark_generator_are_recovered_within_the_noise(tmp
         assert error < 2.5 * noise + 0.005, (name, error, noise)
     both = results["both"][0]
     assert both <= 1.05 * min(results["accelerometers"][0], results["strain"][0]), results
-
-
-def cli(*args):
-    if not BECO.exists():
-        pytest.skip(f"{BECO} is not built (cargo build --release)")
-    run = subprocess.run([str(BECO), *map(str, args)], cwd=ROOT, capture_output=True, text=True)
-    assert run.returncode == 0, run.stderr
-    return run.stdout
 
 
 def read_csv(path):
