@@ -69,14 +69,28 @@ impl Decimator {
         (self.taps.len() - 1) / 2
     }
 
+    /// How many decimated samples `samples` input samples give: the filter's valid
+    /// outputs, every `factor`-th (0 when the input is shorter than the filter).
+    pub fn output_count(&self, samples: usize) -> usize {
+        let taps = self.taps.len();
+        if samples < taps {
+            return 0;
+        }
+        (samples - taps) / self.factor + 1
+    }
+
+    /// The times of the decimated samples of `samples` input samples taken every
+    /// `dt_s`, s from the first input sample (each output at the input it is centred on).
+    pub fn output_times_s(&self, samples: usize, dt_s: f64) -> Vec<f64> {
+        (0..self.output_count(samples))
+            .map(|k| (k * self.factor + self.delay()) as f64 * dt_s)
+            .collect()
+    }
+
     /// The decimated samples of `x`: the filter's valid outputs, every `factor`-th.
     pub fn apply(&self, x: &[f64]) -> Vec<f64> {
         let taps = self.taps.len();
-        if x.len() < taps {
-            return Vec::new();
-        }
-        let count = (x.len() - taps) / self.factor + 1;
-        (0..count)
+        (0..self.output_count(x.len()))
             .map(|k| {
                 let window = &x[k * self.factor..k * self.factor + taps];
                 // The taps are symmetric: no reversal needed.

@@ -175,14 +175,8 @@ impl DecayWindow {
     /// sample; `None` when the window is shorter than the decimating filter.
     fn decimated_times(&self) -> Option<(Decimator, Vec<f64>)> {
         let decimator = Decimator::new(1.0 / self.dt_s, self.band_high_hz);
-        let (factor, taps) = (decimator.factor(), decimator.len());
-        if self.samples < taps {
-            return None;
-        }
-        let times_s = (0..(self.samples - taps) / factor + 1)
-            .map(|k| (k * factor + decimator.delay()) as f64 * self.dt_s)
-            .collect();
-        Some((decimator, times_s))
+        let times_s = decimator.output_times_s(self.samples, self.dt_s);
+        (!times_s.is_empty()).then_some((decimator, times_s))
     }
 }
 
@@ -299,9 +293,7 @@ pub fn identify(
     let (diagram, clusters) =
         stabilization::stabilize(&poles, &options.stability, options.max_damping);
 
-    let times_s: Vec<f64> = (0..n)
-        .map(|k| (k * decimator.factor() + decimator.delay()) as f64 * dt_s)
-        .collect();
+    let times_s = decimator.output_times_s(samples, dt_s);
     let data = Data {
         times_s: &times_s,
         outputs: &decimated,
